@@ -1,0 +1,35 @@
+# rvas-gym: every target bootstraps .venv on a fresh machine.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+PIP    := $(VENV)/bin/pip
+# The CPU build of PyTorch; a GPU user installs their CUDA build of torch into .venv first
+# (make install keeps a torch that is already there).
+TORCH_SPEC ?= torch==2.13.0
+STAMP  := $(VENV)/.installed
+
+.PHONY: install test demo bench assets clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PIP) install --quiet --upgrade pip
+	$(PY) -c "import torch" 2>/dev/null || $(PIP) install --quiet "$(TORCH_SPEC)"
+	$(PIP) install --quiet -e ".[train,dev]"
+	touch $(STAMP)
+
+test: install
+	$(PY) -m pytest -q
+
+demo: install
+	$(PY) -m rvas_gym.demo
+
+bench: install
+	$(PY) scripts/benchmark.py
+
+assets: install
+	$(PY) -m rvas_gym.sim.urdf
+
+clean:
+	rm -rf $(VENV) .pytest_cache build *.egg-info

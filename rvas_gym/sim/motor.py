@@ -1,0 +1,126 @@
+"""In-wheel motor models: pure, vectorised over wheels, with scalar fast paths for the substep.
+
+* :class:`IdealMotor` (the :data:`~rvas_gym.vehicle.RVAS` preset): the commanded torque, limited by
+  a peak torque, a power limit ``P / |omega|`` and a top speed.
+* :class:`DCMotor` (the :data:`~rvas_gym.vehicle.PROTOTYPE` preset, the CHR-GM25-370 gear motor):
+  armature resistance, back-EMF, PWM duty and the current-dependent torque constant of the paper's
+  section 5.3, torque ``T = k_t(i) i pwm/255`` (eq. 24-25).
+
+Both take a *normalised* command ``u`` in ``[-1, 1]`` per wheel (for the DC motor ``u = pwm/255``
+with the sign choosing the H-bridge direction) and return the torque at the wheel and the current
+a current sensor in series with the motor reads.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rvas_gym.vehicle import DCMotorParams, IdealMotorParams
+
+
+class IdealMotor:
+    """Torque source with a peak torque, a power limit and a top speed.
+
+    Available torque ``T_avail(omega) = min(T_max, P_max / |omega|)``; the commanded torque
+    ``u T_max`` is clipped to ``+-T_avail``. Above ``max_speed_rad_s`` no torque is produced in the
+    direction of rotation (braking torque still is). The reported current is the electrical power
+    over a nominal 400 V bus (``T omega / 400``), a stand-in for a phase-current sensor.
+    """
+
+    bus_voltage_v = 400.0
+
+    def __init__(self, params: IdealMotorParams):
+        self.params = params
+        self.max_torque = params.max_torque_nm
+
+    def torque(self, command, omega):
+        """Torque at the wheel, N m, for commands ``u`` in [-1, 1] and wheel speeds ``omega`` (rad/s)."""
+        p = self.params
+        u = np.clip(np.asarray(command, float), -1.0, 1.0)
+        omega = np.asarray(omega, float)
+        t_avail = np.minimum(p.max_torque_nm, p.max_power_w / np.maximum(np.abs(omega), 1e-9))
+        t = np.clip(u * p.max_torque_nm, -t_avail, t_avail)
+        over_speed = (np.abs(omega) > p.max_speed_rad_s) & (t * omega > 0)
+        return np.where(over_speed, 0.0, t)
+
+    def torque_scalar(self, u: float, omega: float) -> float:
+        """Scalar :meth:`torque` for the physics substep."""
+        p = self.params
+        t = u * p.max_torque_nm
+        a = abs(omega)
+        if a * p.max_torque_nm > p.max_power_w:
+            lim = p.max_power_w / a
+            t = lim if t > lim else (-lim if t < -lim else t)
+        if a > p.max_speed_rad_s and t * omega > 0.0:
+            return 0.0
+        return t
+
+    def current(self, command, omega):
+        """Current reading, A: mechanical power over the bus voltage (negative when regenerating)."""
+        return self.torque(command, omega) * np.asarray(omega, float) / self.bus_voltage_v
+
+
+class DCMotor:
+    """Brushed DC gear motor under PWM, with the torque constant ``k_t(i)`` of section 5.3.
+
+    During the PWM on-time the armature sees the supply voltage (direction from the sign of the
+    command) and carries ``i = (sign(u) V - k_e omega) / R_a`` (inductance neglected: its time
+    constant is far below the physics step). During the off-time the bridge is open and no current
+    flows. The mean torque over a PWM period is eq. (25)::
+
+        T = k_t(|i|) i |u|,    |u| = pwm / 255
+
+    with ``k_t(i) = kt_rated`` for ``|i| <= i_rated``, falling linearly to ``kt_stall`` at ``i_stall``
+    and held there beyond. The current sensor reads the on-time current ``i``, the quantity eq. (24)
+    and (25) use. With ``u = 0`` the bridge is open: no current, no torque.
+    """
+
+    def __init__(self, params: DCMotorParams):
+        self.params = params
+        self.max_torque = params.kt_stall_nm_a * params.i_stall_a
+
+    def torque_constant(self, current):
+        """``k_t(i)`` of section 5.3, N m/A, for current magnitude ``|i|`` (A)."""
+        p = self.params
+        i = np.abs(np.asarray(current, float))
+        frac = np.clip((i - p.i_rated_a) / (p.i_stall_a - p.i_rated_a), 0.0, 1.0)
+        return p.kt_rated_nm_a - frac * (p.kt_rated_nm_a - p.kt_stall_nm_a)
+
+    def current(self, command, omega):
+        """On-time armature current, A (what the current sensor reads)."""
+        p = self.params
+        u = np.clip(np.asarray(command, float), -1.0, 1.0)
+        i = (np.sign(u) * p.supply_v - p.back_emf_v_s_rad * np.asarray(omega, float)) / p.resistance_ohm
+        return np.where(u == 0.0, 0.0, i)
+
+    def torque(self, command, omega):
+        """Mean torque at the wheel, N m (eq. 25)."""
+        u = np.clip(np.asarray(command, float), -1.0, 1.0)
+        i = self.current(u, omega)
+        return self.torque_constant(i) * i * np.abs(u)
+
+    def torque_scalar(self, u: float, omega: float) -> float:
+        """Scalar :meth:`torque` for the physics substep."""
+        if u == 0.0:
+            return 0.0
+        p = self.params
+        i = (math.copysign(p.supply_v, u) - p.back_emf_v_s_rad * omega) / p.resistance_ohm
+        a = abs(i)
+        if a <= p.i_rated_a:
+            kt = p.kt_rated_nm_a
+        elif a >= p.i_stall_a:
+            kt = p.kt_stall_nm_a
+        else:
+            kt = p.kt_rated_nm_a - (a - p.i_rated_a) / (p.i_stall_a - p.i_rated_a) * (p.kt_rated_nm_a - p.kt_stall_nm_a)
+        return kt * i * abs(u)
+
+
+def make_motor(params: IdealMotorParams | DCMotorParams) -> IdealMotor | DCMotor:
+    """The motor model for a vehicle's motor parameters."""
+    if isinstance(params, IdealMotorParams):
+        return IdealMotor(params)
+    if isinstance(params, DCMotorParams):
+        return DCMotor(params)
+    raise ValueError(f"unknown motor parameters {params!r}")

@@ -1,0 +1,370 @@
+"""Seeded terrain generators: a heightfield plus friction and rolling-resistance maps.
+
+Every generator takes a :class:`TerrainSpec` and a seed and returns a :class:`Terrain` (plain NumPy
+arrays, no PyBullet): the same spec and seed give the same terrain, bit for bit.
+
+Kinds (:data:`TERRAIN_KINDS`):
+
+``flat``
+    Pavement: zero height, ``mu = 0.8`` (``params: mu``).
+``rough``
+    Fractal (multi-octave value-noise) heights; ``params: amplitude`` (RMS height, m; default
+    0.05 m for the full-size vehicle), ``wavelength`` (longest wavelength, m), ``octaves``,
+    ``persistence``, ``mu``.
+``offroad``
+    ``rough`` plus patches of gravel, mud and wet grass (:data:`SURFACES`) with lower friction and
+    higher rolling resistance; ``params: patch_scale`` (m), ``patch_fraction`` (share of the area
+    covered by patches), and the ``rough`` parameters.
+``split_mu``
+    Flat; ``y >= 0`` (the vehicle's left, driving along ``+x``) has ``mu_left`` (default 0.8),
+    ``y < 0`` has ``mu_right`` (default 0.2).
+``slope``
+    A plane rising along ``+x`` with ``grade`` (rise over run, default 0.1), ``mu``.
+``steps``
+    Flat with discrete rectangular obstacles across the whole width: ``step_height`` (default
+    0.05 m), ``step_length`` (plateau length along x, default 1.5 m), ``spacing`` (default 6 m),
+    ``first_step_x`` (default 8 m past the start line).
+
+Sizes and frames. The terrain is centred on the world origin, ``x`` from ``-length/2`` to
+``+length/2`` and ``y`` from ``-width/2`` to ``+width/2``; vehicles start at :attr:`Terrain.start_xy`,
+10 m in from the ``-x`` edge, heading ``+x``. The default length (200 m) holds a 30 s episode at the
+full-size vehicle's top speed (6.2 m/s, 186 m) from that start. ``scale`` rescales every length and
+height of a spec (0.1 suits the prototype).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+from scipy import ndimage
+
+SURFACES: dict[str, tuple[float, float]] = {
+    "pavement": (0.8, 0.015),
+    "gravel": (0.6, 0.03),
+    "mud": (0.35, 0.08),
+    "wet_grass": (0.3, 0.05),
+}
+"""Surface name -> (friction coefficient mu, rolling-resistance coefficient f_rr)."""
+
+_DEFAULT_RESOLUTION = {"flat": 1.0, "rough": 0.2, "offroad": 0.2, "split_mu": 1.0, "slope": 1.0, "steps": 0.05}
+_DEFAULT_SIZE = {
+    "flat": (200.0, 60.0),
+    "rough": (200.0, 40.0),
+    "offroad": (200.0, 40.0),
+    "split_mu": (200.0, 40.0),
+    "slope": (200.0, 40.0),
+    "steps": (60.0, 8.0),
+}
+_DEFAULT_PARAMS: dict[str, dict[str, float]] = {
+    "flat": {"mu": 0.8},
+    "rough": {"amplitude": 0.05, "wavelength": 8.0, "octaves": 5, "persistence": 0.55, "mu": 0.8},
+    "offroad": {
+        "amplitude": 0.05,
+        "wavelength": 8.0,
+        "octaves": 5,
+        "persistence": 0.55,
+        "patch_scale": 12.0,
+        "patch_fraction": 0.45,
+    },
+    "split_mu": {"mu_left": 0.8, "mu_right": 0.2},
+    "slope": {"grade": 0.1, "mu": 0.8},
+    "steps": {"step_height": 0.05, "step_length": 1.5, "spacing": 6.0, "first_step_x": 8.0, "mu": 0.8},
+}
+
+
+@dataclass(frozen=True)
+class TerrainSpec:
+    """What terrain to build. Unset fields take the kind's defaults (module docstring).
+
+    :param kind: one of :data:`TERRAIN_KINDS`.
+    :param size: ``(length, width)`` in m, along x and y.
+    :param resolution: heightfield cell size, m.
+    :param params: kind-specific parameters (module docstring); unknown names raise ``ValueError``.
+    :param scale: multiplies every length and height (and the default resolution).
+    """
+
+    kind: str = "flat"
+    size: tuple[float, float] | None = None
+    resolution: float | None = None
+    params: dict[str, float] = field(default_factory=dict)
+    scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in TERRAIN_KINDS:
+            raise ValueError(f"unknown terrain {self.kind!r}; choose one of {sorted(TERRAIN_KINDS)}")
+        unknown = set(self.params) - set(_DEFAULT_PARAMS[self.kind])
+        if unknown:
+            raise ValueError(
+                f"unknown parameter(s) {sorted(unknown)} for terrain {self.kind!r}; "
+                f"valid: {sorted(_DEFAULT_PARAMS[self.kind])}"
+            )
+        for k, v in self.params.items():
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f"terrain parameter {k}={v!r} must be a finite number")
+        if not (math.isfinite(self.scale) and self.scale > 0):
+            raise ValueError(f"terrain scale must be positive, got {self.scale!r}")
+        length, width = self.resolved_size
+        res = self.resolved_resolution
+        if not (length > 0 and width > 0 and math.isfinite(length) and math.isfinite(width)):
+            raise ValueError(f"terrain size must be two positive lengths, got {self.size!r}")
+        if not (math.isfinite(res) and res > 0):
+            raise ValueError(f"terrain resolution must be positive, got {self.resolution!r}")
+        n = (int(round(length / res)) + 1) * (int(round(width / res)) + 1)
+        if n > 4_000_000:
+            raise ValueError(f"terrain of {length} x {width} m at {res} m has {n} cells; the limit is 4,000,000")
+        if min(length, width) < 4 * res:
+            raise ValueError(f"terrain {length} x {width} m is smaller than 4 cells of {res} m")
+        for k in ("mu", "mu_left", "mu_right"):
+            if k in self.params and not (0.0 < self.params[k] <= 2.0):
+                raise ValueError(f"terrain parameter {k}={self.params[k]!r} must lie in (0, 2]")
+
+    @property
+    def resolved_size(self) -> tuple[float, float]:
+        length, width = self.size if self.size is not None else _DEFAULT_SIZE[self.kind]
+        if self.size is None:
+            length, width = length * self.scale, width * self.scale
+        return float(length), float(width)
+
+    @property
+    def resolved_resolution(self) -> float:
+        if self.resolution is not None:
+            return float(self.resolution)
+        return _DEFAULT_RESOLUTION[self.kind] * self.scale
+
+    def param(self, name: str) -> float:
+        """A parameter's value, defaulted; lengths and heights are multiplied by :attr:`scale`."""
+        value = self.params.get(name, _DEFAULT_PARAMS[self.kind][name])
+        if name in ("amplitude", "wavelength", "patch_scale", "step_height", "step_length", "spacing", "first_step_x"):
+            if name not in self.params:
+                value *= self.scale
+        return float(value)
+
+    def replace(self, **changes) -> "TerrainSpec":
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass
+class Terrain:
+    """A generated terrain: heights and surface maps on a regular grid centred on the origin.
+
+    Arrays have shape ``(ny, nx)``: row ``j`` is ``y = y0 + j * resolution``, column ``i`` is
+    ``x = x0 + i * resolution``.
+
+    :ivar heights: terrain height, m.
+    :ivar mu: friction coefficient.
+    :ivar rolling_resistance: rolling-resistance coefficient ``f_rr``.
+    """
+
+    spec: TerrainSpec
+    seed: int | None
+    heights: np.ndarray
+    mu: np.ndarray
+    rolling_resistance: np.ndarray
+    resolution: float
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.heights.shape
+
+    @property
+    def x0(self) -> float:
+        return -0.5 * (self.heights.shape[1] - 1) * self.resolution
+
+    @property
+    def y0(self) -> float:
+        return -0.5 * (self.heights.shape[0] - 1) * self.resolution
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """``(x_min, x_max, y_min, y_max)``, m."""
+        return (self.x0, -self.x0, self.y0, -self.y0)
+
+    @property
+    def start_xy(self) -> tuple[float, float]:
+        """Where a vehicle starts: 10 m (times the spec's scale) in from the -x edge, on the centre line."""
+        margin = min(10.0 * self.spec.scale, 0.25 * (-2 * self.x0))
+        return (self.x0 + margin, 0.0)
+
+    def contains(self, x: float, y: float, margin: float = 0.0) -> bool:
+        x_min, x_max, y_min, y_max = self.extent
+        return x_min + margin <= x <= x_max - margin and y_min + margin <= y <= y_max - margin
+
+    def height_at(self, x, y):
+        """Height by bilinear interpolation (clamped at the edges), m."""
+        return self._bilinear(self.heights, x, y)
+
+    def mu_at(self, x, y):
+        """Friction coefficient of the cell containing ``(x, y)`` (clamped at the edges)."""
+        j, i = self._cell(x, y)
+        return self.mu[j, i]
+
+    def _cell(self, x, y):
+        ny, nx = self.heights.shape
+        i = np.clip(np.rint((np.asarray(x) - self.x0) / self.resolution).astype(int), 0, nx - 1)
+        j = np.clip(np.rint((np.asarray(y) - self.y0) / self.resolution).astype(int), 0, ny - 1)
+        return j, i
+
+    def _bilinear(self, grid, x, y):
+        ny, nx = grid.shape
+        fx = np.clip((np.asarray(x, float) - self.x0) / self.resolution, 0, nx - 1)
+        fy = np.clip((np.asarray(y, float) - self.y0) / self.resolution, 0, ny - 1)
+        i0 = np.minimum(np.floor(fx).astype(int), nx - 2)
+        j0 = np.minimum(np.floor(fy).astype(int), ny - 2)
+        tx, ty = fx - i0, fy - j0
+        g00, g01 = grid[j0, i0], grid[j0, i0 + 1]
+        g10, g11 = grid[j0 + 1, i0], grid[j0 + 1, i0 + 1]
+        return (1 - ty) * ((1 - tx) * g00 + tx * g01) + ty * ((1 - tx) * g10 + tx * g11)
+
+
+def _grid(spec: TerrainSpec) -> tuple[np.ndarray, np.ndarray, float]:
+    length, width = spec.resolved_size
+    res = spec.resolved_resolution
+    nx = int(round(length / res)) + 1
+    ny = int(round(width / res)) + 1
+    x = (np.arange(nx) - 0.5 * (nx - 1)) * res
+    y = (np.arange(ny) - 0.5 * (ny - 1)) * res
+    return x, y, res
+
+
+def fractal_noise(shape: tuple[int, int], resolution: float, wavelength: float, octaves: int, persistence: float,
+                  rng: np.random.Generator) -> np.ndarray:
+    """Zero-mean, unit-RMS multi-octave value noise on a grid (cubic-spline interpolated lattices).
+
+    Octave ``k`` has wavelength ``wavelength / 2^k`` and amplitude ``persistence^k``; octaves whose
+    wavelength falls below two grid cells are dropped (they would alias).
+    """
+    ny, nx = shape
+    total = np.zeros(shape)
+    for k in range(int(octaves)):
+        lam = wavelength / 2**k
+        if lam < 2 * resolution:
+            break
+        cells = lam / resolution  # grid cells per lattice cell
+        cy = int(math.ceil(ny / cells)) + 4
+        cx = int(math.ceil(nx / cells)) + 4
+        lattice = rng.standard_normal((cy, cx))
+        coords_y = np.arange(ny) / cells + 1.5
+        coords_x = np.arange(nx) / cells + 1.5
+        layer = ndimage.map_coordinates(
+            ndimage.spline_filter(lattice, order=3), np.meshgrid(coords_y, coords_x, indexing="ij"),
+            order=3, prefilter=False,
+        )
+        total += persistence**k * layer
+    total -= total.mean()
+    rms = float(np.sqrt(np.mean(total**2)))
+    return total / rms if rms > 0 else total
+
+
+def _flat(spec, rng):
+    x, y, res = _grid(spec)
+    h = np.zeros((len(y), len(x)))
+    mu = np.full_like(h, spec.param("mu"))
+    return h, mu, np.full_like(h, SURFACES["pavement"][1])
+
+
+def _rough_heights(spec, rng, shape, res):
+    noise = fractal_noise(shape, res, spec.param("wavelength"), int(spec.param("octaves")), spec.param("persistence"), rng)
+    return spec.param("amplitude") * noise
+
+
+def _rough(spec, rng):
+    x, y, res = _grid(spec)
+    h = _rough_heights(spec, rng, (len(y), len(x)), res)
+    mu = np.full_like(h, spec.param("mu"))
+    return h, mu, np.full_like(h, SURFACES["pavement"][1])
+
+
+def _offroad(spec, rng):
+    x, y, res = _grid(spec)
+    shape = (len(y), len(x))
+    h = _rough_heights(spec, rng, shape, res)
+    # surface classes from a low-frequency field: the lowest `patch_fraction` quantile becomes
+    # patches, split evenly into gravel, mud and wet grass by a second field
+    scale = spec.param("patch_scale")
+    if scale < 2 * res:
+        raise ValueError(f"offroad patch_scale={scale} m must be at least two cells ({2 * res} m)")
+    field_a = fractal_noise(shape, res, scale, 2, 0.5, rng)
+    field_b = fractal_noise(shape, res, 0.7 * scale, 2, 0.5, rng)
+    frac = float(np.clip(spec.param("patch_fraction"), 0.0, 1.0))
+    base_mu, base_rr = SURFACES["pavement"]
+    mu = np.full(shape, base_mu)
+    rr = np.full(shape, base_rr)
+    if frac > 0:
+        patch = field_a <= np.quantile(field_a, frac)
+        cuts = np.quantile(field_b[patch], [1 / 3, 2 / 3]) if patch.any() else (0.0, 0.0)
+        for name, sel in (
+            ("gravel", field_b <= cuts[0]),
+            ("mud", (field_b > cuts[0]) & (field_b <= cuts[1])),
+            ("wet_grass", field_b > cuts[1]),
+        ):
+            m = patch & sel
+            mu[m], rr[m] = SURFACES[name]
+    return h, mu, rr
+
+
+def _split_mu(spec, rng):
+    x, y, res = _grid(spec)
+    h = np.zeros((len(y), len(x)))
+    mu = np.where(y[:, None] >= 0.0, spec.param("mu_left"), spec.param("mu_right")) * np.ones_like(h)
+    return h, mu, np.full_like(h, SURFACES["pavement"][1])
+
+
+def _slope(spec, rng):
+    x, y, res = _grid(spec)
+    h = np.broadcast_to(spec.param("grade") * (x - x[0]), (len(y), len(x))).copy()
+    mu = np.full_like(h, spec.param("mu"))
+    return h, mu, np.full_like(h, SURFACES["pavement"][1])
+
+
+def _steps(spec, rng):
+    x, y, res = _grid(spec)
+    start = x[0] + min(10.0 * spec.scale, 0.25 * (x[-1] - x[0]))
+    rel = x - start - spec.param("first_step_x")
+    spacing, plateau = spec.param("spacing"), spec.param("step_length")
+    raised = (rel >= 0) & (np.mod(rel, spacing) < plateau)
+    h = np.broadcast_to(np.where(raised, spec.param("step_height"), 0.0), (len(y), len(x))).copy()
+    mu = np.full_like(h, spec.param("mu"))
+    return h, mu, np.full_like(h, SURFACES["pavement"][1])
+
+
+TERRAIN_KINDS: dict[str, Callable[[TerrainSpec, np.random.Generator], tuple[np.ndarray, np.ndarray, np.ndarray]]] = {
+    "flat": _flat,
+    "rough": _rough,
+    "offroad": _offroad,
+    "split_mu": _split_mu,
+    "slope": _slope,
+    "steps": _steps,
+}
+
+
+def as_spec(terrain: str | TerrainSpec | dict[str, Any]) -> TerrainSpec:
+    """A :class:`TerrainSpec` from a kind name, a spec, or a dict of spec fields."""
+    if isinstance(terrain, TerrainSpec):
+        return terrain
+    if isinstance(terrain, str):
+        return TerrainSpec(kind=terrain)
+    if isinstance(terrain, dict):
+        try:
+            return TerrainSpec(**terrain)
+        except TypeError as e:
+            raise ValueError(f"invalid terrain spec {terrain!r}: {e}") from None
+    raise ValueError(f"terrain must be a name, a TerrainSpec or a dict, got {type(terrain).__name__}")
+
+
+def generate(terrain: str | TerrainSpec | dict[str, Any], seed: int | None = None) -> Terrain:
+    """Generate a terrain from a spec (or kind name) and a seed."""
+    spec = as_spec(terrain)
+    rng = np.random.default_rng(seed)
+    heights, mu, rr = TERRAIN_KINDS[spec.kind](spec, rng)
+    return Terrain(
+        spec=spec,
+        seed=seed,
+        heights=np.ascontiguousarray(heights, dtype=np.float64),
+        mu=np.ascontiguousarray(mu, dtype=np.float64),
+        rolling_resistance=np.ascontiguousarray(rr, dtype=np.float64),
+        resolution=spec.resolved_resolution,
+    )

@@ -1,0 +1,650 @@
+"""The PyBullet world: one client, one vehicle, one terrain, a fixed physics step.
+
+Per physics substep (:meth:`World._substep`, the hot loop of the whole package):
+
+1. one ``getLinkStates`` (six wheels, with velocities) and one ``getJointStates`` (twelve joints);
+2. one ``rayTestBatch``: a fan of ``rays_per_wheel`` rays from each wheel centre, in the wheel's
+   plane, spread over ``+-ray_spread_deg`` about the body's downward direction, hitting only the
+   terrain (collision filter). Each hit defines a ground plane (hit point and triangle normal); its
+   penetration is ``R - (c - hit) . n``. The tire's deflection is the deepest penetration and its
+   normal the penetration-squared-weighted mean of the hit normals, so a wheel rolling onto a step
+   edge turns its normal smoothly from the ground to the edge's face and climbs it;
+3. tire vertical force ``F_z = max(0, k_t delta - c_t (v . n))`` (carcass stiffness and damping);
+4. tire forces from the Fiala combined-slip model (:mod:`rvas_gym.sim.tire`), integrated
+   semi-implicitly (:func:`~rvas_gym.sim.tire.implicit_contact_force`) with the local friction
+   coefficient; rolling resistance as a forward shift ``f_rr R`` of the vertical force's point of
+   action (the moment ``-f_rr R F_z`` about the spin axis, the physical mechanism);
+5. one ``applyExternalForce`` per wheel at ``c - R n`` (so the tire force's lever about the axle is
+   exactly ``R``, as in eq. 1), one ``applyExternalTorque`` on the chassis with the sum of the
+   self-aligning torques (a couple about the ground normal passes through the pitch joints rigidly);
+6. one ``setJointMotorControlArray`` (torque control, re-sent every substep): suspension torque
+   ``preload - k_s (theta - theta_static) - c_d theta_dot`` at each pivot (eq. 10) and the motor
+   torque (:mod:`rvas_gym.sim.motor`) at each wheel;
+7. ``stepSimulation``.
+
+All per-wheel arithmetic in the loop is scalar Python on the tuples PyBullet returns: for six
+wheels that is cheaper than building NumPy arrays (DESIGN.md's measurements). The bare cost of the
+same PyBullet calls is measured by ``scripts/benchmark.py --suite physics``.
+
+Body and arm links keep Bullet's rigid contact with the terrain (bottoming out, roll-over); the
+wheels have no collision shape.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import pybullet as pb
+from pybullet_utils import bullet_client
+
+from rvas_gym.sim import terrain as terrain_mod
+from rvas_gym.sim.motor import make_motor
+from rvas_gym.sim.tire import fiala_secant
+from rvas_gym.sim.urdf import urdf_path
+from rvas_gym.state import TruthState
+from rvas_gym.vehicle import GRAVITY, N_WHEELS, WHEEL_NAMES, VehicleParams, get_vehicle
+
+_TERRAIN_GROUP = 2
+_VEHICLE_GROUP = 1
+_WORLD_FRAME = pb.WORLD_FRAME
+_TORQUE_CONTROL = pb.TORQUE_CONTROL
+
+
+def _check_dt(physics_dt: float, control_dt: float) -> int:
+    for name, v in (("physics_dt", physics_dt), ("control_dt", control_dt)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive number of seconds, got {v!r}")
+    ratio = control_dt / physics_dt
+    n = int(round(ratio))
+    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        raise ValueError(
+            f"the physics step {physics_dt!r} s must divide the control step {control_dt!r} s evenly "
+            f"(ratio {ratio:.6g} is not a whole number)"
+        )
+    if physics_dt > 0.01:
+        raise ValueError(f"physics_dt={physics_dt} s is too coarse for the tire model (at most 0.01 s)")
+    return n
+
+
+class World:
+    """A PyBullet simulation of one RVAS on one terrain.
+
+    :param vehicle: ``"rvas"``, ``"prototype"`` or a :class:`~rvas_gym.vehicle.VehicleParams`.
+    :param terrain: a terrain kind name, a :class:`~rvas_gym.sim.terrain.TerrainSpec`, a dict of its
+        fields, or an already generated :class:`~rvas_gym.sim.terrain.Terrain`.
+    :param seed: seed for terrain generation (see :meth:`reset`).
+    :param physics_dt: physics step, s (default 1/500). Must divide ``control_dt`` evenly.
+    :param control_dt: control step, s (default 1/50): :meth:`step` advances this much.
+    :param gui: open the PyBullet GUI instead of the headless DIRECT client.
+    :param rays_per_wheel: rays in each wheel's contact fan (default 5).
+    :param ray_spread_deg: half-angle of the fan about the body's downward direction (default 40).
+    :param fixed_base: hold the chassis fixed in the air at its static ride height (a wheel test rig:
+        the wheels press on the ground with their static loads but the vehicle cannot move).
+    :param settle_time: seconds simulated with zero torque at each :meth:`reset` so the vehicle
+        starts at rest on its suspension (default 1.0 s; the time is reset to 0 afterwards).
+
+    Invalid arguments raise ``ValueError`` before any PyBullet client exists; a failure while
+    building the scene disconnects the client it created.
+    """
+
+    def __init__(
+        self,
+        vehicle: str | VehicleParams = "rvas",
+        terrain: str | terrain_mod.TerrainSpec | dict | terrain_mod.Terrain = "flat",
+        *,
+        seed: int | None = None,
+        physics_dt: float = 1.0 / 500.0,
+        control_dt: float = 1.0 / 50.0,
+        gui: bool = False,
+        rays_per_wheel: int = 5,
+        ray_spread_deg: float = 40.0,
+        fixed_base: bool = False,
+        settle_time: float = 1.0,
+    ):
+        self.params = get_vehicle(vehicle)
+        self.n_substeps = _check_dt(physics_dt, control_dt)
+        self.physics_dt = float(physics_dt)
+        self.control_dt = float(control_dt)
+        if isinstance(terrain, terrain_mod.Terrain):
+            self._terrain_source: terrain_mod.TerrainSpec | terrain_mod.Terrain = terrain
+        else:
+            self._terrain_source = terrain_mod.as_spec(terrain)
+        if not (isinstance(rays_per_wheel, int) and 1 <= rays_per_wheel <= 32):
+            raise ValueError(f"rays_per_wheel must be an integer in [1, 32], got {rays_per_wheel!r}")
+        if not (math.isfinite(ray_spread_deg) and 0.0 <= ray_spread_deg < 80.0):
+            raise ValueError(f"ray_spread_deg must lie in [0, 80), got {ray_spread_deg!r}")
+        if rays_per_wheel == 1 and ray_spread_deg != 0.0:
+            ray_spread_deg = 0.0
+        if not (math.isfinite(settle_time) and settle_time >= 0):
+            raise ValueError(f"settle_time must be >= 0 s, got {settle_time!r}")
+        if seed is not None and not isinstance(seed, (int, np.integer)):
+            raise ValueError(f"seed must be an int or None, got {seed!r}")
+        self.gui = bool(gui)
+        self.fixed_base = bool(fixed_base)
+        self.settle_time = float(settle_time)
+        self.seed = seed
+        self.motor = make_motor(self.params.motor)
+        self._betas = (
+            [0.0] if rays_per_wheel == 1
+            else list(np.linspace(-ray_spread_deg, ray_spread_deg, rays_per_wheel) * math.pi / 180.0)
+        )
+        self.rays_per_wheel = rays_per_wheel
+        self._client: bullet_client.BulletClient | None = None
+        self._closed = False
+        self.terrain: terrain_mod.Terrain | None = None
+        try:
+            self._build()
+            self.reset(seed=seed)
+        except BaseException:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------------ construction
+    def _build(self) -> None:
+        p = self.params
+        self._client = bullet_client.BulletClient(connection_mode=pb.GUI if self.gui else pb.DIRECT)
+        c = self._client
+        self._cid = c._client
+        c.setGravity(0, 0, -GRAVITY)
+        c.setPhysicsEngineParameter(fixedTimeStep=self.physics_dt, numSubSteps=0, deterministicOverlappingPairs=1)
+        if self.gui:
+            c.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0)
+        self._terrain_body = -1
+        self._terrain_shape = -1
+        self._hf_range = (0.0, 0.0)
+        self._hf_shape = (0, 0)
+        self._hf_resolution = 0.0
+        self._terrain_offset = 0.0
+        self.terrain_replacements = 0
+        start = [0.0, 0.0, 1.0]
+        self.body = c.loadURDF(
+            urdf_path(p), start, [0, 0, 0, 1],
+            useFixedBase=self.fixed_base,
+            flags=pb.URDF_USE_INERTIA_FROM_FILE,
+        )
+        index = {c.getJointInfo(self.body, j)[1].decode(): j for j in range(c.getNumJoints(self.body))}
+        self.arm_joints = [index[f"arm_joint_{w}"] for w in WHEEL_NAMES]
+        self.wheel_joints = [index[f"wheel_joint_{w}"] for w in WHEEL_NAMES]
+        self._joints = self.arm_joints + self.wheel_joints
+        for link in [-1] + list(range(c.getNumJoints(self.body))):
+            c.changeDynamics(self.body, link, linearDamping=0.0, angularDamping=0.0, lateralFriction=0.8,
+                             restitution=0.0, jointDamping=0.0)
+            c.setCollisionFilterGroupMask(self.body, link, _VEHICLE_GROUP, _TERRAIN_GROUP)
+        c.setJointMotorControlArray(self.body, self._joints, pb.VELOCITY_CONTROL, forces=[0.0] * 12)
+        self._precompute()
+
+    def _precompute(self) -> None:
+        p = self.params
+        tp = p.tire
+        self._R = p.R
+        self._preload = [float(v) for v in p.arm_preload_torques()]
+        self._ks = p.k_s
+        self._cd = p.c_d
+        self._kt = tp.vertical_stiffness_n_m
+        self._ct = tp.vertical_damping_n_s_m
+        self._cs = tp.slip_stiffness_n
+        self._ca = tp.cornering_stiffness_n_rad
+        self._a = tp.contact_half_length_m
+        self._veps = tp.v_eps_m_s
+        self._weps = tp.omega_eps_rad_s
+        m_share = p.m_total / N_WHEELS
+        self._m_eff_x = 1.0 / (p.R * p.R / p.J_w + 1.0 / m_share)
+        self._m_eff_y = m_share
+        self._r_over_j = p.R / p.J_w
+        # ray fans, fixed in the chassis frame from each wheel's static centre; a hit stands for a
+        # planar disc of radius r_disc (the gap between neighbouring hits on flat ground, with margin)
+        step = (max(self._betas) - min(self._betas)) / max(len(self._betas) - 1, 1)
+        self._r_disc = max(1.2 * p.R * math.tan(0.5 * step), 0.05 * p.R)
+        self._r_disc2 = self._r_disc**2
+        self._hit_lim2 = (p.R + self._r_disc) ** 2
+        # a neighbouring hit on the same plane lies rho0 = R tan(step) from the foot; its rim contact
+        # is shallower by about (rho0 - r_disc)^2 / (2 R): half of that is the normal-blending band
+        rho0 = p.R * math.tan(step) if len(self._betas) > 1 else 2 * self._r_disc
+        self._band = max(0.5 * (rho0 - self._r_disc) ** 2 / (2 * p.R), 1e-4 * p.R)
+        self._ray_len = p.R + self._r_disc + 0.15 * p.R  # 0.15 R of suspension travel
+        self._ray_from, self._ray_to = [], []
+        for c in p.wheel_centres_static():
+            for b in self._betas:
+                self._ray_from.append(tuple(float(v) for v in c))
+                self._ray_to.append((float(c[0] + self._ray_len * math.sin(b)), float(c[1]),
+                                     float(c[2] - self._ray_len * math.cos(b))))
+        self._command = [0.0] * N_WHEELS
+        # per-wheel results of the last substep (lists, assigned in place)
+        z6 = [0.0] * N_WHEELS
+        self._fx, self._fy, self._fz, self._mz = list(z6), list(z6), list(z6), list(z6)
+        self._mrr, self._mu_w, self._slip, self._alpha = list(z6), list(z6), list(z6), list(z6)
+        self._omega, self._vx, self._vy = list(z6), list(z6), list(z6)
+        self._torque = list(z6)
+        self._contact = [False] * N_WHEELS
+        self._omega_prev = list(z6)
+        self._base_vel_prev = (0.0, 0.0, 0.0)
+
+    # ------------------------------------------------------------------ terrain
+    def set_terrain(self, terrain, seed: int | None = None) -> float:
+        """Replace the terrain (a spec, name, dict or generated :class:`Terrain`).
+
+        Reuses the PyBullet heightfield shape in place (``replaceHeightfieldIndex``) when the grid
+        has the same shape and resolution and the new heights fit within the height range the shape
+        was created with (Bullet keeps the original bounds); otherwise builds a new shape.
+        Returns the seconds spent in PyBullet.
+        """
+        self._require_open()
+        import time as _time
+
+        if isinstance(terrain, terrain_mod.Terrain):
+            t = terrain
+        else:
+            t = terrain_mod.generate(terrain, seed=seed)
+        c = self._client
+        h = t.heights
+        ny, nx = h.shape
+        h_min, h_max = float(h.min()), float(h.max())
+        data = h.ravel().tolist()
+        t0 = _time.perf_counter()
+        reuse = (
+            self._terrain_shape >= 0
+            and (ny, nx) == self._hf_shape
+            and t.resolution == self._hf_resolution
+            and h_min >= self._hf_range[0]
+            and h_max <= self._hf_range[1]
+        )
+        if reuse:
+            c.createCollisionShape(
+                pb.GEOM_HEIGHTFIELD, meshScale=[t.resolution, t.resolution, 1.0],
+                numHeightfieldRows=nx, numHeightfieldColumns=ny, heightfieldData=data,
+                replaceHeightfieldIndex=self._terrain_shape,
+            )
+            self.terrain_replacements += 1
+        else:
+            if self._terrain_body >= 0:
+                c.removeBody(self._terrain_body)
+            # leave head-room so later terrains of the same grid can reuse the shape
+            span = max(h_max - h_min, 1e-3)
+            lo, hi = h_min - 0.5 * span - 0.1, h_max + 0.5 * span + 0.1
+            # Bullet centres a heightfield between its min and max height; pin them with the two
+            # far corner cells, which lie outside the drivable area
+            data[0] = lo
+            data[-1] = hi
+            self._terrain_shape = c.createCollisionShape(
+                pb.GEOM_HEIGHTFIELD, meshScale=[t.resolution, t.resolution, 1.0],
+                numHeightfieldRows=nx, numHeightfieldColumns=ny, heightfieldData=data,
+            )
+            self._terrain_body = c.createMultiBody(0, self._terrain_shape)
+            self._hf_range = (lo, hi)
+            self._hf_shape = (ny, nx)
+            self._hf_resolution = t.resolution
+            self._terrain_offset = 0.5 * (lo + hi)
+            c.resetBasePositionAndOrientation(self._terrain_body, [0, 0, self._terrain_offset], [0, 0, 0, 1])
+            c.changeDynamics(self._terrain_body, -1, lateralFriction=0.8, restitution=0.0)
+            c.setCollisionFilterGroupMask(self._terrain_body, -1, _TERRAIN_GROUP, _VEHICLE_GROUP)
+            if self.gui:
+                c.changeVisualShape(self._terrain_body, -1, rgbaColor=[0.55, 0.5, 0.42, 1])
+        elapsed = _time.perf_counter() - t0
+        self.terrain = t
+        ny, nx = t.mu.shape
+        self._grid = (t.x0, t.y0, 1.0 / t.resolution, nx, ny)
+        self._mu_list = t.mu.ravel().tolist()
+        self._rr_list = t.rolling_resistance.ravel().tolist()
+        return elapsed
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, seed: int | None = None, terrain=None, pose: tuple[float, float, float] | None = None) -> TruthState:
+        """Regenerate the terrain (new ``seed`` and/or ``terrain``) and place the vehicle at rest.
+
+        :param seed: terrain seed; ``None`` keeps the current one.
+        :param terrain: a new terrain spec; ``None`` keeps the current one.
+        :param pose: ``(x, y, yaw)`` of the start; default the terrain's start, heading ``+x``.
+        :returns: the ground truth after settling.
+        """
+        self._require_open()
+        if seed is not None:
+            if not isinstance(seed, (int, np.integer)):
+                raise ValueError(f"seed must be an int or None, got {seed!r}")
+            self.seed = int(seed)
+        if terrain is not None:
+            self._terrain_source = terrain if isinstance(terrain, terrain_mod.Terrain) else terrain_mod.as_spec(terrain)
+        if self.terrain is None or seed is not None or terrain is not None:
+            self.set_terrain(self._terrain_source, seed=self.seed)
+        x, y, yaw = pose if pose is not None else (*self.terrain.start_xy, 0.0)
+        self.place(x, y, yaw)
+        self._command = [0.0] * N_WHEELS
+        n = int(round(self.settle_time / self.physics_dt))
+        for _ in range(n):
+            self._substep()
+        self.time = 0.0
+        return self.truth()
+
+    def place(self, x: float, y: float, yaw: float = 0.0) -> None:
+        """Put the vehicle at ``(x, y)`` with heading ``yaw``, in its static stance, at rest.
+
+        The chassis is tilted to the plane fitted through the terrain under the six wheels and
+        raised so the tires carry their static deflection.
+        """
+        self._require_open()
+        p = self.params
+        t = self.terrain
+        if not t.contains(x, y, margin=1.5 * max(p.body_size[0], 2 * p.t_w)):
+            raise ValueError(f"start ({x}, {y}) is outside or too close to the edge of the terrain {t.extent}")
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        centres = p.wheel_centres_static()
+        wx = x + cy * centres[:, 0] - sy * centres[:, 1]
+        wy = y + sy * centres[:, 0] + cy * centres[:, 1]
+        wz = t.height_at(wx, wy)
+        a_mat = np.stack([np.ones(N_WHEELS), wx - x, wy - y], axis=1)
+        (z0, gx, gy), *_ = np.linalg.lstsq(a_mat, wz, rcond=None)
+        n = np.array([-gx, -gy, 1.0])
+        n /= np.linalg.norm(n)
+        heading = np.array([cy, sy, 0.0])
+        fwd = heading - n * heading.dot(n)
+        fwd /= np.linalg.norm(fwd)
+        left = np.cross(n, fwd)
+        rot = np.stack([fwd, left, n], axis=1)  # world from body
+        quat = _quat_from_matrix(rot)
+        pos = np.array([x, y, z0]) + n * (p.ride_height + 1e-4)
+        c = self._client
+        c.resetBasePositionAndOrientation(self.body, pos.tolist(), quat)
+        c.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0])
+        for j in self._joints:
+            c.resetJointState(self.body, j, 0.0, 0.0)
+        self._omega_prev = [0.0] * N_WHEELS
+        self._base_vel_prev = (0.0, 0.0, 0.0)
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, command: Sequence[float]) -> TruthState:
+        """Advance one control step with six normalised motor commands in ``[-1, 1]``.
+
+        ``command[i]`` is a fraction of the motor's peak torque (:class:`IdealMotor`) or the signed
+        PWM duty ``pwm/255`` (:class:`DCMotor`); values outside ``[-1, 1]`` are clipped.
+        NaN, infinite or wrongly shaped commands raise ``ValueError`` and leave the world untouched.
+        """
+        self._require_open()
+        u = np.asarray(command, dtype=float)
+        if u.shape != (N_WHEELS,):
+            raise ValueError(f"command must have shape (6,), got {u.shape}")
+        if not np.all(np.isfinite(u)):
+            raise ValueError(f"command must be finite, got {u.tolist()}")
+        self._command = np.clip(u, -1.0, 1.0).tolist()
+        n = self.n_substeps
+        for _ in range(n - 1):
+            self._substep()
+        self._base_vel_prev = self._client.getBaseVelocity(self.body)[0]
+        self._substep()
+        self.time += self.control_dt
+        return self.truth()
+
+    def _substep(self) -> None:
+        cid = self._cid
+        body = self.body
+        R = self._R
+        states = pb.getLinkStates(body, self.wheel_joints, computeLinkVelocity=1, physicsClientId=cid)
+        joints = pb.getJointStates(body, self._joints, physicsClientId=cid)
+        # the ray fans are fixed in the chassis frame: Bullet transforms them
+        hits = pb.rayTestBatch(self._ray_from, self._ray_to, parentObjectUniqueId=body, parentLinkIndex=-1,
+                               collisionFilterMask=_TERRAIN_GROUP, physicsClientId=cid)
+        # every joint turns about the chassis's y axis, so all wheel axes are the chassis's y axis
+        qx, qy, qz, qw = states[0][1]
+        ax = 2.0 * (qx * qy - qw * qz)
+        ay = 1.0 - 2.0 * (qx * qx + qz * qz)
+        az = 2.0 * (qy * qz + qw * qx)
+        nr = self.rays_per_wheel
+        kt, ct, csl, cal, a_len = self._kt, self._ct, self._cs, self._ca, self._a
+        veps, weps = self._veps, self._weps
+        mex, mey, dt, roj = self._m_eff_x, self._m_eff_y, self.physics_dt, self._r_over_j
+        lim2, r_disc, r_disc2, band = self._hit_lim2, self._r_disc, self._r_disc2, self._band
+        x0, y0, inv_res, gnx, gny = self._grid
+        mu_list, rr_list = self._mu_list, self._rr_list
+        cmd = self._command
+        torque_scalar = self.motor.torque_scalar
+        fx_l, fy_l, fz_l, mz_l = self._fx, self._fy, self._fz, self._mz
+        omega_l, contact_l = self._omega, self._contact
+        wheel_links = self.wheel_joints
+        sqrt = math.sqrt
+        mz_x = mz_y = mz_z = 0.0
+        ks, cd, pre = self._ks, self._cd, self._preload
+        forces = [pre[i] - ks * joints[i][0] - cd * joints[i][1] for i in range(N_WHEELS)]
+        for i in range(N_WHEELS):
+            st = states[i]
+            cx, cy, cz = st[0]
+            wx, wy, wz = st[7]
+            omega = wx * ax + wy * ay + wz * az
+            omega_l[i] = omega
+            torque = torque_scalar(cmd[i], joints[6 + i][1])
+            self._torque[i] = torque
+            forces.append(torque)
+            # --- contact: each ray hit is a planar disc of radius r_disc about the hit point
+            cands = []
+            best = 0.0
+            for k in range(i * nr, i * nr + nr):
+                h = hits[k]
+                if h[0] < 0:
+                    continue
+                hx, hy, hz = h[3]
+                dx, dy, dz = cx - hx, cy - hy, cz - hz
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 >= lim2:
+                    continue
+                nx_, ny_, nz_ = h[4]
+                dp = dx * nx_ + dy * ny_ + dz * nz_
+                rho2 = d2 - dp * dp
+                if rho2 > r_disc2:
+                    # the disc's closest point is on its rim: a radial contact (an edge)
+                    f = 1.0 - r_disc / sqrt(rho2)
+                    ex, ey, ez = dp * nx_ + (dx - dp * nx_) * f, dp * ny_ + (dy - dp * ny_) * f, dp * nz_ + (dz - dp * nz_) * f
+                    dist = sqrt(ex * ex + ey * ey + ez * ez)
+                    pen = R - dist
+                    if pen <= 0.0:
+                        continue
+                    cands.append((pen, ex / dist, ey / dist, ez / dist))
+                else:
+                    pen = R - dp
+                    if pen <= 0.0:
+                        continue
+                    cands.append((pen, nx_, ny_, nz_))
+                if pen > best:
+                    best = pen
+            if not cands:
+                contact_l[i] = False
+                fx_l[i] = fy_l[i] = fz_l[i] = mz_l[i] = 0.0
+                self._mrr[i] = self._slip[i] = self._alpha[i] = self._vx[i] = self._vy[i] = 0.0
+                continue
+            if len(cands) == 1:
+                nx_, ny_, nz_ = cands[0][1], cands[0][2], cands[0][3]
+            else:
+                # normal: mean of the contacts within `band` of the deepest, weighted by how far
+                # within (continuous as contacts come and go; on a plane only the plane's own
+                # normal qualifies, its other hits' rim contacts are shallower by more than band)
+                floor_pen = best - band
+                nxs = nys = nzs = 0.0
+                for pen, nx_, ny_, nz_ in cands:
+                    w = pen - floor_pen
+                    if w > 0.0:
+                        nxs += w * nx_
+                        nys += w * ny_
+                        nzs += w * nz_
+                inv = 1.0 / sqrt(nxs * nxs + nys * nys + nzs * nzs)
+                nx_, ny_, nz_ = nxs * inv, nys * inv, nzs * inv
+            vx, vy, vz = st[6]
+            fz = kt * best - ct * (vx * nx_ + vy * ny_ + vz * nz_)
+            if fz < 0.0:
+                fz = 0.0
+            # contact frame: heading = axis x normal, lateral = normal x heading
+            hx_, hy_, hz_ = ay * nz_ - az * ny_, az * nx_ - ax * nz_, ax * ny_ - ay * nx_
+            inv = 1.0 / sqrt(hx_ * hx_ + hy_ * hy_ + hz_ * hz_)
+            hx_, hy_, hz_ = hx_ * inv, hy_ * inv, hz_ * inv
+            lx, ly, lz = ny_ * hz_ - nz_ * hy_, nz_ * hx_ - nx_ * hz_, nx_ * hy_ - ny_ * hx_
+            v_x = vx * hx_ + vy * hy_ + vz * hz_
+            v_y = vx * lx + vy * ly + vz * lz
+            px, py, pz = cx - R * nx_, cy - R * ny_, cz - R * nz_
+            ci = int((px - x0) * inv_res + 0.5)
+            cj = int((py - y0) * inv_res + 0.5)
+            ci = 0 if ci < 0 else (gnx - 1 if ci >= gnx else ci)
+            cj = 0 if cj < 0 else (gny - 1 if cj >= gny else cj)
+            cell = cj * gnx + ci
+            mu = mu_list[cell]
+            mu_fz = mu * fz
+            # rolling resistance: F_z's point of action shifted forward by e = f_rr R fade(omega)
+            fade = omega / weps
+            fade = 1.0 if fade > 1.0 else (-1.0 if fade < -1.0 else fade)
+            e = rr_list[cell] * R * fade
+            m_rr = -e * fz
+            # Fiala combined slip, semi-implicit (tire.implicit_contact_force and tire.fiala_secant, inlined)
+            r_omega = R * omega
+            s_x = r_omega - v_x
+            ar = r_omega if r_omega > 0.0 else -r_omega
+            av = v_x if v_x > 0.0 else -v_x
+            den_x = ar if ar > av else av
+            if den_x < veps:
+                den_x = veps
+            den_y = av if av > veps else veps
+            phi_x = csl * s_x / den_x
+            phi_y = -cal * v_y / den_y
+            phi = sqrt(phi_x * phi_x + phi_y * phi_y)
+            if mu_fz <= 0.0:
+                g = trail = 0.0
+            else:
+                theta = phi / (3.0 * mu_fz)
+                if theta >= 1.0:
+                    g, trail = mu_fz / phi, 0.0
+                elif theta <= 0.0:
+                    g, trail = 1.0, a_len / 3.0
+                else:
+                    omc = 1.0 - theta
+                    omc3 = omc * omc * omc
+                    g = mu_fz * (1.0 - omc3) / phi
+                    trail = a_len * theta * omc3 / (1.0 - omc3)
+            k_x = g * csl / den_x
+            k_y = g * cal / den_y
+            f_x = k_x * (s_x + dt * roj * (torque + m_rr)) / (1.0 + k_x * dt / mex)
+            f_y = -k_y * v_y / (1.0 + k_y * dt / mey)
+            f2 = f_x * f_x + f_y * f_y
+            if f2 > mu_fz * mu_fz:
+                s = mu_fz / sqrt(f2)
+                f_x *= s
+                f_y *= s
+            mz = -trail * f_y
+            fx_l[i], fy_l[i], fz_l[i], mz_l[i] = f_x, f_y, fz, mz
+            self._mrr[i] = m_rr
+            contact_l[i] = True
+            self._mu_w[i] = mu
+            self._slip[i] = s_x / den_x
+            self._alpha[i] = -v_y / den_y  # tan(alpha); truth() takes the arctan
+            self._vx[i], self._vy[i] = v_x, v_y
+            pb.applyExternalForce(
+                body, wheel_links[i],
+                (f_x * hx_ + f_y * lx + fz * nx_, f_x * hy_ + f_y * ly + fz * ny_, f_x * hz_ + f_y * lz + fz * nz_),
+                (px + e * hx_, py + e * hy_, pz + e * hz_),
+                _WORLD_FRAME, physicsClientId=cid,
+            )
+            mz_x += mz * nx_
+            mz_y += mz * ny_
+            mz_z += mz * nz_
+        pb.applyExternalTorque(body, -1, (mz_x, mz_y, mz_z), _WORLD_FRAME, physicsClientId=cid)
+        pb.setJointMotorControlArray(body, self._joints, _TORQUE_CONTROL, forces=forces, physicsClientId=cid)
+        self._omega_prev = omega_l[:]
+        pb.stepSimulation(physicsClientId=cid)
+
+    # ------------------------------------------------------------------ ground truth
+    def truth(self) -> TruthState:
+        """Ground truth now (forces are those applied during the last physics step)."""
+        self._require_open()
+        c = self._client
+        pos, orn = c.getBasePositionAndOrientation(self.body)
+        lin, ang = c.getBaseVelocity(self.body)
+        rot = np.array(c.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        states = c.getLinkStates(self.body, self.wheel_joints, computeLinkVelocity=1)
+        joints = c.getJointStates(self.body, self._joints)
+        omega = np.empty(N_WHEELS)
+        for i, st in enumerate(states):
+            qx, qy, qz, qw = st[1]
+            axis = np.array([2.0 * (qx * qy - qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz + qw * qx)])
+            omega[i] = float(np.dot(axis, st[7]))
+        omega_dot = (omega - np.asarray(self._omega_prev)) / self.physics_dt
+        accel_world = (np.asarray(lin) - np.asarray(self._base_vel_prev)) / self.physics_dt
+        arm_q = np.array([joints[i][0] for i in range(N_WHEELS)])
+        wheel_rate = np.array([joints[6 + i][1] for i in range(N_WHEELS)])
+        u = np.asarray(self._command)
+        return TruthState(
+            slip_ratio=np.array(self._slip),
+            slip_angle=np.arctan(np.array(self._alpha)),
+            longitudinal_force=np.array(self._fx),
+            lateral_force=np.array(self._fy),
+            vertical_force=np.array(self._fz),
+            aligning_torque=np.array(self._mz),
+            rolling_resistance_torque=np.array(self._mrr),
+            omega=omega,
+            omega_dot=omega_dot,
+            wheel_angle=np.array([joints[6 + i][0] for i in range(N_WHEELS)]),
+            wheel_rate=wheel_rate,
+            wheel_velocity_x=np.array(self._vx),
+            wheel_velocity_y=np.array(self._vy),
+            mu=np.array(self._mu_w),
+            contact=np.array(self._contact, dtype=bool),
+            arm_angle=self.params.theta_static + arm_q,
+            arm_rate=np.array([joints[i][1] for i in range(N_WHEELS)]),
+            motor_torque=np.array(self._torque),
+            motor_current=np.asarray(self.motor.current(u, wheel_rate), dtype=float),
+            time=float(self.time),
+            position=np.array(pos),
+            orientation=np.array(orn),
+            rpy=np.array(c.getEulerFromQuaternion(orn)),
+            velocity=rot.T @ np.asarray(lin),
+            acceleration=rot.T @ accel_world,
+            angular_velocity=rot.T @ np.asarray(ang),
+        )
+
+    # ------------------------------------------------------------------ misc
+    @property
+    def client(self) -> bullet_client.BulletClient:
+        """The PyBullet client (for rendering and inspection; do not step it directly)."""
+        self._require_open()
+        return self._client
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def _require_open(self) -> None:
+        if self._closed or self._client is None:
+            raise RuntimeError("this World is closed")
+
+    def close(self) -> None:
+        """Disconnect the PyBullet client (idempotent)."""
+        if self._client is not None:
+            try:
+                self._client.disconnect()
+            except pb.error:
+                pass
+            self._client = None
+        self._closed = True
+
+    def __enter__(self) -> "World":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+def _quat_from_matrix(m: np.ndarray) -> list[float]:
+    """Quaternion ``(x, y, z, w)`` of a rotation matrix."""
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0:
+        s = math.sqrt(tr + 1.0) * 2
+        w, x, y, z = 0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
+        w, x, y, z = (m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s
+    elif m[1, 1] > m[2, 2]:
+        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
+        w, x, y, z = (m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s
+    else:
+        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
+        w, x, y, z = (m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s
+    return [float(x), float(y), float(z), float(w)]

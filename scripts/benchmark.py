@@ -1,0 +1,177 @@
+#!/usr/bin/env python3
+"""rvas-gym benchmark suite.
+
+Suites:
+
+``physics``
+    The physics substep rate of the full world (ray-cast contact, Fiala tire forces, suspension,
+    motors) on ``rough`` terrain, and in the same run the *bare floor*: the same PyBullet calls per
+    substep (``getLinkStates``, ``getJointStates``, ``rayTestBatch`` with the same rays, six
+    ``applyExternalForce``, one ``applyExternalTorque``, ``setJointMotorControlArray``,
+    ``stepSimulation``) with no Python arithmetic between them. Reports both rates and their ratio
+    (``ratio_to_floor``: 1.0 would mean the model's Python costs nothing). The floor replays the
+    exact calls (functions and arguments) recorded from the full model over the same stretch, from
+    the same saved state, so both follow the same trajectory. Also the cost of
+    regenerating the terrain at reset (new heights into the existing heightfield shape) against
+    building the shape from scratch.
+
+Usage::
+
+    scripts/benchmark.py                      # every suite
+    scripts/benchmark.py --suite physics --json out.json
+
+Timings are best-of-``--repeats`` medians on a shared machine: compare ratios within one run, not
+absolute numbers across runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+import pybullet as pb  # noqa: E402
+
+from rvas_gym.sim.terrain import TerrainSpec, generate  # noqa: E402
+from rvas_gym.sim import world as world_mod  # noqa: E402
+from rvas_gym.sim.world import World  # noqa: E402
+
+
+_RECORDED = ("getLinkStates", "getJointStates", "rayTestBatch", "applyExternalForce", "applyExternalTorque",
+             "setJointMotorControlArray", "stepSimulation")
+
+
+class _Recorder:
+    """Stands in for the ``pybullet`` module inside ``rvas_gym.sim.world``, logging the hot-loop calls."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple] = []
+
+    def __getattr__(self, name):
+        fn = getattr(pb, name)
+        if name not in _RECORDED:
+            return fn
+        calls = self.calls
+
+        def recorded(*args, **kwargs):
+            calls.append((fn, args, kwargs))
+            return fn(*args, **kwargs)
+
+        return recorded
+
+
+def _record(world: World, n: int) -> list[tuple]:
+    """The exact PyBullet calls (functions and arguments) of ``n`` full substeps."""
+    rec = _Recorder()
+    world_mod.pb = rec
+    try:
+        for _ in range(n):
+            world._substep()
+    finally:
+        world_mod.pb = pb
+    return rec.calls
+
+
+def _replay(calls: list[tuple]) -> float:
+    """Seconds to issue the recorded calls back to back: the bare floor."""
+    t0 = time.perf_counter()
+    for fn, args, kwargs in calls:
+        fn(*args, **kwargs)
+    return time.perf_counter() - t0
+
+
+def _world_substeps(world: World, n: int) -> float:
+    t0 = time.perf_counter()
+    for _ in range(n):
+        world._substep()
+    return time.perf_counter() - t0
+
+
+def suite_physics(repeats: int = 5, substeps: int = 2000, seed: int = 0) -> dict:
+    """Full substep rate against the bare floor on rough terrain, plus terrain regeneration cost."""
+    world = World("rvas", "rough", seed=seed)
+    try:
+        world._command = [0.4] * 6
+        _world_substeps(world, 200)  # get moving
+        c = world.client
+        saved = c.saveState()
+        calls = _record(world, substeps)
+        calls_per_substep = len(calls) / substeps
+        full, floor = [], []
+        for _ in range(repeats):
+            # both start from the same state and follow the same trajectory (the replay issues the
+            # very calls the model made); interleaved so both see the same machine load
+            c.restoreState(saved)
+            floor.append(_replay(calls) / substeps)
+            c.restoreState(saved)
+            full.append(_world_substeps(world, substeps) / substeps)
+        full_s, floor_s = float(np.median(full)), float(np.median(floor))
+        regen = []
+        for k in range(3):
+            spec = world.terrain.spec
+            t0 = time.perf_counter()
+            terr = generate(spec, seed=seed + 1 + k)
+            gen_s = time.perf_counter() - t0
+            bullet_s = world.set_terrain(terr)
+            regen.append((gen_s, bullet_s))
+        reused = world.terrain_replacements
+        cells = int(np.prod(world.terrain.shape))
+    finally:
+        world.close()
+    # building a heightfield shape from scratch, for comparison
+    fresh = World("rvas", TerrainSpec("flat", size=(20.0, 20.0), resolution=1.0), settle_time=0.0)
+    try:
+        terr = generate(TerrainSpec("rough"), seed=seed + 10)
+        fresh._hf_shape = (0, 0)  # force a new shape
+        build_s = fresh.set_terrain(terr)
+    finally:
+        fresh.close()
+    return {
+        "terrain": "rough",
+        "physics_dt": 1 / 500,
+        "rays_per_wheel": World.__init__.__kwdefaults__["rays_per_wheel"],
+        "pybullet_calls_per_substep": calls_per_substep,
+        "substep_us": full_s * 1e6,
+        "floor_us": floor_s * 1e6,
+        "substeps_per_s": 1.0 / full_s,
+        "floor_substeps_per_s": 1.0 / floor_s,
+        "ratio_to_floor": floor_s / full_s,
+        "real_time_factor_physics_only": (1 / 500) / full_s,
+        "terrain_cells": cells,
+        "terrain_generate_s": float(np.median([g for g, _ in regen])),
+        "terrain_replace_s": float(np.median([b for _, b in regen])),
+        "terrain_shape_reused": reused,
+        "terrain_build_new_shape_s": build_s,
+    }
+
+
+SUITES = {"physics": suite_physics}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--suite", choices=sorted(SUITES), action="append", help="suite to run (repeatable; default all)")
+    ap.add_argument("--json", type=Path, help="write results to this JSON file")
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args(argv)
+    suites = args.suite or sorted(SUITES)
+    results = {}
+    for name in suites:
+        print(f"== {name}", flush=True)
+        res = SUITES[name](repeats=args.repeats)
+        results[name] = res
+        for k, v in res.items():
+            print(f"  {k:32s} {v:.4g}" if isinstance(v, float) else f"  {k:32s} {v}")
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2))
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
