@@ -130,6 +130,15 @@ class VehicleParams:
     Symbols follow the paper's nomenclature and Table 1; see the module docstring for the
     coordinate convention. Construct with :meth:`replace` to derive variants: the result is
     validated.
+
+    ``drive_reaction`` says what carries the reaction of the wheel's drive torque. The paper's arm
+    moment balance (eq. 9) has the longitudinal tire force acting on the arm with the lever of the
+    wheel *centre* (``l_arm cos theta`` in its convention) and no motor torque: the drive's reaction
+    is carried by the chassis (``"chassis"``, the default). With ``"arm"`` it is carried by the arm,
+    as by an in-wheel motor's stator; then a traction force ``F_x`` loads or unloads the wheel by
+    ``F_x (l_arm sin theta + R) / (l_arm |cos theta|)``, 2.25 F_x with Table 1's geometry, which
+    exceeds 1/mu: a wheel driven against its arm's sense presses itself down faster than its grip
+    grows and can never spin, and the Table 1 vehicle barely turns on the spot.
     """
 
     name: str
@@ -168,6 +177,8 @@ class VehicleParams:
     body_size: tuple[float, float, float]
     tire: TireParams
     motor: IdealMotorParams | DCMotorParams
+    # where the wheel drive torque reacts: "chassis" (the paper's eq. 9) or "arm" (see class doc)
+    drive_reaction: str = "chassis"
     # notes on choices made where the paper is silent or inconsistent
     notes: tuple[str, ...] = field(default=(), compare=False)
 
@@ -198,6 +209,8 @@ class VehicleParams:
                     f"VehicleParams.{name}={theta!r} rad puts the wheel level with or above its pivot; "
                     "static arm angles must lie in (0, pi) so the wheel hangs below the pivot"
                 )
+        if self.drive_reaction not in ("chassis", "arm"):
+            raise ValueError(f"VehicleParams.drive_reaction must be 'chassis' or 'arm', got {self.drive_reaction!r}")
         if len(self.body_size) != 3 or not all(math.isfinite(s) and s > 0 for s in self.body_size):
             raise ValueError(f"VehicleParams.body_size must be three positive lengths, got {self.body_size!r}")
         tire_positive = (

@@ -24,8 +24,9 @@ class IdealMotor:
     """Torque source with a peak torque, a power limit and a top speed.
 
     Available torque ``T_avail(omega) = min(T_max, P_max / |omega|)``; the commanded torque
-    ``u T_max`` is clipped to ``+-T_avail``. Above ``max_speed_rad_s`` no torque is produced in the
-    direction of rotation (braking torque still is). The reported current is the electrical power
+    ``u T_max`` is clipped to ``+-T_avail``. Torque in the direction of rotation fades linearly to
+    zero over the last 5% below ``max_speed_rad_s`` and is zero above it (braking torque is not
+    limited by speed). The reported current is the electrical power
     over a nominal 400 V bus (``T omega / 400``), a stand-in for a phase-current sensor.
     """
 
@@ -37,25 +38,35 @@ class IdealMotor:
 
     def torque(self, command, omega):
         """Torque at the wheel, N m, for commands ``u`` in [-1, 1] and wheel speeds ``omega`` (rad/s)."""
-        p = self.params
         u = np.clip(np.asarray(command, float), -1.0, 1.0)
-        omega = np.asarray(omega, float)
-        t_avail = np.minimum(p.max_torque_nm, p.max_power_w / np.maximum(np.abs(omega), 1e-9))
-        t = np.clip(u * p.max_torque_nm, -t_avail, t_avail)
-        over_speed = (np.abs(omega) > p.max_speed_rad_s) & (t * omega > 0)
-        return np.where(over_speed, 0.0, t)
+        omega = np.broadcast_to(np.asarray(omega, float), u.shape)
+        return np.array([self.torque_damping_scalar(a, b)[0] for a, b in zip(u.ravel(), omega.ravel())]).reshape(u.shape)
 
-    def torque_scalar(self, u: float, omega: float) -> float:
-        """Scalar :meth:`torque` for the physics substep."""
+    def torque_damping_scalar(self, u: float, omega: float) -> tuple[float, float]:
+        """Torque and its damping ``b = -dT/domega >= 0`` (N m s/rad) for the physics substep.
+
+        The simulator integrates the motor's speed dependence implicitly with ``b``
+        (:meth:`rvas_gym.sim.world.World._substep`), so the speed limits do not chatter.
+        """
         p = self.params
         t = u * p.max_torque_nm
         a = abs(omega)
+        b = 0.0
         if a * p.max_torque_nm > p.max_power_w:
             lim = p.max_power_w / a
-            t = lim if t > lim else (-lim if t < -lim else t)
-        if a > p.max_speed_rad_s and t * omega > 0.0:
-            return 0.0
-        return t
+            if t > lim or t < -lim:
+                t = lim if t > 0 else -lim
+                b = lim / a
+        if t * omega > 0.0:
+            # fade to zero over the last 5% below top speed (and none above)
+            width = 0.05 * p.max_speed_rad_s
+            fade = (p.max_speed_rad_s - a) / width
+            if fade < 1.0:
+                if fade <= 0.0:
+                    return 0.0, 0.0
+                b = b * fade + abs(t) / width
+                t *= fade
+        return t, b
 
     def current(self, command, omega):
         """Current reading, A: mechanical power over the bus voltage (negative when regenerating)."""
@@ -101,20 +112,28 @@ class DCMotor:
         i = self.current(u, omega)
         return self.torque_constant(i) * i * np.abs(u)
 
-    def torque_scalar(self, u: float, omega: float) -> float:
-        """Scalar :meth:`torque` for the physics substep."""
+    def torque_damping_scalar(self, u: float, omega: float) -> tuple[float, float]:
+        """Torque and its damping ``b = -dT/domega >= 0`` (N m s/rad) for the physics substep.
+
+        ``b = |u| (k_t + k_t'(|i|) |i|) k_e / R_a``: the back-EMF brakes the wheel, and with the
+        prototype's ``J_w`` (1.6e-5 kg m^2) that damping has a time constant of 0.3 ms, far below
+        the physics step; the simulator integrates it implicitly.
+        """
         if u == 0.0:
-            return 0.0
+            return 0.0, 0.0
         p = self.params
         i = (math.copysign(p.supply_v, u) - p.back_emf_v_s_rad * omega) / p.resistance_ohm
         a = abs(i)
         if a <= p.i_rated_a:
-            kt = p.kt_rated_nm_a
+            kt, slope = p.kt_rated_nm_a, 0.0
         elif a >= p.i_stall_a:
-            kt = p.kt_stall_nm_a
+            kt, slope = p.kt_stall_nm_a, 0.0
         else:
-            kt = p.kt_rated_nm_a - (a - p.i_rated_a) / (p.i_stall_a - p.i_rated_a) * (p.kt_rated_nm_a - p.kt_stall_nm_a)
-        return kt * i * abs(u)
+            slope = -(p.kt_rated_nm_a - p.kt_stall_nm_a) / (p.i_stall_a - p.i_rated_a)
+            kt = p.kt_rated_nm_a + slope * (a - p.i_rated_a)
+        du = abs(u)
+        b = du * (kt + slope * a) * p.back_emf_v_s_rad / p.resistance_ohm
+        return kt * i * du, (b if b > 0.0 else 0.0)
 
 
 def make_motor(params: IdealMotorParams | DCMotorParams) -> IdealMotor | DCMotor:

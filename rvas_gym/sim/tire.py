@@ -145,21 +145,27 @@ def implicit_contact_force(
     m_eff_x: float,
     m_eff_y: float,
     dt: float,
+    hub_accel_x: float = 0.0,
+    hub_accel_y: float = 0.0,
 ) -> tuple[float, float, float]:
-    """Tire force integrated semi-implicitly over one physics step (scalar, for the hot loop).
+    """Tire force integrated semi-implicitly over one physics step (the reference for the hot loop).
 
     At low speed the slip dynamics are far stiffer than any affordable physics step (for the RVAS
     wheel, ``R^2 C_s / (J_w v)`` is 5,000 1/s at 1 m/s). The force is therefore evaluated against
     the slip velocity *at the end of the step*, with the Fiala secant stiffness frozen over it:
     writing ``F_x = K_x s_x`` with ``s_x = R omega - v_x`` and ``K_x = g C_s / denom_x``
-    (``g = F / phi``), and ``s_x' = s_x + dt (drive_accel - F_x / m_eff_x)``::
+    (``g = F / phi``), and predicting
+    ``s_x' = s_x + dt (drive_accel - hub_accel_x - F_x / m_eff_x)``::
 
-        F_x = K_x (s_x + dt drive_accel) / (1 + K_x dt / m_eff_x)
-        F_y = -K_y v_y / (1 + K_y dt / m_eff_y),   K_y = g C_alpha / denom_y
+        F_x = K_x (s_x + dt (drive_accel - hub_accel_x)) / (1 + K_x dt / m_eff_x)
+        F_y = -K_y (v_y + dt hub_accel_y) / (1 + K_y dt / m_eff_y),   K_y = g C_alpha / denom_y
 
-    In steady state (``s_x' = s_x``) this is exactly the Fiala force at the current slip; in
-    transients it never overshoots the slip's zero crossing, so the wheel neither chatters nor
-    creeps. The result is finally held inside the friction circle ``|F| <= mu F_z``.
+    ``drive_accel = R (T + M_rr) / J_w`` is what the wheel's torques do to the slip velocity;
+    ``hub_accel_*`` is the hub's acceleration from everything but this tire (the simulator takes it
+    from the previous physics step); ``1 / m_eff_x = R^2 / J_w + 1 / m_share``. When that
+    prediction holds (steady driving, steady acceleration) the force is exactly the Fiala force at
+    the end-of-step slip; in transients it never overshoots the slip's zero crossing, so the wheel
+    neither chatters nor creeps. The result is finally held inside the friction circle.
 
     :returns: ``(F_x, F_y, trail)``.
     """
@@ -169,8 +175,8 @@ def implicit_contact_force(
     g, trail = fiala_secant(phi, mu_fz, contact_half_length)
     k_x = g * slip_stiffness / denom_x
     k_y = g * cornering_stiffness / denom_y
-    fx = k_x * (slip_vel_x + dt * drive_accel) / (1.0 + k_x * dt / m_eff_x)
-    fy = -k_y * v_y / (1.0 + k_y * dt / m_eff_y)
+    fx = k_x * (slip_vel_x + dt * (drive_accel - hub_accel_x)) / (1.0 + k_x * dt / m_eff_x)
+    fy = -k_y * (v_y + dt * hub_accel_y) / (1.0 + k_y * dt / m_eff_y)
     f2 = fx * fx + fy * fy
     if f2 > mu_fz * mu_fz:
         s = mu_fz / math.sqrt(f2)

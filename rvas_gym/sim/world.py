@@ -19,7 +19,10 @@ Per physics substep (:meth:`World._substep`, the hot loop of the whole package):
    self-aligning torques (a couple about the ground normal passes through the pitch joints rigidly);
 6. one ``setJointMotorControlArray`` (torque control, re-sent every substep): suspension torque
    ``preload - k_s (theta - theta_static) - c_d theta_dot`` at each pivot (eq. 10) and the motor
-   torque (:mod:`rvas_gym.sim.motor`) at each wheel;
+   torque (:mod:`rvas_gym.sim.motor`) at each wheel. Where the drive torque reacts is the vehicle's
+   ``drive_reaction``: on the ``"chassis"`` (default; the arm pivot joint also carries ``+T``, so the
+   arm sees only the tire force, as in the paper's arm moment balance, eq. 9) or on the ``"arm"``
+   (an in-wheel motor's stator);
 7. ``stepSimulation``.
 
 All per-wheel arithmetic in the loop is scalar Python on the tuples PyBullet returns: for six
@@ -79,7 +82,7 @@ class World:
     :param control_dt: control step, s (default 1/50): :meth:`step` advances this much.
     :param gui: open the PyBullet GUI instead of the headless DIRECT client.
     :param rays_per_wheel: rays in each wheel's contact fan (default 5).
-    :param ray_spread_deg: half-angle of the fan about the body's downward direction (default 40).
+    :param ray_spread_deg: half-angle of the fan about the body's downward direction (default 30).
     :param fixed_base: hold the chassis fixed in the air at its static ride height (a wheel test rig:
         the wheels press on the ground with their static loads but the vehicle cannot move).
     :param settle_time: seconds simulated with zero torque at each :meth:`reset` so the vehicle
@@ -99,7 +102,7 @@ class World:
         control_dt: float = 1.0 / 50.0,
         gui: bool = False,
         rays_per_wheel: int = 5,
-        ray_spread_deg: float = 40.0,
+        ray_spread_deg: float = 30.0,
         fixed_base: bool = False,
         settle_time: float = 1.0,
     ):
@@ -172,6 +175,9 @@ class World:
             c.changeDynamics(self.body, link, linearDamping=0.0, angularDamping=0.0, lateralFriction=0.8,
                              restitution=0.0, jointDamping=0.0)
             c.setCollisionFilterGroupMask(self.body, link, _VEHICLE_GROUP, _TERRAIN_GROUP)
+            if link >= 0:
+                # Bullet caps joint speeds at 100 rad/s by default: a wheel spinning free can exceed it
+                c.changeDynamics(self.body, link, maxJointVelocity=1e4)
         c.setJointMotorControlArray(self.body, self._joints, pb.VELOCITY_CONTROL, forces=[0.0] * 12)
         self._precompute()
 
@@ -180,6 +186,7 @@ class World:
         tp = p.tire
         self._R = p.R
         self._preload = [float(v) for v in p.arm_preload_torques()]
+        self._reaction_on_chassis = p.drive_reaction == "chassis"
         self._ks = p.k_s
         self._cd = p.c_d
         self._kt = tp.vertical_stiffness_n_m
@@ -192,18 +199,11 @@ class World:
         m_share = p.m_total / N_WHEELS
         self._m_eff_x = 1.0 / (p.R * p.R / p.J_w + 1.0 / m_share)
         self._m_eff_y = m_share
+        self._inv_m_share = 1.0 / m_share
         self._r_over_j = p.R / p.J_w
-        # ray fans, fixed in the chassis frame from each wheel's static centre; a hit stands for a
-        # planar disc of radius r_disc (the gap between neighbouring hits on flat ground, with margin)
-        step = (max(self._betas) - min(self._betas)) / max(len(self._betas) - 1, 1)
-        self._r_disc = max(1.2 * p.R * math.tan(0.5 * step), 0.05 * p.R)
-        self._r_disc2 = self._r_disc**2
-        self._hit_lim2 = (p.R + self._r_disc) ** 2
-        # a neighbouring hit on the same plane lies rho0 = R tan(step) from the foot; its rim contact
-        # is shallower by about (rho0 - r_disc)^2 / (2 R): half of that is the normal-blending band
-        rho0 = p.R * math.tan(step) if len(self._betas) > 1 else 2 * self._r_disc
-        self._band = max(0.5 * (rho0 - self._r_disc) ** 2 / (2 * p.R), 1e-4 * p.R)
-        self._ray_len = p.R + self._r_disc + 0.15 * p.R  # 0.15 R of suspension travel
+        # ray fans, fixed in the chassis frame from each wheel's static centre, long enough to reach
+        # flat ground at every angle with 15% of R of suspension travel
+        self._ray_len = 1.15 * p.R / math.cos(max(abs(b) for b in self._betas))
         self._ray_from, self._ray_to = [], []
         for c in p.wheel_centres_static():
             for b in self._betas:
@@ -350,6 +350,7 @@ class World:
             c.resetJointState(self.body, j, 0.0, 0.0)
         self._omega_prev = [0.0] * N_WHEELS
         self._base_vel_prev = (0.0, 0.0, 0.0)
+        self._contact[:] = [False] * N_WHEELS
 
     # ------------------------------------------------------------------ stepping
     def step(self, command: Sequence[float]) -> TruthState:
@@ -392,13 +393,16 @@ class World:
         kt, ct, csl, cal, a_len = self._kt, self._ct, self._cs, self._ca, self._a
         veps, weps = self._veps, self._weps
         mex, mey, dt, roj = self._m_eff_x, self._m_eff_y, self.physics_dt, self._r_over_j
-        lim2, r_disc, r_disc2, band = self._hit_lim2, self._r_disc, self._r_disc2, self._band
+        lim2 = R * R
         x0, y0, inv_res, gnx, gny = self._grid
         mu_list, rr_list = self._mu_list, self._rr_list
         cmd = self._command
-        torque_scalar = self.motor.torque_scalar
+        motor_td = self.motor.torque_damping_scalar
+        j_w = self.params.J_w
         fx_l, fy_l, fz_l, mz_l = self._fx, self._fy, self._fz, self._mz
         omega_l, contact_l = self._omega, self._contact
+        vx_l, vy_l = self._vx, self._vy
+        inv_dt, inv_mshare, inv_mey = 1.0 / dt, self._inv_m_share, 1.0 / mey
         wheel_links = self.wheel_joints
         sqrt = math.sqrt
         mz_x = mz_y = mz_z = 0.0
@@ -410,61 +414,47 @@ class World:
             wx, wy, wz = st[7]
             omega = wx * ax + wy * ay + wz * az
             omega_l[i] = omega
-            torque = torque_scalar(cmd[i], joints[6 + i][1])
-            self._torque[i] = torque
-            forces.append(torque)
-            # --- contact: each ray hit is a planar disc of radius r_disc about the hit point
-            cands = []
-            best = 0.0
-            for k in range(i * nr, i * nr + nr):
-                h = hits[k]
+            torque, damping = motor_td(cmd[i], joints[6 + i][1])
+            # --- contact: the fan's hits, in order, form a polyline through the terrain's profile
+            # under the wheel; the tire touches at the polyline's point closest to the centre
+            best = lim2
+            prev = None
+            for h in hits[i * nr:i * nr + nr]:
                 if h[0] < 0:
+                    prev = None
                     continue
-                hx, hy, hz = h[3]
+                hp = h[3]
+                hx, hy, hz = hp
                 dx, dy, dz = cx - hx, cy - hy, cz - hz
                 d2 = dx * dx + dy * dy + dz * dz
-                if d2 >= lim2:
-                    continue
-                nx_, ny_, nz_ = h[4]
-                dp = dx * nx_ + dy * ny_ + dz * nz_
-                rho2 = d2 - dp * dp
-                if rho2 > r_disc2:
-                    # the disc's closest point is on its rim: a radial contact (an edge)
-                    f = 1.0 - r_disc / sqrt(rho2)
-                    ex, ey, ez = dp * nx_ + (dx - dp * nx_) * f, dp * ny_ + (dy - dp * ny_) * f, dp * nz_ + (dz - dp * nz_) * f
-                    dist = sqrt(ex * ex + ey * ey + ez * ez)
-                    pen = R - dist
-                    if pen <= 0.0:
-                        continue
-                    cands.append((pen, ex / dist, ey / dist, ez / dist))
-                else:
-                    pen = R - dp
-                    if pen <= 0.0:
-                        continue
-                    cands.append((pen, nx_, ny_, nz_))
-                if pen > best:
-                    best = pen
-            if not cands:
+                if d2 < best:
+                    best, qx, qy, qz = d2, hx, hy, hz
+                if prev is not None:
+                    px_, py_, pz_ = prev
+                    sx, sy, sz = hx - px_, hy - py_, hz - pz_
+                    ss = sx * sx + sy * sy + sz * sz
+                    if ss > 0.0:
+                        t = ((cx - px_) * sx + (cy - py_) * sy + (cz - pz_) * sz) / ss
+                        if 0.0 < t < 1.0:
+                            tx, ty, tz = px_ + t * sx, py_ + t * sy, pz_ + t * sz
+                            dx, dy, dz = cx - tx, cy - ty, cz - tz
+                            d2 = dx * dx + dy * dy + dz * dz
+                            if d2 < best:
+                                best, qx, qy, qz = d2, tx, ty, tz
+                prev = hp
+            if best >= lim2:
                 contact_l[i] = False
                 fx_l[i] = fy_l[i] = fz_l[i] = mz_l[i] = 0.0
                 self._mrr[i] = self._slip[i] = self._alpha[i] = self._vx[i] = self._vy[i] = 0.0
+                if damping > 0.0:
+                    torque -= damping * dt * torque / (j_w + damping * dt)
+                self._torque[i] = torque
+                forces.append(torque)
                 continue
-            if len(cands) == 1:
-                nx_, ny_, nz_ = cands[0][1], cands[0][2], cands[0][3]
-            else:
-                # normal: mean of the contacts within `band` of the deepest, weighted by how far
-                # within (continuous as contacts come and go; on a plane only the plane's own
-                # normal qualifies, its other hits' rim contacts are shallower by more than band)
-                floor_pen = best - band
-                nxs = nys = nzs = 0.0
-                for pen, nx_, ny_, nz_ in cands:
-                    w = pen - floor_pen
-                    if w > 0.0:
-                        nxs += w * nx_
-                        nys += w * ny_
-                        nzs += w * nz_
-                inv = 1.0 / sqrt(nxs * nxs + nys * nys + nzs * nzs)
-                nx_, ny_, nz_ = nxs * inv, nys * inv, nzs * inv
+            dist = sqrt(best)
+            best = R - dist
+            inv = 1.0 / dist
+            nx_, ny_, nz_ = (cx - qx) * inv, (cy - qy) * inv, (cz - qz) * inv
             vx, vy, vz = st[6]
             fz = kt * best - ct * (vx * nx_ + vy * ny_ + vz * nz_)
             if fz < 0.0:
@@ -516,21 +506,32 @@ class World:
                     trail = a_len * theta * omc3 / (1.0 - omc3)
             k_x = g * csl / den_x
             k_y = g * cal / den_y
-            f_x = k_x * (s_x + dt * roj * (torque + m_rr)) / (1.0 + k_x * dt / mex)
-            f_y = -k_y * v_y / (1.0 + k_y * dt / mey)
+            # the hub's acceleration from everything but this tire, from the last substep
+            if contact_l[i]:
+                a_x = (v_x - vx_l[i]) * inv_dt - fx_l[i] * inv_mshare
+                a_y = (v_y - vy_l[i]) * inv_dt - fy_l[i] * inv_mey
+            else:
+                a_x = a_y = 0.0
+            f_x = k_x * (s_x + dt * (roj * (torque + m_rr) - a_x)) / (1.0 + k_x * dt / mex)
+            f_y = -k_y * (v_y + dt * a_y) / (1.0 + k_y * dt / mey)
             f2 = f_x * f_x + f_y * f_y
             if f2 > mu_fz * mu_fz:
                 s = mu_fz / sqrt(f2)
                 f_x *= s
                 f_y *= s
             mz = -trail * f_y
+            if damping > 0.0:
+                # motor speed dependence, backward Euler: T = T(omega) - b (omega' - omega)
+                torque -= damping * dt * (torque + m_rr - R * f_x) / (j_w + damping * dt)
+            self._torque[i] = torque
+            forces.append(torque)
             fx_l[i], fy_l[i], fz_l[i], mz_l[i] = f_x, f_y, fz, mz
             self._mrr[i] = m_rr
             contact_l[i] = True
             self._mu_w[i] = mu
             self._slip[i] = s_x / den_x
             self._alpha[i] = -v_y / den_y  # tan(alpha); truth() takes the arctan
-            self._vx[i], self._vy[i] = v_x, v_y
+            vx_l[i], vy_l[i] = v_x, v_y
             pb.applyExternalForce(
                 body, wheel_links[i],
                 (f_x * hx_ + f_y * lx + fz * nx_, f_x * hy_ + f_y * ly + fz * ny_, f_x * hz_ + f_y * lz + fz * nz_),
@@ -540,6 +541,11 @@ class World:
             mz_x += mz * nx_
             mz_y += mz * ny_
             mz_z += mz * nz_
+        if self._reaction_on_chassis:
+            # the drive torque's reaction goes to the chassis, not the arm: an arm motor torque of
+            # +T (reaction -T on the chassis) cancels the wheel motor's -T on the arm
+            for i in range(N_WHEELS):
+                forces[i] += forces[6 + i]
         pb.applyExternalTorque(body, -1, (mz_x, mz_y, mz_z), _WORLD_FRAME, physicsClientId=cid)
         pb.setJointMotorControlArray(body, self._joints, _TORQUE_CONTROL, forces=forces, physicsClientId=cid)
         self._omega_prev = omega_l[:]

@@ -1,0 +1,67 @@
+"""Motor models: the section 5.3 torque-constant curve, eq. 24-25, and the ideal motor's limits."""
+
+import numpy as np
+import pytest
+
+from rvas_gym.sim.motor import DCMotor, IdealMotor, make_motor
+from rvas_gym.vehicle import PROTOTYPE, RVAS
+
+
+def test_kt_curve_of_section_5_3():
+    """k_t = 0.335 up to the rated 1.7 A, then 0.335 - (i - 1.7) 0.124 / 3.9 down to 5.6 A."""
+    m = DCMotor(PROTOTYPE.motor)
+    kt = m.torque_constant([0.0, 1.7, 3.0, 5.6])
+    np.testing.assert_allclose(kt, [0.335, 0.335, 0.335 - 1.3 * 0.124 / 3.9, 0.211], rtol=1e-12)
+    # the curve is continuous at the rated current and flat beyond stall
+    assert m.torque_constant(1.7 + 1e-9) == pytest.approx(0.335, abs=1e-9)
+    assert m.torque_constant(8.0) == pytest.approx(0.211)
+
+
+def test_dc_torque_is_eq_25():
+    """T = k_t(i) i pwm/255 with i the on-time armature current the sensor reads."""
+    m = DCMotor(PROTOTYPE.motor)
+    p = PROTOTYPE.motor
+    for pwm in (40, 128, 255):
+        for omega in (1.0, 10.0, 30.0):
+            u = pwm / 255
+            i = (p.supply_v - p.back_emf_v_s_rad * omega) / p.resistance_ohm
+            assert m.current(u, omega) == pytest.approx(i)
+            assert m.torque(u, omega) == pytest.approx(float(m.torque_constant(i)) * i * u)
+            t, b = m.torque_damping_scalar(u, omega)
+            assert t == pytest.approx(float(m.torque(u, omega)), rel=1e-12)
+            # the damping is -dT/domega
+            t2, _ = m.torque_damping_scalar(u, omega + 1e-6)
+            assert b == pytest.approx(-(t2 - t) / 1e-6, rel=1e-4)
+    # stall at full duty: 5.6 A, k_t 0.211
+    assert m.torque(1.0, 0.0) == pytest.approx(0.211 * 5.6, rel=1e-9)
+    # reverse direction is the mirror image; zero duty is an open bridge
+    assert m.torque(-0.5, -10.0) == pytest.approx(-m.torque(0.5, 10.0))
+    assert m.torque(0.0, 5.0) == 0.0 and m.current(0.0, 5.0) == 0.0
+
+
+def test_ideal_motor_limits():
+    p = RVAS.motor
+    m = IdealMotor(p)
+    assert m.torque(1.0, 0.0) == pytest.approx(p.max_torque_nm)
+    # power limit above the base speed
+    base = p.max_power_w / p.max_torque_nm
+    assert m.torque(1.0, 1.1 * base) == pytest.approx(p.max_power_w / (1.1 * base))
+    assert m.torque(-1.0, -1.1 * base) == pytest.approx(-p.max_power_w / (1.1 * base))
+    # no drive torque at or above top speed, braking torque still available
+    assert m.torque(1.0, p.max_speed_rad_s) == 0.0
+    assert m.torque(-1.0, p.max_speed_rad_s + 1) < 0.0
+    # spins a wheel on mu = 0.5 (static load), the reason traction control matters
+    load = RVAS.static_wheel_loads().max()
+    assert p.max_torque_nm > RVAS.R * 0.5 * load
+    # and its damping is -dT/domega
+    for omega in (0.5 * base, 1.1 * base, 0.97 * p.max_speed_rad_s):
+        t, b = m.torque_damping_scalar(1.0, omega)
+        t2, _ = m.torque_damping_scalar(1.0, omega + 1e-6)
+        assert b == pytest.approx(-(t2 - t) / 1e-6, rel=1e-4, abs=1e-6)
+
+
+def test_make_motor():
+    assert isinstance(make_motor(RVAS.motor), IdealMotor)
+    assert isinstance(make_motor(PROTOTYPE.motor), DCMotor)
+    with pytest.raises(ValueError):
+        make_motor(object())
