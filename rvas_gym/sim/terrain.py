@@ -27,9 +27,9 @@ Kinds (:data:`TERRAIN_KINDS`):
 
 Sizes and frames. The terrain is centred on the world origin, ``x`` from ``-length/2`` to
 ``+length/2`` and ``y`` from ``-width/2`` to ``+width/2``; vehicles start at :attr:`Terrain.start_xy`,
-10 m in from the ``-x`` edge, heading ``+x``. The default length (200 m) holds a 30 s episode at the
-full-size vehicle's top speed (6.2 m/s, 186 m) from that start. ``scale`` rescales every length and
-height of a spec (0.1 suits the prototype).
+10 m in from the ``-x`` edge, heading ``+x``. The default length (210 m) holds a 30 s episode at
+the full-size vehicle's top speed (6.2 m/s, 186 m) from that start with 14 m to spare. ``scale``
+rescales every length and height of a spec (0.1 suits the prototype).
 """
 
 from __future__ import annotations
@@ -52,11 +52,11 @@ SURFACES: dict[str, tuple[float, float]] = {
 
 _DEFAULT_RESOLUTION = {"flat": 1.0, "rough": 0.2, "offroad": 0.2, "split_mu": 1.0, "slope": 1.0, "steps": 0.05}
 _DEFAULT_SIZE = {
-    "flat": (200.0, 60.0),
-    "rough": (200.0, 40.0),
-    "offroad": (200.0, 40.0),
-    "split_mu": (200.0, 40.0),
-    "slope": (200.0, 40.0),
+    "flat": (210.0, 60.0),
+    "rough": (210.0, 40.0),
+    "offroad": (210.0, 40.0),
+    "split_mu": (210.0, 40.0),
+    "slope": (210.0, 40.0),
     "steps": (60.0, 8.0),
 }
 _DEFAULT_PARAMS: dict[str, dict[str, float]] = {

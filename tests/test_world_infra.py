@@ -1,0 +1,162 @@
+"""Determinism, isolation, resource hygiene and bad input of the PyBullet world."""
+
+import gc
+import math
+
+import numpy as np
+import pybullet as pb
+import pytest
+
+from conftest import SMALL_FLAT, run
+from rvas_gym.sim.terrain import TerrainSpec
+from rvas_gym.sim.world import World
+from rvas_gym.vehicle import RVAS
+
+ROUGH = TerrainSpec("rough", size=(40.0, 12.0), resolution=0.2)
+
+
+def _trajectory(world, steps=60, seed=0):
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(steps):
+        tr = world.step(rng.uniform(-0.2, 0.8, 6))
+        out.append(np.concatenate([tr.position, tr.orientation, tr.velocity, tr.omega, tr.vertical_force,
+                                   tr.longitudinal_force, tr.slip_ratio]))
+    return np.array(out)
+
+
+def test_same_seed_gives_bit_identical_trajectories_and_worlds_do_not_interfere():
+    a = World("rvas", ROUGH, seed=3)
+    b = World("rvas", ROUGH, seed=3)
+    c = World("rvas", ROUGH, seed=4)
+    try:
+        # interleave the three worlds' steps in one process
+        ta, tb, tc = [], [], []
+        rng = np.random.default_rng(0)
+        for _ in range(60):
+            u = rng.uniform(-0.2, 0.8, 6)
+            ta.append(a.step(u).position.copy())
+            tc.append(c.step(-u).position.copy())
+            tb.append(b.step(u).position.copy())
+        np.testing.assert_array_equal(np.array(ta), np.array(tb))
+        assert not np.array_equal(a.terrain.heights, c.terrain.heights)
+    finally:
+        a.close(), b.close(), c.close()
+
+
+def test_reset_with_the_same_seed_replays_the_episode_bit_for_bit():
+    with World("rvas", ROUGH, seed=5) as w:
+        first = _trajectory(w)
+        w.reset(seed=6)
+        other = _trajectory(w)
+        w.reset(seed=5)
+        again = _trajectory(w)
+    np.testing.assert_array_equal(first, again)
+    assert not np.array_equal(first, other)
+
+
+def _connected_clients(limit=64):
+    return [i for i in range(limit) if pb.isConnected(physicsClientId=i)]
+
+
+def _rss_mib():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096 / 2**20
+
+
+def test_creating_and_closing_200_worlds_leaks_no_clients_or_memory():
+    tiny = TerrainSpec("flat", size=(14.0, 10.0), resolution=1.0)
+    before = _connected_clients()
+    for _ in range(20):  # warm up allocators and caches
+        World("rvas", tiny, settle_time=0.0).close()
+    gc.collect()
+    rss0 = _rss_mib()
+    for _ in range(200):
+        w = World("rvas", tiny, settle_time=0.0)
+        w.step(np.zeros(6))
+        w.close()
+    gc.collect()
+    growth = _rss_mib() - rss0
+    assert _connected_clients() == before
+    # one world holds a few MiB (client, URDF, heightfield); 200 leaked ones would be hundreds
+    assert growth < 20.0, f"resident memory grew by {growth:.1f} MiB over 200 worlds"
+
+
+def test_closed_world_refuses_work():
+    w = World("rvas", SMALL_FLAT, settle_time=0.0)
+    w.close()
+    w.close()  # idempotent
+    with pytest.raises(RuntimeError, match="closed"):
+        w.step(np.zeros(6))
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"physics_dt": 0.003}, "divide the control step"),
+        ({"physics_dt": -0.001}, "physics_dt"),
+        ({"control_dt": float("nan")}, "control_dt"),
+        ({"terrain": "moon"}, "unknown terrain"),
+        ({"terrain": {"kind": "rough", "params": {"roughness": 1}}}, "unknown parameter"),
+        ({"vehicle": "tank"}, "unknown vehicle"),
+        ({"rays_per_wheel": 0}, "rays_per_wheel"),
+        ({"seed": 1.5}, "seed"),
+    ],
+)
+def test_bad_construction_arguments_raise_before_any_client(kwargs, match):
+    before = _connected_clients()
+    args = {"vehicle": "rvas", "terrain": SMALL_FLAT} | kwargs
+    with pytest.raises(ValueError, match=match):
+        World(**args)
+    assert _connected_clients() == before
+
+
+def test_negative_mass_is_rejected():
+    # VehicleParams validates itself: a vehicle with a negative mass cannot even be built
+    before = _connected_clients()
+    with pytest.raises(ValueError, match="m_s must be a finite positive number"):
+        World(RVAS.replace(m_s=-800.0), SMALL_FLAT)
+    assert _connected_clients() == before
+
+
+def test_failed_construction_leaks_no_client():
+    """A terrain too small for the vehicle fails after the client exists (while placing the
+    vehicle): the client must be disconnected."""
+    before = _connected_clients()
+    with pytest.raises(ValueError, match="edge of the terrain"):
+        World("rvas", TerrainSpec("flat", size=(4.0, 4.0), resolution=0.5))
+    gc.collect()
+    assert _connected_clients() == before
+
+
+@pytest.mark.parametrize("bad", [[0.1] * 5, [[0.1] * 6], [0.1, 0.2, math.nan, 0, 0, 0], [math.inf] * 6])
+def test_bad_commands_raise_and_leave_the_world_untouched(bad):
+    with World("rvas", SMALL_FLAT) as w:
+        before = w.truth()
+        with pytest.raises(ValueError, match="command"):
+            w.step(bad)
+        after = w.truth()
+        assert after.time == before.time
+        np.testing.assert_array_equal(after.position, before.position)
+
+
+def test_out_of_range_commands_are_clipped():
+    with World("rvas", SMALL_FLAT) as w1, World("rvas", SMALL_FLAT) as w2:
+        a = w1.step(np.full(6, 3.0))
+        b = w2.step(np.full(6, 1.0))
+        np.testing.assert_array_equal(a.motor_torque, b.motor_torque)
+
+
+def test_terrain_regeneration_reuses_the_heightfield():
+    with World("rvas", ROUGH, seed=1) as w:
+        shape = w._terrain_shape
+        for seed in (2, 3, 4):
+            w.reset(seed=seed)
+            # the new heights are what the rays see (at grid vertices, exactly)
+            t = w.terrain
+            c = w.client
+            for j, i in [(10, 30), (30, 100), (50, 150)]:
+                x, y = t.x0 + i * t.resolution, t.y0 + j * t.resolution
+                hit = c.rayTest([x, y, 5.0], [x, y, -5.0])[0]
+                assert hit[3][2] == pytest.approx(t.heights[j, i], abs=1e-5)
+        assert w._terrain_shape == shape and w.terrain_replacements == 3
