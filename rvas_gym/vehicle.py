@@ -179,6 +179,8 @@ class VehicleParams:
     motor: IdealMotorParams | DCMotorParams
     # where the wheel drive torque reacts: "chassis" (the paper's eq. 9) or "arm" (see class doc)
     drive_reaction: str = "chassis"
+    # scale of the terrain a kind name gives this vehicle (TerrainSpec.scale): lengths and heights
+    terrain_scale: float = 1.0
     # notes on choices made where the paper is silent or inconsistent
     notes: tuple[str, ...] = field(default=(), compare=False)
 
@@ -209,6 +211,8 @@ class VehicleParams:
                     f"VehicleParams.{name}={theta!r} rad puts the wheel level with or above its pivot; "
                     "static arm angles must lie in (0, pi) so the wheel hangs below the pivot"
                 )
+        if not (math.isfinite(self.terrain_scale) and self.terrain_scale > 0):
+            raise ValueError(f"VehicleParams.terrain_scale must be positive, got {self.terrain_scale!r}")
         if self.drive_reaction not in ("chassis", "arm"):
             raise ValueError(f"VehicleParams.drive_reaction must be 'chassis' or 'arm', got {self.drive_reaction!r}")
         if len(self.body_size) != 3 or not all(math.isfinite(s) and s > 0 for s in self.body_size):
@@ -379,6 +383,8 @@ _PROTOTYPE_NOTES = (
     "Table 1's k_s does on the RVAS; c_d keeps Table 1's ratio c_d / k_s = 0.036 s.",
     "Tire: C_s = 15 x and C_alpha = 10 x the static wheel load (3.2 N), rubber on a small wheel; "
     "radial stiffness 3.2 kN/m (1 mm static deflection).",
+    "Terrain named by kind is built at 0.1 scale for it (TerrainSpec.scale): a 5 mm rough amplitude, "
+    "a 21 m long course.",
     "Motor CHR-GM25-370 (12 V, 350 rpm no-load, 1:34): back-EMF 12 V / 36.65 rad/s = 0.327 V s/rad, "
     "armature resistance 12 V / 5.6 A = 2.14 ohm; k_t(i) from section 5.3.",
 )
@@ -428,6 +434,7 @@ PROTOTYPE = VehicleParams(
         i_rated_a=1.7,
         i_stall_a=5.6,
     ),
+    terrain_scale=0.1,
     notes=_PROTOTYPE_NOTES,
 )
 """The small experimental prototype of the paper's section 5."""

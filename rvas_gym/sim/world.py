@@ -75,8 +75,9 @@ class World:
     """A PyBullet simulation of one RVAS on one terrain.
 
     :param vehicle: ``"rvas"``, ``"prototype"`` or a :class:`~rvas_gym.vehicle.VehicleParams`.
-    :param terrain: a terrain kind name, a :class:`~rvas_gym.sim.terrain.TerrainSpec`, a dict of its
-        fields, or an already generated :class:`~rvas_gym.sim.terrain.Terrain`.
+    :param terrain: a terrain kind name (built at the vehicle's ``terrain_scale``), a
+        :class:`~rvas_gym.sim.terrain.TerrainSpec`, a dict of its fields, or an already generated
+        :class:`~rvas_gym.sim.terrain.Terrain`.
     :param seed: seed for terrain generation (see :meth:`reset`).
     :param physics_dt: physics step, s (default 1/500). Must divide ``control_dt`` evenly.
     :param control_dt: control step, s (default 1/50): :meth:`step` advances this much.
@@ -110,10 +111,7 @@ class World:
         self.n_substeps = _check_dt(physics_dt, control_dt)
         self.physics_dt = float(physics_dt)
         self.control_dt = float(control_dt)
-        if isinstance(terrain, terrain_mod.Terrain):
-            self._terrain_source: terrain_mod.TerrainSpec | terrain_mod.Terrain = terrain
-        else:
-            self._terrain_source = terrain_mod.as_spec(terrain)
+        self._terrain_source = self._resolve_terrain(terrain)
         if not (isinstance(rays_per_wheel, int) and 1 <= rays_per_wheel <= 32):
             raise ValueError(f"rays_per_wheel must be an integer in [1, 32], got {rays_per_wheel!r}")
         if not (math.isfinite(ray_spread_deg) and 0.0 <= ray_spread_deg < 80.0):
@@ -143,6 +141,14 @@ class World:
         except BaseException:
             self.close()
             raise
+
+    def _resolve_terrain(self, terrain) -> terrain_mod.TerrainSpec | terrain_mod.Terrain:
+        """A kind name becomes a spec at the vehicle's ``terrain_scale``; specs pass through."""
+        if isinstance(terrain, terrain_mod.Terrain):
+            return terrain
+        if isinstance(terrain, str):
+            return terrain_mod.TerrainSpec(kind=terrain, scale=self.params.terrain_scale)
+        return terrain_mod.as_spec(terrain)
 
     # ------------------------------------------------------------------ construction
     def _build(self) -> None:
@@ -304,7 +310,7 @@ class World:
                 raise ValueError(f"seed must be an int or None, got {seed!r}")
             self.seed = int(seed)
         if terrain is not None:
-            self._terrain_source = terrain if isinstance(terrain, terrain_mod.Terrain) else terrain_mod.as_spec(terrain)
+            self._terrain_source = self._resolve_terrain(terrain)
         if self.terrain is None or seed is not None or terrain is not None:
             self.set_terrain(self._terrain_source, seed=self.seed)
         x, y, yaw = pose if pose is not None else (*self.terrain.start_xy, 0.0)
