@@ -157,13 +157,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--suite", choices=sorted(SUITES), action="append", help="suite to run (repeatable; default all)")
     ap.add_argument("--json", type=Path, help="write results to this JSON file")
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=5, help="timed repetitions (median reported)")
+    ap.add_argument("--substeps", type=int, default=2000, help="physics substeps per repetition")
     args = ap.parse_args(argv)
+    if args.repeats < 1 or args.substeps < 10:
+        ap.error("--repeats must be >= 1 and --substeps >= 10")
     suites = args.suite or sorted(SUITES)
     results = {}
     for name in suites:
         print(f"== {name}", flush=True)
-        res = SUITES[name](repeats=args.repeats)
+        res = SUITES[name](repeats=args.repeats, substeps=args.substeps)
         results[name] = res
         for k, v in res.items():
             print(f"  {k:32s} {v:.4g}" if isinstance(v, float) else f"  {k:32s} {v}")

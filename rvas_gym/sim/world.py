@@ -285,8 +285,7 @@ class World:
             c.resetBasePositionAndOrientation(self._terrain_body, [0, 0, self._terrain_offset], [0, 0, 0, 1])
             c.changeDynamics(self._terrain_body, -1, lateralFriction=0.8, restitution=0.0)
             c.setCollisionFilterGroupMask(self._terrain_body, -1, _TERRAIN_GROUP, _VEHICLE_GROUP)
-            if self.gui:
-                c.changeVisualShape(self._terrain_body, -1, rgbaColor=[0.55, 0.5, 0.42, 1])
+            c.changeVisualShape(self._terrain_body, -1, rgbaColor=[0.55, 0.5, 0.42, 1])
         elapsed = _time.perf_counter() - t0
         self.terrain = t
         ny, nx = t.mu.shape
@@ -605,6 +604,26 @@ class World:
             acceleration=rot.T @ accel_world,
             angular_velocity=rot.T @ np.asarray(ang),
         )
+
+    # ------------------------------------------------------------------ rendering
+    def render(self, width: int = 640, height: int = 480, distance: float | None = None,
+               yaw_deg: float = 35.0, pitch_deg: float = -25.0) -> np.ndarray:
+        """An RGB frame (``height x width x 3``, uint8) from a camera following the chassis.
+
+        Uses PyBullet's CPU renderer, so it works headless (DIRECT mode).
+        """
+        self._require_open()
+        if not (isinstance(width, int) and isinstance(height, int) and 16 <= width <= 4096 and 16 <= height <= 4096):
+            raise ValueError(f"render size must be two integers in [16, 4096], got {width!r} x {height!r}")
+        c = self._client
+        pos, orn = c.getBasePositionAndOrientation(self.body)
+        yaw = math.degrees(c.getEulerFromQuaternion(orn)[2])
+        dist = distance if distance is not None else 3.2 * self.params.body_size[0]
+        view = c.computeViewMatrixFromYawPitchRoll(pos, dist, yaw + yaw_deg, pitch_deg, 0.0, 2)
+        proj = c.computeProjectionMatrixFOV(50.0, width / height, 0.01 * dist, 100.0 * dist)
+        _, _, rgba, _, _ = c.getCameraImage(width, height, view, proj, renderer=pb.ER_TINY_RENDERER,
+                                            shadow=1, lightDirection=[0.4, -0.3, 1.0])
+        return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
 
     # ------------------------------------------------------------------ misc
     @property
