@@ -92,9 +92,10 @@ def _world_substeps(world: World, n: int) -> float:
     return time.perf_counter() - t0
 
 
-def suite_physics(repeats: int = 5, substeps: int = 2000, seed: int = 0) -> dict:
+def suite_physics(repeats: int = 5, substeps: int = 2000, seed: int = 0, kernel: str = "auto") -> dict:
     """Full substep rate against the bare floor on rough terrain, plus terrain regeneration cost."""
-    world = World("rvas", "rough", seed=seed)
+    world = World("rvas", "rough", seed=seed, kernel=kernel)
+    kernel_name = world.kernel
     try:
         world._command = [0.4] * 6
         _world_substeps(world, 200)  # get moving
@@ -133,6 +134,7 @@ def suite_physics(repeats: int = 5, substeps: int = 2000, seed: int = 0) -> dict
         fresh.close()
     return {
         "terrain": "rough",
+        "kernel": kernel_name,
         "physics_dt": 1 / 500,
         "rays_per_wheel": World.__init__.__kwdefaults__["rays_per_wheel"],
         "pybullet_calls_per_substep": calls_per_substep,
@@ -159,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, help="write results to this JSON file")
     ap.add_argument("--repeats", type=int, default=5, help="timed repetitions (median reported)")
     ap.add_argument("--substeps", type=int, default=2000, help="physics substeps per repetition")
+    ap.add_argument("--kernel", choices=["auto", "c", "python"], default="auto",
+                    help="substep kernel of the full model (default: C when built)")
     args = ap.parse_args(argv)
     if args.repeats < 1 or args.substeps < 10:
         ap.error("--repeats must be >= 1 and --substeps >= 10")
@@ -166,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     results = {}
     for name in suites:
         print(f"== {name}", flush=True)
-        res = SUITES[name](repeats=args.repeats, substeps=args.substeps)
+        res = SUITES[name](repeats=args.repeats, substeps=args.substeps, kernel=args.kernel)
         results[name] = res
         for k, v in res.items():
             print(f"  {k:32s} {v:.4g}" if isinstance(v, float) else f"  {k:32s} {v}")

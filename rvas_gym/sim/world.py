@@ -36,15 +36,17 @@ wheels have no collision shape.
 from __future__ import annotations
 
 import math
+import os
+from array import array
 from typing import Sequence
 
 import numpy as np
 import pybullet as pb
 from pybullet_utils import bullet_client
 
+from rvas_gym.sim import kernel
 from rvas_gym.sim import terrain as terrain_mod
 from rvas_gym.sim.motor import make_motor
-from rvas_gym.sim.tire import fiala_secant
 from rvas_gym.sim.urdf import urdf_path
 from rvas_gym.state import TruthState
 from rvas_gym.vehicle import GRAVITY, N_WHEELS, WHEEL_NAMES, VehicleParams, get_vehicle
@@ -53,6 +55,24 @@ _TERRAIN_GROUP = 2
 _VEHICLE_GROUP = 1
 _WORLD_FRAME = pb.WORLD_FRAME
 _TORQUE_CONTROL = pb.TORQUE_CONTROL
+
+
+def _select_kernel(name: str):
+    """``(function, name)`` of the substep kernel asked for (see :class:`World`)."""
+    if name not in ("auto", "c", "python"):
+        raise ValueError(f"kernel must be 'auto', 'c' or 'python', got {name!r}")
+    if name == "auto":
+        name = "python" if os.environ.get("RVAS_GYM_KERNEL", "").lower() == "python" else "auto"
+    if name in ("auto", "c"):
+        try:
+            from rvas_gym.sim import _kernel
+        except ImportError:
+            if name == "c":
+                raise ValueError("kernel='c' asked for, but the C kernel rvas_gym.sim._kernel was not built "
+                                 "(reinstall with a C compiler: make install)") from None
+        else:
+            return _kernel.contact_math, "c"
+    return kernel.contact_math, "python"
 
 
 def _check_dt(physics_dt: float, control_dt: float) -> int:
@@ -88,6 +108,9 @@ class World:
         the wheels press on the ground with their static loads but the vehicle cannot move).
     :param settle_time: seconds simulated with zero torque at each :meth:`reset` so the vehicle
         starts at rest on its suspension (default 1.0 s; the time is reset to 0 afterwards).
+    :param kernel: the substep arithmetic: ``"c"`` (the compiled :mod:`rvas_gym.sim._kernel`),
+        ``"python"`` (:mod:`rvas_gym.sim.kernel`, bit-identical, slower) or ``"auto"`` (default: C
+        when it was built; the environment variable ``RVAS_GYM_KERNEL=python`` forces Python).
 
     Invalid arguments raise ``ValueError`` before any PyBullet client exists; a failure while
     building the scene disconnects the client it created.
@@ -106,6 +129,7 @@ class World:
         ray_spread_deg: float = 30.0,
         fixed_base: bool = False,
         settle_time: float = 1.0,
+        kernel: str = "auto",
     ):
         self.params = get_vehicle(vehicle)
         self.n_substeps = _check_dt(physics_dt, control_dt)
@@ -122,6 +146,7 @@ class World:
             raise ValueError(f"settle_time must be >= 0 s, got {settle_time!r}")
         if seed is not None and not isinstance(seed, (int, np.integer)):
             raise ValueError(f"seed must be an int or None, got {seed!r}")
+        self._contact_math, self.kernel = _select_kernel(kernel)
         self.gui = bool(gui)
         self.fixed_base = bool(fixed_base)
         self.settle_time = float(settle_time)
@@ -189,24 +214,10 @@ class World:
 
     def _precompute(self) -> None:
         p = self.params
-        tp = p.tire
-        self._R = p.R
-        self._preload = [float(v) for v in p.arm_preload_torques()]
-        self._reaction_on_chassis = p.drive_reaction == "chassis"
-        self._ks = p.k_s
-        self._cd = p.c_d
-        self._kt = tp.vertical_stiffness_n_m
-        self._ct = tp.vertical_damping_n_s_m
-        self._cs = tp.slip_stiffness_n
-        self._ca = tp.cornering_stiffness_n_rad
-        self._a = tp.contact_half_length_m
-        self._veps = tp.v_eps_m_s
-        self._weps = tp.omega_eps_rad_s
-        m_share = p.m_total / N_WHEELS
-        self._m_eff_x = 1.0 / (p.R * p.R / p.J_w + 1.0 / m_share)
-        self._m_eff_y = m_share
-        self._inv_m_share = 1.0 / m_share
-        self._r_over_j = p.R / p.J_w
+        self._P = kernel.pack_params(p, self.physics_dt, self.rays_per_wheel)
+        self._S = kernel.new_record()
+        self._command = [0.0] * N_WHEELS
+        self._base_vel_prev = (0.0, 0.0, 0.0)
         # ray fans, fixed in the chassis frame from each wheel's static centre, long enough to reach
         # flat ground at every angle with 15% of R of suspension travel
         self._ray_len = 1.15 * p.R / math.cos(max(abs(b) for b in self._betas))
@@ -216,16 +227,6 @@ class World:
                 self._ray_from.append(tuple(float(v) for v in c))
                 self._ray_to.append((float(c[0] + self._ray_len * math.sin(b)), float(c[1]),
                                      float(c[2] - self._ray_len * math.cos(b))))
-        self._command = [0.0] * N_WHEELS
-        # per-wheel results of the last substep (lists, assigned in place)
-        z6 = [0.0] * N_WHEELS
-        self._fx, self._fy, self._fz, self._mz = list(z6), list(z6), list(z6), list(z6)
-        self._mrr, self._mu_w, self._slip, self._alpha = list(z6), list(z6), list(z6), list(z6)
-        self._omega, self._vx, self._vy = list(z6), list(z6), list(z6)
-        self._torque = list(z6)
-        self._contact = [False] * N_WHEELS
-        self._omega_prev = list(z6)
-        self._base_vel_prev = (0.0, 0.0, 0.0)
 
     # ------------------------------------------------------------------ terrain
     def set_terrain(self, terrain, seed: int | None = None) -> float:
@@ -289,9 +290,9 @@ class World:
         elapsed = _time.perf_counter() - t0
         self.terrain = t
         ny, nx = t.mu.shape
-        self._grid = (t.x0, t.y0, 1.0 / t.resolution, nx, ny)
-        self._mu_list = t.mu.ravel().tolist()
-        self._rr_list = t.rolling_resistance.ravel().tolist()
+        kernel.set_grid(self._P, t.x0, t.y0, t.resolution, nx, ny)
+        self._mu_map = array("d", t.mu.ravel())
+        self._rr_map = array("d", t.rolling_resistance.ravel())
         return elapsed
 
     # ------------------------------------------------------------------ reset
@@ -353,9 +354,8 @@ class World:
         c.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0])
         for j in self._joints:
             c.resetJointState(self.body, j, 0.0, 0.0)
-        self._omega_prev = [0.0] * N_WHEELS
+        self._S = kernel.new_record()
         self._base_vel_prev = (0.0, 0.0, 0.0)
-        self._contact[:] = [False] * N_WHEELS
 
     # ------------------------------------------------------------------ stepping
     def step(self, command: Sequence[float]) -> TruthState:
@@ -383,177 +383,18 @@ class World:
     def _substep(self) -> None:
         cid = self._cid
         body = self.body
-        R = self._R
         states = pb.getLinkStates(body, self.wheel_joints, computeLinkVelocity=1, physicsClientId=cid)
         joints = pb.getJointStates(body, self._joints, physicsClientId=cid)
         # the ray fans are fixed in the chassis frame: Bullet transforms them
         hits = pb.rayTestBatch(self._ray_from, self._ray_to, parentObjectUniqueId=body, parentLinkIndex=-1,
                                collisionFilterMask=_TERRAIN_GROUP, physicsClientId=cid)
-        # every joint turns about the chassis's y axis, so all wheel axes are the chassis's y axis
-        qx, qy, qz, qw = states[0][1]
-        ax = 2.0 * (qx * qy - qw * qz)
-        ay = 1.0 - 2.0 * (qx * qx + qz * qz)
-        az = 2.0 * (qy * qz + qw * qx)
-        nr = self.rays_per_wheel
-        kt, ct, csl, cal, a_len = self._kt, self._ct, self._cs, self._ca, self._a
-        veps, weps = self._veps, self._weps
-        mex, mey, dt, roj = self._m_eff_x, self._m_eff_y, self.physics_dt, self._r_over_j
-        lim2 = R * R
-        x0, y0, inv_res, gnx, gny = self._grid
-        mu_list, rr_list = self._mu_list, self._rr_list
-        cmd = self._command
-        motor_td = self.motor.torque_damping_scalar
-        j_w = self.params.J_w
-        fx_l, fy_l, fz_l, mz_l = self._fx, self._fy, self._fz, self._mz
-        omega_l, contact_l = self._omega, self._contact
-        vx_l, vy_l = self._vx, self._vy
-        inv_dt, inv_mshare, inv_mey = 1.0 / dt, self._inv_m_share, 1.0 / mey
-        wheel_links = self.wheel_joints
-        sqrt = math.sqrt
-        mz_x = mz_y = mz_z = 0.0
-        ks, cd, pre = self._ks, self._cd, self._preload
-        forces = [pre[i] - ks * joints[i][0] - cd * joints[i][1] for i in range(N_WHEELS)]
-        for i in range(N_WHEELS):
-            st = states[i]
-            cx, cy, cz = st[0]
-            wx, wy, wz = st[7]
-            omega = wx * ax + wy * ay + wz * az
-            omega_l[i] = omega
-            torque, damping = motor_td(cmd[i], joints[6 + i][1])
-            # --- contact: the fan's hits, in order, form a polyline through the terrain's profile
-            # under the wheel; the tire touches at the polyline's point closest to the centre
-            best = lim2
-            prev = None
-            for h in hits[i * nr:i * nr + nr]:
-                if h[0] < 0:
-                    prev = None
-                    continue
-                hp = h[3]
-                hx, hy, hz = hp
-                dx, dy, dz = cx - hx, cy - hy, cz - hz
-                d2 = dx * dx + dy * dy + dz * dz
-                if d2 < best:
-                    best, qx, qy, qz = d2, hx, hy, hz
-                if prev is not None:
-                    px_, py_, pz_ = prev
-                    sx, sy, sz = hx - px_, hy - py_, hz - pz_
-                    ss = sx * sx + sy * sy + sz * sz
-                    if ss > 0.0:
-                        t = ((cx - px_) * sx + (cy - py_) * sy + (cz - pz_) * sz) / ss
-                        if 0.0 < t < 1.0:
-                            tx, ty, tz = px_ + t * sx, py_ + t * sy, pz_ + t * sz
-                            dx, dy, dz = cx - tx, cy - ty, cz - tz
-                            d2 = dx * dx + dy * dy + dz * dz
-                            if d2 < best:
-                                best, qx, qy, qz = d2, tx, ty, tz
-                prev = hp
-            if best >= lim2:
-                contact_l[i] = False
-                fx_l[i] = fy_l[i] = fz_l[i] = mz_l[i] = 0.0
-                self._mrr[i] = self._slip[i] = self._alpha[i] = self._vx[i] = self._vy[i] = 0.0
-                if damping > 0.0:
-                    torque -= damping * dt * torque / (j_w + damping * dt)
-                self._torque[i] = torque
-                forces.append(torque)
-                continue
-            dist = sqrt(best)
-            best = R - dist
-            inv = 1.0 / dist
-            nx_, ny_, nz_ = (cx - qx) * inv, (cy - qy) * inv, (cz - qz) * inv
-            vx, vy, vz = st[6]
-            fz = kt * best - ct * (vx * nx_ + vy * ny_ + vz * nz_)
-            if fz < 0.0:
-                fz = 0.0
-            # contact frame: heading = axis x normal, lateral = normal x heading
-            hx_, hy_, hz_ = ay * nz_ - az * ny_, az * nx_ - ax * nz_, ax * ny_ - ay * nx_
-            inv = 1.0 / sqrt(hx_ * hx_ + hy_ * hy_ + hz_ * hz_)
-            hx_, hy_, hz_ = hx_ * inv, hy_ * inv, hz_ * inv
-            lx, ly, lz = ny_ * hz_ - nz_ * hy_, nz_ * hx_ - nx_ * hz_, nx_ * hy_ - ny_ * hx_
-            v_x = vx * hx_ + vy * hy_ + vz * hz_
-            v_y = vx * lx + vy * ly + vz * lz
-            px, py, pz = cx - R * nx_, cy - R * ny_, cz - R * nz_
-            ci = int((px - x0) * inv_res + 0.5)
-            cj = int((py - y0) * inv_res + 0.5)
-            ci = 0 if ci < 0 else (gnx - 1 if ci >= gnx else ci)
-            cj = 0 if cj < 0 else (gny - 1 if cj >= gny else cj)
-            cell = cj * gnx + ci
-            mu = mu_list[cell]
-            mu_fz = mu * fz
-            # rolling resistance: F_z's point of action shifted forward by e = f_rr R fade(omega)
-            fade = omega / weps
-            fade = 1.0 if fade > 1.0 else (-1.0 if fade < -1.0 else fade)
-            e = rr_list[cell] * R * fade
-            m_rr = -e * fz
-            # Fiala combined slip, semi-implicit (tire.implicit_contact_force and tire.fiala_secant, inlined)
-            r_omega = R * omega
-            s_x = r_omega - v_x
-            ar = r_omega if r_omega > 0.0 else -r_omega
-            av = v_x if v_x > 0.0 else -v_x
-            den_x = ar if ar > av else av
-            if den_x < veps:
-                den_x = veps
-            den_y = av if av > veps else veps
-            phi_x = csl * s_x / den_x
-            phi_y = -cal * v_y / den_y
-            phi = sqrt(phi_x * phi_x + phi_y * phi_y)
-            if mu_fz <= 0.0:
-                g = trail = 0.0
-            else:
-                theta = phi / (3.0 * mu_fz)
-                if theta >= 1.0:
-                    g, trail = mu_fz / phi, 0.0
-                elif theta <= 0.0:
-                    g, trail = 1.0, a_len / 3.0
-                else:
-                    omc = 1.0 - theta
-                    omc3 = omc * omc * omc
-                    g = mu_fz * (1.0 - omc3) / phi
-                    trail = a_len * theta * omc3 / (1.0 - omc3)
-            k_x = g * csl / den_x
-            k_y = g * cal / den_y
-            # the hub's acceleration from everything but this tire, from the last substep
-            if contact_l[i]:
-                a_x = (v_x - vx_l[i]) * inv_dt - fx_l[i] * inv_mshare
-                a_y = (v_y - vy_l[i]) * inv_dt - fy_l[i] * inv_mey
-            else:
-                a_x = a_y = 0.0
-            f_x = k_x * (s_x + dt * (roj * (torque + m_rr) - a_x)) / (1.0 + k_x * dt / mex)
-            f_y = -k_y * (v_y + dt * a_y) / (1.0 + k_y * dt / mey)
-            f2 = f_x * f_x + f_y * f_y
-            if f2 > mu_fz * mu_fz:
-                s = mu_fz / sqrt(f2)
-                f_x *= s
-                f_y *= s
-            mz = -trail * f_y
-            if damping > 0.0:
-                # motor speed dependence, backward Euler: T = T(omega) - b (omega' - omega)
-                torque -= damping * dt * (torque + m_rr - R * f_x) / (j_w + damping * dt)
-            self._torque[i] = torque
-            forces.append(torque)
-            fx_l[i], fy_l[i], fz_l[i], mz_l[i] = f_x, f_y, fz, mz
-            self._mrr[i] = m_rr
-            contact_l[i] = True
-            self._mu_w[i] = mu
-            self._slip[i] = s_x / den_x
-            self._alpha[i] = -v_y / den_y  # tan(alpha); truth() takes the arctan
-            vx_l[i], vy_l[i] = v_x, v_y
-            pb.applyExternalForce(
-                body, wheel_links[i],
-                (f_x * hx_ + f_y * lx + fz * nx_, f_x * hy_ + f_y * ly + fz * ny_, f_x * hz_ + f_y * lz + fz * nz_),
-                (px + e * hx_, py + e * hy_, pz + e * hz_),
-                _WORLD_FRAME, physicsClientId=cid,
-            )
-            mz_x += mz * nx_
-            mz_y += mz * ny_
-            mz_z += mz * nz_
-        if self._reaction_on_chassis:
-            # the drive torque's reaction goes to the chassis, not the arm: an arm motor torque of
-            # +T (reaction -T on the chassis) cancels the wheel motor's -T on the arm
-            for i in range(N_WHEELS):
-                forces[i] += forces[6 + i]
-        pb.applyExternalTorque(body, -1, (mz_x, mz_y, mz_z), _WORLD_FRAME, physicsClientId=cid)
+        forces, applies, torque = self._contact_math(states, joints, hits, self._command, self._P, self._S,
+                                                     self._mu_map, self._rr_map)
+        links = self.wheel_joints
+        for i, f, p in applies:
+            pb.applyExternalForce(body, links[i], f, p, _WORLD_FRAME, physicsClientId=cid)
+        pb.applyExternalTorque(body, -1, torque, _WORLD_FRAME, physicsClientId=cid)
         pb.setJointMotorControlArray(body, self._joints, _TORQUE_CONTROL, forces=forces, physicsClientId=cid)
-        self._omega_prev = omega_l[:]
         pb.stepSimulation(physicsClientId=cid)
 
     # ------------------------------------------------------------------ ground truth
@@ -571,30 +412,31 @@ class World:
             qx, qy, qz, qw = st[1]
             axis = np.array([2.0 * (qx * qy - qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz + qw * qx)])
             omega[i] = float(np.dot(axis, st[7]))
-        omega_dot = (omega - np.asarray(self._omega_prev)) / self.physics_dt
+        rec = np.frombuffer(self._S, dtype=np.float64).reshape(N_WHEELS, kernel.S_STRIDE)
+        omega_dot = (omega - rec[:, kernel.S_OMEGA]) / self.physics_dt
         accel_world = (np.asarray(lin) - np.asarray(self._base_vel_prev)) / self.physics_dt
         arm_q = np.array([joints[i][0] for i in range(N_WHEELS)])
         wheel_rate = np.array([joints[6 + i][1] for i in range(N_WHEELS)])
         u = np.asarray(self._command)
         return TruthState(
-            slip_ratio=np.array(self._slip),
-            slip_angle=np.arctan(np.array(self._alpha)),
-            longitudinal_force=np.array(self._fx),
-            lateral_force=np.array(self._fy),
-            vertical_force=np.array(self._fz),
-            aligning_torque=np.array(self._mz),
-            rolling_resistance_torque=np.array(self._mrr),
+            slip_ratio=rec[:, kernel.S_SLIP].copy(),
+            slip_angle=np.arctan(rec[:, kernel.S_TAN_ALPHA]),
+            longitudinal_force=rec[:, kernel.S_FX].copy(),
+            lateral_force=rec[:, kernel.S_FY].copy(),
+            vertical_force=rec[:, kernel.S_FZ].copy(),
+            aligning_torque=rec[:, kernel.S_MZ].copy(),
+            rolling_resistance_torque=rec[:, kernel.S_MRR].copy(),
             omega=omega,
             omega_dot=omega_dot,
             wheel_angle=np.array([joints[6 + i][0] for i in range(N_WHEELS)]),
             wheel_rate=wheel_rate,
-            wheel_velocity_x=np.array(self._vx),
-            wheel_velocity_y=np.array(self._vy),
-            mu=np.array(self._mu_w),
-            contact=np.array(self._contact, dtype=bool),
+            wheel_velocity_x=rec[:, kernel.S_VX].copy(),
+            wheel_velocity_y=rec[:, kernel.S_VY].copy(),
+            mu=rec[:, kernel.S_MU].copy(),
+            contact=rec[:, kernel.S_CONTACT] != 0.0,
             arm_angle=self.params.theta_static + arm_q,
             arm_rate=np.array([joints[i][1] for i in range(N_WHEELS)]),
-            motor_torque=np.array(self._torque),
+            motor_torque=rec[:, kernel.S_TORQUE].copy(),
             motor_current=np.asarray(self.motor.current(u, wheel_rate), dtype=float),
             time=float(self.time),
             position=np.array(pos),

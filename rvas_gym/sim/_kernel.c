@@ -1,0 +1,405 @@
+/*
+ * C implementation of rvas_gym.sim.kernel.contact_math: the arithmetic of one physics substep.
+ *
+ * The statements mirror the Python reference one for one, in the same order, and the module is
+ * compiled with -ffp-contract=off (no fused multiply-adds), so both give bit-identical results;
+ * tests/test_kernel.py holds them equal. Read the Python version for the model; comments here only
+ * mark the correspondence.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+
+enum { S_FX, S_FY, S_FZ, S_MZ, S_MRR, S_SLIP, S_TAN_ALPHA, S_VX, S_VY, S_MU, S_CONTACT, S_TORQUE, S_OMEGA, S_STRIDE };
+enum {
+    P_R, P_KT, P_CT, P_CS, P_CA, P_A, P_VEPS, P_WEPS, P_MEX, P_MEY, P_DT, P_ROJ, P_JW, P_INV_MSHARE,
+    P_X0, P_Y0, P_INV_RES, P_GNX, P_GNY, P_CHASSIS, P_KS, P_CD, P_PRELOAD, P_NR = 28, P_MOTOR = 29,
+    P_MOTOR_PARAMS = 30, P_SIZE = 37
+};
+
+/* item i of a tuple (borrowed), or NULL with an exception */
+static inline PyObject *item(PyObject *seq, Py_ssize_t i) {
+    if (!PyTuple_Check(seq) || i >= PyTuple_GET_SIZE(seq)) {
+        PyErr_SetString(PyExc_TypeError, "contact_math: expected the tuples PyBullet returns");
+        return NULL;
+    }
+    return PyTuple_GET_ITEM(seq, i);
+}
+
+static inline int vec3(PyObject *t, double *x, double *y, double *z) {
+    if (!PyTuple_Check(t) || PyTuple_GET_SIZE(t) < 3) {
+        PyErr_SetString(PyExc_TypeError, "contact_math: expected a 3-tuple");
+        return -1;
+    }
+    *x = PyFloat_AsDouble(PyTuple_GET_ITEM(t, 0));
+    *y = PyFloat_AsDouble(PyTuple_GET_ITEM(t, 1));
+    *z = PyFloat_AsDouble(PyTuple_GET_ITEM(t, 2));
+    return PyErr_Occurred() ? -1 : 0;
+}
+
+/* IdealMotor.torque_damping_scalar */
+static void ideal_motor(const double *m, double u, double omega, double *torque, double *damping) {
+    double tmax = m[0], pmax = m[1], wmax = m[2];
+    double t = u * tmax;
+    double a = omega < 0.0 ? -omega : omega;
+    double b = 0.0;
+    if (a * tmax > pmax) {
+        double lim = pmax / a;
+        if (t > lim || t < -lim) {
+            t = t > 0 ? lim : -lim;
+            b = lim / a;
+        }
+    }
+    if (t * omega > 0.0) {
+        double width = 0.05 * wmax;
+        double fade = (wmax - a) / width;
+        if (fade < 1.0) {
+            if (fade <= 0.0) {
+                *torque = 0.0;
+                *damping = 0.0;
+                return;
+            }
+            b = b * fade + (t < 0 ? -t : t) / width;
+            t *= fade;
+        }
+    }
+    *torque = t;
+    *damping = b;
+}
+
+/* DCMotor.torque_damping_scalar */
+static void dc_motor(const double *m, double u, double omega, double *torque, double *damping) {
+    double v = m[0], ra = m[1], ke = m[2], ktr = m[3], kts = m[4], ir = m[5], is = m[6];
+    if (u == 0.0) {
+        *torque = 0.0;
+        *damping = 0.0;
+        return;
+    }
+    double i = (copysign(v, u) - ke * omega) / ra;
+    double a = i < 0 ? -i : i;
+    double kt, slope;
+    if (a <= ir) {
+        kt = ktr;
+        slope = 0.0;
+    } else if (a >= is) {
+        kt = kts;
+        slope = 0.0;
+    } else {
+        slope = -(ktr - kts) / (is - ir);
+        kt = ktr + slope * (a - ir);
+    }
+    double du = u < 0 ? -u : u;
+    double b = du * (kt + slope * a) * ke / ra;
+    *torque = kt * i * du;
+    *damping = b > 0.0 ? b : 0.0;
+}
+
+static PyObject *tuple3(double x, double y, double z) {
+    PyObject *t = PyTuple_New(3);
+    if (!t) return NULL;
+    PyTuple_SET_ITEM(t, 0, PyFloat_FromDouble(x));
+    PyTuple_SET_ITEM(t, 1, PyFloat_FromDouble(y));
+    PyTuple_SET_ITEM(t, 2, PyFloat_FromDouble(z));
+    return t;
+}
+
+static PyObject *contact_math(PyObject *self, PyObject *args) {
+    PyObject *states, *joints, *hits, *cmd_obj, *P_obj, *S_obj, *mu_obj, *rr_obj;
+    if (!PyArg_ParseTuple(args, "OOOOOOOO", &states, &joints, &hits, &cmd_obj, &P_obj, &S_obj, &mu_obj, &rr_obj))
+        return NULL;
+    Py_buffer Pb = {0}, Sb = {0}, mub = {0}, rrb = {0};
+    PyObject *forces = NULL, *applies = NULL, *result = NULL;
+    if (PyObject_GetBuffer(P_obj, &Pb, PyBUF_SIMPLE) < 0) goto done;
+    if (PyObject_GetBuffer(S_obj, &Sb, PyBUF_WRITABLE) < 0) goto done;
+    if (PyObject_GetBuffer(mu_obj, &mub, PyBUF_SIMPLE) < 0) goto done;
+    if (PyObject_GetBuffer(rr_obj, &rrb, PyBUF_SIMPLE) < 0) goto done;
+    if (Pb.len < (Py_ssize_t)(P_SIZE * sizeof(double)) || Sb.len < (Py_ssize_t)(6 * S_STRIDE * sizeof(double))) {
+        PyErr_SetString(PyExc_ValueError, "contact_math: parameter or record array too short");
+        goto done;
+    }
+    const double *P = (const double *)Pb.buf;
+    double *S = (double *)Sb.buf;
+    const double *mu_map = (const double *)mub.buf, *rr_map = (const double *)rrb.buf;
+    Py_ssize_t n_cells = mub.len / (Py_ssize_t)sizeof(double);
+    if (rrb.len / (Py_ssize_t)sizeof(double) < n_cells) n_cells = rrb.len / (Py_ssize_t)sizeof(double);
+
+    double R = P[P_R], kt = P[P_KT], ct = P[P_CT], csl = P[P_CS], cal = P[P_CA], a_len = P[P_A];
+    double veps = P[P_VEPS], weps = P[P_WEPS];
+    double mex = P[P_MEX], mey = P[P_MEY], dt = P[P_DT], roj = P[P_ROJ], j_w = P[P_JW];
+    double inv_dt = 1.0 / dt, inv_mshare = P[P_INV_MSHARE], inv_mey = 1.0 / mey;
+    double x0 = P[P_X0], y0 = P[P_Y0], inv_res = P[P_INV_RES];
+    long gnx = (long)P[P_GNX], gny = (long)P[P_GNY];
+    double ks = P[P_KS], cd = P[P_CD];
+    long nr = (long)P[P_NR];
+    int dc = (int)P[P_MOTOR] == 1;
+    const double *mp = P + P_MOTOR_PARAMS;
+    double lim2 = R * R;
+    double cmd[6];
+    double ftab[12];
+
+    if (!PySequence_Check(cmd_obj) || PySequence_Size(cmd_obj) < 6) {
+        PyErr_SetString(PyExc_TypeError, "contact_math: cmd must hold six numbers");
+        goto done;
+    }
+    for (int i = 0; i < 6; i++) {
+        PyObject *c = PySequence_GetItem(cmd_obj, i);
+        if (!c) goto done;
+        cmd[i] = PyFloat_AsDouble(c);
+        Py_DECREF(c);
+        if (PyErr_Occurred()) goto done;
+    }
+    if ((long)n_cells < gnx * gny) {
+        PyErr_SetString(PyExc_ValueError, "contact_math: terrain maps smaller than the grid");
+        goto done;
+    }
+
+    double qx, qy, qz, qw;
+    {
+        PyObject *s0 = item(states, 0);
+        if (!s0) goto done;
+        PyObject *q = item(s0, 1);
+        if (!q) goto done;
+        if (!PyTuple_Check(q) || PyTuple_GET_SIZE(q) < 4) {
+            PyErr_SetString(PyExc_TypeError, "contact_math: expected a quaternion");
+            goto done;
+        }
+        qx = PyFloat_AsDouble(PyTuple_GET_ITEM(q, 0));
+        qy = PyFloat_AsDouble(PyTuple_GET_ITEM(q, 1));
+        qz = PyFloat_AsDouble(PyTuple_GET_ITEM(q, 2));
+        qw = PyFloat_AsDouble(PyTuple_GET_ITEM(q, 3));
+        if (PyErr_Occurred()) goto done;
+    }
+    double ax = 2.0 * (qx * qy - qw * qz);
+    double ay = 1.0 - 2.0 * (qx * qx + qz * qz);
+    double az = 2.0 * (qy * qz + qw * qx);
+    for (int i = 0; i < 6; i++) {
+        PyObject *js = item(joints, i);
+        if (!js) goto done;
+        PyObject *j0 = item(js, 0), *j1 = item(js, 1);
+        if (!j0 || !j1) goto done;
+        ftab[i] = P[P_PRELOAD + i] - ks * PyFloat_AsDouble(j0) - cd * PyFloat_AsDouble(j1);
+    }
+    if (PyErr_Occurred()) goto done;
+    applies = PyList_New(0);
+    if (!applies) goto done;
+    double mz_x = 0.0, mz_y = 0.0, mz_z = 0.0;
+
+    for (int i = 0; i < 6; i++) {
+        double *Sw = S + S_STRIDE * i;
+        PyObject *st = item(states, i);
+        if (!st) goto done;
+        double cx, cy, cz, wx, wy, wz;
+        PyObject *p0 = item(st, 0), *p7 = item(st, 7);
+        if (!p0 || !p7 || vec3(p0, &cx, &cy, &cz) < 0 || vec3(p7, &wx, &wy, &wz) < 0) goto done;
+        double omega = wx * ax + wy * ay + wz * az;
+        Sw[S_OMEGA] = omega;
+        double torque, damping;
+        PyObject *jw = item(joints, 6 + i);
+        if (!jw) goto done;
+        PyObject *jwr = item(jw, 1);
+        if (!jwr) goto done;
+        double wrate = PyFloat_AsDouble(jwr);
+        if (PyErr_Occurred()) goto done;
+        if (dc)
+            dc_motor(mp, cmd[i], wrate, &torque, &damping);
+        else
+            ideal_motor(mp, cmd[i], wrate, &torque, &damping);
+
+        /* polyline contact */
+        double best = lim2;
+        int have_prev = 0;
+        double px_ = 0, py_ = 0, pz_ = 0;
+        qx = qy = qz = 0.0;
+        for (long k = i * nr; k < i * nr + nr; k++) {
+            PyObject *h = item(hits, k);
+            if (!h) goto done;
+            PyObject *h0 = item(h, 0);
+            if (!h0) goto done;
+            long obj = PyLong_AsLong(h0);
+            if (obj == -1 && PyErr_Occurred()) goto done;
+            if (obj < 0) {
+                have_prev = 0;
+                continue;
+            }
+            double hx, hy, hz;
+            PyObject *h3 = item(h, 3);
+            if (!h3 || vec3(h3, &hx, &hy, &hz) < 0) goto done;
+            double dx = cx - hx, dy = cy - hy, dz = cz - hz;
+            double d2 = dx * dx + dy * dy + dz * dz;
+            if (d2 < best) {
+                best = d2;
+                qx = hx;
+                qy = hy;
+                qz = hz;
+            }
+            if (have_prev) {
+                double sx = hx - px_, sy = hy - py_, sz = hz - pz_;
+                double ss = sx * sx + sy * sy + sz * sz;
+                if (ss > 0.0) {
+                    double t = ((cx - px_) * sx + (cy - py_) * sy + (cz - pz_) * sz) / ss;
+                    if (0.0 < t && t < 1.0) {
+                        double tx = px_ + t * sx, ty = py_ + t * sy, tz = pz_ + t * sz;
+                        dx = cx - tx;
+                        dy = cy - ty;
+                        dz = cz - tz;
+                        d2 = dx * dx + dy * dy + dz * dz;
+                        if (d2 < best) {
+                            best = d2;
+                            qx = tx;
+                            qy = ty;
+                            qz = tz;
+                        }
+                    }
+                }
+            }
+            px_ = hx;
+            py_ = hy;
+            pz_ = hz;
+            have_prev = 1;
+        }
+        if (best >= lim2) {
+            Sw[S_FX] = Sw[S_FY] = Sw[S_FZ] = Sw[S_MZ] = Sw[S_MRR] = 0.0;
+            Sw[S_SLIP] = Sw[S_TAN_ALPHA] = Sw[S_VX] = Sw[S_VY] = Sw[S_CONTACT] = 0.0;
+            if (damping > 0.0) torque -= damping * dt * torque / (j_w + damping * dt);
+            Sw[S_TORQUE] = torque;
+            ftab[6 + i] = torque;
+            continue;
+        }
+        double dist = sqrt(best);
+        double pen = R - dist;
+        double inv = 1.0 / dist;
+        double nx_ = (cx - qx) * inv, ny_ = (cy - qy) * inv, nz_ = (cz - qz) * inv;
+        double vx, vy, vz;
+        PyObject *p6 = item(st, 6);
+        if (!p6 || vec3(p6, &vx, &vy, &vz) < 0) goto done;
+        double fz = kt * pen - ct * (vx * nx_ + vy * ny_ + vz * nz_);
+        if (fz < 0.0) fz = 0.0;
+        double hx_ = ay * nz_ - az * ny_, hy_ = az * nx_ - ax * nz_, hz_ = ax * ny_ - ay * nx_;
+        inv = 1.0 / sqrt(hx_ * hx_ + hy_ * hy_ + hz_ * hz_);
+        hx_ = hx_ * inv;
+        hy_ = hy_ * inv;
+        hz_ = hz_ * inv;
+        double lx = ny_ * hz_ - nz_ * hy_, ly = nz_ * hx_ - nx_ * hz_, lz = nx_ * hy_ - ny_ * hx_;
+        double v_x = vx * hx_ + vy * hy_ + vz * hz_;
+        double v_y = vx * lx + vy * ly + vz * lz;
+        double px = cx - R * nx_, py = cy - R * ny_, pz = cz - R * nz_;
+        /* Python's int() truncates toward zero, as does the C cast */
+        long ci = (long)((px - x0) * inv_res + 0.5);
+        long cj = (long)((py - y0) * inv_res + 0.5);
+        ci = ci < 0 ? 0 : (ci >= gnx ? gnx - 1 : ci);
+        cj = cj < 0 ? 0 : (cj >= gny ? gny - 1 : cj);
+        long cell = cj * gnx + ci;
+        double mu = mu_map[cell];
+        double mu_fz = mu * fz;
+        double fade = omega / weps;
+        fade = fade > 1.0 ? 1.0 : (fade < -1.0 ? -1.0 : fade);
+        double e = rr_map[cell] * R * fade;
+        double m_rr = -e * fz;
+        double r_omega = R * omega;
+        double s_x = r_omega - v_x;
+        double ar = r_omega > 0.0 ? r_omega : -r_omega;
+        double av = v_x > 0.0 ? v_x : -v_x;
+        double den_x = ar > av ? ar : av;
+        if (den_x < veps) den_x = veps;
+        double den_y = av > veps ? av : veps;
+        double phi_x = csl * s_x / den_x;
+        double phi_y = -cal * v_y / den_y;
+        double phi = sqrt(phi_x * phi_x + phi_y * phi_y);
+        double g, trail;
+        if (mu_fz <= 0.0) {
+            g = trail = 0.0;
+        } else {
+            double theta = phi / (3.0 * mu_fz);
+            if (theta >= 1.0) {
+                g = mu_fz / phi;
+                trail = 0.0;
+            } else if (theta <= 0.0) {
+                g = 1.0;
+                trail = a_len / 3.0;
+            } else {
+                double omc = 1.0 - theta;
+                double omc3 = omc * omc * omc;
+                g = mu_fz * (1.0 - omc3) / phi;
+                trail = a_len * theta * omc3 / (1.0 - omc3);
+            }
+        }
+        double k_x = g * csl / den_x;
+        double k_y = g * cal / den_y;
+        double a_x, a_y;
+        if (Sw[S_CONTACT] != 0.0) {
+            a_x = (v_x - Sw[S_VX]) * inv_dt - Sw[S_FX] * inv_mshare;
+            a_y = (v_y - Sw[S_VY]) * inv_dt - Sw[S_FY] * inv_mey;
+        } else {
+            a_x = a_y = 0.0;
+        }
+        double f_x = k_x * (s_x + dt * (roj * (torque + m_rr) - a_x)) / (1.0 + k_x * dt / mex);
+        double f_y = -k_y * (v_y + dt * a_y) / (1.0 + k_y * dt / mey);
+        double f2 = f_x * f_x + f_y * f_y;
+        if (f2 > mu_fz * mu_fz) {
+            double s = mu_fz / sqrt(f2);
+            f_x *= s;
+            f_y *= s;
+        }
+        double mz = -trail * f_y;
+        if (damping > 0.0) torque -= damping * dt * (torque + m_rr - R * f_x) / (j_w + damping * dt);
+        Sw[S_FX] = f_x;
+        Sw[S_FY] = f_y;
+        Sw[S_FZ] = fz;
+        Sw[S_MZ] = mz;
+        Sw[S_MRR] = m_rr;
+        Sw[S_SLIP] = s_x / den_x;
+        Sw[S_TAN_ALPHA] = -v_y / den_y;
+        Sw[S_VX] = v_x;
+        Sw[S_VY] = v_y;
+        Sw[S_MU] = mu;
+        Sw[S_CONTACT] = 1.0;
+        Sw[S_TORQUE] = torque;
+        ftab[6 + i] = torque;
+        PyObject *f = tuple3(f_x * hx_ + f_y * lx + fz * nx_, f_x * hy_ + f_y * ly + fz * ny_, f_x * hz_ + f_y * lz + fz * nz_);
+        PyObject *pt = tuple3(px + e * hx_, py + e * hy_, pz + e * hz_);
+        PyObject *idx = PyLong_FromLong(i);
+        PyObject *entry = (f && pt && idx) ? PyTuple_Pack(3, idx, f, pt) : NULL;
+        Py_XDECREF(f);
+        Py_XDECREF(pt);
+        Py_XDECREF(idx);
+        if (!entry || PyList_Append(applies, entry) < 0) {
+            Py_XDECREF(entry);
+            goto done;
+        }
+        Py_DECREF(entry);
+        mz_x += mz * nx_;
+        mz_y += mz * ny_;
+        mz_z += mz * nz_;
+    }
+    if (P[P_CHASSIS] != 0.0)
+        for (int i = 0; i < 6; i++) ftab[i] += ftab[6 + i];
+    forces = PyList_New(12);
+    if (!forces) goto done;
+    for (int i = 0; i < 12; i++) PyList_SET_ITEM(forces, i, PyFloat_FromDouble(ftab[i]));
+    {
+        PyObject *tq = tuple3(mz_x, mz_y, mz_z);
+        if (tq) {
+            result = PyTuple_Pack(3, forces, applies, tq);
+            Py_DECREF(tq);
+        }
+    }
+done:
+    Py_XDECREF(forces);
+    Py_XDECREF(applies);
+    if (Pb.obj) PyBuffer_Release(&Pb);
+    if (Sb.obj) PyBuffer_Release(&Sb);
+    if (mub.obj) PyBuffer_Release(&mub);
+    if (rrb.obj) PyBuffer_Release(&rrb);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"contact_math", contact_math, METH_VARARGS,
+     "contact_math(states, joints, hits, cmd, P, S, mu_map, rr_map) -> (joint_torques, applies, chassis_torque)\n\n"
+     "C implementation of rvas_gym.sim.kernel.contact_math (bit-identical)."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_kernel", "C kernel of the physics substep.", -1, methods};
+
+PyMODINIT_FUNC PyInit__kernel(void) { return PyModule_Create(&module); }
