@@ -18,6 +18,7 @@ import math
 from array import array
 
 from rvas_gym.sim.motor import DCMotor, IdealMotor
+from rvas_gym.sim.tire import implicit_contact_force
 from rvas_gym.vehicle import DCMotorParams, IdealMotorParams, VehicleParams
 
 # per-wheel record S
@@ -200,7 +201,6 @@ def contact_math(states, joints, hits, cmd, P, S, mu_map, rr_map):
         fade = 1.0 if fade > 1.0 else (-1.0 if fade < -1.0 else fade)
         e = rr_map[cell] * R * fade
         m_rr = -e * fz
-        # Fiala combined slip, semi-implicit (tire.implicit_contact_force, tire.fiala_secant)
         r_omega = R * omega
         s_x = r_omega - v_x
         ar = r_omega if r_omega > 0.0 else -r_omega
@@ -209,37 +209,15 @@ def contact_math(states, joints, hits, cmd, P, S, mu_map, rr_map):
         if den_x < veps:
             den_x = veps
         den_y = av if av > veps else veps
-        phi_x = csl * s_x / den_x
-        phi_y = -cal * v_y / den_y
-        phi = sqrt(phi_x * phi_x + phi_y * phi_y)
-        if mu_fz <= 0.0:
-            g = trail = 0.0
-        else:
-            theta = phi / (3.0 * mu_fz)
-            if theta >= 1.0:
-                g, trail = mu_fz / phi, 0.0
-            elif theta <= 0.0:
-                g, trail = 1.0, a_len / 3.0
-            else:
-                omc = 1.0 - theta
-                omc3 = omc * omc * omc
-                g = mu_fz * (1.0 - omc3) / phi
-                trail = a_len * theta * omc3 / (1.0 - omc3)
-        k_x = g * csl / den_x
-        k_y = g * cal / den_y
         # the hub's acceleration from everything but this tire, from the last substep
         if S[o + S_CONTACT] != 0.0:
             a_x = (v_x - S[o + S_VX]) * inv_dt - S[o + S_FX] * inv_mshare
             a_y = (v_y - S[o + S_VY]) * inv_dt - S[o + S_FY] * inv_mey
         else:
             a_x = a_y = 0.0
-        f_x = k_x * (s_x + dt * (roj * (torque + m_rr) - a_x)) / (1.0 + k_x * dt / mex)
-        f_y = -k_y * (v_y + dt * a_y) / (1.0 + k_y * dt / mey)
-        f2 = f_x * f_x + f_y * f_y
-        if f2 > mu_fz * mu_fz:
-            s = mu_fz / sqrt(f2)
-            f_x *= s
-            f_y *= s
+        # Fiala combined slip, semi-implicit
+        f_x, f_y, trail = implicit_contact_force(s_x, v_y, roj * (torque + m_rr), den_x, den_y, mu_fz, csl, cal,
+                                                 a_len, mex, mey, dt, a_x, a_y)
         mz = -trail * f_y
         if damping > 0.0:
             # motor speed dependence, backward Euler: T = T(omega) - b (omega' - omega)

@@ -3,12 +3,13 @@
 Per physics substep (:meth:`World._substep`, the hot loop of the whole package):
 
 1. one ``getLinkStates`` (six wheels, with velocities) and one ``getJointStates`` (twelve joints);
-2. one ``rayTestBatch``: a fan of ``rays_per_wheel`` rays from each wheel centre, in the wheel's
-   plane, spread over ``+-ray_spread_deg`` about the body's downward direction, hitting only the
-   terrain (collision filter). Each hit defines a ground plane (hit point and triangle normal); its
-   penetration is ``R - (c - hit) . n``. The tire's deflection is the deepest penetration and its
-   normal the penetration-squared-weighted mean of the hit normals, so a wheel rolling onto a step
-   edge turns its normal smoothly from the ground to the edge's face and climbs it;
+2. one ``rayTestBatch``: a fan of ``rays_per_wheel`` rays from each wheel's static centre, in the
+   wheel's plane, spread over ``+-ray_spread_deg`` about the chassis's downward direction (fixed in
+   the chassis frame), hitting only the terrain (collision filter). The hits, in order, form a
+   polyline through the terrain's profile under the wheel; the tire touches at the polyline's point
+   ``q`` closest to the wheel centre ``c``, with deflection ``R - |c - q|`` and normal along
+   ``c - q``. A wheel rolling onto a step meets its edge (the polyline's corner) ahead of its
+   centre, its normal tilts back continuously, and it climbs; on a plane the contact is exact;
 3. tire vertical force ``F_z = max(0, k_t delta - c_t (v . n))`` (carcass stiffness and damping);
 4. tire forces from the Fiala combined-slip model (:mod:`rvas_gym.sim.tire`), integrated
    semi-implicitly (:func:`~rvas_gym.sim.tire.implicit_contact_force`) with the local friction
@@ -25,9 +26,10 @@ Per physics substep (:meth:`World._substep`, the hot loop of the whole package):
    (an in-wheel motor's stator);
 7. ``stepSimulation``.
 
-All per-wheel arithmetic in the loop is scalar Python on the tuples PyBullet returns: for six
-wheels that is cheaper than building NumPy arrays (DESIGN.md's measurements). The bare cost of the
-same PyBullet calls is measured by ``scripts/benchmark.py --suite physics``.
+Steps 2-6's arithmetic is one call, :func:`rvas_gym.sim.kernel.contact_math`, pure and scalar on the
+tuples PyBullet returns (for six wheels that beats building NumPy arrays), in C when the optional
+extension was built (``rvas_gym/sim/_kernel.c``, bit-identical to the Python). The bare cost of
+the same PyBullet calls is measured by ``scripts/benchmark.py --suite physics``.
 
 Body and arm links keep Bullet's rigid contact with the terrain (bottoming out, roll-over); the
 wheels have no collision shape.
