@@ -82,3 +82,63 @@ class TruthState:
     def as_dict(self) -> dict[str, np.ndarray | float]:
         """The fields as a plain dict (copies)."""
         return {f.name: np.copy(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+
+@dataclass
+class EstimatedState:
+    """What the estimator (:class:`rvas_gym.estimation.Estimator`) makes of the sensors.
+
+    Every field that :class:`TruthState` also has carries the same name, unit and sign, so
+    ``estimate.x - truth.x`` is the estimation error. Per-wheel arrays have shape ``(6,)``.
+
+    :ivar time: time stamp of the sensor sample, s.
+    :ivar slip_ratio: eq. (2) from the estimated wheel speed and wheel-centre velocity.
+    :ivar slip_angle: eq. (2), rad.
+    :ivar longitudinal_force: eq. (16) / (26), N.
+    :ivar lateral_force: eq. (20) with the online cornering stiffness, N.
+    :ivar vertical_force: eq. (19) or (17)-(18), N.
+    :ivar omega: wheel spin rate (inertial: joint rate plus pitch and arm rates), rad/s.
+    :ivar omega_dot: its derivative, rad/s^2.
+    :ivar wheel_angle: wheel joint angle (Kalman-filtered encoder), rad.
+    :ivar wheel_rate: wheel joint rate, rad/s.
+    :ivar wheel_velocity_x: wheel-centre velocity along the heading (eq. 3), m/s.
+    :ivar wheel_velocity_y: wheel-centre velocity along the axis (eq. 3), m/s.
+    :ivar arm_angle: arm angle, rad.
+    :ivar arm_rate: arm rate, rad/s.
+    :ivar motor_torque: the drive torque the estimator assumes (eq. 24-25 for the DC motor), N m.
+    :ivar rpy: roll, pitch, yaw, rad.
+    :ivar velocity: body velocity ``(v_x, v_y, 0)`` in the body frame, m/s.
+    :ivar acceleration: body acceleration in the body frame (IMU specific force plus gravity), m/s^2.
+    :ivar angular_velocity: body rates (gyro), rad/s.
+    :ivar cornering_stiffness: online ``C_alpha``, N/rad.
+    :ivar low_slip: whether the vehicle is in eq. (20)'s low-slip regime ``|a_y| < 3 m/s^2``.
+    :ivar skipped: missing samples so far, per channel group (``wheel``, ``arm``, ``imu``).
+    """
+
+    time: float
+    slip_ratio: np.ndarray
+    slip_angle: np.ndarray
+    longitudinal_force: np.ndarray
+    lateral_force: np.ndarray
+    vertical_force: np.ndarray
+    omega: np.ndarray
+    omega_dot: np.ndarray
+    wheel_angle: np.ndarray
+    wheel_rate: np.ndarray
+    wheel_velocity_x: np.ndarray
+    wheel_velocity_y: np.ndarray
+    arm_angle: np.ndarray
+    arm_rate: np.ndarray
+    motor_torque: np.ndarray
+    rpy: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    angular_velocity: np.ndarray
+    cornering_stiffness: float
+    low_slip: bool
+    skipped: dict
+
+    def as_dict(self) -> dict:
+        """The fields as a plain dict (copies)."""
+        return {f.name: (dict(self.skipped) if f.name == "skipped" else np.copy(getattr(self, f.name)))
+                for f in dataclasses.fields(self)}

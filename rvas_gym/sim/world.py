@@ -367,20 +367,31 @@ class World:
         PWM duty ``pwm/255`` (:class:`DCMotor`); values outside ``[-1, 1]`` are clipped.
         NaN, infinite or wrongly shaped commands raise ``ValueError`` and leave the world untouched.
         """
+        return self.step_sampled(command, 1)[-1]
+
+    def step_sampled(self, command: Sequence[float], samples: int) -> list[TruthState]:
+        """Like :meth:`step`, returning the ground truth at ``samples`` evenly spaced instants of the
+        control step (the last at its end): how sensors faster than the control rate see it.
+        ``samples`` must divide the number of physics substeps per control step."""
         self._require_open()
         u = np.asarray(command, dtype=float)
         if u.shape != (N_WHEELS,):
             raise ValueError(f"command must have shape (6,), got {u.shape}")
         if not np.all(np.isfinite(u)):
             raise ValueError(f"command must be finite, got {u.tolist()}")
+        if not (isinstance(samples, (int, np.integer)) and samples >= 1 and self.n_substeps % samples == 0):
+            raise ValueError(f"samples={samples!r} must divide the {self.n_substeps} physics substeps of a control step")
         self._command = np.clip(u, -1.0, 1.0).tolist()
-        n = self.n_substeps
-        for _ in range(n - 1):
+        per = self.n_substeps // samples
+        out = []
+        for _ in range(samples):
+            for _ in range(per - 1):
+                self._substep()
+            self._base_vel_prev = self._client.getBaseVelocity(self.body)[0]
             self._substep()
-        self._base_vel_prev = self._client.getBaseVelocity(self.body)[0]
-        self._substep()
-        self.time += self.control_dt
-        return self.truth()
+            self.time += per * self.physics_dt
+            out.append(self.truth())
+        return out
 
     def _substep(self) -> None:
         cid = self._cid

@@ -1,0 +1,173 @@
+"""Parts 2, 5 and 6 of the estimator: longitudinal (eq. 16, 26), vertical (eq. 17-19) and lateral
+(eq. 20-23) tire forces. Pure NumPy, batched over the six wheels.
+
+Conventions are the package's (:mod:`rvas_gym.vehicle`): the arm angle ``theta`` is measured from
+the body's ``+x`` axis, so the horizontal lever of a vertical force about the pivot is
+``l cos(theta)`` (negative for the trailing arms) and the vertical lever of the arm is
+``l sin(theta)``. The paper measures its angle from the vertical, which swaps ``sin`` and ``cos``
+in eq. (9), (18) and (19); the forms below are those equations rewritten in this convention.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rvas_gym.vehicle import GRAVITY, DCMotorParams, VehicleParams
+
+
+def longitudinal_force(torque_prev, omega_dot, radius: float, j_w: float):
+    """Eq. (16): ``F_tx(k) = (T(k-1) - J_w omega_dot(k)) / R``, N (eq. 26 for the prototype)."""
+    return (np.asarray(torque_prev, float) - j_w * np.asarray(omega_dot, float)) / radius
+
+
+def rolling_resistance_nominal(fz, omega, params: VehicleParams, coefficient: float):
+    """Rolling-resistance moment about the spin axis with a nominal coefficient, N m: the
+    simulator's law (:func:`rvas_gym.sim.tire.rolling_resistance_moment`) with the estimator's
+    vertical force and spin rate."""
+    from rvas_gym.sim.tire import rolling_resistance_moment
+
+    return rolling_resistance_moment(fz, omega, params.R, coefficient, params.tire.omega_eps_rad_s)
+
+
+def dc_motor_torque(current, pwm_fraction, motor: DCMotorParams):
+    """Eq. (24)-(25): ``T = k_t(|i|) i pwm/255`` from the measured current and the PWM duty."""
+    i = np.asarray(current, float)
+    a = np.abs(i)
+    frac = np.clip((a - motor.i_rated_a) / (motor.i_stall_a - motor.i_rated_a), 0.0, 1.0)
+    kt = motor.kt_rated_nm_a - frac * (motor.kt_rated_nm_a - motor.kt_stall_nm_a)
+    return kt * i * np.abs(np.asarray(pwm_fraction, float))
+
+
+def _arm_terms(params: VehicleParams, theta):
+    th = np.asarray(theta, float)
+    lever = params.l_arm * np.cos(th)
+    lever = np.where(np.abs(lever) < 0.05 * params.l_arm, np.copysign(0.05 * params.l_arm, lever), lever)
+    return th, lever, params.l_arm * np.sin(th), params.m_w + 0.5 * params.m_arm
+
+
+def suspension_torque(params: VehicleParams, theta, theta_dot):
+    """Torque of the arm's spring, damper and preload on the arm (eq. 10 about the static angle), N m."""
+    return params.arm_preload_torques() - params.k_s * (np.asarray(theta, float) - params.theta_static) \
+        - params.c_d * np.asarray(theta_dot, float)
+
+
+def vertical_force_arm(params: VehicleParams, theta, theta_dot, theta_ddot, f_x, accel, drive_torque=None):
+    """Eq. (19), the arm-moment form: the vertical tire force from the moment balance of arm and
+    wheel about the pivot (eq. 5 and 9), N.
+
+    In this package's convention, with ``m_e = m_w + m_arm/2`` and the specific force ``f`` measured
+    by the IMU (gravity and the body's acceleration together)::
+
+        F_z = [T_s&d - l sin(theta) F_x + m_e l (sin(theta) f_x + cos(theta) f_z) - I_p theta_ddot] / (l cos(theta))
+
+    where ``T_s&d`` is the suspension torque (:func:`suspension_torque`) and
+    ``I_p = I_arm_y + m_arm (l/2)^2 + m_w l^2``. The wheel's drive torque cancels against eq. (1)
+    when its reaction goes to the chassis (``drive_reaction="chassis"``, the paper's eq. 9); when it
+    goes to the arm, ``-T`` joins the numerator (``drive_torque`` is then required).
+
+    :param f_x: estimated longitudinal tire force, N (eq. 16).
+    :param accel: accelerometer specific force ``(f_x, f_y, f_z)`` in the body frame, m/s^2.
+    """
+    th, lever, lever_v, m_e = _arm_terms(params, theta)
+    a = np.asarray(accel, float)
+    i_p = params.I_arm_y + params.m_arm * (0.5 * params.l_arm) ** 2 + params.m_w * params.l_arm**2
+    num = (suspension_torque(params, th, theta_dot) - lever_v * np.asarray(f_x, float)
+           + m_e * (lever_v * a[0] + lever * a[2]) - i_p * np.asarray(theta_ddot, float))
+    if params.drive_reaction == "arm":
+        if drive_torque is None:
+            raise ValueError("drive_reaction='arm' needs the drive torque")
+        num = num - np.asarray(drive_torque, float)
+    return num / lever
+
+
+def vertical_force_deviation(params: VehicleParams, theta, theta_dot, f_x, accel, drive_torque=None):
+    """Eq. (18) in this convention: the steady-state change of the vertical force from its static
+    value (the arm-moment balance without the arm's inertia, about the static stance), N."""
+    a = np.asarray(accel, float)
+    steady = vertical_force_arm(params, theta, theta_dot, np.zeros(6), f_x, a, drive_torque)
+    static = vertical_force_arm(params, params.theta_static, np.zeros(6), np.zeros(6), np.zeros(6),
+                                np.array([0.0, 0.0, GRAVITY]))
+    return steady - static
+
+
+class AveragedVerticalForce:
+    """Eq. (17): ``F_z(k) = F_z,static + mean of the last N deviations`` (eq. 18), N.
+
+    :param params: the vehicle (static loads :meth:`VehicleParams.static_wheel_loads`).
+    :param window: ``N``, samples averaged (default 10).
+    """
+
+    def __init__(self, params: VehicleParams, window: int = 10):
+        if not (isinstance(window, int) and window >= 1):
+            raise ValueError(f"window must be a positive integer, got {window!r}")
+        self.params = params
+        self.window = window
+        self.static = params.static_wheel_loads()
+        self._buf: list[np.ndarray] = []
+
+    def update(self, theta, theta_dot, f_x, accel, drive_torque=None) -> np.ndarray:
+        d = vertical_force_deviation(self.params, theta, theta_dot, f_x, accel, drive_torque)
+        if np.all(np.isfinite(d)):
+            self._buf.append(d)
+            if len(self._buf) > self.window:
+                self._buf.pop(0)
+        mean = np.mean(self._buf, axis=0) if self._buf else np.zeros(6)
+        return self.static + mean
+
+
+class CorneringStiffnessRLS:
+    """Part 6 (eq. 20-23): cornering stiffness by recursive least squares with forgetting.
+
+    Eq. (22) balances the sum of the lateral tire forces against the vehicle's lateral inertia; with
+    ``F_y,i = C_alpha alpha_i`` (eq. 20 in eq. 2's sign convention, where the force opposes the side
+    slip: see :mod:`rvas_gym.sim.tire`) it is the scalar regression::
+
+        m_total a_y = C_alpha * sum_i alpha_i
+
+    which eq. (23) solves by dividing by ``sum alpha`` (ill-posed when the vehicle goes straight).
+    RLS instead weighs each sample by its excitation: ``K = P phi / (lambda + P phi^2)``,
+    ``C += K (y - C phi)``, ``P = (P - K phi P) / lambda`` (``P`` capped so it cannot wind up while
+    there is no excitation). Samples outside the low-slip regime ``|a_y| < 3 m/s^2`` are not used,
+    and :attr:`low_slip` says whether the latest one was inside it; nor are samples whose slip-angle
+    sum is below ``min_excitation`` (rad), where the regressor is mostly estimation noise and would
+    bias the estimate toward zero.
+
+    :param c0: initial cornering stiffness, N/rad.
+    :param forgetting: ``lambda`` in (0, 1].
+    :param m_total: vehicle mass, kg.
+    """
+
+    A_Y_LIMIT = 3.0
+
+    def __init__(self, c0: float, m_total: float, forgetting: float = 0.995, min_excitation: float = 0.02):
+        if not (0 < forgetting <= 1) or not (c0 > 0) or not (m_total > 0):
+            raise ValueError("CorneringStiffnessRLS needs c0 > 0, m_total > 0 and forgetting in (0, 1]")
+        self.c = float(c0)
+        self.c_bounds = (0.05 * self.c, 20.0 * self.c)
+        self.m = float(m_total)
+        self.lam = float(forgetting)
+        self.P = self.c**2  # variance of the estimate, (N/rad)^2: 100% uncertain at the start
+        self.P_max = self.P
+        self.low_slip = True
+        self.updates = 0
+        self.min_excitation = float(min_excitation)
+
+    def update(self, a_y: float, alphas) -> float:
+        """One RLS step with the lateral acceleration ``a_y`` (m/s^2) and the six slip angles."""
+        phi = float(np.sum(alphas))
+        if not (np.isfinite(a_y) and np.isfinite(phi)):
+            return self.c
+        self.low_slip = abs(a_y) < self.A_Y_LIMIT
+        if not self.low_slip or abs(phi) < self.min_excitation:
+            return self.c
+        y = self.m * a_y
+        k = self.P * phi / (self.lam + phi * phi * self.P)
+        self.c = min(max(self.c + k * (y - self.c * phi), self.c_bounds[0]), self.c_bounds[1])
+        self.P = min((self.P - k * phi * self.P) / self.lam, self.P_max)
+        self.updates += 1
+        return self.c
+
+
+def lateral_force(c_alpha, alpha):
+    """Eq. (20): ``F_y = C_alpha alpha`` per wheel (eq. 2's sign convention), N."""
+    return np.asarray(c_alpha, float) * np.asarray(alpha, float)

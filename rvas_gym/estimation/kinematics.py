@@ -1,0 +1,138 @@
+"""Parts 3 and 4 of the estimator: body and wheel-centre velocities (eq. 3), slip (eq. 2).
+
+Conventions are the package's (:mod:`rvas_gym.vehicle`): body ``x`` forward, ``y`` left, ``z`` up;
+the wheel centre sits at ``pivot + l_arm (cos theta, 0, -sin theta)``. In that convention eq. (3)
+reads::
+
+    v_w = v + omega_body x (r_pivot + r_w) + (0, theta_dot, 0) x r_w,   r_w = l_arm (cos theta, 0, -sin theta)
+
+The paper's vehicle speed came from an IMU; here the body velocity is fused from the IMU and a
+low-rate ground-speed sensor (:class:`BodyVelocityFilter`), with the attitude from a complementary
+filter (:class:`AttitudeFilter`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rvas_gym.sim.tire import slip_angle, slip_ratio
+from rvas_gym.vehicle import GRAVITY, VehicleParams
+
+__all__ = ["wheel_centre_velocity", "slip_ratio", "slip_angle", "gravity_in_body", "AttitudeFilter",
+           "BodyVelocityFilter"]
+
+
+def wheel_centre_velocity(params: VehicleParams, v_body, omega_body, theta, theta_dot):
+    """Eq. (3): wheel-centre velocities in the body frame, ``(v_tx, v_ty)`` each of shape (6,).
+
+    :param v_body: body velocity ``(v_x, v_y, v_z)``, m/s.
+    :param omega_body: body rates ``(phi_dot, theta_dot, psi_dot)``, rad/s.
+    :param theta: arm angles, rad, shape (6,).
+    :param theta_dot: arm rates, rad/s, shape (6,).
+    """
+    v = np.asarray(v_body, float)
+    w = np.asarray(omega_body, float)
+    th = np.asarray(theta, float)
+    thd = np.asarray(theta_dot, float)
+    r_w = params.l_arm * np.stack([np.cos(th), np.zeros_like(th), -np.sin(th)], axis=1)
+    r = params.pivot_positions + r_w
+    vel = v[None, :] + np.cross(w[None, :], r) + np.cross(np.stack([np.zeros_like(thd), thd, np.zeros_like(thd)], 1), r_w)
+    return vel[:, 0], vel[:, 1]
+
+
+def gravity_in_body(roll: float, pitch: float) -> np.ndarray:
+    """Gravity ``(0, 0, -g)`` expressed in the body frame for ZYX Euler angles."""
+    return -GRAVITY * np.array([-math.sin(pitch), math.sin(roll) * math.cos(pitch), math.cos(roll) * math.cos(pitch)])
+
+
+class AttitudeFilter:
+    """Roll and pitch by a complementary filter of gyro and accelerometer; yaw by gyro integration.
+
+    Starts level (a single accelerometer sample taken while the vehicle already accelerates would
+    read as tilt) and converges to the accelerometer's tilt with time constant ``tau``.
+
+    :param h: sample period, s.
+    :param tau: crossover time constant, s: below ``1/tau`` the accelerometer's tilt wins.
+    """
+
+    def __init__(self, h: float, tau: float = 5.0):
+        if not (h > 0 and tau > 0):
+            raise ValueError("AttitudeFilter needs h > 0 and tau > 0")
+        self.h, self.tau = h, tau
+        self.rpy = np.zeros(3)
+
+    def update(self, gyro, accel, accel_motion=None) -> np.ndarray:
+        """One step with the gyro rates and the accelerometer's specific force; ``accel_motion`` is an
+        estimate of the body's own acceleration (body frame), taken out of the specific force before
+        it is read as the direction of gravity (otherwise accelerating reads as pitching)."""
+        g = np.asarray(gyro, float)
+        a = np.asarray(accel, float)
+        if accel_motion is not None:
+            a = a - np.asarray(accel_motion, float)
+        if np.all(np.isfinite(g)):
+            r, p, _ = self.rpy
+            # Euler-angle rates from body rates (ZYX)
+            cp = math.cos(p) if abs(math.cos(p)) > 1e-6 else 1e-6
+            dr = g[0] + math.sin(r) * math.tan(p) * g[1] + math.cos(r) * math.tan(p) * g[2]
+            dp = math.cos(r) * g[1] - math.sin(r) * g[2]
+            dy = (math.sin(r) * g[1] + math.cos(r) * g[2]) / cp
+            self.rpy = self.rpy + self.h * np.array([dr, dp, dy])
+        if np.all(np.isfinite(a)) and np.linalg.norm(a) > 0.5 * GRAVITY:
+            roll_acc = math.atan2(a[1], a[2])
+            pitch_acc = math.atan2(-a[0], math.hypot(a[1], a[2]))
+            k = self.h / (self.tau + self.h)
+            self.rpy[0] += k * (roll_acc - self.rpy[0])
+            self.rpy[1] += k * (pitch_acc - self.rpy[1])
+        return self.rpy
+
+
+class BodyVelocityFilter:
+    """Body velocity ``(v_x, v_y)`` from the IMU, corrected by the ground-speed sensor.
+
+    State ``[v_x, v_y, b_x, b_y]`` (velocity in the body frame and accelerometer biases). Predict with
+    the acceleration ``a = f + g_body`` and the rotating-frame terms
+    ``v_x' = a_x + psi_dot v_y``, ``v_y' = a_y - psi_dot v_x``; update with the ground-speed sample
+    whenever it is finite.
+
+    :param h: IMU sample period, s.
+    :param accel_noise: accelerometer white noise, m/s^2 (per sample).
+    :param bias_walk: accelerometer bias random walk, m/s^2 per sqrt(s).
+    :param speed_noise: ground-speed sensor noise, m/s.
+    :param model_accel: acceleration error of the model beyond the sensor's noise (tilt errors while
+        accelerating, vibration), m/s^2 (1 sigma): it sets how much the ground speed is trusted.
+    """
+
+    def __init__(self, h: float, accel_noise: float = 0.05, bias_walk: float = 0.002, speed_noise: float = 0.05,
+                 model_accel: float = 0.5):
+        self.h = h
+        # per-step velocity variance: white acceleration error over h
+        self.q_v = (max(accel_noise, 1e-4) ** 2 + model_accel**2) * h * h
+        self.q_b = max(bias_walk, 1e-6) ** 2 * h
+        self.r = max(speed_noise, 1e-4) ** 2
+        self.x = np.zeros(4)
+        self.P = np.diag([1.0, 1.0, 0.1, 0.1])
+        self.skipped = 0
+
+    def update(self, accel_body, yaw_rate, ground_speed) -> np.ndarray:
+        h = self.h
+        a = np.asarray(accel_body, float)
+        if np.all(np.isfinite(a[:2])) and math.isfinite(yaw_rate):
+            vx, vy, bx, by = self.x
+            F = np.array([[1.0, h * yaw_rate, -h, 0.0], [-h * yaw_rate, 1.0, 0.0, -h], [0, 0, 1, 0], [0, 0, 0, 1]])
+            self.x = np.array([vx + h * (a[0] - bx + yaw_rate * vy), vy + h * (a[1] - by - yaw_rate * vx), bx, by])
+            self.P = F @ self.P @ F.T + np.diag([self.q_v, self.q_v, self.q_b, self.q_b])
+        else:
+            self.P = self.P + np.diag([self.q_v, self.q_v, self.q_b, self.q_b]) * 10
+            self.skipped += 1
+        z = np.asarray(ground_speed, float)
+        if np.all(np.isfinite(z)):
+            H = np.zeros((2, 4))
+            H[0, 0] = H[1, 1] = 1.0
+            S = H @ self.P @ H.T + self.r * np.eye(2)
+            K = self.P @ H.T @ np.linalg.inv(S)
+            self.x = self.x + K @ (z - H @ self.x)
+            I_KH = np.eye(4) - K @ H
+            self.P = I_KH @ self.P @ I_KH.T + K @ (self.r * np.eye(2)) @ K.T
+        return self.x[:2]

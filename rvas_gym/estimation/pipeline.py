@@ -1,0 +1,342 @@
+"""The paper's six-part estimator as one pipeline, running live or on recorded data.
+
+Per sensor sample (:meth:`Estimator.update`):
+
+1. **Wheel state** (eq. 14-15): a :class:`~rvas_gym.estimation.kalman.TaylorKalmanFilter` of order
+   ``kalman_order`` on the encoder angle (or on the speed from successive counts), giving the wheel
+   joint's angle, rate and acceleration; a third-order one on each arm angle gives the arm's rate
+   and acceleration. The wheel's inertial spin rate is the joint rate plus the body's pitch rate and
+   the arm's rate.
+2. **Longitudinal force** (eq. 16): ``F_x = (T(k-1) + M_rr - J_w omega_dot) / R`` (``M_rr`` a
+   nominal rolling-resistance moment, :attr:`EstimatorConfig.rolling_resistance`) with ``T`` from the
+   command and the motor map (RVAS), or from the measured current and the PWM duty by
+   eq. (24)-(25) (the prototype, eq. 26).
+3. **Velocities** (eq. 3): roll and pitch from a complementary filter, the body velocity from the
+   IMU fused with the ground-speed sensor, then the wheel-centre velocities.
+4. **Slip** (eq. 2): slip ratio and angle with the simulator's regularisation: denominators are
+   floored at the tire's ``v_eps`` so both stay finite and tend to 0 at standstill.
+5. **Vertical force**: eq. (19) (``vertical_method="arm"``, the default, chosen by measured accuracy:
+   ``scripts/benchmark.py --suite estimator``) or eq. (17)-(18) (``"averaged"``).
+6. **Lateral force** (eq. 20-23): cornering stiffness by recursive least squares, then
+   ``F_y = C_alpha alpha``; :attr:`EstimatedState.low_slip` flags eq. (20)'s regime.
+
+No PyBullet here: :func:`estimate_offline` runs the same pipeline on arrays or on a CSV file of
+timestamped sensor samples (:func:`read_csv`, :func:`write_csv`).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rvas_gym.estimation import forces
+from rvas_gym.estimation.kalman import TaylorKalmanFilter
+from rvas_gym.estimation.kinematics import (AttitudeFilter, BodyVelocityFilter, gravity_in_body, slip_angle,
+                                            slip_ratio, wheel_centre_velocity)
+from rvas_gym.sensors import SensorConfig, SensorReading, default_config
+from rvas_gym.sim.motor import make_motor
+from rvas_gym.state import EstimatedState
+from rvas_gym.vehicle import DCMotorParams, N_WHEELS, VehicleParams, get_vehicle
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Estimator settings.
+
+    :param kalman_order: size of ``A_est`` (eq. 14; the paper tries 3, 4, 5 and 10), >= 2 (>= 3 to
+        get an acceleration from angle measurements).
+    :param measurement: ``"angle"`` (encoder counts, the default) or ``"speed"`` (speed from
+        successive counts, the paper's section 3.1).
+    :param process_noise: white-noise density ``q`` on the model's highest derivative; ``None``
+        picks :meth:`default_process_noise`.
+    :param steady_state: use the Riccati steady-state gain in the wheel filter.
+    :param vertical_method: ``"arm"`` (eq. 19) or ``"averaged"`` (eq. 17-18).
+    :param vertical_window: ``N`` of eq. (17).
+    :param cornering_stiffness0: initial ``C_alpha`` for the RLS, N/rad (default: half the tire's
+        nominal value, so the estimate has to be learnt).
+    :param rls_forgetting: forgetting factor of the RLS.
+    :param arm_process_noise: ``q`` of the arm filters (third order on the arm angle).
+    :param rolling_resistance: nominal rolling-resistance coefficient added to eq. (16)'s torque
+        balance (``T - f_rr R F_z - J_w omega_dot = R F_x``: the paper's eq. 1 has no such term; the
+        simulator's tires do); 0 gives the paper's eq. (16) exactly.
+    """
+
+    kalman_order: int = 4
+    measurement: str = "angle"
+    process_noise: float | None = None
+    steady_state: bool = False
+    vertical_method: str = "arm"
+    vertical_window: int = 10
+    cornering_stiffness0: float | None = None
+    rls_forgetting: float = 0.995
+    arm_process_noise: float = 1.0e3
+    rolling_resistance: float = 0.015
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.kalman_order, int) and 2 <= self.kalman_order <= 12):
+            raise ValueError(f"kalman_order must be an integer in [2, 12], got {self.kalman_order!r}")
+        if self.measurement not in ("angle", "speed"):
+            raise ValueError(f"measurement must be 'angle' or 'speed', got {self.measurement!r}")
+        if self.measurement == "angle" and self.kalman_order < 3:
+            raise ValueError("kalman_order must be >= 3 with angle measurements (angle, rate, acceleration)")
+        if self.vertical_method not in ("arm", "averaged"):
+            raise ValueError(f"vertical_method must be 'arm' or 'averaged', got {self.vertical_method!r}")
+        if self.process_noise is not None and not (math.isfinite(self.process_noise) and self.process_noise > 0):
+            raise ValueError(f"process_noise must be positive, got {self.process_noise!r}")
+        if not (0 < self.rls_forgetting <= 1):
+            raise ValueError(f"rls_forgetting must lie in (0, 1], got {self.rls_forgetting!r}")
+
+    def default_process_noise(self) -> float:
+        """``q`` for the wheel filter, fixed once for all orders: a white noise on the model's
+        highest derivative whose effect on the wheel's acceleration over 0.1 s is about
+        30 rad/s^2 (the scale on which a wheel breaks loose or grips); in the highest
+        derivative's units that is ``(30 / 0.1^(m-1))^2 / 0.1`` with ``m`` its order above the
+        acceleration. (Measured on the simulator with order 4 on encoder angles: ``q`` 100 times
+        smaller or larger gives a worse ``F_x`` on flat and off-road drives.)"""
+        m = self.kalman_order - (2 if self.measurement == "angle" else 1)  # derivatives above omega_dot
+        return (30.0 / 0.1 ** max(m - 1, 0)) ** 2 / 0.1 if m >= 1 else 1e4
+
+    def replace(self, **changes) -> "EstimatorConfig":
+        return dataclasses.replace(self, **changes)
+
+
+class Estimator:
+    """The six-part estimator, batched over the six wheels.
+
+    :param vehicle: the vehicle model the estimator assumes (preset name or parameters).
+    :param sensors: the sensors' configuration (rates, encoder resolution, noise levels).
+    :param config: :class:`EstimatorConfig`.
+    """
+
+    def __init__(self, vehicle: str | VehicleParams = "rvas", sensors: SensorConfig | None = None,
+                 config: EstimatorConfig | None = None):
+        self.params = get_vehicle(vehicle)
+        self.sensors = sensors if sensors is not None else default_config(self.params)
+        self.config = config if config is not None else EstimatorConfig()
+        if not isinstance(self.config, EstimatorConfig):
+            raise ValueError(f"config must be an EstimatorConfig, got {type(self.config).__name__}")
+        self.h = self.sensors.period
+        self.motor = make_motor(self.params.motor)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything (a new episode)."""
+        cfg, p, sc = self.config, self.params, self.sensors
+        lsb = 2 * math.pi / sc.counts_per_rev
+        q = cfg.process_noise if cfg.process_noise is not None else cfg.default_process_noise()
+        if cfg.measurement == "angle":
+            r = lsb**2 / 12.0
+        else:
+            r = 2 * lsb**2 / 12.0 / self.h**2  # a difference of two quantised angles over h
+        self.wheel_kf = TaylorKalmanFilter(cfg.kalman_order, self.h, q, r, channels=N_WHEELS,
+                                           steady_state=cfg.steady_state, p0=1e2)
+        arm_lsb = 2 * math.pi / 2**sc.arm_bits
+        self.arm_kf = TaylorKalmanFilter(3, self.h, cfg.arm_process_noise,
+                                         max(sc.arm_noise_rad * sc.noise_scale, 1e-6) ** 2 + arm_lsb**2 / 12.0,
+                                         channels=N_WHEELS, x0=np.stack([p.theta_static, np.zeros(6), np.zeros(6)], 1),
+                                         p0=1e-2)
+        self.attitude = AttitudeFilter(self.h)
+        self.body_velocity = BodyVelocityFilter(self.h, sc.accel_noise * sc.noise_scale,
+                                                sc.accel_bias_walk * sc.noise_scale,
+                                                max(sc.ground_speed_noise * sc.noise_scale, 1e-3))
+        c0 = cfg.cornering_stiffness0 if cfg.cornering_stiffness0 is not None else 0.5 * p.tire.cornering_stiffness_n_rad
+        self.rls = forces.CorneringStiffnessRLS(c0, p.m_total, cfg.rls_forgetting)
+        self.averaged_fz = forces.AveragedVerticalForce(p, cfg.vertical_window)
+        self._torque_prev = np.zeros(N_WHEELS)
+        self._fz_prev = p.static_wheel_loads()
+        self._gs_last = None
+        self._a_motion = np.zeros(3)
+        self._last_counts = None
+        self._started = False
+        self.imu_skipped = 0
+
+    def update(self, reading: SensorReading) -> EstimatedState:
+        """Process one sensor sample; returns the estimate after it (never NaN from finite input)."""
+        p, cfg = self.params, self.config
+        cpr = self.sensors.counts_per_rev
+        # 1. wheel and arm states
+        angle = reading.encoder_counts * (2 * math.pi / cpr)
+        if not self._started:
+            x0 = np.zeros((N_WHEELS, cfg.kalman_order))
+            x0[:, 0] = np.where(np.isfinite(angle), angle, 0.0) if cfg.measurement == "angle" else 0.0
+            self.wheel_kf.reset(x0, p0=1e2)
+            self._started = True
+        if cfg.measurement == "angle":
+            x = self.wheel_kf.update(angle)
+            wheel_angle, wheel_rate, wheel_acc = x[:, 0], x[:, 1], x[:, 2]
+        else:
+            y = np.full(N_WHEELS, np.nan) if self._last_counts is None else (angle - self._last_counts) / self.h
+            self._last_counts = np.where(np.isfinite(angle), angle, np.nan if self._last_counts is None else self._last_counts)
+            x = self.wheel_kf.update(y)
+            wheel_rate, wheel_acc = x[:, 0], x[:, 1]
+            wheel_angle = np.where(np.isfinite(angle), angle, np.nan)
+        a = self.arm_kf.update(reading.arm_angle)
+        arm, arm_rate, arm_acc = a[:, 0], a[:, 1], a[:, 2]
+        # 3. attitude and body velocity
+        gyro = np.asarray(reading.gyro, float)
+        accel = np.asarray(reading.accel, float)
+        if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
+            self.imu_skipped += 1
+        gyro_f = np.where(np.isfinite(gyro), gyro, 0.0)
+        # the body's own acceleration from the ground-speed sensor (low-passed differences, with the
+        # rotating-frame terms), so the attitude filter does not read acceleration as tilt
+        gs = np.asarray(reading.ground_speed, float)
+        if np.all(np.isfinite(gs)):
+            if self._gs_last is not None:
+                span = reading.time - self._gs_last[0]
+                if span > 0:
+                    d = (gs - self._gs_last[1]) / span
+                    k = min(span / 0.3, 1.0)
+                    self._a_motion[:2] += k * (d - self._a_motion[:2])
+            self._gs_last = (reading.time, gs.copy())
+        v_prev = self.body_velocity.x[:2]
+        a_motion = self._a_motion + np.array([-gyro_f[2] * v_prev[1], gyro_f[2] * v_prev[0], 0.0])
+        rpy = self.attitude.update(gyro, accel, a_motion).copy()
+        accel_f = np.where(np.isfinite(accel), accel, np.array([0.0, 0.0, 9.81]))
+        a_body = accel_f + gravity_in_body(rpy[0], rpy[1])
+        v_xy = self.body_velocity.update(a_body, gyro_f[2], reading.ground_speed)
+        v = np.array([v_xy[0], v_xy[1], 0.0])
+        omega = wheel_rate + gyro_f[1] + arm_rate
+        omega_dot = wheel_acc + arm_acc
+        v_tx, v_ty = wheel_centre_velocity(p, v, gyro_f, arm, arm_rate)
+        # 2. longitudinal force from the torque of the previous sample (eq. 16)
+        m_rr = forces.rolling_resistance_nominal(self._fz_prev, omega, p, self.config.rolling_resistance)
+        f_x = forces.longitudinal_force(self._torque_prev + m_rr, omega_dot, p.R, p.J_w)
+        cmd = np.where(np.isfinite(reading.command), reading.command, 0.0)
+        if isinstance(p.motor, DCMotorParams):
+            cur = np.where(np.isfinite(reading.motor_current), reading.motor_current, 0.0)
+            torque = forces.dc_motor_torque(cur, cmd, p.motor)
+        else:
+            torque = np.asarray(self.motor.torque(cmd, wheel_rate), float)
+        self._torque_prev = torque
+        # 4. slip
+        veps = p.tire.v_eps_m_s
+        lam = slip_ratio(omega, p.R, v_tx, veps)
+        alpha = slip_angle(v_tx, v_ty, veps)
+        # 5. vertical force
+        if cfg.vertical_method == "arm":
+            f_z = forces.vertical_force_arm(p, arm, arm_rate, arm_acc, f_x, accel_f, torque)
+        else:
+            f_z = self.averaged_fz.update(arm, arm_rate, f_x, accel_f, torque)
+        f_z = np.maximum(f_z, 0.0)
+        self._fz_prev = f_z
+        # 6. lateral force
+        c_alpha = self.rls.update(a_body[1], alpha)
+        f_y = forces.lateral_force(c_alpha, alpha)
+        return EstimatedState(
+            time=float(reading.time),
+            slip_ratio=lam,
+            slip_angle=alpha,
+            longitudinal_force=f_x,
+            lateral_force=f_y,
+            vertical_force=f_z,
+            omega=omega,
+            omega_dot=omega_dot,
+            wheel_angle=wheel_angle,
+            wheel_rate=wheel_rate,
+            wheel_velocity_x=v_tx,
+            wheel_velocity_y=v_ty,
+            arm_angle=arm,
+            arm_rate=arm_rate,
+            motor_torque=torque,
+            rpy=rpy,
+            velocity=v,
+            acceleration=a_body,
+            angular_velocity=gyro_f,
+            cornering_stiffness=float(c_alpha),
+            low_slip=bool(self.rls.low_slip),
+            skipped={"wheel": int(self.wheel_kf.skipped.sum()), "arm": int(self.arm_kf.skipped.sum()),
+                     "imu": int(self.imu_skipped)},
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# recorded data
+# ---------------------------------------------------------------------------------------------
+
+_ARRAY_SHAPES = {"encoder_counts": 6, "motor_current": 6, "accel": 3, "gyro": 3, "arm_angle": 6,
+                 "ground_speed": 2, "command": 6}
+
+
+def estimate_offline(samples: dict, vehicle: str | VehicleParams = "rvas", sensors: SensorConfig | None = None,
+                     config: EstimatorConfig | None = None) -> dict[str, np.ndarray]:
+    """Run the estimator over recorded sensor samples.
+
+    :param samples: ``time`` (shape ``(T,)``, seconds, evenly spaced at the sensor rate) and the
+        :class:`~rvas_gym.sensors.SensorReading` channels as arrays of shape ``(T, k)``:
+        ``encoder_counts`` (6), ``motor_current`` (6), ``accel`` (3), ``gyro`` (3), ``arm_angle``
+        (6), ``ground_speed`` (2, NaN between its samples) and ``command`` (6). NaN marks a
+        missing sample.
+    :returns: the :class:`~rvas_gym.state.EstimatedState` fields stacked over time (``(T, ...)``).
+    """
+    if "time" not in samples:
+        raise ValueError("samples need a 'time' array")
+    t = np.asarray(samples["time"], float)
+    if t.ndim != 1 or len(t) < 2:
+        raise ValueError("samples['time'] must be a 1-D array of at least two time stamps")
+    arrays = {}
+    for name, k in _ARRAY_SHAPES.items():
+        if name not in samples:
+            raise ValueError(f"samples lack the channel {name!r} (need {sorted(_ARRAY_SHAPES)})")
+        a = np.asarray(samples[name], float)
+        if a.shape != (len(t), k):
+            raise ValueError(f"samples[{name!r}] must have shape ({len(t)}, {k}), got {a.shape}")
+        arrays[name] = a
+    dt = np.diff(t)
+    if sensors is None:
+        sensors = default_config(vehicle, rate_hz=float(1.0 / np.median(dt)))
+    if np.any(np.abs(dt - sensors.period) > 0.01 * sensors.period):
+        raise ValueError(f"time stamps must be evenly spaced at the sensor period {sensors.period} s")
+    est = Estimator(vehicle, sensors, config)
+    rows = []
+    for k in range(len(t)):
+        reading = SensorReading(float(t[k]), *(arrays[name][k] for name in SensorReading.FIELDS))
+        rows.append(est.update(reading))
+    out = {}
+    for f in dataclasses.fields(EstimatedState):
+        if f.name == "skipped":
+            continue
+        out[f.name] = np.array([getattr(r, f.name) for r in rows])
+    return out
+
+
+def _columns() -> list[str]:
+    cols = ["time"]
+    for name, k in _ARRAY_SHAPES.items():
+        cols += [f"{name}_{j}" for j in range(k)]
+    return cols
+
+
+def write_csv(path: str | Path, readings: list[SensorReading]) -> None:
+    """Write sensor readings as a CSV file (one row a sample, ``nan`` for missing values)."""
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(_columns())
+        for r in readings:
+            row = [r.time]
+            for name in _ARRAY_SHAPES:
+                row += [float(v) for v in getattr(r, name)]
+            w.writerow(row)
+
+
+def read_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a CSV written by :func:`write_csv` (or by a logger with the same columns)."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        raise ValueError(f"{path}: empty file")
+    header, body = rows[0], rows[1:]
+    missing = [c for c in _columns() if c not in header]
+    if missing:
+        raise ValueError(f"{path}: missing columns {missing[:5]}{'...' if len(missing) > 5 else ''}")
+    data = np.array([[float(v) for v in r] for r in body]) if body else np.zeros((0, len(header)))
+    idx = {c: i for i, c in enumerate(header)}
+    out = {"time": data[:, idx["time"]]}
+    for name, k in _ARRAY_SHAPES.items():
+        out[name] = data[:, [idx[f"{name}_{j}"] for j in range(k)]]
+    return out

@@ -1,0 +1,244 @@
+"""Seeded models of the sensors a vehicle of this kind carries, sampled from the ground truth.
+
+:class:`SensorSuite` turns a :class:`~rvas_gym.state.TruthState` into a :class:`SensorReading` at
+the sensor rate (default 100 Hz, :attr:`SensorConfig.rate_hz`):
+
+* **wheel encoders**: the wheel joint angle quantised to ``counts_per_rev`` counts (optical, 4096
+  for the RVAS; for the prototype the Hall-sensor variant, :func:`hall_encoder`: 11 pulses a motor
+  revolution through the 1:34 gearbox, quadrature-decoded, 1,496 counts a wheel revolution);
+* **motor current**: the current the motor model reports, plus white noise, quantised to the ADC's
+  least significant bit;
+* **IMU**: a 3-axis accelerometer (specific force ``a - g`` in the body frame) and gyro, each with
+  white noise, a constant turn-on bias and a bias random walk;
+* **arm-angle sensors**: the arm angle plus white noise, quantised (a 12-bit absolute encoder);
+* **ground-speed sensor**: the body's horizontal velocity in the body frame, noisy, at a low rate
+  (GNSS or optical, default 10 Hz); between its samples the reading is NaN.
+
+Options on every channel: ``dropout`` (probability that a sample is missing: NaN), ``latency``
+(seconds; the reading reported at ``t`` is the one taken at ``t - latency``, rounded to whole
+sensor periods), and ``noise_scale`` scales every noise, bias and bias walk at once
+(0 = ideal sensors, still quantised).
+
+Everything is drawn from one ``numpy.random.Generator`` seeded at construction or :meth:`reset`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from rvas_gym.state import TruthState
+from rvas_gym.vehicle import GRAVITY, N_WHEELS, VehicleParams, get_vehicle
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Sensor parameters (SI units). Defaults suit the full-size RVAS; :func:`default_config`
+    gives the prototype's.
+
+    :param rate_hz: sample rate of the encoders, current, IMU and arm sensors.
+    :param counts_per_rev: encoder counts per wheel revolution.
+    :param current_noise_a: white noise on the current reading, A (1 sigma).
+    :param current_lsb_a: current ADC resolution, A.
+    :param accel_noise: accelerometer white noise, m/s^2 (1 sigma per sample).
+    :param accel_bias: accelerometer turn-on bias, m/s^2 (1 sigma, per axis).
+    :param accel_bias_walk: accelerometer bias random walk, m/s^2 per sqrt(s).
+    :param gyro_noise: gyro white noise, rad/s (1 sigma per sample).
+    :param gyro_bias: gyro turn-on bias, rad/s (1 sigma, per axis).
+    :param gyro_bias_walk: gyro bias random walk, rad/s per sqrt(s).
+    :param arm_noise_rad: arm-angle white noise, rad.
+    :param arm_bits: arm-angle sensor resolution, bits per revolution.
+    :param ground_speed_rate_hz: ground-speed sensor rate (must divide ``rate_hz``).
+    :param ground_speed_noise: ground-speed white noise, m/s.
+    :param dropout: probability that any one sample of any channel is missing.
+    :param latency: delay of every reading, s.
+    :param noise_scale: multiplies every noise, bias and bias walk.
+    """
+
+    rate_hz: float = 100.0
+    counts_per_rev: int = 4096
+    current_noise_a: float = 0.2
+    current_lsb_a: float = 0.05
+    accel_noise: float = 0.05
+    accel_bias: float = 0.05
+    accel_bias_walk: float = 0.002
+    gyro_noise: float = 0.003
+    gyro_bias: float = 0.002
+    gyro_bias_walk: float = 0.0002
+    arm_noise_rad: float = 0.001
+    arm_bits: int = 12
+    ground_speed_rate_hz: float = 10.0
+    ground_speed_noise: float = 0.05
+    dropout: float = 0.0
+    latency: float = 0.0
+    noise_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"SensorConfig.{f.name} must be a finite number >= 0, got {v!r}")
+        if self.rate_hz <= 0 or self.ground_speed_rate_hz <= 0:
+            raise ValueError("SensorConfig rates must be positive")
+        if self.counts_per_rev < 1 or self.arm_bits < 1:
+            raise ValueError("SensorConfig.counts_per_rev and arm_bits must be >= 1")
+        ratio = self.rate_hz / self.ground_speed_rate_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(f"ground_speed_rate_hz={self.ground_speed_rate_hz} must divide rate_hz={self.rate_hz}")
+        if self.dropout >= 1:
+            raise ValueError(f"SensorConfig.dropout must be < 1, got {self.dropout}")
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate_hz
+
+    def replace(self, **changes) -> "SensorConfig":
+        return dataclasses.replace(self, **changes)
+
+
+def hall_encoder(pulses_per_motor_rev: int = 11, gear_ratio: float = 34.0, quadrature: int = 4) -> int:
+    """Counts per wheel revolution of a Hall encoder on the motor shaft (the prototype's)."""
+    return int(round(pulses_per_motor_rev * gear_ratio * quadrature))
+
+
+def default_config(vehicle: str | VehicleParams = "rvas", **changes) -> SensorConfig:
+    """Default sensors for a vehicle: the RVAS's, or the prototype's (Hall encoders, a small-current
+    ADC, a consumer IMU, a 10 Hz optical ground-speed sensor)."""
+    p = get_vehicle(vehicle)
+    if p.name == "prototype":
+        base = SensorConfig(
+            counts_per_rev=hall_encoder(),
+            current_noise_a=0.02,
+            current_lsb_a=0.01,
+            ground_speed_noise=0.01,
+        )
+    else:
+        base = SensorConfig()
+    return base.replace(**changes) if changes else base
+
+
+@dataclass
+class SensorReading:
+    """One sample of every sensor (NaN where a sample is missing).
+
+    :ivar time: the sample's time stamp (of the truth it was taken from, before latency), s.
+    :ivar encoder_counts: wheel encoder counts, shape (6,) (float so that NaN marks a dropout).
+    :ivar motor_current: motor current, A, shape (6,).
+    :ivar accel: accelerometer specific force in the body frame, m/s^2, shape (3,).
+    :ivar gyro: gyro rates about the body axes, rad/s, shape (3,).
+    :ivar arm_angle: arm angles, rad, shape (6,).
+    :ivar ground_speed: body velocity ``(v_x, v_y)`` in the body frame, m/s, NaN between samples.
+    :ivar command: the motor commands in force (known to the controller, not measured), shape (6,).
+    """
+
+    time: float
+    encoder_counts: np.ndarray
+    motor_current: np.ndarray
+    accel: np.ndarray
+    gyro: np.ndarray
+    arm_angle: np.ndarray
+    ground_speed: np.ndarray
+    command: np.ndarray
+
+    FIELDS = ("encoder_counts", "motor_current", "accel", "gyro", "arm_angle", "ground_speed", "command")
+
+
+class SensorSuite:
+    """All of a vehicle's sensors, seeded.
+
+    :param vehicle: preset name or :class:`VehicleParams` (for the encoder geometry).
+    :param config: a :class:`SensorConfig` (default :func:`default_config` for the vehicle).
+    :param seed: seed of the noise generator.
+    """
+
+    def __init__(self, vehicle: str | VehicleParams = "rvas", config: SensorConfig | None = None,
+                 seed: int | None = None):
+        self.params = get_vehicle(vehicle)
+        self.config = config if config is not None else default_config(self.params)
+        if not isinstance(self.config, SensorConfig):
+            raise ValueError(f"config must be a SensorConfig, got {type(self.config).__name__}")
+        self.reset(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Restart the noise stream (new turn-on biases) and empty the latency queue."""
+        c = self.config
+        s = c.noise_scale
+        self.rng = np.random.default_rng(seed)
+        self.accel_bias = self.rng.normal(0.0, c.accel_bias * s, 3) if s > 0 else np.zeros(3)
+        self.gyro_bias = self.rng.normal(0.0, c.gyro_bias * s, 3) if s > 0 else np.zeros(3)
+        self._queue: deque[SensorReading] = deque()
+        self._n = 0
+        self._last_time: float | None = None
+        self.dropouts = 0
+
+    def sample(self, truth: TruthState, command=None) -> SensorReading:
+        """Sample every sensor from ``truth``; returns the reading due now (after latency)."""
+        c = self.config
+        s = c.noise_scale
+        rng = self.rng
+        dt = c.period if self._last_time is None else max(truth.time - self._last_time, 0.0)
+        self._last_time = truth.time
+        # encoders
+        counts = np.floor(truth.wheel_angle / (2 * np.pi) * c.counts_per_rev)
+        # motor current
+        cur = truth.motor_current + rng.normal(0.0, 1.0, N_WHEELS) * c.current_noise_a * s
+        if c.current_lsb_a > 0:
+            cur = np.round(cur / c.current_lsb_a) * c.current_lsb_a
+        # IMU: specific force = a - g, g = (0, 0, -9.81) in the world
+        rot = _rotation(truth.orientation)
+        g_body = rot.T @ np.array([0.0, 0.0, -GRAVITY])
+        if s > 0 and dt > 0:
+            self.accel_bias = self.accel_bias + rng.normal(0.0, c.accel_bias_walk * s * math.sqrt(dt), 3)
+            self.gyro_bias = self.gyro_bias + rng.normal(0.0, c.gyro_bias_walk * s * math.sqrt(dt), 3)
+        accel = truth.acceleration - g_body + self.accel_bias + rng.normal(0.0, 1.0, 3) * c.accel_noise * s
+        gyro = truth.angular_velocity + self.gyro_bias + rng.normal(0.0, 1.0, 3) * c.gyro_noise * s
+        # arm angles
+        lsb = 2 * np.pi / 2**c.arm_bits
+        arm = np.round((truth.arm_angle + rng.normal(0.0, 1.0, N_WHEELS) * c.arm_noise_rad * s) / lsb) * lsb
+        # ground speed, at its own rate
+        every = int(round(c.rate_hz / c.ground_speed_rate_hz))
+        if self._n % every == 0:
+            gs = truth.velocity[:2] + rng.normal(0.0, 1.0, 2) * c.ground_speed_noise * s
+        else:
+            gs = np.full(2, np.nan)
+        self._n += 1
+        reading = SensorReading(
+            time=float(truth.time),
+            encoder_counts=counts.astype(float),
+            motor_current=cur,
+            accel=accel,
+            gyro=gyro,
+            arm_angle=arm,
+            ground_speed=gs,
+            command=np.full(N_WHEELS, np.nan) if command is None else np.asarray(command, float).copy(),
+        )
+        if c.dropout > 0:
+            for name in ("encoder_counts", "motor_current", "accel", "gyro", "arm_angle", "ground_speed"):
+                arr = getattr(reading, name)
+                lost = rng.random(arr.shape) < c.dropout
+                self.dropouts += int(np.count_nonzero(lost & ~np.isnan(arr)))
+                arr[lost] = np.nan
+        delay = int(round(c.latency * c.rate_hz))
+        self._queue.append(reading)
+        if len(self._queue) <= delay:
+            return _empty_like(self._queue[0])
+        return self._queue.popleft()
+
+
+def _empty_like(r: SensorReading) -> SensorReading:
+    """A reading with every measurement missing (before the latency queue has filled)."""
+    return SensorReading(r.time, *(np.full_like(getattr(r, f), np.nan) for f in SensorReading.FIELDS))
+
+
+def _rotation(q: np.ndarray) -> np.ndarray:
+    """World-from-body rotation matrix of a quaternion ``(x, y, z, w)``."""
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
