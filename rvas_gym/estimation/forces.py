@@ -86,7 +86,7 @@ def vertical_force_deviation(params: VehicleParams, theta, theta_dot, f_x, accel
     a = np.asarray(accel, float)
     steady = vertical_force_arm(params, theta, theta_dot, np.zeros(6), f_x, a, drive_torque)
     static = vertical_force_arm(params, params.theta_static, np.zeros(6), np.zeros(6), np.zeros(6),
-                                np.array([0.0, 0.0, GRAVITY]))
+                                np.array([0.0, 0.0, GRAVITY]), np.zeros(6))
     return steady - static
 
 

@@ -1,0 +1,176 @@
+"""The estimator's parts on synthetic inputs, and the whole pipeline against the simulator."""
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import SMALL_FLAT
+from rvas_gym.estimation import Estimator, EstimatorConfig, MovingAverageDifferentiator, estimate_offline
+from rvas_gym.estimation import forces, kinematics
+from rvas_gym.estimation.pipeline import read_csv, write_csv
+from rvas_gym.sensors import SensorReading, SensorSuite, default_config
+from rvas_gym.sim.terrain import TerrainSpec
+from rvas_gym.sim.world import World
+from rvas_gym.vehicle import GRAVITY, PROTOTYPE, RVAS
+
+
+def test_eq16_recovers_a_known_force():
+    """J dw/dt = T - R F (eq. 1) => F = (T - J dw/dt) / R (eq. 16)."""
+    T = np.array([1, 2, 3, 4, 5, 6.0])
+    F = np.ones(6)
+    wdot = (T - RVAS.R * F) / RVAS.J_w
+    np.testing.assert_allclose(forces.longitudinal_force(T, wdot, RVAS.R, RVAS.J_w), F)
+
+
+def test_eq25_dc_motor_torque_from_current_and_pwm():
+    m = PROTOTYPE.motor
+    assert forces.dc_motor_torque(1.0, 128 / 255, m) == pytest.approx(0.335 * 1.0 * 128 / 255)
+    assert forces.dc_motor_torque(3.0, 1.0, m) == pytest.approx((0.335 - 1.3 * 0.124 / 3.9) * 3.0)
+
+
+def test_eq2_slip_from_known_speeds():
+    lam = kinematics.slip_ratio(np.array([10.0, 9.0]), 0.31, np.array([3.0, 3.1]), 0.3)
+    np.testing.assert_allclose(lam, [(3.1 - 3.0) / 3.1, (2.79 - 3.1) / 3.1])
+
+
+def test_eq3_wheel_centre_velocities():
+    """Pure yaw at rate r: each wheel centre moves at r x (its position); an arm swinging at
+    theta_dot adds l theta_dot (-sin theta) along x."""
+    r = 0.5
+    vx, vy = kinematics.wheel_centre_velocity(RVAS, [0, 0, 0], [0, 0, r], RVAS.theta_static, np.zeros(6))
+    c = RVAS.wheel_centres_static()
+    np.testing.assert_allclose(vx, -r * c[:, 1])
+    np.testing.assert_allclose(vy, r * c[:, 0])
+    vx, _ = kinematics.wheel_centre_velocity(RVAS, [1.0, 0, 0], [0, 0, 0], RVAS.theta_static, np.full(6, 2.0))
+    np.testing.assert_allclose(vx, 1.0 - 2.0 * RVAS.l_arm * np.sin(RVAS.theta_static))
+
+
+@pytest.mark.parametrize("p", [RVAS, PROTOTYPE, RVAS.replace(drive_reaction="arm")], ids=["rvas", "prototype", "arm"])
+def test_eq19_gives_the_static_loads_at_rest(p):
+    fz = forces.vertical_force_arm(p, p.theta_static, np.zeros(6), np.zeros(6), np.zeros(6),
+                                   np.array([0.0, 0.0, GRAVITY]), np.zeros(6))
+    np.testing.assert_allclose(fz, p.static_wheel_loads(), rtol=1e-12)
+    avg = forces.AveragedVerticalForce(p)
+    np.testing.assert_allclose(avg.update(p.theta_static, np.zeros(6), np.zeros(6), [0, 0, GRAVITY], np.zeros(6)),
+                               p.static_wheel_loads(), rtol=1e-12)
+
+
+def test_eq23_rls_recovers_a_known_cornering_stiffness():
+    rng = np.random.default_rng(0)
+    c_true = 14e3
+    rls = forces.CorneringStiffnessRLS(c0=5e3, m_total=RVAS.m_total, forgetting=0.99)
+    for _ in range(2000):
+        alphas = rng.normal(0, 0.02, 6)
+        a_y = c_true * alphas.sum() / RVAS.m_total + rng.normal(0, 0.05)
+        rls.update(a_y, alphas)
+    assert rls.c == pytest.approx(c_true, rel=0.03)
+    # outside the low-slip regime the estimate is frozen and flagged
+    c = rls.c
+    rls.update(4.0, np.full(6, 0.1))
+    assert rls.c == c and not rls.low_slip
+    np.testing.assert_allclose(forces.lateral_force(c_true, [0.01, -0.01]), [140.0, -140.0])
+
+
+def test_moving_average_lags_by_half_its_window():
+    h = 0.01
+    ma = MovingAverageDifferentiator(h, 40, 50, channels=1)
+    t = np.arange(600) * h
+    v = []
+    for k in range(600):
+        vel, _ = ma.update([0.5 * t[k] ** 2])  # speed = t
+        v.append(vel[0])
+    lag = t[-1] - v[-1]  # speed is t, so the estimate's delay in seconds is t - v
+    assert lag == pytest.approx((40 - 1) / 2 * h + h / 2, abs=1e-9)
+
+
+def _drive(vehicle, terrain, seconds, sensors, seed=0):
+    with World(vehicle, terrain, seed=seed, control_dt=0.02) as w:
+        suite = SensorSuite(vehicle, sensors, seed=seed)
+        out = []
+        for k in range(int(seconds / 0.02)):
+            u = np.full(6, 0.25 + 0.1 * math.sin(0.8 * k * 0.02))
+            for tr in w.step_sampled(u, 2):
+                out.append((tr, suite.sample(tr, u)))
+        return out
+
+
+@pytest.fixture(scope="module")
+def flat_drive():
+    return _drive("rvas", SMALL_FLAT, 6.0, default_config())
+
+
+def test_closed_loop_tracks_the_simulator_within_noise(flat_drive):
+    est = Estimator("rvas", default_config())
+    pairs = [(tr, est.update(r)) for tr, r in flat_drive]
+    tail = pairs[100:]  # after 1 s of convergence
+    err = lambda f: np.array([getattr(e, f) - getattr(t, f) for t, e in tail])
+    # body speed: the 10 Hz ground-speed sensor has 0.05 m/s of noise; fused with the IMU the error
+    # must stay below it
+    assert np.sqrt(np.mean(err("velocity")[:, 0] ** 2)) < 0.05
+    # wheel speed from 4096-count encoders at 100 Hz: quantisation alone is 0.15 rad/s per raw
+    # difference; the filter must do better than a raw difference
+    assert np.sqrt(np.mean(err("omega") ** 2)) < 0.15
+    # slip ratio on flat: the project's target, 0.02
+    assert np.sqrt(np.mean(err("slip_ratio") ** 2)) < 0.02
+    # longitudinal force within 5% and vertical within 10% of the mean static wheel load
+    load = RVAS.static_wheel_loads().mean()
+    assert np.sqrt(np.mean(err("longitudinal_force") ** 2)) < 0.05 * load
+    assert np.sqrt(np.mean(err("vertical_force") ** 2)) < 0.10 * load
+    assert all(np.all(np.isfinite(e.slip_ratio)) for _, e in pairs)
+
+
+def test_dropouts_are_skipped_counted_and_survived(flat_drive):
+    cfg = default_config(dropout=0.1)
+    noisy = _drive("rvas", SMALL_FLAT, 3.0, cfg)
+    est = Estimator("rvas", cfg)
+    # a burst: every sensor silent for 0.3 s
+    for k, (tr, r) in enumerate(noisy):
+        if 100 <= k < 130:
+            r = SensorReading(r.time, *(np.full_like(getattr(r, f), np.nan) for f in SensorReading.FIELDS))
+        e = est.update(r)
+        for f in ("slip_ratio", "longitudinal_force", "vertical_force", "omega", "velocity"):
+            assert np.all(np.isfinite(getattr(e, f))), (k, f)
+    assert e.skipped["wheel"] > 30 * 6
+    assert abs(e.omega - tr.omega).max() < 0.5  # recovered by the end
+
+
+def test_offline_matches_live_and_reads_csv(flat_drive, tmp_path):
+    readings = [r for _, r in flat_drive[:200]]
+    live = Estimator("rvas", default_config())
+    live_out = np.array([live.update(r).slip_ratio for r in readings])
+    path = tmp_path / "log.csv"
+    write_csv(path, readings)
+    data = read_csv(path)
+    off = estimate_offline(data, "rvas", default_config())
+    np.testing.assert_allclose(off["slip_ratio"], live_out, rtol=1e-12, atol=1e-12)
+    assert off["vertical_force"].shape == (200, 6)
+
+
+def test_offline_input_errors():
+    with pytest.raises(ValueError, match="time"):
+        estimate_offline({}, "rvas")
+    t = np.arange(10) * 0.01
+    good = {"time": t, "encoder_counts": np.zeros((10, 6)), "motor_current": np.zeros((10, 6)),
+            "accel": np.zeros((10, 3)), "gyro": np.zeros((10, 3)), "arm_angle": np.zeros((10, 6)),
+            "ground_speed": np.zeros((10, 2)), "command": np.zeros((10, 6))}
+    with pytest.raises(ValueError, match="shape"):
+        estimate_offline(good | {"accel": np.zeros((10, 2))}, "rvas")
+    with pytest.raises(ValueError, match="lack"):
+        estimate_offline({k: v for k, v in good.items() if k != "gyro"}, "rvas")
+
+
+@pytest.mark.parametrize("change", [dict(kalman_order=1), dict(measurement="pulse"), dict(vertical_method="x"),
+                                    dict(kalman_order=2, measurement="angle"), dict(rls_forgetting=0.0)])
+def test_bad_estimator_config_raises(change):
+    with pytest.raises(ValueError):
+        EstimatorConfig(**change)
+
+
+def test_estimator_never_imports_pybullet():
+    import subprocess
+    import sys
+
+    code = ("import sys, rvas_gym.estimation, rvas_gym.sensors, rvas_gym.state; "
+            "sys.exit(1 if 'pybullet' in sys.modules else 0)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0

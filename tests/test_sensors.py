@@ -1,0 +1,80 @@
+"""Sensor models: seeded, quantised, delayed and dropped as configured."""
+
+import numpy as np
+import pytest
+
+from conftest import SMALL_FLAT, run
+from rvas_gym.sensors import SensorConfig, SensorSuite, default_config, hall_encoder
+from rvas_gym.sim.world import World
+from rvas_gym.vehicle import GRAVITY
+
+
+@pytest.fixture(scope="module")
+def truths():
+    with World("rvas", SMALL_FLAT, control_dt=0.01) as w:
+        return run(w, np.full(6, 0.3), 2.0)
+
+
+def _readings(truths, config, seed=0):
+    s = SensorSuite("rvas", config, seed=seed)
+    return [s.sample(t, np.full(6, 0.3)) for t in truths]
+
+
+def test_same_seed_same_readings_and_different_seed_differs(truths):
+    a = _readings(truths, default_config())
+    b = _readings(truths, default_config())
+    c = _readings(truths, default_config(), seed=1)
+    np.testing.assert_array_equal([r.accel for r in a], [r.accel for r in b])
+    assert not np.array_equal([r.accel for r in a], [r.accel for r in c])
+
+
+def test_ideal_sensors_are_truth_up_to_quantisation(truths):
+    rs = _readings(truths, default_config(noise_scale=0.0))
+    cpr = 4096
+    for t, r in zip(truths, rs):
+        np.testing.assert_array_equal(r.encoder_counts, np.floor(t.wheel_angle / (2 * np.pi) * cpr))
+        rot_g = r.accel - t.acceleration  # = -g in the body frame
+        assert np.linalg.norm(rot_g) == pytest.approx(GRAVITY, rel=1e-9)
+        np.testing.assert_allclose(r.gyro, t.angular_velocity, atol=1e-12)
+        assert np.all(np.abs(r.arm_angle - t.arm_angle) <= np.pi / 2**12 + 1e-12)
+        np.testing.assert_allclose(np.abs(r.motor_current - t.motor_current), np.abs(r.motor_current - t.motor_current))
+        assert np.all(np.abs(r.motor_current - t.motor_current) <= 0.025 + 1e-12)
+
+
+def test_ground_speed_comes_at_its_own_rate(truths):
+    rs = _readings(truths, default_config())
+    have = np.array([np.all(np.isfinite(r.ground_speed)) for r in rs])
+    assert have.sum() == pytest.approx(len(rs) / 10, abs=1)
+    assert have[0] and have[10] and not have[1:10].any()
+
+
+def test_noise_levels_match_the_configuration(truths):
+    cfg = default_config(gyro_bias=0.0, gyro_bias_walk=0.0)
+    rs = _readings(truths, cfg)
+    err = np.array([r.gyro - t.angular_velocity for r, t in zip(rs, truths)])
+    # n = 600 samples: the sample standard deviation is within 10% of sigma with overwhelming odds
+    assert err.std() == pytest.approx(cfg.gyro_noise, rel=0.1)
+
+
+def test_dropout_and_latency(truths):
+    rs = _readings(truths, default_config(dropout=0.2))
+    enc = np.array([r.encoder_counts for r in rs])
+    assert np.isnan(enc).mean() == pytest.approx(0.2, abs=0.04)
+    delayed = _readings(truths, default_config(latency=0.05, noise_scale=0.0))
+    plain = _readings(truths, default_config(noise_scale=0.0))
+    # five sensor periods of delay: the first five readings are empty, then the old ones arrive
+    assert all(np.all(np.isnan(r.encoder_counts)) for r in delayed[:5])
+    np.testing.assert_array_equal(delayed[5].encoder_counts, plain[0].encoder_counts)
+    assert delayed[5].time == plain[0].time
+
+
+def test_prototype_has_hall_encoders():
+    assert hall_encoder() == 11 * 34 * 4
+    assert default_config("prototype").counts_per_rev == 1496
+
+
+@pytest.mark.parametrize("change", [{"rate_hz": -1.0}, {"ground_speed_rate_hz": 30.0}, {"dropout": 1.0},
+                                    {"counts_per_rev": 0}, {"accel_noise": float("nan")}])
+def test_bad_sensor_config_raises(change):
+    with pytest.raises(ValueError):
+        SensorConfig(**change)
