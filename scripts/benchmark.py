@@ -3,6 +3,13 @@
 
 Suites:
 
+``estimator``
+    Accuracy of the estimator against ground truth on ``flat``, ``rough`` and ``offroad`` drives of
+    the RVAS with the default sensors: RMSE, bias and 95th-percentile error of slip ratio, slip angle,
+    ``F_x``, ``F_y``, ``F_z`` and body speed; the wheel filter's consistency (share of normalised
+    innovations squared inside the chi-square 95% band); the lag of the Kalman and moving-average
+    wheel speeds behind the truth; and the estimator's cost against the physics of the same steps.
+
 ``physics``
     The physics substep rate of the full world (ray-cast contact, Fiala tire forces, suspension,
     motors) on ``rough`` terrain, and in the same run the *bare floor*: the same PyBullet calls per
@@ -152,7 +159,85 @@ def suite_physics(repeats: int = 5, substeps: int = 2000, seed: int = 0, kernel:
     }
 
 
-SUITES = {"physics": suite_physics}
+def _estimator_drive(terrain: str, seconds: float, seed: int = 0):
+    """Drive the RVAS with a varying torque and a weave; yield (truth, reading, command) at 100 Hz."""
+    from rvas_gym.sensors import SensorSuite, default_config
+
+    world = World("rvas", terrain, seed=seed)
+    suite = SensorSuite("rvas", default_config(), seed=seed)
+    try:
+        for k in range(int(round(seconds / world.control_dt))):
+            t = k * world.control_dt
+            # torque varying between about 0 and 40% of peak (the speed stays below the top speed),
+            # then braking
+            base = 0.2 + 0.2 * np.sin(0.6 * t) if t < 0.7 * seconds else -0.15
+            u = np.clip(base + np.array([-1, 1] * 3) * 0.12 * np.sin(0.3 * t), -1, 1)
+            t0 = time.perf_counter()
+            truths = world.step_sampled(u, 2)
+            physics_s = time.perf_counter() - t0
+            for tr in truths:
+                yield tr, suite.sample(tr, u), physics_s / len(truths)
+    finally:
+        world.close()
+
+
+def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seconds: float = 20.0) -> dict:
+    """Estimation accuracy against ground truth on flat, rough and offroad drives, the wheel filter's
+    consistency, its lag against the moving average, and the estimator's cost per control step."""
+    from rvas_gym.estimation import Estimator, MovingAverageDifferentiator
+    from rvas_gym.estimation.metrics import error_stats, lag_seconds
+    from rvas_gym.vehicle import RVAS
+
+    out = {"seconds_per_drive": seconds, "static_wheel_load_mean_n": float(RVAS.static_wheel_loads().mean())}
+    quantities = ["slip_ratio", "slip_angle", "longitudinal_force", "lateral_force", "vertical_force"]
+    est_time = phys_time = 0.0
+    n_samples = 0
+    for terrain in ("flat", "rough", "offroad"):
+        est = Estimator("rvas")
+        ma = MovingAverageDifferentiator(est.h, 40, 50)
+        errs = {q: [] for q in quantities + ["velocity"]}
+        nis, w_true, w_kf, w_ma = [], [], [], []
+        for k, (tr, reading, phys) in enumerate(_estimator_drive(terrain, seconds)):
+            t0 = time.perf_counter()
+            e = est.update(reading)
+            est_time += time.perf_counter() - t0
+            phys_time += phys
+            n_samples += 1
+            v_ma, _ = ma.update(reading.encoder_counts * 2 * np.pi / est.sensors.counts_per_rev)
+            if tr.time < 1.0:
+                continue  # start-up
+            for q in quantities:
+                errs[q].append(getattr(e, q) - getattr(tr, q))
+            errs["velocity"].append(np.linalg.norm(e.velocity[:2] - tr.velocity[:2]))
+            nis.append(est.wheel_kf.nis)
+            w_true.append(tr.wheel_rate[0])
+            w_kf.append(e.wheel_rate[0])
+            w_ma.append(v_ma[0])
+        res = {q: error_stats(v) for q, v in errs.items()}
+        nis = np.asarray(nis).ravel()
+        nis = nis[np.isfinite(nis)]
+        # chi-square with one degree of freedom: 95% of the NIS should fall in [0.00098, 5.024]
+        res["wheel_filter_nis_in_95_band"] = float(np.mean((nis > 0.00098) & (nis < 5.024)))
+        res["wheel_filter_nis_mean"] = float(np.mean(nis))
+        h = est.h
+        res["lag_kalman_s"] = lag_seconds(np.array(w_true), np.array(w_kf), h)
+        res["lag_moving_average_s"] = lag_seconds(np.array(w_true), np.array(w_ma), h)
+        out[terrain] = res
+    out["estimator_us_per_sample"] = est_time / n_samples * 1e6
+    out["estimator_share_of_physics"] = est_time / phys_time
+    return out
+
+
+SUITES = {"physics": suite_physics, "estimator": suite_estimator}
+
+
+def _print(res: dict, indent: str) -> None:
+    for k, v in res.items():
+        if isinstance(v, dict):
+            print(f"{indent}{k}:")
+            _print(v, indent + "  ")
+        else:
+            print(f"{indent}{k:32s} {v:.4g}" if isinstance(v, float) else f"{indent}{k:32s} {v}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -172,8 +257,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"== {name}", flush=True)
         res = SUITES[name](repeats=args.repeats, substeps=args.substeps, kernel=args.kernel)
         results[name] = res
-        for k, v in res.items():
-            print(f"  {k:32s} {v:.4g}" if isinstance(v, float) else f"  {k:32s} {v}")
+        _print(res, "  ")
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
         print(f"wrote {args.json}")

@@ -36,6 +36,7 @@ import numpy as np  # noqa: E402
 
 from rvas_gym.estimation import Estimator, EstimatorConfig, MovingAverageDifferentiator  # noqa: E402
 from rvas_gym.estimation.forces import longitudinal_force  # noqa: E402
+from rvas_gym.estimation.metrics import lag_seconds  # noqa: E402
 from rvas_gym.estimation.kalman import TaylorKalmanFilter  # noqa: E402
 from rvas_gym.sensors import SensorSuite, default_config  # noqa: E402
 from rvas_gym.sim.motor import DCMotor  # noqa: E402
@@ -218,18 +219,6 @@ def section4(out: Path) -> str:
 
 
 # ------------------------------------------------------------------------------------ section 5
-def _lag(truth, est, h, max_lag=200):
-    """Delay (s) of ``est`` behind ``truth`` maximising their correlation (both 1-D)."""
-    a = truth - truth.mean()
-    b = est - est.mean()
-    best, best_k = -np.inf, 0
-    for k in range(0, max_lag):
-        c = np.dot(a[: len(a) - k], b[k:]) / max(len(a) - k, 1)
-        if c > best:
-            best, best_k = c, k
-    return best_k * h
-
-
 def section51(out: Path) -> tuple[str, dict]:
     _log("section 5.1: forward, stop, reverse")
     sensors = default_config("prototype")
@@ -263,10 +252,10 @@ def section51(out: Path) -> tuple[str, dict]:
     true_acc = np.gradient(d[:, 2], h)
     true_acc_s = np.convolve(true_acc, np.ones(5) / 5, mode="same")
     raw_v = np.gradient(d[:, 3], h)
-    lag_kf_v = _lag(d[:, 2], d[:, 5], h)
-    lag_ma_v = _lag(d[:, 2], d[:, 7], h)
-    lag_kf_a = _lag(true_acc_s, d[:, 6], h)
-    lag_ma_a = _lag(true_acc_s, d[:, 8], h)
+    lag_kf_v = lag_seconds(d[:, 2], d[:, 5], h)
+    lag_ma_v = lag_seconds(d[:, 2], d[:, 7], h)
+    lag_kf_a = lag_seconds(true_acc_s, d[:, 6], h)
+    lag_ma_a = lag_seconds(true_acc_s, d[:, 8], h)
     sel = t > 0.5
     rmse = lambda e: float(np.sqrt(np.mean(e[sel] ** 2)))
     fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
@@ -298,7 +287,7 @@ def section51(out: Path) -> tuple[str, dict]:
         "The prototype on flat pavement drives forward at 30% PWM for 3 s, brakes (5% reverse PWM) and "
         "stands until 5 s, and reverses at 30% PWM. Wheel 1's Hall encoder (1,496 counts/rev, 100 Hz) feeds the Kalman "
         "filter (A_est of size 4, angle measurement) and the moving average (40 samples for speed, 50 for "
-        "acceleration). Lags are the shifts that best align each estimate with the truth.",
+        "acceleration). Lags are the shifts that best align each estimate with the truth (least squares).",
         "",
         "| estimate | lag, speed (s) | lag, acceleration (s) | speed RMSE (rad/s) |",
         "|---|---|---|---|",

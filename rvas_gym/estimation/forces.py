@@ -10,6 +10,8 @@ in eq. (9), (18) and (19); the forms below are those equations rewritten in this
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from rvas_gym.vehicle import GRAVITY, DCMotorParams, VehicleParams
@@ -38,6 +40,13 @@ def dc_motor_torque(current, pwm_fraction, motor: DCMotorParams):
     return kt * i * np.abs(np.asarray(pwm_fraction, float))
 
 
+@functools.lru_cache(maxsize=16)
+def _static_terms(params: VehicleParams):
+    """Per-vehicle constants, computed once: preload torques, static loads and angles, ``I_p``."""
+    i_p = params.I_arm_y + params.m_arm * (0.5 * params.l_arm) ** 2 + params.m_w * params.l_arm**2
+    return params.arm_preload_torques(), params.static_wheel_loads(), params.theta_static, i_p
+
+
 def _arm_terms(params: VehicleParams, theta):
     th = np.asarray(theta, float)
     lever = params.l_arm * np.cos(th)
@@ -47,8 +56,8 @@ def _arm_terms(params: VehicleParams, theta):
 
 def suspension_torque(params: VehicleParams, theta, theta_dot):
     """Torque of the arm's spring, damper and preload on the arm (eq. 10 about the static angle), N m."""
-    return params.arm_preload_torques() - params.k_s * (np.asarray(theta, float) - params.theta_static) \
-        - params.c_d * np.asarray(theta_dot, float)
+    preload, _, theta_static, _ = _static_terms(params)
+    return preload - params.k_s * (np.asarray(theta, float) - theta_static) - params.c_d * np.asarray(theta_dot, float)
 
 
 def vertical_force_arm(params: VehicleParams, theta, theta_dot, theta_ddot, f_x, accel, drive_torque=None):
@@ -70,7 +79,7 @@ def vertical_force_arm(params: VehicleParams, theta, theta_dot, theta_ddot, f_x,
     """
     th, lever, lever_v, m_e = _arm_terms(params, theta)
     a = np.asarray(accel, float)
-    i_p = params.I_arm_y + params.m_arm * (0.5 * params.l_arm) ** 2 + params.m_w * params.l_arm**2
+    i_p = _static_terms(params)[3]
     num = (suspension_torque(params, th, theta_dot) - lever_v * np.asarray(f_x, float)
            + m_e * (lever_v * a[0] + lever * a[2]) - i_p * np.asarray(theta_ddot, float))
     if params.drive_reaction == "arm":

@@ -92,6 +92,7 @@ class TaylorKalmanFilter:
     def __init__(self, n: int, h: float, q: float, r: float, channels: int = 6, steady_state: bool = False,
                  x0=None, p0=100.0):
         self.A = taylor_transition(n, h)
+        self.A_T = np.ascontiguousarray(self.A.T)
         self.Q = white_noise_q(n, h, q)
         if not (math.isfinite(r) and r > 0):
             raise ValueError(f"measurement-noise variance r must be positive, got {r!r}")
@@ -123,9 +124,9 @@ class TaylorKalmanFilter:
         self.nis = np.full(m, np.nan)
 
     def predict(self) -> None:
-        self.x = self.x @ self.A.T
+        self.x = self.x @ self.A_T
         if not self.steady_state:
-            self.P = self.A @ self.P @ self.A.T + self.Q
+            self.P = self.A @ self.P @ self.A_T + self.Q
 
     def update(self, y) -> np.ndarray:
         """One step of eq. (15) with measurements ``y`` (shape ``(channels,)``, NaN = missing)."""
@@ -134,19 +135,22 @@ class TaylorKalmanFilter:
             raise ValueError(f"measurement must have shape ({self.m},), got {y.shape}")
         self.predict()
         ok = np.isfinite(y)
-        self.skipped += ~ok
+        if not ok.all():
+            self.skipped += ~ok
         innov = np.where(ok, y - self.x[:, 0], 0.0)
         if self.steady_state:
-            L = np.broadcast_to(self.L_ss[:, 0], (self.m, self.n))
             self.nis = np.where(ok, innov**2 / (self.P_ss[0, 0] + self.r), np.nan)
+            self.x = self.x + np.where(ok[:, None], self.L_ss[:, 0][None, :] * innov[:, None], 0.0)
+            return self.x
+        S = self.P[:, 0, 0] + self.r
+        L = self.P[:, :, 0] / S[:, None]
+        self.nis = np.where(ok, innov**2 / S, np.nan)
+        # with C = [1 0 ... 0]: P <- P - L (C P) = P - L P[0, :] (the standard form; equal to
+        # filterpy's Joseph form for this optimal gain up to rounding)
+        P_new = self.P - L[:, :, None] * self.P[:, None, 0, :]
+        if ok.all():
+            self.P = P_new
         else:
-            S = self.P[:, 0, 0] + self.r
-            L = self.P[:, :, 0] / S[:, None]
-            self.nis = np.where(ok, innov**2 / S, np.nan)
-            # Joseph form (as filterpy), channel by channel where a measurement arrived
-            KC = L[:, :, None] * self.C[0][None, None, :]
-            I_KC = np.eye(self.n)[None] - KC
-            P_new = I_KC @ self.P @ np.transpose(I_KC, (0, 2, 1)) + self.r * L[:, :, None] * L[:, None, :]
             self.P = np.where(ok[:, None, None], P_new, self.P)
         self.x = self.x + np.where(ok[:, None], L * innov[:, None], 0.0)
         return self.x

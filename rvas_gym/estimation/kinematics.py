@@ -13,6 +13,7 @@ filter (:class:`AttitudeFilter`).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -33,13 +34,22 @@ def wheel_centre_velocity(params: VehicleParams, v_body, omega_body, theta, thet
     :param theta_dot: arm rates, rad/s, shape (6,).
     """
     v = np.asarray(v_body, float)
-    w = np.asarray(omega_body, float)
+    wx, wy, wz = (float(c) for c in np.asarray(omega_body, float))
     th = np.asarray(theta, float)
     thd = np.asarray(theta_dot, float)
-    r_w = params.l_arm * np.stack([np.cos(th), np.zeros_like(th), -np.sin(th)], axis=1)
-    r = params.pivot_positions + r_w
-    vel = v[None, :] + np.cross(w[None, :], r) + np.cross(np.stack([np.zeros_like(thd), thd, np.zeros_like(thd)], 1), r_w)
-    return vel[:, 0], vel[:, 1]
+    piv = _pivots(params)
+    ox = params.l_arm * np.cos(th)
+    oz = -params.l_arm * np.sin(th)
+    rx, ry, rz = piv[:, 0] + ox, piv[:, 1], piv[:, 2] + oz
+    # v + omega x r + (0, theta_dot, 0) x r_w, written out
+    v_tx = v[0] + (wy * rz - wz * ry) + thd * oz
+    v_ty = v[1] + (wz * rx - wx * rz)
+    return v_tx, v_ty
+
+
+@functools.lru_cache(maxsize=16)
+def _pivots(params: VehicleParams) -> np.ndarray:
+    return params.pivot_positions
 
 
 def gravity_in_body(roll: float, pitch: float) -> np.ndarray:
