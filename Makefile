@@ -8,7 +8,7 @@ PIP    := $(VENV)/bin/pip
 TORCH_SPEC ?= torch==2.13.0
 STAMP  := $(VENV)/.installed
 
-.PHONY: install test demo bench assets clean
+.PHONY: install test demo bench paper assets clean
 
 install: $(STAMP)
 
@@ -27,6 +27,9 @@ demo: install
 
 bench: install
 	$(PY) scripts/benchmark.py
+
+paper: install
+	$(PY) scripts/reproduce_paper.py --out out/paper
 
 assets: install
 	$(PY) -m rvas_gym.sim.urdf

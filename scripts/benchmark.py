@@ -171,12 +171,14 @@ def _estimator_drive(terrain: str, seconds: float, seed: int = 0):
             # torque varying between about 0 and 40% of peak (the speed stays below the top speed),
             # then braking
             base = 0.2 + 0.2 * np.sin(0.6 * t) if t < 0.7 * seconds else -0.15
-            u = np.clip(base + np.array([-1, 1] * 3) * 0.12 * np.sin(0.3 * t), -1, 1)
+            u = np.clip(base + np.array([-1, 1] * 3) * 0.08 * np.sin(0.4 * t), -1, 1)
             t0 = time.perf_counter()
             truths = world.step_sampled(u, 2)
             physics_s = time.perf_counter() - t0
             for tr in truths:
                 yield tr, suite.sample(tr, u), physics_s / len(truths)
+            if not world.on_terrain() or abs(truths[-1].rpy[0]) > 1.0:
+                break  # off the edge or rolled over: the rest would not be a drive
     finally:
         world.close()
 
@@ -195,7 +197,7 @@ def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
     for terrain in ("flat", "rough", "offroad"):
         est = Estimator("rvas")
         ma = MovingAverageDifferentiator(est.h, 40, 50)
-        errs = {q: [] for q in quantities + ["velocity"]}
+        errs = {q: [] for q in quantities + ["velocity", "slip_ratio_above_1m_s"]}
         nis, w_true, w_kf, w_ma = [], [], [], []
         for k, (tr, reading, phys) in enumerate(_estimator_drive(terrain, seconds)):
             t0 = time.perf_counter()
@@ -209,6 +211,8 @@ def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
             for q in quantities:
                 errs[q].append(getattr(e, q) - getattr(tr, q))
             errs["velocity"].append(np.linalg.norm(e.velocity[:2] - tr.velocity[:2]))
+            if abs(tr.velocity[0]) > 1.0:  # away from the regularised slip of near-standstill
+                errs["slip_ratio_above_1m_s"].append(e.slip_ratio - tr.slip_ratio)
             nis.append(est.wheel_kf.nis)
             w_true.append(tr.wheel_rate[0])
             w_kf.append(e.wheel_rate[0])

@@ -44,3 +44,31 @@ def test_render_gives_an_rgb_frame_of_the_vehicle():
     # the orange chassis is in the picture
     orange = (img[..., 0] > 180) & (img[..., 1] > 90) & (img[..., 1] < 170) & (img[..., 2] < 60)
     assert orange.sum() > 100
+
+
+def test_reproduce_paper_writes_its_report(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce_paper.py"), "--out", str(tmp_path),
+                        "--runs", "1"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    report = (tmp_path / "report.md").read_text()
+    for heading in ("scenario 1", "scenarios 2-5", "Section 5.1", "Section 5.2", "Section 5.3"):
+        assert heading in report
+    for size, paper in ((3, "1.0"), (10, "0.25")):
+        assert f"| {size} | " in report and paper in report
+    for fig in ("fig09_scenario1_wheel_states.png", "fig10_scenario1_force.png", "fig11_step_sizes.png",
+                "fig13_states.png", "fig15_18_slip.png", "fig20_kt.png"):
+        assert (tmp_path / fig).stat().st_size > 10_000
+
+
+def test_estimator_suite_reports_every_quantity():
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import benchmark
+
+    res = benchmark.suite_estimator(seconds=3.0)
+    for terrain in ("flat", "rough", "offroad"):
+        for q in ("slip_ratio", "slip_angle", "longitudinal_force", "lateral_force", "vertical_force", "velocity"):
+            assert np.isfinite(res[terrain][q]["rmse"])
+        assert 0.0 <= res[terrain]["wheel_filter_nis_in_95_band"] <= 1.0
+        # the paper's claim, at equal noise: the Kalman filter lags the moving average by far less
+        assert res[terrain]["lag_kalman_s"] * 2 <= res[terrain]["lag_moving_average_s"]
+    assert res["estimator_share_of_physics"] > 0

@@ -460,6 +460,14 @@ class World:
             angular_velocity=rot.T @ np.asarray(ang),
         )
 
+    def on_terrain(self, margin: float | None = None) -> bool:
+        """Whether the chassis is over the terrain, at least ``margin`` (default: the vehicle's
+        length) from its edge."""
+        self._require_open()
+        m = self.params.body_size[0] if margin is None else margin
+        x, y, _ = self._client.getBasePositionAndOrientation(self.body)[0]
+        return self.terrain.contains(x, y, margin=m)
+
     # ------------------------------------------------------------------ rendering
     def render(self, width: int = 640, height: int = 480, distance: float | None = None,
                yaw_deg: float = 35.0, pitch_deg: float = -25.0) -> np.ndarray:
