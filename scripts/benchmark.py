@@ -186,7 +186,7 @@ def _estimator_drive(terrain: str, seconds: float, seed: int = 0):
 def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seconds: float = 20.0) -> dict:
     """Estimation accuracy against ground truth on flat, rough and offroad drives, the wheel filter's
     consistency, its lag against the moving average, and the estimator's cost per control step."""
-    from rvas_gym.estimation import Estimator, MovingAverageDifferentiator
+    from rvas_gym.estimation import Estimator, EstimatorConfig, MovingAverageDifferentiator
     from rvas_gym.estimation.metrics import error_stats, lag_seconds
     from rvas_gym.vehicle import RVAS
 
@@ -196,6 +196,9 @@ def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
     n_samples = 0
     for terrain in ("flat", "rough", "offroad"):
         est = Estimator("rvas")
+        # the other vertical-force form (eq. 17-18), for the choice of the default (eq. 19)
+        est_avg = Estimator("rvas", config=EstimatorConfig(vertical_method="averaged"))
+        fz_avg_err = []
         ma = MovingAverageDifferentiator(est.h, 40, 50)
         errs = {q: [] for q in quantities + ["velocity", "slip_ratio_above_1m_s"]}
         nis, w_true, w_kf, w_ma = [], [], [], []
@@ -206,8 +209,10 @@ def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
             phys_time += phys
             n_samples += 1
             v_ma, _ = ma.update(reading.encoder_counts * 2 * np.pi / est.sensors.counts_per_rev)
+            e_avg = est_avg.update(reading)
             if tr.time < 1.0:
                 continue  # start-up
+            fz_avg_err.append(e_avg.vertical_force - tr.vertical_force)
             for q in quantities:
                 errs[q].append(getattr(e, q) - getattr(tr, q))
             errs["velocity"].append(np.linalg.norm(e.velocity[:2] - tr.velocity[:2]))
@@ -218,6 +223,7 @@ def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
             w_kf.append(e.wheel_rate[0])
             w_ma.append(v_ma[0])
         res = {q: error_stats(v) for q, v in errs.items()}
+        res["vertical_force_averaged_eq17"] = error_stats(fz_avg_err)
         nis = np.asarray(nis).ravel()
         nis = nis[np.isfinite(nis)]
         # chi-square with one degree of freedom: 95% of the NIS should fall in [0.00098, 5.024]

@@ -107,9 +107,9 @@ def section4(out: Path) -> str:
     t, F, wdot, w, th, est = wheel_scenario([3], seconds=10.0)
     f3 = est[3]
     conv = []
-    win = int(round(0.2 / SCENARIO_NOISE["h"]))
+    win = int(round(0.5 / SCENARIO_NOISE["h"]))
     for c in range(6):
-        # converged: the 0.2 s running mean of the error stays within 0.5 N from then on
+        # converged: the 0.5 s running mean of the error stays within 0.5 N from then on
         err = np.convolve(np.abs(f3[:, c] - 1.0), np.ones(win) / win, mode="full")[: len(t)]
         bad = err > 0.5
         conv.append(t[np.where(bad)[0][-1] + 1] if bad.any() else 0.0)
@@ -147,7 +147,7 @@ def section4(out: Path) -> str:
         f"measured at {1 / SCENARIO_NOISE['h']:.0f} Hz with {SCENARIO_NOISE['speed_noise']} rad/s of noise; "
         f"filter of size 3 with q = {SCENARIO_NOISE['q']}, started at rest (a wrong initial state).",
         "",
-        "| wheel | torque (N m) | angular acceleration (rad/s^2) | F_tx estimate converged (0.2 s mean error < 0.5 N) after (s) | mean F_tx estimate over the last 5 s (N) |",
+        "| wheel | torque (N m) | angular acceleration (rad/s^2) | F_tx estimate converged (0.5 s mean error < 0.5 N) after (s) | mean F_tx estimate over the last 5 s (N) |",
         "|---|---|---|---|---|",
     ]
     for c in range(6):

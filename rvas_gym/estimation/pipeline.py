@@ -15,8 +15,12 @@ Per sensor sample (:meth:`Estimator.update`):
    IMU fused with the ground-speed sensor, then the wheel-centre velocities.
 4. **Slip** (eq. 2): slip ratio and angle with the simulator's regularisation: denominators are
    floored at the tire's ``v_eps`` so both stay finite and tend to 0 at standstill.
-5. **Vertical force**: eq. (19) (``vertical_method="arm"``, the default, chosen by measured accuracy:
-   ``scripts/benchmark.py --suite estimator``) or eq. (17)-(18) (``"averaged"``).
+5. **Vertical force**: eq. (19) (``vertical_method="arm"``, the default) or eq. (17)-(18)
+   (``"averaged"``). Measured (``scripts/benchmark.py --suite estimator``, 20 s drives): RMSE
+   388 N (eq. 19) against 638 N (eq. 17-18) on ``rough`` and 378 against 630 on ``offroad``, where
+   the arm's own dynamics matter; on ``flat`` the averaged form wins, 26 N against 156 N (there
+   the arm hardly moves and eq. 19's arm-acceleration term is mostly noise). The default follows
+   the rough terrain the tasks drive on.
 6. **Lateral force** (eq. 20-23): cornering stiffness by recursive least squares, then
    ``F_y = C_alpha alpha``; :attr:`EstimatedState.low_slip` flags eq. (20)'s regime.
 
