@@ -149,6 +149,9 @@ class World:
         if seed is not None and not isinstance(seed, (int, np.integer)):
             raise ValueError(f"seed must be an int or None, got {seed!r}")
         self._contact_math, self.kernel = _select_kernel(kernel)
+        if gui and not os.environ.get("DISPLAY") and os.name != "nt" and not os.environ.get("WAYLAND_DISPLAY"):
+            raise ValueError("gui=True needs a display, and DISPLAY is not set (headless: use rendering to "
+                             "arrays instead, World.render or render_mode='rgb_array')")
         self.gui = bool(gui)
         self.fixed_base = bool(fixed_base)
         self.settle_time = float(settle_time)
@@ -459,6 +462,35 @@ class World:
             acceleration=rot.T @ accel_world,
             angular_velocity=rot.T @ np.asarray(ang),
         )
+
+    _RETUNABLE = ("m_s", "I_x", "I_y", "I_z", "motor", "tire", "k_s", "c_d", "drive_reaction", "notes", "name")
+
+    def set_vehicle_params(self, params: VehicleParams) -> None:
+        """Swap in parameters that differ from the current ones only in the chassis's mass and
+        inertia, the motor, the tire, the suspension's ``k_s`` and ``c_d`` or the drive reaction (a
+        domain-randomisation step: the URDF's geometry stays). Preloads follow the new mass.
+        Takes effect at the next physics step."""
+        self._require_open()
+        if not isinstance(params, VehicleParams):
+            raise ValueError(f"params must be VehicleParams, got {type(params).__name__}")
+        for f in VehicleParams.__dataclass_fields__:
+            if f not in self._RETUNABLE and getattr(params, f) != getattr(self.params, f):
+                raise ValueError(f"set_vehicle_params cannot change {f!r} (it is in the URDF's geometry); build a new World")
+        self.params = params
+        self.motor = make_motor(params.motor)
+        P = kernel.pack_params(params, self.physics_dt, self.rays_per_wheel)
+        t = self.terrain
+        kernel.set_grid(P, t.x0, t.y0, t.resolution, t.mu.shape[1], t.mu.shape[0])
+        self._P = P
+        self._client.changeDynamics(self.body, -1, mass=params.m_s,
+                                    localInertiaDiagonal=[params.I_x, params.I_y, params.I_z])
+
+    def set_friction_scale(self, scale: float) -> None:
+        """Multiply the terrain's friction map by ``scale`` (until the next terrain change)."""
+        self._require_open()
+        if not (math.isfinite(scale) and 0.05 <= scale <= 3.0):
+            raise ValueError(f"friction scale must lie in [0.05, 3], got {scale!r}")
+        self._mu_map = array("d", (self.terrain.mu * scale).ravel())
 
     def on_terrain(self, margin: float | None = None) -> bool:
         """Whether the chassis is over the terrain, at least ``margin`` (default: the vehicle's

@@ -1,0 +1,164 @@
+"""Torque distribution for six skid-steered wheels: the friction-circle allocation and its upper
+layer, shared by the controllers in :mod:`agents` and the environments' residual action mode.
+
+After K. Yi et al.'s torque distribution for six-wheeled vehicles using each wheel's friction
+circle (the paper's ref. [9]):
+
+* **Upper layer** (:class:`UpperLayer`): PI controllers on body speed and yaw rate give the
+  desired total longitudinal force ``F_x,des`` and yaw moment ``M_z,des``.
+* **Lower layer** (:func:`allocate`): wheel forces ``F_xi`` that meet both,
+  ``sum F_xi = F_x,des`` and ``sum -y_i F_xi = M_z,des`` (``y_i = +-t_w``), while minimising the
+  tyre workload ``sum (F_xi / (mu F_zi))^2`` subject to each wheel's friction circle
+  ``|F_xi| <= sqrt((mu F_zi)^2 - F_yi^2)`` and the motor limit ``|F_xi| <= T_max / R``. Without an
+  active bound this is the weighted minimum-norm solution in closed form; with one, a small
+  bounded least-squares problem (:func:`scipy.optimize.lsq_linear`) that keeps the bounds and
+  meets the two targets as closely as they allow.
+* Torques: ``T_i = R F_xi + J_w omega_dot_i`` (eq. 1).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import lsq_linear
+
+from rvas_gym.vehicle import DCMotorParams, VehicleParams
+
+
+def allocation_matrix(params: VehicleParams) -> np.ndarray:
+    """Rows: total longitudinal force and yaw moment of the six wheel forces (``2 x 6``)."""
+    y = params.pivot_positions[:, 1]
+    return np.stack([np.ones(6), -y])
+
+
+def force_bounds(params: VehicleParams, mu, f_z, f_y) -> np.ndarray:
+    """Per-wheel bound on ``|F_x|``: the friction circle's remainder and the motor's limit, N."""
+    circle = np.sqrt(np.maximum((np.asarray(mu) * np.maximum(f_z, 0.0)) ** 2 - np.asarray(f_y) ** 2, 0.0))
+    return np.minimum(circle, peak_torque(params) / params.R)
+
+
+def peak_torque(params: VehicleParams) -> float:
+    """The motor's peak torque at the wheel, N m (for the DC motor: at stall, full duty)."""
+    m = params.motor
+    if isinstance(m, DCMotorParams):
+        return m.kt_stall_nm_a * m.i_stall_a
+    return m.max_torque_nm
+
+
+def allocate(params: VehicleParams, fx_des: float, mz_des: float, mu, f_z, f_y) -> tuple[np.ndarray, bool]:
+    """Lower layer: wheel forces meeting ``(F_x,des, M_z,des)`` at minimum tyre workload.
+
+    :returns: ``(F_x per wheel, constrained)``; ``constrained`` is True when a bound was active
+        (then the targets are met as closely as the bounds allow, force first).
+    """
+    A = allocation_matrix(params)
+    b = np.array([fx_des, mz_des], float)
+    cap = np.maximum(np.asarray(mu, float) * np.maximum(np.asarray(f_z, float), 1.0), 1.0)
+    w_inv = cap**2  # W^-1 with W = diag(1 / (mu F_z)^2)
+    # closed form: F = W^-1 A^T (A W^-1 A^T)^-1 b
+    M = (A * w_inv) @ A.T
+    f = w_inv * (A.T @ np.linalg.solve(M, b))
+    bound = force_bounds(params, mu, f_z, f_y)
+    if np.all(np.abs(f) <= bound + 1e-9):
+        return f, False
+    # bounded: min rho |A F - b|^2 + |F / (mu F_z)|^2, lo <= F <= hi (targets dominate, scaled)
+    scale = np.array([1.0, 1.0 / max(params.t_w, 1e-3)])
+    rho = 1e3
+    G = np.vstack([math.sqrt(rho) * (A * scale[:, None]) / cap.mean(), np.diag(1.0 / cap)])
+    h = np.concatenate([math.sqrt(rho) * b * scale / cap.mean(), np.zeros(6)])
+    res = lsq_linear(G, h, bounds=(-bound - 1e-9, bound + 1e-9), method="bvls")
+    return np.clip(res.x, -bound, bound), True
+
+
+class UpperLayer:
+    """PI speed and yaw-rate controllers giving ``(F_x,des, M_z,des)``.
+
+    Gains are set from the vehicle's mass and yaw inertia so that the closed loops have time
+    constants of about ``tau_v`` and ``tau_r`` seconds.
+    """
+
+    def __init__(self, params: VehicleParams, dt: float, tau_v: float = 0.5, tau_r: float = 0.3,
+                 ki_ratio: float = 0.5):
+        self.params = params
+        self.dt = dt
+        m = params.m_total
+        # yaw inertia of the whole vehicle about its c.g. (chassis plus wheels and arms as points)
+        c = params.wheel_centres_static()
+        i_z = params.I_z + (params.m_w + params.m_arm) * float(np.sum(c[:, 0] ** 2 + c[:, 1] ** 2))
+        self.kp_v, self.ki_v = m / tau_v, ki_ratio * m / tau_v**2
+        self.kp_r, self.ki_r = i_z / tau_r, ki_ratio * i_z / tau_r**2
+        self.f_max = 6 * peak_torque(params) / params.R
+        self.m_max = self.f_max * params.t_w
+        self.reset()
+
+    def reset(self) -> None:
+        self.i_v = 0.0
+        self.i_r = 0.0
+
+    def __call__(self, v_cmd: float, r_cmd: float, v: float, r: float) -> tuple[float, float]:
+        ev, er = v_cmd - v, r_cmd - r
+        fx = self.kp_v * ev + self.ki_v * self.i_v
+        mz = self.kp_r * er + self.ki_r * self.i_r
+        # integrate only while not saturated (anti-windup)
+        if abs(fx) < self.f_max:
+            self.i_v += ev * self.dt
+        if abs(mz) < self.m_max:
+            self.i_r += er * self.dt
+        return float(np.clip(fx, -self.f_max, self.f_max)), float(np.clip(mz, -self.m_max, self.m_max))
+
+
+def torques_from_forces(params: VehicleParams, f_x, omega_dot) -> np.ndarray:
+    """``T_i = R F_xi + J_w omega_dot_i`` (eq. 1), N m."""
+    return params.R * np.asarray(f_x, float) + params.J_w * np.asarray(omega_dot, float)
+
+
+def command_from_torques(params: VehicleParams, torques) -> np.ndarray:
+    """Normalised motor commands in ``[-1, 1]`` for wheel torques (a fraction of the peak torque)."""
+    return np.clip(np.asarray(torques, float) / peak_torque(params), -1.0, 1.0)
+
+
+class FrictionCircleAllocator:
+    """Upper plus lower layer: ``(commands, velocities, loads, ...) -> normalised wheel commands``.
+
+    :param mu_nominal: the friction coefficient assumed (the paper estimates none).
+    :param online_mu: also estimate ``mu`` online per wheel from the peak force utilisation
+        ``|F| / F_z`` seen while the wheel slips (``|slip ratio| > 0.08``), forgetting toward the
+        nominal value with time constant 5 s, and use ``min(nominal, estimate)``.
+    """
+
+    def __init__(self, params: VehicleParams, dt: float, mu_nominal: float = 0.8, online_mu: bool = False):
+        self.params = params
+        self.dt = dt
+        self.mu_nominal = float(mu_nominal)
+        self.online_mu = bool(online_mu)
+        self.upper = UpperLayer(params, dt)
+        self.reset()
+
+    def reset(self) -> None:
+        self.upper.reset()
+        self.mu = np.full(6, self.mu_nominal)
+        self.constrained = False
+
+    def update_mu(self, slip, f_x, f_y, f_z) -> np.ndarray:
+        if not self.online_mu:
+            return self.mu
+        util = np.hypot(f_x, f_y) / np.maximum(f_z, 1.0)
+        slipping = np.abs(slip) > 0.08
+        k = self.dt / 5.0
+        self.mu = self.mu + k * (self.mu_nominal - self.mu)  # forget toward nominal
+        self.mu = np.where(slipping, np.minimum(self.mu, np.maximum(util, 0.05)), self.mu)
+        return self.mu
+
+    def __call__(self, v_cmd, r_cmd, v, r, slip, f_x, f_y, f_z, omega_dot) -> np.ndarray:
+        mu = self.update_mu(slip, f_x, f_y, f_z)
+        fx_des, mz_des = self.upper(v_cmd, r_cmd, v, r)
+        fx, self.constrained = allocate(self.params, fx_des, mz_des, mu, f_z, f_y)
+        return command_from_torques(self.params, torques_from_forces(self.params, fx, omega_dot))
+
+
+def equal_side_forces(params: VehicleParams, fx_des: float, mz_des: float) -> np.ndarray:
+    """Equal force on every wheel of a side: ``F_des/6 -+ M_z,des/(6 t_w)`` (left, right)."""
+    left = fx_des / 6 - mz_des / (6 * params.t_w)
+    right = fx_des / 6 + mz_des / (6 * params.t_w)
+    return np.array([left, right] * 3)

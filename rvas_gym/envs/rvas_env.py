@@ -1,0 +1,404 @@
+"""The RVAS Gymnasium environment: torque distribution over six skid-steered wheels."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from rvas_gym.control import FrictionCircleAllocator, peak_torque
+from rvas_gym.envs import observations as obs_mod
+from rvas_gym.envs import tasks as task_mod
+from rvas_gym.estimation import Estimator, EstimatorConfig
+from rvas_gym.sensors import SensorSuite, default_config
+from rvas_gym.sim.terrain import TerrainSpec, as_spec
+from rvas_gym.sim.world import World
+from rvas_gym.vehicle import DCMotorParams, IdealMotorParams, VehicleParams, get_vehicle
+
+_DEFAULTS: dict[str, Any] = {
+    "task": "general",
+    "vehicle": "rvas",
+    "terrain": None,
+    "obs_mode": "estimated",
+    "privileged": False,
+    "action_mode": "torque",
+    "residual_scale": 0.3,
+    "sensor_noise": 1.0,
+    "estimator": None,
+    "domain_randomization": False,
+    "control_hz": 50.0,
+    "physics_hz": 500.0,
+    "sensor_hz": 100.0,
+    "render_mode": None,
+    "render_size": (480, 360),
+}
+
+
+def default_config_dict() -> dict[str, Any]:
+    """Every constructor argument and its default, in one place (HighwayEnv's ``default_config``)."""
+    return dict(_DEFAULTS)
+
+
+class RVASEnv(gym.Env):
+    """
+    ## Description
+
+    A six-wheeled robotic vehicle with articulated suspension and in-wheel motors (the paper's
+    RVAS, Table 1) drives on seeded terrain in PyBullet, with Fiala tires. The agent distributes
+    torque over the six wheels (skid steering: no steered wheel) to track a commanded body speed
+    and yaw rate. It observes what a real vehicle could know: the output of the paper's six-part
+    state estimator fed by noisy sensors, not the simulator's ground truth.
+
+    Registered ids (``gym.make(id, **kwargs)``):
+
+    | id | task | terrain | episode |
+    |---|---|---|---|
+    | ``RVAS-v0`` | speed and yaw-rate commands, turns in place included | ``offroad`` (rough, mixed friction) | 1,000 steps (20 s) |
+    | ``RVAS-Traction-v0`` | straight-line speed commands | ``offroad``, ``split_mu`` or ``slope``, drawn per episode | 1,000 steps (20 s) |
+    | ``RVAS-SkidSteer-v0`` | aggressive yaw-rate commands at low speed | flat, mu 0.8 or 0.3, drawn per episode | 750 steps (15 s) |
+
+    ## Action space
+
+    ``Box(-1, 1, (6,), float32)``, one entry per wheel in the order FL, FR, ML, MR, RL, RR.
+
+    | action_mode | meaning of a_i | unit |
+    |---|---|---|
+    | ``"torque"`` (default) | wheel torque as a fraction of the motor's peak torque (RVAS: 600 N m); for the prototype the signed PWM duty pwm/255 | - |
+    | ``"residual"`` | a correction added to the friction-circle heuristic's command (``rvas_gym.control``), times ``residual_scale`` (0.3), then clipped to [-1, 1] | - |
+
+    Values outside [-1, 1] are clipped (counted in ``info["clipped_actions"]``); NaN or infinite
+    actions raise ``ValueError``.
+
+    ## Observation space
+
+    ``obs_mode="estimated"`` (default) and ``"ground_truth"``: ``Box(-10, 10, (57,), float32)``,
+    the same vector from the estimator or from the simulator's truth. Each entry is divided by the
+    scale given (``rvas_gym.envs.observations.scales``) and clipped to +-10:
+
+    | index | observation | scale (RVAS) | unit |
+    |---|---|---|---|
+    | 0-5 | wheel spin rate omega | top wheel speed, 20 | rad/s |
+    | 6-11 | wheel acceleration omega_dot | 200 | rad/s^2 |
+    | 12-17 | slip ratio (eq. 2) | 1 | - |
+    | 18-23 | slip angle (eq. 2) | 1 | rad |
+    | 24-29 | longitudinal tire force F_x (eq. 16) | mean static wheel load, 2,403 | N |
+    | 30-35 | lateral tire force F_y (eq. 20) | 2,403 | N |
+    | 36-41 | vertical tire force F_z (eq. 19) | 2,403 | N |
+    | 42-43 | body velocity v_x, v_y (body frame) | top speed, 6.2 | m/s |
+    | 44-46 | body rates (roll, pitch, yaw) | 1 | rad/s |
+    | 47-48 | roll, pitch | 0.5 | rad |
+    | 49-50 | command: speed, yaw rate | 6.2, 1 | m/s, rad/s |
+    | 51-56 | previous action | 1 | - |
+
+    ``obs_mode="raw_sensors"``: ``Box(-10, 10, (34,), float32)``: encoder speed (6, count
+    difference over the step), motor current (6), arm deflection from static (6, scale 0.1 rad),
+    accelerometer (3, scale g), gyro (3), latest ground-speed sample (2), command (2), previous
+    action (6).
+
+    ``privileged=True`` makes the observation ``Dict(policy=<the above>, critic=Box(63))``: the
+    critic part is the ground-truth vector plus the true friction coefficient under each wheel (an
+    asymmetric actor-critic's privileged information).
+
+    ## Rewards
+
+    The reward is the sum of these terms, each also in ``info`` as ``reward_<name>``; weights in
+    ``rvas_gym.envs.tasks.REWARD_WEIGHTS``, computed from the ground truth:
+
+    - ``speed``: ``1.0 * exp(-((v_x - v_cmd) / 0.5)^2)`` (0.5 m/s times the vehicle's scale);
+    - ``yaw_rate``: ``0.5 * exp(-((r - r_cmd) / 0.3)^2)``;
+    - ``slip``: ``-2.0 * mean(slip_ratio^2)``;
+    - ``energy``: ``-0.2 * (drive power drawn) / (six motors' peak power)``;
+    - ``action_rate``: ``-0.1 * mean((a - a_prev)^2)``;
+    - ``rollover``: ``-10`` on the step the vehicle rolls over.
+
+    ## Starting state
+
+    The vehicle starts at rest on its suspension, 10 m in from the terrain's -x edge, heading +x;
+    the terrain, the commands, the sensors' noise and (if enabled) the domain randomisation are
+    drawn from ``reset(seed=...)``.
+
+    ## Episode end
+
+    Terminates when the vehicle rolls over (roll or pitch beyond 1 rad) or leaves the terrain (its
+    c.g. within one body length of an edge). Truncates at ``max_episode_steps`` (the registration's
+    ``TimeLimit``).
+
+    ## Arguments
+
+    ``gym.make(id, **kwargs)`` with:
+
+    | argument | default | meaning |
+    |---|---|---|
+    | ``vehicle`` | ``"rvas"`` | ``"rvas"``, ``"prototype"`` or ``VehicleParams`` |
+    | ``terrain`` | the task's | a kind name, ``TerrainSpec`` or dict, fixed for every episode |
+    | ``obs_mode`` | ``"estimated"`` | ``"estimated"``, ``"ground_truth"``, ``"raw_sensors"`` |
+    | ``privileged`` | ``False`` | add the critic's ground-truth vector (Dict observation) |
+    | ``action_mode`` | ``"torque"`` | ``"torque"`` or ``"residual"`` |
+    | ``residual_scale`` | 0.3 | size of the residual correction |
+    | ``sensor_noise`` | 1.0 | scale of every sensor noise (0: ideal sensors) |
+    | ``estimator`` | ``None`` | ``EstimatorConfig`` fields as a dict (Kalman order, steady state, ...) |
+    | ``domain_randomization`` | ``False`` | ``True`` or a dict of ranges: ``mass`` (+-10%), ``mu`` (+-20%), ``motor`` (+-10%), ``sensor_noise`` (0.5-1.5) |
+    | ``control_hz`` | 50 | control rate (``env.unwrapped.dt = 1 / control_hz``) |
+    | ``physics_hz`` | 500 | physics rate; must be a multiple of ``control_hz`` |
+    | ``sensor_hz`` | 100 | sensor and estimator rate; must divide ``physics_hz`` and be a multiple of ``control_hz`` |
+    | ``render_mode`` | ``None`` | ``"human"`` (PyBullet GUI) or ``"rgb_array"`` (``render_size`` frames, headless) |
+
+    Unknown arguments raise ``TypeError`` listing the valid ones.
+
+    ## Info
+
+    ``truth`` and ``estimate`` (dicts of arrays with the ``TruthState`` field names), every
+    ``reward_*`` term, ``command`` (speed, yaw rate), ``clipped_actions``, ``step``.
+
+    ## Version history
+
+    - v0: first version.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+
+    def __init__(self, **kwargs):
+        unknown = sorted(set(kwargs) - set(_DEFAULTS))
+        if unknown:
+            raise TypeError(f"unknown argument(s) {unknown} for RVASEnv; valid: {sorted(_DEFAULTS)}")
+        cfg = {**_DEFAULTS, **kwargs}
+        if cfg["task"] not in task_mod.TASKS:
+            raise ValueError(f"unknown task {cfg['task']!r}; choose one of {sorted(task_mod.TASKS)}")
+        self.task = task_mod.TASKS[cfg["task"]]
+        self.params: VehicleParams = get_vehicle(cfg["vehicle"])
+        self._base_params = self.params
+        if cfg["obs_mode"] not in ("estimated", "ground_truth", "raw_sensors"):
+            raise ValueError(f"obs_mode must be 'estimated', 'ground_truth' or 'raw_sensors', got {cfg['obs_mode']!r}")
+        if cfg["action_mode"] not in ("torque", "residual"):
+            raise ValueError(f"action_mode must be 'torque' or 'residual', got {cfg['action_mode']!r}")
+        if cfg["render_mode"] not in (None, "human", "rgb_array"):
+            raise ValueError(f"render_mode must be None, 'human' or 'rgb_array', got {cfg['render_mode']!r}")
+        for key in ("control_hz", "physics_hz", "sensor_hz", "sensor_noise", "residual_scale"):
+            v = cfg[key]
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{key} must be a finite number >= 0, got {v!r}")
+        ctrl, phys, sens = float(cfg["control_hz"]), float(cfg["physics_hz"]), float(cfg["sensor_hz"])
+        if ctrl <= 0 or phys <= 0 or sens <= 0:
+            raise ValueError("control_hz, physics_hz and sensor_hz must be positive")
+        spp = sens / ctrl
+        if abs(spp - round(spp)) > 1e-9 or round(spp) < 1 or abs(phys / sens - round(phys / sens)) > 1e-9:
+            raise ValueError(f"sensor_hz={sens} must be a multiple of control_hz={ctrl} and divide physics_hz={phys}")
+        self.samples_per_step = int(round(spp))
+        self.obs_mode = cfg["obs_mode"]
+        self.privileged = bool(cfg["privileged"])
+        self.action_mode = cfg["action_mode"]
+        self.residual_scale = float(cfg["residual_scale"])
+        self.sensor_noise = float(cfg["sensor_noise"])
+        self.render_mode = cfg["render_mode"]
+        self.render_size = tuple(cfg["render_size"])
+        est_opts = cfg["estimator"] or {}
+        if not isinstance(est_opts, dict):
+            raise ValueError("estimator must be a dict of EstimatorConfig fields")
+        try:
+            self.estimator_config = EstimatorConfig(**est_opts)
+        except TypeError as e:
+            raise ValueError(f"invalid estimator options {est_opts}: {e}") from None
+        self.dr = self._parse_dr(cfg["domain_randomization"])
+        self._fixed_terrain = None if cfg["terrain"] is None else (
+            TerrainSpec(cfg["terrain"], scale=self.params.terrain_scale) if isinstance(cfg["terrain"], str)
+            else as_spec(cfg["terrain"]))
+        self.sensor_config = default_config(self.params, rate_hz=sens, noise_scale=self.sensor_noise,
+                                            ground_speed_rate_hz=min(10.0, sens))
+        # spaces
+        if self.obs_mode == "raw_sensors":
+            self._obs = obs_mod.RawSensorObservation(self.params, self.sensor_config.counts_per_rev, 1.0 / ctrl)
+        else:
+            self._obs = obs_mod.StateObservation(self.params)
+        self._critic = obs_mod.StateObservation(self.params)
+        policy_space = spaces.Box(-obs_mod.OBS_CLIP, obs_mod.OBS_CLIP, (self._obs.size,), np.float32)
+        if self.privileged:
+            self.observation_space = spaces.Dict({
+                "policy": policy_space,
+                "critic": spaces.Box(-obs_mod.OBS_CLIP, obs_mod.OBS_CLIP, (obs_mod.STATE_SIZE + 6,), np.float32),
+            })
+        else:
+            self.observation_space = policy_space
+        self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
+        self.dt = 1.0 / ctrl
+        self.v_top = obs_mod.top_speed(self.params) * self.params.R
+        self.peak_power = 6 * peak_torque(self.params) * obs_mod.top_speed(self.params)
+        self.speed_sigma = task_mod.SPEED_SIGMA * self.params.terrain_scale
+        # the world (built now so that errors surface at gym.make)
+        rng = np.random.default_rng(0)
+        terrain = self._fixed_terrain or task_mod.terrain_for(self.task, rng, self.params.terrain_scale)
+        self.world = World(self.params, terrain, seed=0, physics_dt=1.0 / phys, control_dt=1.0 / ctrl,
+                           gui=self.render_mode == "human", settle_time=0.5)
+        self.sensors = SensorSuite(self.params, self.sensor_config, seed=0)
+        self.estimator = Estimator(self.params, self.sensor_config, self.estimator_config)
+        self.heuristic = FrictionCircleAllocator(self.params, self.dt)
+        self._needs_reset = True
+        self._closed = False
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _parse_dr(dr) -> dict[str, tuple[float, float]] | None:
+        defaults = {"mass": (0.9, 1.1), "mu": (0.8, 1.2), "motor": (0.9, 1.1), "sensor_noise": (0.5, 1.5)}
+        if dr is False or dr is None:
+            return None
+        if dr is True:
+            return defaults
+        if isinstance(dr, dict):
+            bad = set(dr) - set(defaults)
+            if bad:
+                raise ValueError(f"unknown domain_randomization key(s) {sorted(bad)}; valid: {sorted(defaults)}")
+            out = dict(defaults)
+            for k, v in dr.items():
+                lo, hi = (float(x) for x in v)
+                if not (0 < lo <= hi):
+                    raise ValueError(f"domain_randomization[{k!r}] must be a range 0 < lo <= hi, got {v!r}")
+                out[k] = (lo, hi)
+            return out
+        raise ValueError(f"domain_randomization must be a bool or a dict, got {dr!r}")
+
+    def _randomise(self, rng: np.random.Generator) -> None:
+        base = self._base_params
+        if self.dr is None:
+            if self.params is not base:
+                self.params = base
+                self.world.set_vehicle_params(base)
+            return
+        m = rng.uniform(*self.dr["mass"])
+        k = rng.uniform(*self.dr["motor"])
+        motor = base.motor
+        if isinstance(motor, IdealMotorParams):
+            motor = dataclasses.replace(motor, max_torque_nm=motor.max_torque_nm * k, max_power_w=motor.max_power_w * k)
+        elif isinstance(motor, DCMotorParams):
+            motor = dataclasses.replace(motor, kt_rated_nm_a=motor.kt_rated_nm_a * k, kt_stall_nm_a=motor.kt_stall_nm_a * k)
+        self.params = base.replace(m_s=base.m_s * m, I_x=base.I_x * m, I_y=base.I_y * m, I_z=base.I_z * m, motor=motor)
+        self.world.set_vehicle_params(self.params)
+        self.world.set_friction_scale(float(rng.uniform(*self.dr["mu"])))
+        self._noise_scale = self.sensor_noise * float(rng.uniform(*self.dr["sensor_noise"]))
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if self._closed:
+            raise RuntimeError("reset() called on a closed RVASEnv")
+        super().reset(seed=seed)
+        rng = self.np_random
+        sub = rng.integers(0, 2**31 - 1, size=4)
+        terrain = self._fixed_terrain or task_mod.terrain_for(self.task, np.random.default_rng(sub[0]),
+                                                                self.params.terrain_scale)
+        self.world.reset(seed=int(sub[0]), terrain=terrain)
+        self._noise_scale = self.sensor_noise
+        self._randomise(np.random.default_rng(sub[3]))
+        if self.dr is not None:
+            # settle again on the randomised vehicle
+            for _ in range(int(0.3 / self.world.physics_dt)):
+                self.world._substep()
+        cfg = self.sensor_config if self._noise_scale == self.sensor_noise else self.sensor_config.replace(noise_scale=self._noise_scale)
+        self.sensors = SensorSuite(self.params, cfg, seed=int(sub[1]))
+        self.estimator = Estimator(self.params, cfg, self.estimator_config)
+        if isinstance(self._obs, obs_mod.RawSensorObservation):
+            self._obs.reset()
+        self.heuristic = FrictionCircleAllocator(self.params, self.dt)
+        self.schedule = task_mod.command_schedule(self.task, np.random.default_rng(sub[2]), self.v_top)
+        self.prev_action = np.zeros(6)
+        self.steps = 0
+        self.clipped_total = 0
+        truth = self.world.truth()
+        reading = None
+        for _ in range(self.samples_per_step):
+            reading = self.sensors.sample(truth, np.zeros(6))
+            est = self.estimator.update(reading)
+        self._truth, self._est, self._reading = truth, est, reading
+        self._needs_reset = False
+        command = np.array(task_mod.command_at(self.schedule, 0.0))
+        return self._observation(command), self._info(command, {}, 0)
+
+    def step(self, action):
+        if self._closed:
+            raise RuntimeError("step() called on a closed RVASEnv")
+        if self._needs_reset:
+            raise RuntimeError("step() called before reset() (or after the episode ended): call reset() first")
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (6,):
+            raise ValueError(f"action must have 6 entries, got shape {np.shape(action)} at step {self.steps}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action at step {self.steps} is not finite: {a.tolist()}")
+        clipped = int(np.count_nonzero((a < -1.0) | (a > 1.0)))
+        self.clipped_total += clipped
+        a = np.clip(a, -1.0, 1.0)
+        t = self.steps * self.dt
+        v_cmd, r_cmd = task_mod.command_at(self.schedule, t)
+        if self.action_mode == "residual":
+            base = self._heuristic_command(v_cmd, r_cmd)
+            cmd = np.clip(base + self.residual_scale * a, -1.0, 1.0)
+        else:
+            cmd = a
+        truths = self.world.step_sampled(cmd, self.samples_per_step)
+        for tr in truths:
+            reading = self.sensors.sample(tr, cmd)
+            est = self.estimator.update(reading)
+        truth = truths[-1]
+        self._truth, self._est, self._reading = truth, est, reading
+        self.steps += 1
+        w = task_mod.REWARD_WEIGHTS
+        terms = {
+            "speed": w["speed"] * task_mod.reward_speed(truth.velocity[0], v_cmd, self.speed_sigma),
+            "yaw_rate": w["yaw_rate"] * task_mod.reward_yaw_rate(truth.angular_velocity[2], r_cmd),
+            "slip": w["slip"] * task_mod.reward_slip(truth.slip_ratio),
+            "energy": w["energy"] * task_mod.reward_energy(truth.motor_torque, truth.wheel_rate, self.params, self.peak_power),
+            "action_rate": w["action_rate"] * task_mod.reward_action_rate(a, self.prev_action),
+            "rollover": 0.0,
+        }
+        rolled = task_mod.rolled_over(truth.rpy)
+        off = not self.world.on_terrain()
+        if rolled:
+            terms["rollover"] = -w["rollover"]
+        terminated = rolled or off
+        reward = float(sum(terms.values()))
+        self.prev_action = a
+        command = np.array(task_mod.command_at(self.schedule, self.steps * self.dt))
+        obs = self._observation(command)
+        info = self._info(command, terms, clipped)
+        info["terminated_by"] = "rollover" if rolled else ("off_terrain" if off else None)
+        if terminated:
+            self._needs_reset = True
+        return obs, reward, terminated, False, info
+
+    def _heuristic_command(self, v_cmd, r_cmd) -> np.ndarray:
+        e = self._est
+        return self.heuristic(v_cmd, r_cmd, e.velocity[0], e.angular_velocity[2], e.slip_ratio,
+                              e.longitudinal_force, e.lateral_force, e.vertical_force, e.omega_dot)
+
+    def _observation(self, command):
+        if self.obs_mode == "estimated":
+            pol = self._obs.build(self._est, command, self.prev_action)
+        elif self.obs_mode == "ground_truth":
+            pol = self._obs.build(self._truth, command, self.prev_action)
+        else:
+            pol = self._obs.build(self._reading, command, self.prev_action)
+        if not self.privileged:
+            return pol
+        critic = np.concatenate([self._critic.build(self._truth, command, self.prev_action),
+                                 self._truth.mu.astype(np.float32)]).astype(np.float32)
+        return {"policy": pol, "critic": np.clip(critic, -obs_mod.OBS_CLIP, obs_mod.OBS_CLIP)}
+
+    def _info(self, command, terms, clipped) -> dict:
+        info = {f"reward_{k}": v for k, v in terms.items()}
+        info["truth"] = self._truth.as_dict()
+        info["estimate"] = self._est.as_dict()
+        info["command"] = command
+        info["clipped_actions"] = clipped
+        info["step"] = self.steps
+        return info
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            w, h = self.render_size
+            return self.world.render(int(w), int(h))
+        return None
+
+    def close(self):
+        if not self._closed:
+            self.world.close()
+            self._closed = True
