@@ -1,0 +1,17 @@
+"""Controllers for the RVAS environments, behind one interface: ``act(obs, info) -> action`` and
+``reset()``.
+
+They read only the observation (what the policy could see: the estimator's output), never the
+ground truth in ``info``, unless built with ``oracle=True`` (for ablations).
+
+* :class:`FrictionCircleController`: the friction-circle torque distribution (K. Yi et al.).
+* :class:`EqualTorqueController`: the same upper layer, equal torque per side.
+* :class:`SlipPIController`: equal torque per side with a per-wheel slip-ratio PI limiter.
+* :class:`SB3PolicyController`: a saved Stable-Baselines3 policy.
+"""
+
+from agents.controllers import (CONTROLLERS, Controller, EqualTorqueController, FrictionCircleController,
+                                SB3PolicyController, SlipPIController, make_controller)
+
+__all__ = ["Controller", "FrictionCircleController", "EqualTorqueController", "SlipPIController",
+           "SB3PolicyController", "CONTROLLERS", "make_controller"]

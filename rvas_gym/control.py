@@ -13,7 +13,9 @@ circle (the paper's ref. [9]):
   active bound this is the weighted minimum-norm solution in closed form; with one, a small
   bounded least-squares problem (:func:`scipy.optimize.lsq_linear`) that keeps the bounds and
   meets the two targets as closely as they allow.
-* Torques: ``T_i = R F_xi + J_w omega_dot_i`` (eq. 1).
+* Torques: ``T_i = R F_xi + J_w omega_dot_i`` (eq. 1) with the wheel acceleration the motion
+  asks for, ``omega_dot_des = (F_x,des / m) / R`` (not the measured one: adding a spinning wheel's
+  own acceleration would feed its spin).
 """
 
 from __future__ import annotations
@@ -150,11 +152,12 @@ class FrictionCircleAllocator:
         self.mu = np.where(slipping, np.minimum(self.mu, np.maximum(util, 0.05)), self.mu)
         return self.mu
 
-    def __call__(self, v_cmd, r_cmd, v, r, slip, f_x, f_y, f_z, omega_dot) -> np.ndarray:
+    def __call__(self, v_cmd, r_cmd, v, r, slip, f_x, f_y, f_z) -> np.ndarray:
         mu = self.update_mu(slip, f_x, f_y, f_z)
         fx_des, mz_des = self.upper(v_cmd, r_cmd, v, r)
         fx, self.constrained = allocate(self.params, fx_des, mz_des, mu, f_z, f_y)
-        return command_from_torques(self.params, torques_from_forces(self.params, fx, omega_dot))
+        omega_dot_des = fx_des / (self.params.m_total * self.params.R)
+        return command_from_torques(self.params, torques_from_forces(self.params, fx, omega_dot_des))
 
 
 def equal_side_forces(params: VehicleParams, fx_des: float, mz_des: float) -> np.ndarray:

@@ -152,7 +152,9 @@ class RVASEnv(gym.Env):
     ## Info
 
     ``truth`` and ``estimate`` (dicts of arrays with the ``TruthState`` field names), every
-    ``reward_*`` term, ``command`` (speed, yaw rate), ``clipped_actions``, ``step``.
+    ``reward_*`` term, ``command`` (speed, yaw rate: the one the next step is judged by, as in the
+    observation), ``command_applied`` (the one this step was judged by), ``clipped_actions``,
+    ``terminated_by`` (``"rollover"``, ``"off_terrain"`` or ``None``), ``step``.
 
     ## Version history
 
@@ -360,6 +362,7 @@ class RVASEnv(gym.Env):
         command = np.array(task_mod.command_at(self.schedule, self.steps * self.dt))
         obs = self._observation(command)
         info = self._info(command, terms, clipped)
+        info["command_applied"] = np.array([v_cmd, r_cmd])
         info["terminated_by"] = "rollover" if rolled else ("off_terrain" if off else None)
         if terminated:
             self._needs_reset = True
@@ -368,7 +371,7 @@ class RVASEnv(gym.Env):
     def _heuristic_command(self, v_cmd, r_cmd) -> np.ndarray:
         e = self._est
         return self.heuristic(v_cmd, r_cmd, e.velocity[0], e.angular_velocity[2], e.slip_ratio,
-                              e.longitudinal_force, e.lateral_force, e.vertical_force, e.omega_dot)
+                              e.longitudinal_force, e.lateral_force, e.vertical_force)
 
     def _observation(self, command):
         if self.obs_mode == "estimated":

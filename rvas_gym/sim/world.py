@@ -238,8 +238,9 @@ class World:
         """Replace the terrain (a spec, name, dict or generated :class:`Terrain`).
 
         Reuses the PyBullet heightfield shape in place (``replaceHeightfieldIndex``) when the grid
-        has the same shape and resolution and the new heights fit within the height range the shape
-        was created with (Bullet keeps the original bounds); otherwise builds a new shape.
+        has the same shape, resolution and height bounds (:func:`_height_bounds`, a function of the
+        terrain's kind and parameters: Bullet keeps a shape's original bounds); otherwise builds a
+        new shape.
         Returns the seconds spent in PyBullet.
         """
         self._require_open()
@@ -255,12 +256,19 @@ class World:
         h_min, h_max = float(h.min()), float(h.max())
         data = h.ravel().tolist()
         t0 = _time.perf_counter()
+        lo, hi = _height_bounds(t)
+        if h_min < lo or h_max > hi:  # a terrain passed in ready-made, outside its kind's bounds
+            lo, hi = min(lo, h_min - 0.1), max(hi, h_max + 0.1)
+        # Bullet centres a heightfield between its min and max height; pin both with the two far
+        # corner cells (outside the drivable area) to bounds that depend on the terrain's spec only,
+        # so that the same terrain gives bit-identical geometry whatever was loaded before
+        data[0] = lo
+        data[-1] = hi
         reuse = (
             self._terrain_shape >= 0
             and (ny, nx) == self._hf_shape
             and t.resolution == self._hf_resolution
-            and h_min >= self._hf_range[0]
-            and h_max <= self._hf_range[1]
+            and (lo, hi) == self._hf_range
         )
         if reuse:
             c.createCollisionShape(
@@ -272,13 +280,6 @@ class World:
         else:
             if self._terrain_body >= 0:
                 c.removeBody(self._terrain_body)
-            # leave head-room so later terrains of the same grid can reuse the shape
-            span = max(h_max - h_min, 1e-3)
-            lo, hi = h_min - 0.5 * span - 0.1, h_max + 0.5 * span + 0.1
-            # Bullet centres a heightfield between its min and max height; pin them with the two
-            # far corner cells, which lie outside the drivable area
-            data[0] = lo
-            data[-1] = hi
             self._terrain_shape = c.createCollisionShape(
                 pb.GEOM_HEIGHTFIELD, meshScale=[t.resolution, t.resolution, 1.0],
                 numHeightfieldRows=nx, numHeightfieldColumns=ny, heightfieldData=data,
@@ -556,6 +557,20 @@ class World:
             self.close()
         except Exception:
             pass
+
+
+def _height_bounds(t: terrain_mod.Terrain) -> tuple[float, float]:
+    """Height bounds of a terrain's heightfield shape, from its spec alone (kind and parameters)."""
+    spec = t.spec
+    length = -2.0 * t.x0
+    if spec.kind in ("rough", "offroad"):
+        a = 6.0 * spec.param("amplitude") + 0.1 * spec.scale
+        return (-a, a)
+    if spec.kind == "slope":
+        return (-0.1 * spec.scale, spec.param("grade") * length + 0.1 * spec.scale)
+    if spec.kind == "steps":
+        return (-0.1 * spec.scale, spec.param("step_height") + 0.1 * spec.scale)
+    return (-0.1 * spec.scale, 0.1 * spec.scale)
 
 
 def _quat_from_matrix(m: np.ndarray) -> list[float]:
