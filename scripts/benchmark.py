@@ -10,6 +10,10 @@ Suites:
     innovations squared inside the chi-square 95% band); the lag of the Kalman and moving-average
     wheel speeds behind the truth; and the estimator's cost against the physics of the same steps.
 
+``env``
+    Steps per second of ``RVAS-v0`` at default settings (estimator in the loop) and the real-time
+    factor, with the physics floor of the same steps from the same run.
+
 ``physics``
     The physics substep rate of the full world (ray-cast contact, Fiala tire forces, suspension,
     motors) on ``rough`` terrain, and in the same run the *bare floor*: the same PyBullet calls per
@@ -238,7 +242,52 @@ def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
     return out
 
 
-SUITES = {"physics": suite_physics, "estimator": suite_estimator}
+def suite_env(repeats: int = 3, substeps: int = 0, kernel: str = "auto", steps: int = 500) -> dict:
+    """Environment steps per second at default settings (``RVAS-v0``, estimator in the loop), the
+    real-time factor, and in the same run the bare physics floor of those steps' substeps."""
+    import gymnasium as gym
+
+    import rvas_gym  # noqa: F401
+
+    env = gym.make("RVAS-v0")
+    try:
+        u = env.unwrapped
+        env.reset(seed=0)
+        action = np.full(6, 0.3, np.float32)
+        for _ in range(50):
+            env.step(action)
+        world = u.world
+        c = world.client
+        rates, floors, phys = [], [], []
+        for _ in range(repeats):
+            saved = c.saveState()
+            calls = _record(world, steps * world.n_substeps)
+            c.restoreState(saved)
+            floors.append(_replay(calls) / steps)
+            c.restoreState(saved)
+            phys.append(_world_substeps(world, steps * world.n_substeps) / steps)
+            c.restoreState(saved)
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                _, _, term, trunc, _ = env.step(action)
+                if term or trunc:
+                    env.reset(seed=1)
+            rates.append((time.perf_counter() - t0) / steps)
+        step_s, floor_s, phys_s = float(np.median(rates)), float(np.median(floors)), float(np.median(phys))
+        return {
+            "env": "RVAS-v0", "obs_mode": u.obs_mode, "control_dt": u.dt, "substeps_per_step": world.n_substeps,
+            "steps_per_s": 1.0 / step_s,
+            "real_time_factor": u.dt / step_s,
+            "physics_only_steps_per_s": 1.0 / phys_s,
+            "physics_floor_steps_per_s": 1.0 / floor_s,
+            "physics_share_of_step": phys_s / step_s,
+            "ratio_to_floor": floor_s / step_s,
+        }
+    finally:
+        env.close()
+
+
+SUITES = {"physics": suite_physics, "estimator": suite_estimator, "env": suite_env}
 
 
 def _print(res: dict, indent: str) -> None:

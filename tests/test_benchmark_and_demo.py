@@ -72,3 +72,27 @@ def test_estimator_suite_reports_every_quantity():
         # the paper's claim, at equal noise: the Kalman filter lags the moving average by far less
         assert res[terrain]["lag_kalman_s"] * 2 <= res[terrain]["lag_moving_average_s"]
     assert res["estimator_share_of_physics"] > 0
+
+
+def test_env_suite_reports_rates():
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import benchmark
+
+    res = benchmark.suite_env(repeats=1, steps=30)
+    assert res["steps_per_s"] > 0 and res["physics_floor_steps_per_s"] > res["steps_per_s"]
+    assert res["real_time_factor"] == res["steps_per_s"] * res["control_dt"]
+
+
+def test_evaluate_cli_writes_table_and_plots(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "rvas_gym.evaluate", "--controllers", "friction_circle", "equal_torque",
+                        "--episodes", "2", "--max-steps", "40", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    table = (tmp_path / "evaluation.md").read_text()
+    assert "| friction_circle |" in table and "| equal_torque |" in table and "+-" in table
+    assert "speed RMSE" in r.stdout
+    assert (tmp_path / "metrics.png").stat().st_size > 5000
+    assert (tmp_path / "trace_friction_circle.png").stat().st_size > 5000
+    bad = subprocess.run([sys.executable, "-m", "rvas_gym.evaluate", "--controllers", "nope", "--episodes", "1"],
+                         capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert bad.returncode != 0 and "unknown controller" in bad.stderr

@@ -65,3 +65,12 @@ def test_make_motor():
     assert isinstance(make_motor(PROTOTYPE.motor), DCMotor)
     with pytest.raises(ValueError):
         make_motor(object())
+
+
+def test_vectorised_ideal_torque_matches_the_scalar_one():
+    m = IdealMotor(RVAS.motor)
+    rng = np.random.default_rng(0)
+    u = rng.uniform(-1.2, 1.2, 500)
+    w = rng.uniform(-25, 25, 500)
+    np.testing.assert_allclose(m.torque(u, w), [m.torque_damping_scalar(float(np.clip(a, -1, 1)), b)[0] for a, b in zip(u, w)],
+                               rtol=1e-12, atol=1e-12)

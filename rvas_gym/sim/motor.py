@@ -37,10 +37,18 @@ class IdealMotor:
         self.max_torque = params.max_torque_nm
 
     def torque(self, command, omega):
-        """Torque at the wheel, N m, for commands ``u`` in [-1, 1] and wheel speeds ``omega`` (rad/s)."""
+        """Torque at the wheel, N m, for commands ``u`` in [-1, 1] and wheel speeds ``omega`` (rad/s):
+        :meth:`torque_damping_scalar`'s torque, vectorised."""
+        p = self.params
         u = np.clip(np.asarray(command, float), -1.0, 1.0)
-        omega = np.broadcast_to(np.asarray(omega, float), u.shape)
-        return np.array([self.torque_damping_scalar(a, b)[0] for a, b in zip(u.ravel(), omega.ravel())]).reshape(u.shape)
+        omega = np.asarray(omega, float)
+        t = u * p.max_torque_nm
+        a = np.abs(omega)
+        with np.errstate(divide="ignore"):
+            lim = np.where(a * p.max_torque_nm > p.max_power_w, p.max_power_w / a, np.inf)
+        t = np.clip(t, -lim, lim)
+        fade = (p.max_speed_rad_s - a) / (0.05 * p.max_speed_rad_s)
+        return np.where((t * omega > 0.0) & (fade < 1.0), t * np.maximum(fade, 0.0), t)
 
     def torque_damping_scalar(self, u: float, omega: float) -> tuple[float, float]:
         """Torque and its damping ``b = -dT/domega >= 0`` (N m s/rad) for the physics substep.

@@ -48,7 +48,7 @@ from pybullet_utils import bullet_client
 
 from rvas_gym.sim import kernel
 from rvas_gym.sim import terrain as terrain_mod
-from rvas_gym.sim.motor import make_motor
+from rvas_gym.sim.motor import IdealMotor, make_motor
 from rvas_gym.sim.urdf import urdf_path
 from rvas_gym.state import TruthState
 from rvas_gym.vehicle import GRAVITY, N_WHEELS, WHEEL_NAMES, VehicleParams, get_vehicle
@@ -454,7 +454,7 @@ class World:
             arm_angle=self.params.theta_static + arm_q,
             arm_rate=np.array([joints[i][1] for i in range(N_WHEELS)]),
             motor_torque=rec[:, kernel.S_TORQUE].copy(),
-            motor_current=np.asarray(self.motor.current(u, wheel_rate), dtype=float),
+            motor_current=self._motor_current(u, rec[:, kernel.S_TORQUE], wheel_rate),
             time=float(self.time),
             position=np.array(pos),
             orientation=np.array(orn),
@@ -520,6 +520,13 @@ class World:
         _, _, rgba, _, _ = c.getCameraImage(width, height, view, proj, renderer=pb.ER_TINY_RENDERER,
                                             shadow=1, lightDirection=[0.4, -0.3, 1.0])
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
+
+    def _motor_current(self, command, torque, wheel_rate) -> np.ndarray:
+        """The current a sensor reads: the DC motor's on-time current, or the ideal motor's
+        mechanical power (of the torque it applied) over its bus voltage."""
+        if isinstance(self.motor, IdealMotor):
+            return torque * wheel_rate / IdealMotor.bus_voltage_v
+        return np.asarray(self.motor.current(command, wheel_rate), dtype=float)
 
     # ------------------------------------------------------------------ misc
     @property
