@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from conftest import SMALL_FLAT
 from rvas_gym import demo
@@ -80,7 +81,7 @@ def test_env_suite_reports_rates():
 
     res = benchmark.suite_env(repeats=1, steps=30)
     assert res["steps_per_s"] > 0 and res["physics_floor_steps_per_s"] > res["steps_per_s"]
-    assert res["real_time_factor"] == res["steps_per_s"] * res["control_dt"]
+    assert res["real_time_factor"] == pytest.approx(res["steps_per_s"] * res["control_dt"], rel=1e-12)
 
 
 def test_evaluate_cli_writes_table_and_plots(tmp_path):
