@@ -74,6 +74,16 @@ STATE_SLICES, STATE_SIZE = _slices(STATE_LAYOUT)
 RAW_SLICES, RAW_SIZE = _slices(RAW_LAYOUT)
 
 
+def _divisors(params: VehicleParams, slices: dict, size: int) -> np.ndarray:
+    """The per-entry scale vector of a layout."""
+    sc = scales(params)
+    div = np.ones(size)
+    for name, sl in slices.items():
+        div[sl] = sc[name]
+    div[slices["command"]] = command_scale(params)
+    return div
+
+
 class StateObservation:
     """``estimated`` / ``ground_truth``: per wheel spin rate, its derivative, slip ratio, slip angle,
     ``F_x``, ``F_y``, ``F_z``; body velocity ``(v_x, v_y)``, rates, roll and pitch; the command;
@@ -84,11 +94,7 @@ class StateObservation:
 
     def __init__(self, params: VehicleParams):
         self.params = params
-        sc = scales(params)
-        self.div = np.ones(STATE_SIZE)
-        for name, sl in STATE_SLICES.items():
-            self.div[sl] = sc[name]
-        self.div[STATE_SLICES["command"]] = command_scale(params)
+        self.div = _divisors(params, STATE_SLICES, STATE_SIZE)
 
     def build(self, state, command, previous_action) -> np.ndarray:
         v = np.empty(STATE_SIZE)
@@ -115,11 +121,7 @@ class RawSensorObservation:
         self.params = params
         self.rad_per_count = 2 * math.pi / counts_per_rev
         self.control_dt = control_dt
-        sc = scales(params)
-        self.div = np.ones(RAW_SIZE)
-        for name, sl in RAW_SLICES.items():
-            self.div[sl] = sc[name]
-        self.div[RAW_SLICES["command"]] = command_scale(params)
+        self.div = _divisors(params, RAW_SLICES, RAW_SIZE)
         self.reset()
 
     def reset(self) -> None:
