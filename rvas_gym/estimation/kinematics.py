@@ -77,24 +77,25 @@ class AttitudeFilter:
         """One step with the gyro rates and the accelerometer's specific force; ``accel_motion`` is an
         estimate of the body's own acceleration (body frame), taken out of the specific force before
         it is read as the direction of gravity (otherwise accelerating reads as pitching)."""
-        g = np.asarray(gyro, float)
-        a = np.asarray(accel, float)
+        gx, gy, gz = (float(v) for v in gyro)
+        ax, ay, az = (float(v) for v in accel)
         if accel_motion is not None:
-            a = a - np.asarray(accel_motion, float)
-        if np.all(np.isfinite(g)):
-            r, p, _ = self.rpy
+            ax, ay, az = ax - float(accel_motion[0]), ay - float(accel_motion[1]), az - float(accel_motion[2])
+        r, p, y = (float(v) for v in self.rpy)
+        if math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz):
+            sr, cr = math.sin(r), math.cos(r)
+            cp = math.cos(p)
+            cp = cp if abs(cp) > 1e-6 else 1e-6
+            tp = math.sin(p) / cp
             # Euler-angle rates from body rates (ZYX)
-            cp = math.cos(p) if abs(math.cos(p)) > 1e-6 else 1e-6
-            dr = g[0] + math.sin(r) * math.tan(p) * g[1] + math.cos(r) * math.tan(p) * g[2]
-            dp = math.cos(r) * g[1] - math.sin(r) * g[2]
-            dy = (math.sin(r) * g[1] + math.cos(r) * g[2]) / cp
-            self.rpy = self.rpy + self.h * np.array([dr, dp, dy])
-        if np.all(np.isfinite(a)) and np.linalg.norm(a) > 0.5 * GRAVITY:
-            roll_acc = math.atan2(a[1], a[2])
-            pitch_acc = math.atan2(-a[0], math.hypot(a[1], a[2]))
+            r += self.h * (gx + sr * tp * gy + cr * tp * gz)
+            p += self.h * (cr * gy - sr * gz)
+            y += self.h * (sr * gy + cr * gz) / cp
+        if math.isfinite(ax) and math.isfinite(ay) and math.isfinite(az) and ax * ax + ay * ay + az * az > (0.5 * GRAVITY) ** 2:
             k = self.h / (self.tau + self.h)
-            self.rpy[0] += k * (roll_acc - self.rpy[0])
-            self.rpy[1] += k * (pitch_acc - self.rpy[1])
+            r += k * (math.atan2(ay, az) - r)
+            p += k * (math.atan2(-ax, math.hypot(ay, az)) - p)
+        self.rpy = np.array([r, p, y])
         return self.rpy
 
 
@@ -124,25 +125,35 @@ class BodyVelocityFilter:
         self.x = np.zeros(4)
         self.P = np.diag([1.0, 1.0, 0.1, 0.1])
         self.skipped = 0
+        self._F = np.array([[1.0, 0.0, -h, 0.0], [0.0, 1.0, 0.0, -h], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
 
     def update(self, accel_body, yaw_rate, ground_speed) -> np.ndarray:
         h = self.h
         a = np.asarray(accel_body, float)
-        if np.all(np.isfinite(a[:2])) and math.isfinite(yaw_rate):
+        qv, qb = self.q_v, self.q_b
+        if np.isfinite(a[0]) and np.isfinite(a[1]) and math.isfinite(yaw_rate):
             vx, vy, bx, by = self.x
-            F = np.array([[1.0, h * yaw_rate, -h, 0.0], [-h * yaw_rate, 1.0, 0.0, -h], [0, 0, 1, 0], [0, 0, 0, 1]])
+            F = self._F
+            F[0, 1], F[1, 0] = h * yaw_rate, -h * yaw_rate
             self.x = np.array([vx + h * (a[0] - bx + yaw_rate * vy), vy + h * (a[1] - by - yaw_rate * vx), bx, by])
-            self.P = F @ self.P @ F.T + np.diag([self.q_v, self.q_v, self.q_b, self.q_b])
+            self.P = F @ self.P @ F.T
         else:
-            self.P = self.P + np.diag([self.q_v, self.q_v, self.q_b, self.q_b]) * 10
+            qv, qb = 10 * qv, 10 * qb
             self.skipped += 1
+        self.P[0, 0] += qv
+        self.P[1, 1] += qv
+        self.P[2, 2] += qb
+        self.P[3, 3] += qb
         z = np.asarray(ground_speed, float)
-        if np.all(np.isfinite(z)):
-            H = np.zeros((2, 4))
-            H[0, 0] = H[1, 1] = 1.0
-            S = H @ self.P @ H.T + self.r * np.eye(2)
-            K = self.P @ H.T @ np.linalg.inv(S)
-            self.x = self.x + K @ (z - H @ self.x)
-            I_KH = np.eye(4) - K @ H
-            self.P = I_KH @ self.P @ I_KH.T + K @ (self.r * np.eye(2)) @ K.T
+        if np.isfinite(z[0]) and np.isfinite(z[1]):
+            # H = [I 0]: S = P[:2, :2] + r I, K = P[:, :2] S^-1 (2 x 2 inverse written out)
+            P = self.P
+            s00, s01, s11 = P[0, 0] + self.r, P[0, 1], P[1, 1] + self.r
+            det = s00 * s11 - s01 * s01
+            S_inv = np.array([[s11, -s01], [-s01, s00]]) / det
+            K = P[:, :2] @ S_inv
+            self.x = self.x + K @ (z - self.x[:2])
+            I_KH = np.eye(4)
+            I_KH[:, :2] -= K
+            self.P = I_KH @ P @ I_KH.T + self.r * (K @ K.T)
         return self.x[:2]
