@@ -47,7 +47,8 @@ class Controller:
             return {"velocity": t["velocity"][:2], "angular_velocity": t["angular_velocity"],
                     "slip_ratio": t["slip_ratio"], "longitudinal_force": t["longitudinal_force"],
                     "lateral_force": t["lateral_force"], "vertical_force": t["vertical_force"],
-                    "omega_dot": t["omega_dot"], "command": np.asarray(info["command"]), "omega": t["omega"]}
+                    "omega_dot": t["omega_dot"], "command": np.asarray(info["command"]), "omega": t["omega"],
+                    "friction_estimate": t["mu"]}
         o = obs["policy"] if isinstance(obs, dict) else obs
         return decode(o, self.params)
 
@@ -58,8 +59,9 @@ class Controller:
 class FrictionCircleController(Controller):
     """The friction-circle torque distribution (``rvas_gym.control.FrictionCircleAllocator``):
     PI speed and yaw-rate upper layer, workload-minimising allocation within each wheel's
-    friction circle using the estimated ``F_z`` and ``F_y``, and a nominal ``mu`` (0.8; with
-    ``online_mu=True`` an online estimate from the force utilisation of slipping wheels)."""
+    friction circle using the estimated ``F_z`` and ``F_y``, and a nominal ``mu`` of 0.8 (the
+    default); with ``online_mu=True`` the observation's online friction estimate (capped at the
+    nominal value)."""
 
     name = "friction_circle"
 
@@ -74,7 +76,8 @@ class FrictionCircleController(Controller):
         s = self._state(obs, info)
         v_cmd, r_cmd = s["command"]
         return self.allocator(v_cmd, r_cmd, s["velocity"][0], s["angular_velocity"][2], s["slip_ratio"],
-                              s["longitudinal_force"], s["lateral_force"], s["vertical_force"]).astype(np.float32)
+                              s["longitudinal_force"], s["lateral_force"], s["vertical_force"],
+                              s["friction_estimate"]).astype(np.float32)
 
 
 class EqualTorqueController(Controller):

@@ -120,13 +120,40 @@ def command_from_torques(params: VehicleParams, torques) -> np.ndarray:
     return np.clip(np.asarray(torques, float) / peak_torque(params), -1.0, 1.0)
 
 
+class FrictionEstimator:
+    """Online friction coefficient per wheel from the force utilisation of slipping wheels.
+
+    While a wheel slips (``|slip ratio| > 0.08``) its tire is at or near its friction limit, so the
+    utilisation ``|F_xy| / F_z`` is a lower bound on ``mu`` close to it; the estimate takes it and
+    otherwise relaxes toward the nominal value with time constant ``tau`` (5 s). The paper
+    estimates no friction coefficient; this is the package's addition, given to the policy in the
+    observation (``friction_estimate``).
+    """
+
+    SLIP_THRESHOLD = 0.08
+
+    def __init__(self, dt: float, mu_nominal: float = 0.8, tau: float = 5.0):
+        self.dt, self.mu_nominal, self.tau = float(dt), float(mu_nominal), float(tau)
+        self.reset()
+
+    def reset(self) -> None:
+        self.mu = np.full(6, self.mu_nominal)
+
+    def update(self, slip, f_x, f_y, f_z) -> np.ndarray:
+        util = np.hypot(f_x, f_y) / np.maximum(f_z, 1.0)
+        slipping = np.abs(slip) > self.SLIP_THRESHOLD
+        self.mu = self.mu + (self.dt / self.tau) * (self.mu_nominal - self.mu)
+        self.mu = np.where(slipping, np.clip(util, 0.05, self.mu_nominal), self.mu)
+        return self.mu.copy()
+
+
 class FrictionCircleAllocator:
     """Upper plus lower layer: ``(commands, velocities, loads, ...) -> normalised wheel commands``.
 
-    :param mu_nominal: the friction coefficient assumed (the paper estimates none).
-    :param online_mu: also estimate ``mu`` online per wheel from the peak force utilisation
-        ``|F| / F_z`` seen while the wheel slips (``|slip ratio| > 0.08``), forgetting toward the
-        nominal value with time constant 5 s, and use ``min(nominal, estimate)``.
+    :param mu_nominal: the friction coefficient assumed (the default: the paper estimates none).
+    :param online_mu: use ``min(nominal, estimate)`` per wheel, with the estimate passed in as
+        ``mu`` (the environment's :class:`FrictionEstimator`, in the observation) or, if none is
+        passed, this allocator's own :class:`FrictionEstimator`.
     """
 
     def __init__(self, params: VehicleParams, dt: float, mu_nominal: float = 0.8, online_mu: bool = False):
@@ -135,27 +162,22 @@ class FrictionCircleAllocator:
         self.mu_nominal = float(mu_nominal)
         self.online_mu = bool(online_mu)
         self.upper = UpperLayer(params, dt)
+        self.friction = FrictionEstimator(dt, mu_nominal)
         self.reset()
 
     def reset(self) -> None:
         self.upper.reset()
-        self.mu = np.full(6, self.mu_nominal)
+        self.friction.reset()
         self.constrained = False
 
-    def update_mu(self, slip, f_x, f_y, f_z) -> np.ndarray:
+    def __call__(self, v_cmd, r_cmd, v, r, slip, f_x, f_y, f_z, mu=None) -> np.ndarray:
         if not self.online_mu:
-            return self.mu
-        util = np.hypot(f_x, f_y) / np.maximum(f_z, 1.0)
-        slipping = np.abs(slip) > 0.08
-        k = self.dt / 5.0
-        self.mu = self.mu + k * (self.mu_nominal - self.mu)  # forget toward nominal
-        self.mu = np.where(slipping, np.minimum(self.mu, np.maximum(util, 0.05)), self.mu)
-        return self.mu
-
-    def __call__(self, v_cmd, r_cmd, v, r, slip, f_x, f_y, f_z) -> np.ndarray:
-        mu = self.update_mu(slip, f_x, f_y, f_z)
+            mu_used = np.full(6, self.mu_nominal)
+        else:
+            est = self.friction.update(slip, f_x, f_y, f_z) if mu is None else np.asarray(mu, float)
+            mu_used = np.minimum(est, self.mu_nominal)
         fx_des, mz_des = self.upper(v_cmd, r_cmd, v, r)
-        fx, self.constrained = allocate(self.params, fx_des, mz_des, mu, f_z, f_y)
+        fx, self.constrained = allocate(self.params, fx_des, mz_des, mu_used, f_z, f_y)
         omega_dot_des = fx_des / (self.params.m_total * self.params.R)
         return command_from_torques(self.params, torques_from_forces(self.params, fx, omega_dot_des))
 

@@ -114,7 +114,7 @@ def test_async_vector_env_and_sb3_subproc():
     venv = gym.make_vec("RVAS-v0", num_envs=2, vectorization_mode="async", terrain=SMALL)
     try:
         obs, _ = venv.reset(seed=0)
-        assert obs.shape == (2, 57)
+        assert obs.shape == (2, 63)
         obs, r, term, trunc, _ = venv.step(np.zeros((2, 6), np.float32))
         assert r.shape == (2,)
     finally:
@@ -125,7 +125,7 @@ def test_async_vector_env_and_sb3_subproc():
     try:
         obs = sb.reset()
         obs, r, done, info = sb.step(np.zeros((2, 6), np.float32))
-        assert obs.shape == (2, 57) and r.shape == (2,)
+        assert obs.shape == (2, 63) and r.shape == (2,)
     finally:
         sb.close()
 
@@ -175,3 +175,22 @@ def test_domain_randomisation_is_seeded_and_changes_the_vehicle():
         env.close()
     with pytest.raises(ValueError, match="domain_randomization"):
         gym.make("RVAS-v0", terrain=SMALL, domain_randomization={"gravity": (0.9, 1.1)})
+
+
+def test_friction_estimate_in_the_observation_finds_the_icy_side():
+    """Full torque on split friction: the right wheels (mu 0.2) slip, and the online estimate the
+    policy observes for them falls near 0.2, well below the left wheels' (mu 0.8; some of those
+    slip too at full torque, and their estimated utilisation reads lower than 0.8)."""
+    from rvas_gym.envs.observations import decode
+
+    env = gym.make("RVAS-Traction-v0", terrain={"kind": "split_mu", "size": (210.0, 40.0),
+                                                "params": {"mu_left": 0.8, "mu_right": 0.2}})
+    try:
+        obs, _ = env.reset(seed=0)
+        for _ in range(50):
+            obs, *_ = env.step(np.ones(6, np.float32))
+        mu = decode(obs, env.unwrapped.params)["friction_estimate"]
+        assert np.all(mu[1::2] < 0.35), mu
+        assert mu[0::2].min() > mu[1::2].max() + 0.2, mu
+    finally:
+        env.close()

@@ -23,7 +23,7 @@ OBS_CLIP = 10.0
 STATE_LAYOUT = [
     ("omega", 6), ("omega_dot", 6), ("slip_ratio", 6), ("slip_angle", 6),
     ("longitudinal_force", 6), ("lateral_force", 6), ("vertical_force", 6),
-    ("velocity", 2), ("angular_velocity", 3), ("attitude", 2),
+    ("velocity", 2), ("angular_velocity", 3), ("attitude", 2), ("friction_estimate", 6),
     ("command", 2), ("previous_action", 6),
 ]
 RAW_LAYOUT = [
@@ -50,7 +50,7 @@ def scales(params: VehicleParams) -> dict[str, float]:
     return {
         "omega": w_top, "omega_dot": 10.0 * w_top, "slip_ratio": 1.0, "slip_angle": 1.0,
         "longitudinal_force": load, "lateral_force": load, "vertical_force": load,
-        "velocity": v_top, "angular_velocity": 1.0, "attitude": 0.5,
+        "velocity": v_top, "angular_velocity": 1.0, "attitude": 0.5, "friction_estimate": 1.0,
         "command": 1.0, "previous_action": 1.0,
         "encoder_speed": w_top, "motor_current": i_scale, "arm_deflection": 0.1, "accel": GRAVITY,
         "gyro": 1.0, "ground_speed": v_top,
@@ -86,8 +86,8 @@ def _divisors(params: VehicleParams, slices: dict, size: int) -> np.ndarray:
 
 class StateObservation:
     """``estimated`` / ``ground_truth``: per wheel spin rate, its derivative, slip ratio, slip angle,
-    ``F_x``, ``F_y``, ``F_z``; body velocity ``(v_x, v_y)``, rates, roll and pitch; the command;
-    the previous action."""
+    ``F_x``, ``F_y``, ``F_z``; body velocity ``(v_x, v_y)``, rates, roll and pitch; the friction
+    coefficient per wheel (the online estimate, or the truth); the command; the previous action."""
 
     size = STATE_SIZE
     layout = STATE_LAYOUT
@@ -96,7 +96,7 @@ class StateObservation:
         self.params = params
         self.div = _divisors(params, STATE_SLICES, STATE_SIZE)
 
-    def build(self, state, command, previous_action) -> np.ndarray:
+    def build(self, state, command, previous_action, friction) -> np.ndarray:
         v = np.empty(STATE_SIZE)
         for name in ("omega", "omega_dot", "slip_ratio", "slip_angle", "longitudinal_force", "lateral_force",
                      "vertical_force"):
@@ -104,6 +104,7 @@ class StateObservation:
         v[STATE_SLICES["velocity"]] = state.velocity[:2]
         v[STATE_SLICES["angular_velocity"]] = state.angular_velocity
         v[STATE_SLICES["attitude"]] = state.rpy[:2]
+        v[STATE_SLICES["friction_estimate"]] = friction
         v[STATE_SLICES["command"]] = command
         v[STATE_SLICES["previous_action"]] = previous_action
         return np.clip(np.nan_to_num(v / self.div), -OBS_CLIP, OBS_CLIP).astype(np.float32)

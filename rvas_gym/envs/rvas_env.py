@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rvas_gym.control import FrictionCircleAllocator, peak_torque
+from rvas_gym.control import FrictionCircleAllocator, FrictionEstimator, peak_torque
 from rvas_gym.envs import observations as obs_mod
 from rvas_gym.envs import tasks as task_mod
 from rvas_gym.estimation import Estimator, EstimatorConfig
@@ -75,7 +75,7 @@ class RVASEnv(gym.Env):
 
     ## Observation space
 
-    ``obs_mode="estimated"`` (default) and ``"ground_truth"``: ``Box(-10, 10, (57,), float32)``,
+    ``obs_mode="estimated"`` (default) and ``"ground_truth"``: ``Box(-10, 10, (63,), float32)``,
     the same vector from the estimator or from the simulator's truth. Each entry is divided by the
     scale given (``rvas_gym.envs.observations.scales``) and clipped to +-10:
 
@@ -91,8 +91,9 @@ class RVASEnv(gym.Env):
     | 42-43 | body velocity v_x, v_y (body frame) | top speed, 6.2 | m/s |
     | 44-46 | body rates (roll, pitch, yaw) | 1 | rad/s |
     | 47-48 | roll, pitch | 0.5 | rad |
-    | 49-50 | command: speed, yaw rate | 6.2, 1 | m/s, rad/s |
-    | 51-56 | previous action | 1 | - |
+    | 49-54 | friction coefficient per wheel: the online estimate (``rvas_gym.control.FrictionEstimator``; the truth in ``ground_truth`` mode) | 1 | - |
+    | 55-56 | command: speed, yaw rate | 6.2, 1 | m/s, rad/s |
+    | 57-62 | previous action | 1 | - |
 
     ``obs_mode="raw_sensors"``: ``Box(-10, 10, (34,), float32)``: encoder speed (6, count
     difference over the step), motor current (6), arm deflection from static (6, scale 0.1 rad),
@@ -100,8 +101,8 @@ class RVASEnv(gym.Env):
     action (6).
 
     ``privileged=True`` makes the observation ``Dict(policy=<the above>, critic=Box(63))``: the
-    critic part is the ground-truth vector plus the true friction coefficient under each wheel (an
-    asymmetric actor-critic's privileged information).
+    critic part is the ground-truth vector, true friction coefficients included (an asymmetric
+    actor-critic's privileged information).
 
     ## Rewards
 
@@ -220,7 +221,7 @@ class RVASEnv(gym.Env):
         if self.privileged:
             self.observation_space = spaces.Dict({
                 "policy": policy_space,
-                "critic": spaces.Box(-obs_mod.OBS_CLIP, obs_mod.OBS_CLIP, (obs_mod.STATE_SIZE + 6,), np.float32),
+                "critic": spaces.Box(-obs_mod.OBS_CLIP, obs_mod.OBS_CLIP, (obs_mod.STATE_SIZE,), np.float32),
             })
         else:
             self.observation_space = policy_space
@@ -237,6 +238,7 @@ class RVASEnv(gym.Env):
         self.sensors = SensorSuite(self.params, self.sensor_config, seed=0)
         self.estimator = Estimator(self.params, self.sensor_config, self.estimator_config)
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
+        self.friction = FrictionEstimator(self.dt)
         self._needs_reset = True
         self._closed = False
 
@@ -302,6 +304,7 @@ class RVASEnv(gym.Env):
         if isinstance(self._obs, obs_mod.RawSensorObservation):
             self._obs.reset()
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
+        self.friction.reset()
         self.schedule = task_mod.command_schedule(self.task, np.random.default_rng(sub[2]), self.v_top)
         self.prev_action = np.zeros(6)
         self.steps = 0
@@ -342,6 +345,7 @@ class RVASEnv(gym.Env):
             est = self.estimator.update(reading)
         truth = truths[-1]
         self._truth, self._est, self._reading = truth, est, reading
+        self.friction.update(est.slip_ratio, est.longitudinal_force, est.lateral_force, est.vertical_force)
         self.steps += 1
         w = task_mod.REWARD_WEIGHTS
         terms = {
@@ -371,20 +375,18 @@ class RVASEnv(gym.Env):
     def _heuristic_command(self, v_cmd, r_cmd) -> np.ndarray:
         e = self._est
         return self.heuristic(v_cmd, r_cmd, e.velocity[0], e.angular_velocity[2], e.slip_ratio,
-                              e.longitudinal_force, e.lateral_force, e.vertical_force)
+                              e.longitudinal_force, e.lateral_force, e.vertical_force, self.friction.mu)
 
     def _observation(self, command):
         if self.obs_mode == "estimated":
-            pol = self._obs.build(self._est, command, self.prev_action)
+            pol = self._obs.build(self._est, command, self.prev_action, self.friction.mu)
         elif self.obs_mode == "ground_truth":
-            pol = self._obs.build(self._truth, command, self.prev_action)
+            pol = self._obs.build(self._truth, command, self.prev_action, self._truth.mu)
         else:
             pol = self._obs.build(self._reading, command, self.prev_action)
         if not self.privileged:
             return pol
-        critic = np.concatenate([self._critic.build(self._truth, command, self.prev_action),
-                                 self._truth.mu.astype(np.float32)]).astype(np.float32)
-        return {"policy": pol, "critic": np.clip(critic, -obs_mod.OBS_CLIP, obs_mod.OBS_CLIP)}
+        return {"policy": pol, "critic": self._critic.build(self._truth, command, self.prev_action, self._truth.mu)}
 
     def _info(self, command, terms, clipped) -> dict:
         info = {f"reward_{k}": v for k, v in terms.items()}
