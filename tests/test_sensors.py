@@ -37,7 +37,7 @@ def test_ideal_sensors_are_truth_up_to_quantisation(truths):
         assert np.linalg.norm(rot_g) == pytest.approx(GRAVITY, rel=1e-9)
         np.testing.assert_allclose(r.gyro, t.angular_velocity, atol=1e-12)
         assert np.all(np.abs(r.arm_angle - t.arm_angle) <= np.pi / 2**12 + 1e-12)
-        np.testing.assert_allclose(np.abs(r.motor_current - t.motor_current), np.abs(r.motor_current - t.motor_current))
+        # the current ADC's 0.05 A steps: rounding moves a reading by at most half a step
         assert np.all(np.abs(r.motor_current - t.motor_current) <= 0.025 + 1e-12)
 
 
