@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from array import array
 from typing import Sequence
 
@@ -244,8 +245,6 @@ class World:
         Returns the seconds spent in PyBullet.
         """
         self._require_open()
-        import time as _time
-
         if isinstance(terrain, terrain_mod.Terrain):
             t = terrain
         else:
@@ -255,7 +254,7 @@ class World:
         ny, nx = h.shape
         h_min, h_max = float(h.min()), float(h.max())
         data = h.ravel().tolist()
-        t0 = _time.perf_counter()
+        t0 = time.perf_counter()
         lo, hi = _height_bounds(t)
         if h_min < lo or h_max > hi:  # a terrain passed in ready-made, outside its kind's bounds
             lo, hi = min(lo, h_min - 0.1), max(hi, h_max + 0.1)
@@ -293,7 +292,7 @@ class World:
             c.changeDynamics(self._terrain_body, -1, lateralFriction=0.8, restitution=0.0)
             c.setCollisionFilterGroupMask(self._terrain_body, -1, _TERRAIN_GROUP, _VEHICLE_GROUP)
             c.changeVisualShape(self._terrain_body, -1, rgbaColor=[0.55, 0.5, 0.42, 1])
-        elapsed = _time.perf_counter() - t0
+        elapsed = time.perf_counter() - t0
         self.terrain = t
         ny, nx = t.mu.shape
         kernel.set_grid(self._P, t.x0, t.y0, t.resolution, nx, ny)
