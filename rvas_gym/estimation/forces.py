@@ -50,7 +50,9 @@ def _static_terms(params: VehicleParams):
 def _arm_terms(params: VehicleParams, theta):
     th = np.asarray(theta, float)
     lever = params.l_arm * np.cos(th)
-    lever = np.where(np.abs(lever) < 0.05 * params.l_arm, np.copysign(0.05 * params.l_arm, lever), lever)
+    # keep the horizontal lever away from zero (an arm standing vertical carries no F_z moment)
+    small = 0.05 * params.l_arm
+    lever = np.where(np.abs(lever) < small, np.where(lever < 0, -small, small), lever)
     return th, lever, params.l_arm * np.sin(th), params.m_w + 0.5 * params.m_arm
 
 
@@ -79,9 +81,10 @@ def vertical_force_arm(params: VehicleParams, theta, theta_dot, theta_ddot, f_x,
     """
     th, lever, lever_v, m_e = _arm_terms(params, theta)
     a = np.asarray(accel, float)
-    i_p = _static_terms(params)[3]
-    num = (suspension_torque(params, th, theta_dot) - lever_v * np.asarray(f_x, float)
-           + m_e * (lever_v * a[0] + lever * a[2]) - i_p * np.asarray(theta_ddot, float))
+    preload, _, theta_static, i_p = _static_terms(params)
+    t_sd = preload - params.k_s * (th - theta_static) - params.c_d * np.asarray(theta_dot, float)
+    num = (t_sd - lever_v * np.asarray(f_x, float) + m_e * (lever_v * a[0] + lever * a[2])
+           - i_p * np.asarray(theta_ddot, float))
     if params.drive_reaction == "arm":
         if drive_torque is None:
             raise ValueError("drive_reaction='arm' needs the drive torque")

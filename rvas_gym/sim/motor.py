@@ -44,9 +44,8 @@ class IdealMotor:
         omega = np.asarray(omega, float)
         t = u * p.max_torque_nm
         a = np.abs(omega)
-        with np.errstate(divide="ignore"):
-            lim = np.where(a * p.max_torque_nm > p.max_power_w, p.max_power_w / a, np.inf)
-        t = np.clip(t, -lim, lim)
+        lim = np.where(a * p.max_torque_nm > p.max_power_w, p.max_power_w / np.maximum(a, 1e-300), np.inf)
+        t = np.minimum(np.maximum(t, -lim), lim)
         fade = (p.max_speed_rad_s - a) / (0.05 * p.max_speed_rad_s)
         return np.where((t * omega > 0.0) & (fade < 1.0), t * np.maximum(fade, 0.0), t)
 
