@@ -118,9 +118,10 @@ class RVASEnv(gym.Env):
 
     ## Starting state
 
-    The vehicle starts at rest on its suspension, 10 m in from the terrain's -x edge, heading +x;
-    the terrain, the commands, the sensors' noise and (if enabled) the domain randomisation are
-    drawn from ``reset(seed=...)``.
+    The vehicle starts at rest on its suspension, 10 m in from the terrain's -x edge, heading +x,
+    with the estimator converged on half a second of sensor samples of it standing; the terrain,
+    the commands, the sensors' noise and (if enabled) the domain randomisation are drawn from
+    ``reset(seed=...)``.
 
     ## Episode end
 
@@ -310,8 +311,9 @@ class RVASEnv(gym.Env):
         self.steps = 0
         self.clipped_total = 0
         truth = self.world.truth()
-        reading = None
-        for _ in range(self.samples_per_step):
+        # the estimator watches the vehicle standing for half a second of sensor samples (no physics
+        # needed: it stands still), so that the first observation is already a converged estimate
+        for _ in range(max(int(round(0.5 / self.sensor_config.period)), self.samples_per_step)):
             reading = self.sensors.sample(truth, np.zeros(6))
             est = self.estimator.update(reading)
         self._truth, self._est, self._reading = truth, est, reading
