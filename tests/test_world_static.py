@@ -45,3 +45,11 @@ def test_rest_on_slope_with_wheels_free_rolls_downhill():
         assert tr.position[0] < x0 - 0.5
         assert abs(tr.rpy[0]) < 1e-3
         assert tr.rpy[1] == pytest.approx(-np.arctan(0.1), abs=0.02)
+
+
+def test_truth_acceleration_after_reset_is_that_of_a_vehicle_at_rest():
+    """After settling, the body's acceleration over the last physics step is that of a vehicle at
+    rest (well under 0.05 m/s^2), not a velocity divided by a stale reference."""
+    with World("rvas", SMALL_FLAT) as w:
+        tr = w.reset(seed=1)
+        assert np.linalg.norm(tr.acceleration) < 0.05

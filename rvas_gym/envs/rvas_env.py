@@ -315,7 +315,7 @@ class RVASEnv(gym.Env):
         # needed: it stands still), so that the first observation is already a converged estimate
         for _ in range(max(int(round(0.5 / self.sensor_config.period)), self.samples_per_step)):
             reading = self.sensors.sample(truth, np.zeros(6))
-            est = self.estimator.update(reading)
+            est = self.estimator.update(reading, at_rest=True)
         self._truth, self._est, self._reading = truth, est, reading
         self._needs_reset = False
         command = np.array(task_mod.command_at(self.schedule, 0.0))

@@ -73,10 +73,11 @@ class AttitudeFilter:
         self.h, self.tau = h, tau
         self.rpy = np.zeros(3)
 
-    def update(self, gyro, accel, accel_motion=None) -> np.ndarray:
+    def update(self, gyro, accel, accel_motion=None, tau: float | None = None) -> np.ndarray:
         """One step with the gyro rates and the accelerometer's specific force; ``accel_motion`` is an
         estimate of the body's own acceleration (body frame), taken out of the specific force before
-        it is read as the direction of gravity (otherwise accelerating reads as pitching)."""
+        it is read as the direction of gravity (otherwise accelerating reads as pitching). ``tau``
+        overrides the time constant for this step (short while the vehicle is known to stand)."""
         gx, gy, gz = (float(v) for v in gyro)
         ax, ay, az = (float(v) for v in accel)
         if accel_motion is not None:
@@ -92,7 +93,7 @@ class AttitudeFilter:
             p += self.h * (cr * gy - sr * gz)
             y += self.h * (sr * gy + cr * gz) / cp
         if math.isfinite(ax) and math.isfinite(ay) and math.isfinite(az) and ax * ax + ay * ay + az * az > (0.5 * GRAVITY) ** 2:
-            k = self.h / (self.tau + self.h)
+            k = self.h / ((self.tau if tau is None else tau) + self.h)
             r += k * (math.atan2(ay, az) - r)
             p += k * (math.atan2(-ax, math.hypot(ay, az)) - p)
         self.rpy = np.array([r, p, y])

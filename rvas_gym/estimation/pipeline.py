@@ -159,8 +159,12 @@ class Estimator:
         self._started = False
         self.imu_skipped = 0
 
-    def update(self, reading: SensorReading) -> EstimatedState:
-        """Process one sensor sample; returns the estimate after it (never NaN from finite input)."""
+    def update(self, reading: SensorReading, at_rest: bool = False) -> EstimatedState:
+        """Process one sensor sample; returns the estimate after it (never NaN from finite input).
+
+        ``at_rest=True`` says the vehicle is known to stand still (before a drive): the attitude
+        filter then trusts the accelerometer's tilt with a 0.1 s time constant instead of 5 s.
+        """
         p, cfg = self.params, self.config
         cpr = self.sensors.counts_per_rev
         # 1. wheel and arm states
@@ -200,7 +204,7 @@ class Estimator:
             self._gs_last = (reading.time, gs.copy())
         v_prev = self.body_velocity.x[:2]
         a_motion = self._a_motion + np.array([-gyro_f[2] * v_prev[1], gyro_f[2] * v_prev[0], 0.0])
-        rpy = self.attitude.update(gyro, accel, a_motion).copy()
+        rpy = self.attitude.update(gyro, accel, a_motion, tau=0.1 if at_rest else None).copy()
         accel_f = np.where(np.isfinite(accel), accel, np.array([0.0, 0.0, 9.81]))
         a_body = accel_f + gravity_in_body(rpy[0], rpy[1])
         v_xy = self.body_velocity.update(a_body, gyro_f[2], reading.ground_speed)

@@ -322,7 +322,10 @@ class World:
         self.place(x, y, yaw)
         self._command = [0.0] * N_WHEELS
         n = int(round(self.settle_time / self.physics_dt))
-        for _ in range(n):
+        for k in range(n):
+            if k == n - 1:
+                # the truth's acceleration is over the last physics step
+                self._base_vel_prev = self._client.getBaseVelocity(self.body)[0]
             self._substep()
         self.time = 0.0
         return self.truth()
