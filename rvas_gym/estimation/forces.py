@@ -14,6 +14,7 @@ import functools
 
 import numpy as np
 
+from rvas_gym.sim.tire import rolling_resistance_moment
 from rvas_gym.vehicle import GRAVITY, DCMotorParams, VehicleParams
 
 
@@ -26,8 +27,6 @@ def rolling_resistance_nominal(fz, omega, params: VehicleParams, coefficient: fl
     """Rolling-resistance moment about the spin axis with a nominal coefficient, N m: the
     simulator's law (:func:`rvas_gym.sim.tire.rolling_resistance_moment`) with the estimator's
     vertical force and spin rate."""
-    from rvas_gym.sim.tire import rolling_resistance_moment
-
     return rolling_resistance_moment(fz, omega, params.R, coefficient, params.tire.omega_eps_rad_s)
 
 
@@ -81,10 +80,9 @@ def vertical_force_arm(params: VehicleParams, theta, theta_dot, theta_ddot, f_x,
     """
     th, lever, lever_v, m_e = _arm_terms(params, theta)
     a = np.asarray(accel, float)
-    preload, _, theta_static, i_p = _static_terms(params)
-    t_sd = preload - params.k_s * (th - theta_static) - params.c_d * np.asarray(theta_dot, float)
-    num = (t_sd - lever_v * np.asarray(f_x, float) + m_e * (lever_v * a[0] + lever * a[2])
-           - i_p * np.asarray(theta_ddot, float))
+    i_p = _static_terms(params)[3]
+    num = (suspension_torque(params, th, theta_dot) - lever_v * np.asarray(f_x, float)
+           + m_e * (lever_v * a[0] + lever * a[2]) - i_p * np.asarray(theta_ddot, float))
     if params.drive_reaction == "arm":
         if drive_torque is None:
             raise ValueError("drive_reaction='arm' needs the drive torque")
