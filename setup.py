@@ -11,6 +11,7 @@ setup(
         Extension(
             "rvas_gym.sim._kernel",
             ["rvas_gym/sim/_kernel.c"],
+            depends=["rvas_gym/sim/_kernel_layout.h"],
             # no fused multiply-adds: the C kernel must round exactly like the Python one
             extra_compile_args=["-O2", "-ffp-contract=off"],
             optional=True,

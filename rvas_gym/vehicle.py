@@ -60,7 +60,7 @@ N_WHEELS = 6
 
 @dataclass(frozen=True)
 class TireParams:
-    """Parameters of the Fiala combined-slip tire model (:mod:`rvas_gym.sim.tire`).
+    """Parameters of the Fiala combined-slip tire model (:mod:`rvas_gym.models.tire`).
 
     :param slip_stiffness_n: longitudinal slip stiffness ``C_s``, N per unit slip ratio.
     :param cornering_stiffness_n_rad: cornering stiffness ``C_alpha``, N/rad.
@@ -85,7 +85,7 @@ class TireParams:
 
 @dataclass(frozen=True)
 class IdealMotorParams:
-    """An ideal in-wheel motor: torque limit, power limit and top speed (:class:`~rvas_gym.sim.motor.IdealMotor`).
+    """An ideal in-wheel motor: torque limit, power limit and top speed (:class:`~rvas_gym.models.motor.IdealMotor`).
 
     :param max_torque_nm: peak torque at the wheel, N m.
     :param max_power_w: power limit per wheel, W; above ``max_power_w / max_torque_nm`` rad/s the
@@ -100,7 +100,7 @@ class IdealMotorParams:
 
 @dataclass(frozen=True)
 class DCMotorParams:
-    """A brushed DC gear motor driven by PWM (:class:`~rvas_gym.sim.motor.DCMotor`, eq. 24-25).
+    """A brushed DC gear motor driven by PWM (:class:`~rvas_gym.models.motor.DCMotor`, eq. 24-25).
 
     Torque constant ``k_t(i)`` of the paper's section 5.3: ``kt_rated`` up to ``i_rated``, then
     falling linearly to ``kt_stall`` at ``i_stall``. All values at the gearbox output.

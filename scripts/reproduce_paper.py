@@ -39,7 +39,7 @@ from rvas_gym.estimation.forces import longitudinal_force  # noqa: E402
 from rvas_gym.estimation.metrics import lag_seconds  # noqa: E402
 from rvas_gym.estimation.kalman import TaylorKalmanFilter  # noqa: E402
 from rvas_gym.sensors import SensorSuite, default_config  # noqa: E402
-from rvas_gym.sim.motor import DCMotor  # noqa: E402
+from rvas_gym.models.motor import DCMotor  # noqa: E402
 from rvas_gym.sim.world import World  # noqa: E402
 from rvas_gym.vehicle import PROTOTYPE, RVAS  # noqa: E402
 

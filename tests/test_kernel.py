@@ -1,4 +1,10 @@
-"""The C kernel and the pure-Python kernel are the same arithmetic, bit for bit."""
+"""The substep kernel: the C implementation is the Python reference's arithmetic, bit for bit, on
+many randomised inputs; its layouts come from the Python definitions; nothing non-finite passes."""
+
+import math
+import shutil
+from array import array
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -6,22 +12,85 @@ import pytest
 from rvas_gym.sim import kernel as pykernel
 from rvas_gym.sim.terrain import TerrainSpec
 from rvas_gym.sim.world import World
+from rvas_gym.vehicle import PROTOTYPE, RVAS
 
-_c = pytest.importorskip("rvas_gym.sim._kernel", reason="the C kernel was not built (no C compiler at install)")
+try:
+    from rvas_gym.sim import _kernel as _c
+except ImportError:  # pragma: no cover - depends on the install
+    _c = None
+    if shutil.which("cc") or shutil.which("gcc"):
+        raise ImportError("the C kernel rvas_gym.sim._kernel was not built although a C compiler is present: "
+                          "run `make install` (or `pip install -e .`) and read the compiler's errors") from None
+
+needs_c = pytest.mark.skipif(_c is None, reason="the C kernel was not built: no C compiler on this machine")
 
 ROUGH = TerrainSpec("offroad", size=(40.0, 12.0), resolution=0.2)
 
 
-def _states(world, kernel_name, steps, seed):
-    rng = np.random.default_rng(seed)
-    rows = []
-    for _ in range(steps):
-        tr = world.step(rng.uniform(-1.0, 1.0, 6))
-        rows.append(np.concatenate([tr.position, tr.orientation, tr.omega, tr.longitudinal_force,
-                                    tr.lateral_force, tr.vertical_force, tr.motor_torque, tr.slip_ratio]))
-    return np.array(rows)
+def test_layout_header_is_generated_from_the_python_layout():
+    path = Path(pykernel.__file__).with_name(pykernel.LAYOUT_HEADER)
+    assert path.read_text() == pykernel.layout_header(), "run `python -m rvas_gym.sim.kernel` to regenerate it"
 
 
+def _random_quaternion(rng, tilt):
+    """A heading about z, then a tilt of up to ``tilt`` rad about a random horizontal axis."""
+    yaw = rng.uniform(-math.pi, math.pi)
+    ang = rng.uniform(0, tilt)
+    axis = rng.normal(size=2)
+    axis /= np.linalg.norm(axis)
+    qz = np.array([0, 0, math.sin(yaw / 2), math.cos(yaw / 2)])
+    qt = np.array([axis[0] * math.sin(ang / 2), axis[1] * math.sin(ang / 2), 0, math.cos(ang / 2)])
+    x1, y1, z1, w1 = qt
+    x2, y2, z2, w2 = qz
+    return (w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2, w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2, w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2)
+
+
+def _random_case(rng, params):
+    """Link and joint states as PyBullet returns them (tuples), a random heightfield and command."""
+    nx, ny, res = 40, 30, float(rng.choice([0.02, 0.05, 0.2]) * params.R / 0.31)
+    heights = rng.normal(0, 0.3 * params.R, (ny, nx)) * rng.choice([0.0, 0.1, 1.0])
+    if rng.random() < 0.3:  # a step across the grid
+        heights[:, nx // 2:] += rng.uniform(0.1, 0.9) * params.R
+    x0, y0 = -0.5 * (nx - 1) * res, -0.5 * (ny - 1) * res
+    orn = _random_quaternion(rng, rng.choice([0.0, 0.3, 1.6]))
+    states = []
+    for _ in range(6):
+        x, y = rng.uniform(x0, -x0), rng.uniform(y0, -y0)
+        z = float(heights.mean()) + params.R * rng.uniform(0.5, 1.3)
+        lin = tuple(rng.normal(0, 3, 3) * rng.choice([0.0, 1e-9, 1.0]))
+        ang = tuple(rng.normal(0, 10, 3) * rng.choice([0.0, 1e-9, 1.0]))
+        states.append(((x, y, z), orn, (0, 0, 0), (0, 0, 0, 1), (x, y, z), orn, lin, ang))
+    joints = tuple((float(rng.normal(0, 0.2)), float(rng.normal(0, 2)), (0,) * 6, 0.0) for _ in range(12))
+    cmd = [float(v) for v in rng.uniform(-1, 1, 6) * rng.choice([0.0, 1.0], 6)]
+    P = pykernel.pack_params(params, 0.002)
+    pykernel.set_grid(P, x0, y0, res, nx, ny)
+    h = array("d", heights.ravel())
+    mu = array("d", rng.uniform(0.1, 1.0, nx * ny))
+    rr = array("d", rng.uniform(0.0, 0.05, nx * ny))
+    S = array("d", rng.normal(0, 100, 6 * pykernel.S_STRIDE))
+    for i in range(6):
+        S[i * pykernel.S_STRIDE + pykernel.S_CONTACT] = float(rng.random() < 0.7)
+    return tuple(states), joints, cmd, P, S, h, mu, rr
+
+
+@needs_c
+@pytest.mark.parametrize("params", [RVAS, PROTOTYPE, RVAS.replace(drive_reaction="arm")], ids=["rvas", "prototype", "arm"])
+def test_c_kernel_is_the_python_kernel_on_random_inputs(params):
+    rng = np.random.default_rng(7)
+    contacts = 0
+    for _ in range(400):
+        states, joints, cmd, P, S, h, mu, rr = _random_case(rng, params)
+        S_py, S_c = array("d", S), array("d", S)
+        r_py = pykernel.contact_math(states, joints, cmd, P, S_py, h, mu, rr)
+        r_c = _c.contact_math(states, joints, cmd, P, S_c, h, mu, rr)
+        assert r_py == r_c
+        assert S_py.tolist() == S_c.tolist()
+        contacts += len(r_py[1])
+    assert 300 < contacts < 2300  # both branches (in contact, airborne) were exercised
+
+
+@needs_c
 @pytest.mark.parametrize("vehicle", ["rvas", "prototype"])
 def test_c_and_python_kernels_give_bit_identical_trajectories(vehicle):
     terrain = ROUGH if vehicle == "rvas" else ROUGH.replace(size=(4.0, 1.2), resolution=0.02,
@@ -31,32 +100,46 @@ def test_c_and_python_kernels_give_bit_identical_trajectories(vehicle):
     for name in ("c", "python"):
         with World(vehicle, terrain, seed=2, kernel=name) as w:
             assert w.kernel == name
-            runs.append(_states(w, name, 40, seed=9))
+            rng = np.random.default_rng(9)
+            rows = []
+            for _ in range(25):
+                tr = w.step(rng.uniform(-1.0, 1.0, 6))
+                rows.append(np.concatenate([tr.position, tr.orientation, tr.omega, tr.longitudinal_force,
+                                            tr.lateral_force, tr.vertical_force, tr.motor_torque, tr.slip_ratio]))
+            runs.append(np.array(rows))
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
-def test_kernels_agree_on_airborne_wheels_and_missing_hits():
-    """Wheels in the air (no ray hits) take the same path in both kernels."""
-    with World("rvas", ROUGH, seed=1, kernel="python") as w:
-        c = w.client
-        # lift the vehicle 1 m: every ray misses
-        pos, orn = c.getBasePositionAndOrientation(w.body)
-        c.resetBasePositionAndOrientation(w.body, [pos[0], pos[1], pos[2] + 1.0], orn)
-        states = c.getLinkStates(w.body, w.wheel_joints, computeLinkVelocity=1)
-        joints = c.getJointStates(w.body, w.arm_joints + w.wheel_joints)
-        hits = c.rayTestBatch(w._ray_from, w._ray_to, parentObjectUniqueId=w.body, parentLinkIndex=-1)
-        assert all(h[0] < 0 for h in hits)
-        cmd = [0.5, -0.5, 1.0, 0.0, 0.2, -1.0]
-        S1, S2 = pykernel.new_record(), pykernel.new_record()
-        r1 = pykernel.contact_math(states, joints, hits, cmd, w._P, S1, w._mu_map, w._rr_map)
-        r2 = _c.contact_math(states, joints, hits, cmd, w._P, S2, w._mu_map, w._rr_map)
-    assert r1[0] == r2[0] and r1[1] == r2[1] == [] and r1[2] == r2[2]
-    assert S1.tolist() == S2.tolist()
+@pytest.mark.parametrize("impl", ["python", "c"])
+def test_non_finite_state_raises_instead_of_reaching_pybullet(impl):
+    if impl == "c" and _c is None:
+        pytest.skip("the C kernel was not built: no C compiler on this machine")
+    fn = pykernel.contact_math if impl == "python" else _c.contact_math
+    rng = np.random.default_rng(0)
+    states, joints, cmd, P, S, h, mu, rr = _random_case(rng, RVAS)
+    bad = list(joints)
+    bad[2] = (float("nan"),) + tuple(bad[2][1:])
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        fn(states, tuple(bad), cmd, P, S, h, mu, rr)
+    # a NaN velocity on a wheel in contact
+    st = list(states)
+    for i in range(6):
+        c = list(st[i])
+        c[0] = (c[0][0], c[0][1], float(np.asarray(h).mean()) + 0.5 * RVAS.R)
+        c[6] = (float("nan"), 0.0, 0.0)
+        st[i] = tuple(c)
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        fn(tuple(st), joints, cmd, P, S, h, mu, rr)
 
 
+@needs_c
 def test_c_kernel_rejects_malformed_input():
-    P = pykernel.pack_params(__import__("rvas_gym.vehicle", fromlist=["RVAS"]).RVAS, 0.002, 5)
-    with pytest.raises(TypeError):
-        _c.contact_math([], (), (), [0.0] * 6, P, pykernel.new_record(), P, P)
-    with pytest.raises(ValueError):
-        _c.contact_math((), (), (), [0.0] * 6, P[:3], pykernel.new_record(), P, P)
+    P = pykernel.pack_params(RVAS, 0.002)
+    pykernel.set_grid(P, -1.0, -1.0, 1.0, 3, 3)
+    grid = array("d", [0.0] * 9)
+    with pytest.raises(TypeError, match="tuples PyBullet returns"):
+        _c.contact_math([], (), [0.0] * 6, P, pykernel.new_record(), grid, grid, grid)
+    with pytest.raises(ValueError, match="too short"):
+        _c.contact_math((), (), [0.0] * 6, P[:3], pykernel.new_record(), grid, grid, grid)
+    with pytest.raises(ValueError, match="smaller than the grid"):
+        _c.contact_math((), (), [0.0] * 6, P, pykernel.new_record(), grid[:4], grid, grid)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rvas_gym.sim.motor import DCMotor, IdealMotor, make_motor
+from rvas_gym.models.motor import DCMotor, IdealMotor, make_motor
 from rvas_gym.vehicle import PROTOTYPE, RVAS
 
 

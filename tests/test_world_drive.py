@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from conftest import SMALL_FLAT, run
-from rvas_gym.sim import tire
+from rvas_gym.models import tire
 from rvas_gym.sim.terrain import TerrainSpec
 from rvas_gym.sim.world import World
 

@@ -14,7 +14,7 @@ import functools
 
 import numpy as np
 
-from rvas_gym.sim.tire import rolling_resistance_moment
+from rvas_gym.models.tire import rolling_resistance_moment
 from rvas_gym.vehicle import GRAVITY, DCMotorParams, VehicleParams
 
 
@@ -25,7 +25,7 @@ def longitudinal_force(torque_prev, omega_dot, radius: float, j_w: float):
 
 def rolling_resistance_nominal(fz, omega, params: VehicleParams, coefficient: float):
     """Rolling-resistance moment about the spin axis with a nominal coefficient, N m: the
-    simulator's law (:func:`rvas_gym.sim.tire.rolling_resistance_moment`) with the estimator's
+    simulator's law (:func:`rvas_gym.models.tire.rolling_resistance_moment`) with the estimator's
     vertical force and spin rate."""
     return rolling_resistance_moment(fz, omega, params.R, coefficient, params.tire.omega_eps_rad_s)
 
@@ -130,7 +130,7 @@ class CorneringStiffnessRLS:
 
     Eq. (22) balances the sum of the lateral tire forces against the vehicle's lateral inertia; with
     ``F_y,i = C_alpha alpha_i`` (eq. 20 in eq. 2's sign convention, where the force opposes the side
-    slip: see :mod:`rvas_gym.sim.tire`) it is the scalar regression::
+    slip: see :mod:`rvas_gym.models.tire`) it is the scalar regression::
 
         m_total a_y = C_alpha * sum_i alpha_i
 

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from rvas_gym.sim.tire import slip_angle, slip_ratio
+from rvas_gym.models.tire import slip_angle, slip_ratio
 from rvas_gym.vehicle import GRAVITY, VehicleParams
 
 __all__ = ["wheel_centre_velocity", "slip_ratio", "slip_angle", "gravity_in_body", "AttitudeFilter",

@@ -43,7 +43,7 @@ from rvas_gym.estimation.kalman import TaylorKalmanFilter
 from rvas_gym.estimation.kinematics import (AttitudeFilter, BodyVelocityFilter, gravity_in_body, slip_angle,
                                             slip_ratio, wheel_centre_velocity)
 from rvas_gym.sensors import SensorConfig, SensorReading, default_config
-from rvas_gym.sim.motor import make_motor
+from rvas_gym.models.motor import make_motor
 from rvas_gym.state import EstimatedState
 from rvas_gym.vehicle import DCMotorParams, N_WHEELS, VehicleParams, get_vehicle
 

@@ -9,13 +9,9 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <stdlib.h>
 
-enum { S_FX, S_FY, S_FZ, S_MZ, S_MRR, S_SLIP, S_TAN_ALPHA, S_VX, S_VY, S_MU, S_CONTACT, S_TORQUE, S_OMEGA, S_STRIDE };
-enum {
-    P_R, P_KT, P_CT, P_CS, P_CA, P_A, P_VEPS, P_WEPS, P_MEX, P_MEY, P_DT, P_ROJ, P_JW, P_INV_MSHARE,
-    P_X0, P_Y0, P_INV_RES, P_GNX, P_GNY, P_CHASSIS, P_KS, P_CD, P_PRELOAD, P_NR = 28, P_MOTOR = 29,
-    P_MOTOR_PARAMS = 30, P_SIZE = 37
-};
+#include "_kernel_layout.h"
 
 /* item i of a tuple (borrowed), or NULL with an exception */
 static inline PyObject *item(PyObject *seq, Py_ssize_t i) {
@@ -94,6 +90,153 @@ static void dc_motor(const double *m, double u, double omega, double *torque, do
     *damping = b > 0.0 ? b : 0.0;
 }
 
+/* rvas_gym.models.tire.brush_secant: the combined-slip brush law as secant stiffnesses */
+static void brush_secant(double s_x, double v_y, double den_x, double den_y, double mu_fz, double csl,
+                         double cal, double a_len, double *k_x, double *k_y, double *trail) {
+    if (mu_fz <= 0.0) {
+        *k_x = *k_y = *trail = 0.0;
+        return;
+    }
+    double ax_ = s_x > 0.0 ? s_x : -s_x;
+    double ay_ = v_y > 0.0 ? v_y : -v_y;
+    double m = ax_ > ay_ ? ax_ : ay_;
+    if (m == 0.0) {
+        *k_x = csl / den_x;
+        *k_y = cal / den_y;
+        *trail = a_len / 3.0;
+        return;
+    }
+    double ux = s_x / m, uy = v_y / m;
+    double n = sqrt(ux * ux + uy * uy);
+    double speed = m * n;
+    double cx = csl / den_x;
+    double cy = cal / den_y;
+    double rx = ux > 0.0 ? cx * ux : -cx * ux;
+    double ry = uy > 0.0 ? cy * uy : -cy * uy;
+    if (rx < ry) {
+        double t = rx;
+        rx = ry;
+        ry = t;
+    }
+    double q = rx > 0.0 ? ry / rx : 0.0;
+    double r = rx * sqrt(1.0 + q * q) / n;
+    double theta = r * speed / (3.0 * mu_fz);
+    if (theta >= 1.0) {
+        double k = mu_fz / speed;
+        *k_x = *k_y = k;
+        *trail = 0.0;
+        return;
+    }
+    double lam = 1.0 - theta;
+    double g = lam * lam;
+    double k_s = theta * (3.0 - 2.0 * theta) * r / 3.0;
+    double ky = g * cy + k_s;
+    *k_x = g * cx + k_s;
+    *k_y = ky;
+    *trail = a_len * g * (theta * r + cy * (4.0 * lam / 3.0 - 1.0)) / ky;
+}
+
+/* rvas_gym.sim.kernel.terrain_height */
+static inline double terrain_height(const double *h, double fx, double fy, long gnx, long gny) {
+    fx = fx < 0.0 ? 0.0 : (fx > gnx - 1.0 ? gnx - 1.0 : fx);
+    fy = fy < 0.0 ? 0.0 : (fy > gny - 1.0 ? gny - 1.0 : fy);
+    long i = (long)fx, j = (long)fy;
+    if (i > gnx - 2) i = gnx - 2;
+    if (j > gny - 2) j = gny - 2;
+    double tx = fx - i, ty = fy - j;
+    long o = j * gnx + i;
+    double h00 = h[o], h11 = h[o + gnx + 1];
+    if (tx >= ty) {
+        double h10 = h[o + 1];
+        return h00 + tx * (h10 - h00) + ty * (h11 - h10);
+    }
+    double h01 = h[o + gnx];
+    return h00 + ty * (h01 - h00) + tx * (h11 - h01);
+}
+
+static int cmp_double(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* rvas_gym.sim.kernel.profile_contact; returns d2 and the point q */
+static double profile_contact(double cx, double cy, double cz, double ax, double ay, double az, double R,
+                              const double *h, double x0, double y0, double inv_res, long gnx, long gny,
+                              double *qx, double *qy, double *qz) {
+    *qx = *qy = *qz = 0.0;
+    double hn2 = ax * ax + ay * ay;
+    if (hn2 < 0.01) return R * R;
+    double inv = 1.0 / sqrt(hn2);
+    double dx = ay * inv, dy = -ax * inv;
+    double kz = az / hn2;
+    double wx = -kz * ax, wy = -kz * ay;
+    double ww = wx * wx + wy * wy + 1.0;
+    double gx0 = (cx - R * wx - x0) * inv_res;
+    double gy0 = (cy - R * wy - y0) * inv_res;
+    double gdx = dx * inv_res, gdy = dy * inv_res;
+    double ss[MAX_BREAKPOINTS];
+    int n = 2;
+    ss[0] = -R;
+    ss[1] = R;
+    double g0s[3] = {gx0, gy0, gx0 - gy0}, gds[3] = {gdx, gdy, gdx - gdy};
+    for (int q = 0; q < 3; q++) {
+        double g0 = g0s[q], gd = gds[q];
+        if (gd > 1e-12 || gd < -1e-12) {
+            double lo = g0 - R * gd, hi = g0 + R * gd;
+            if (lo > hi) {
+                double t = lo;
+                lo = hi;
+                hi = t;
+            }
+            double k = floor(lo) + 1.0;
+            while (k < hi && n < MAX_BREAKPOINTS) {
+                ss[n++] = (k - g0) / gd;
+                k += 1.0;
+            }
+        }
+    }
+    qsort(ss, (size_t)n, sizeof(double), cmp_double);
+    double best = R * R, bs = 0.0, bz = 0.0;
+    double s0 = ss[0];
+    double z0 = terrain_height(h, gx0 + s0 * gdx, gy0 + s0 * gdy, gnx, gny) - cz;
+    double d2 = s0 * s0 + ww * z0 * z0;
+    if (d2 < best) {
+        best = d2;
+        bs = s0;
+        bz = z0;
+    }
+    for (int k = 1; k < n; k++) {
+        double s1 = ss[k];
+        double z1 = terrain_height(h, gx0 + s1 * gdx, gy0 + s1 * gdy, gnx, gny) - cz;
+        d2 = s1 * s1 + ww * z1 * z1;
+        if (d2 < best) {
+            best = d2;
+            bs = s1;
+            bz = z1;
+        }
+        double es = s1 - s0, ez = z1 - z0;
+        double den = es * es + ww * ez * ez;
+        if (den > 0.0) {
+            double t = -(s0 * es + ww * z0 * ez) / den;
+            if (0.0 < t && t < 1.0) {
+                double ts = s0 + t * es, tz = z0 + t * ez;
+                d2 = ts * ts + ww * tz * tz;
+                if (d2 < best) {
+                    best = d2;
+                    bs = ts;
+                    bz = tz;
+                }
+            }
+        }
+        s0 = s1;
+        z0 = z1;
+    }
+    *qx = cx + bs * dx + bz * wx;
+    *qy = cy + bs * dy + bz * wy;
+    *qz = cz + bz;
+    return best;
+}
+
 static PyObject *tuple3(double x, double y, double z) {
     PyObject *t = PyTuple_New(3);
     if (!t) return NULL;
@@ -104,13 +247,14 @@ static PyObject *tuple3(double x, double y, double z) {
 }
 
 static PyObject *contact_math(PyObject *self, PyObject *args) {
-    PyObject *states, *joints, *hits, *cmd_obj, *P_obj, *S_obj, *mu_obj, *rr_obj;
-    if (!PyArg_ParseTuple(args, "OOOOOOOO", &states, &joints, &hits, &cmd_obj, &P_obj, &S_obj, &mu_obj, &rr_obj))
+    PyObject *states, *joints, *cmd_obj, *P_obj, *S_obj, *h_obj, *mu_obj, *rr_obj;
+    if (!PyArg_ParseTuple(args, "OOOOOOOO", &states, &joints, &cmd_obj, &P_obj, &S_obj, &h_obj, &mu_obj, &rr_obj))
         return NULL;
-    Py_buffer Pb = {0}, Sb = {0}, mub = {0}, rrb = {0};
+    Py_buffer Pb = {0}, Sb = {0}, hb = {0}, mub = {0}, rrb = {0};
     PyObject *forces = NULL, *applies = NULL, *result = NULL;
     if (PyObject_GetBuffer(P_obj, &Pb, PyBUF_SIMPLE) < 0) goto done;
     if (PyObject_GetBuffer(S_obj, &Sb, PyBUF_WRITABLE) < 0) goto done;
+    if (PyObject_GetBuffer(h_obj, &hb, PyBUF_SIMPLE) < 0) goto done;
     if (PyObject_GetBuffer(mu_obj, &mub, PyBUF_SIMPLE) < 0) goto done;
     if (PyObject_GetBuffer(rr_obj, &rrb, PyBUF_SIMPLE) < 0) goto done;
     if (Pb.len < (Py_ssize_t)(P_SIZE * sizeof(double)) || Sb.len < (Py_ssize_t)(6 * S_STRIDE * sizeof(double))) {
@@ -120,7 +264,9 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
     const double *P = (const double *)Pb.buf;
     double *S = (double *)Sb.buf;
     const double *mu_map = (const double *)mub.buf, *rr_map = (const double *)rrb.buf;
+    const double *h_map = (const double *)hb.buf;
     Py_ssize_t n_cells = mub.len / (Py_ssize_t)sizeof(double);
+    if (hb.len / (Py_ssize_t)sizeof(double) < n_cells) n_cells = hb.len / (Py_ssize_t)sizeof(double);
     if (rrb.len / (Py_ssize_t)sizeof(double) < n_cells) n_cells = rrb.len / (Py_ssize_t)sizeof(double);
 
     double R = P[P_R], kt = P[P_KT], ct = P[P_CT], csl = P[P_CS], cal = P[P_CA], a_len = P[P_A];
@@ -130,7 +276,6 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
     double x0 = P[P_X0], y0 = P[P_Y0], inv_res = P[P_INV_RES];
     long gnx = (long)P[P_GNX], gny = (long)P[P_GNY];
     double ks = P[P_KS], cd = P[P_CD];
-    long nr = (long)P[P_NR];
     int dc = (int)P[P_MOTOR] == 1;
     const double *mp = P + P_MOTOR_PARAMS;
     double lim2 = R * R;
@@ -148,7 +293,7 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
         Py_DECREF(c);
         if (PyErr_Occurred()) goto done;
     }
-    if ((long)n_cells < gnx * gny) {
+    if (gnx < 2 || gny < 2 || (long)n_cells < gnx * gny) {
         PyErr_SetString(PyExc_ValueError, "contact_math: terrain maps smaller than the grid");
         goto done;
     }
@@ -205,70 +350,32 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
         else
             ideal_motor(mp, cmd[i], wrate, &torque, &damping);
 
-        /* polyline contact */
-        double best = lim2;
-        int have_prev = 0;
-        double px_ = 0, py_ = 0, pz_ = 0;
-        qx = qy = qz = 0.0;
-        for (long k = i * nr; k < i * nr + nr; k++) {
-            PyObject *h = item(hits, k);
-            if (!h) goto done;
-            PyObject *h0 = item(h, 0);
-            if (!h0) goto done;
-            long obj = PyLong_AsLong(h0);
-            if (obj == -1 && PyErr_Occurred()) goto done;
-            if (obj < 0) {
-                have_prev = 0;
-                continue;
-            }
-            double hx, hy, hz;
-            PyObject *h3 = item(h, 3);
-            if (!h3 || vec3(h3, &hx, &hy, &hz) < 0) goto done;
-            double dx = cx - hx, dy = cy - hy, dz = cz - hz;
-            double d2 = dx * dx + dy * dy + dz * dz;
-            if (d2 < best) {
-                best = d2;
-                qx = hx;
-                qy = hy;
-                qz = hz;
-            }
-            if (have_prev) {
-                double sx = hx - px_, sy = hy - py_, sz = hz - pz_;
-                double ss = sx * sx + sy * sy + sz * sz;
-                if (ss > 0.0) {
-                    double t = ((cx - px_) * sx + (cy - py_) * sy + (cz - pz_) * sz) / ss;
-                    if (0.0 < t && t < 1.0) {
-                        double tx = px_ + t * sx, ty = py_ + t * sy, tz = pz_ + t * sz;
-                        dx = cx - tx;
-                        dy = cy - ty;
-                        dz = cz - tz;
-                        d2 = dx * dx + dy * dy + dz * dz;
-                        if (d2 < best) {
-                            best = d2;
-                            qx = tx;
-                            qy = ty;
-                            qz = tz;
-                        }
-                    }
-                }
-            }
-            px_ = hx;
-            py_ = hy;
-            pz_ = hz;
-            have_prev = 1;
-        }
+        double best = profile_contact(cx, cy, cz, ax, ay, az, R, h_map, x0, y0, inv_res, gnx, gny, &qx, &qy, &qz);
         if (best >= lim2) {
             Sw[S_FX] = Sw[S_FY] = Sw[S_FZ] = Sw[S_MZ] = Sw[S_MRR] = 0.0;
             Sw[S_SLIP] = Sw[S_TAN_ALPHA] = Sw[S_VX] = Sw[S_VY] = Sw[S_CONTACT] = 0.0;
             if (damping > 0.0) torque -= damping * dt * torque / (j_w + damping * dt);
+            if (!isfinite(torque)) {
+                PyErr_Format(PyExc_FloatingPointError, "contact_math: non-finite motor torque at wheel %d", i);
+                goto done;
+            }
             Sw[S_TORQUE] = torque;
             ftab[6 + i] = torque;
             continue;
         }
         double dist = sqrt(best);
         double pen = R - dist;
-        double inv = 1.0 / dist;
-        double nx_ = (cx - qx) * inv, ny_ = (cy - qy) * inv, nz_ = (cz - qz) * inv;
+        double inv, nx_, ny_, nz_;
+        if (dist > 1e-9 * R) {
+            inv = 1.0 / dist;
+            nx_ = (cx - qx) * inv;
+            ny_ = (cy - qy) * inv;
+            nz_ = (cz - qz) * inv;
+        } else {
+            nx_ = 0.0;
+            ny_ = 0.0;
+            nz_ = 1.0;
+        }
         double vx, vy, vz;
         PyObject *p6 = item(st, 6);
         if (!p6 || vec3(p6, &vx, &vy, &vz) < 0) goto done;
@@ -302,29 +409,8 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
         double den_x = ar > av ? ar : av;
         if (den_x < veps) den_x = veps;
         double den_y = av > veps ? av : veps;
-        double phi_x = csl * s_x / den_x;
-        double phi_y = -cal * v_y / den_y;
-        double phi = sqrt(phi_x * phi_x + phi_y * phi_y);
-        double g, trail;
-        if (mu_fz <= 0.0) {
-            g = trail = 0.0;
-        } else {
-            double theta = phi / (3.0 * mu_fz);
-            if (theta >= 1.0) {
-                g = mu_fz / phi;
-                trail = 0.0;
-            } else if (theta <= 0.0) {
-                g = 1.0;
-                trail = a_len / 3.0;
-            } else {
-                double omc = 1.0 - theta;
-                double omc3 = omc * omc * omc;
-                g = mu_fz * (1.0 - omc3) / phi;
-                trail = a_len * theta * omc3 / (1.0 - omc3);
-            }
-        }
-        double k_x = g * csl / den_x;
-        double k_y = g * cal / den_y;
+        double k_x, k_y, trail;
+        brush_secant(s_x, v_y, den_x, den_y, mu_fz, csl, cal, a_len, &k_x, &k_y, &trail);
         double a_x, a_y;
         if (Sw[S_CONTACT] != 0.0) {
             a_x = (v_x - Sw[S_VX]) * inv_dt - Sw[S_FX] * inv_mshare;
@@ -342,6 +428,10 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
         }
         double mz = -trail * f_y;
         if (damping > 0.0) torque -= damping * dt * (torque + m_rr - R * f_x) / (j_w + damping * dt);
+        if (!isfinite(f_x + f_y + fz + mz + torque + e + px + py + pz)) {
+            PyErr_Format(PyExc_FloatingPointError, "contact_math: non-finite tire force or torque at wheel %d", i);
+            goto done;
+        }
         Sw[S_FX] = f_x;
         Sw[S_FY] = f_y;
         Sw[S_FZ] = fz;
@@ -371,6 +461,10 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
         mz_y += mz * ny_;
         mz_z += mz * nz_;
     }
+    if (!isfinite(ftab[0] + ftab[1] + ftab[2] + ftab[3] + ftab[4] + ftab[5])) {
+        PyErr_SetString(PyExc_FloatingPointError, "contact_math: non-finite suspension torque");
+        goto done;
+    }
     if (P[P_CHASSIS] != 0.0)
         for (int i = 0; i < 6; i++) ftab[i] += ftab[6 + i];
     forces = PyList_New(12);
@@ -388,6 +482,7 @@ done:
     Py_XDECREF(applies);
     if (Pb.obj) PyBuffer_Release(&Pb);
     if (Sb.obj) PyBuffer_Release(&Sb);
+    if (hb.obj) PyBuffer_Release(&hb);
     if (mub.obj) PyBuffer_Release(&mub);
     if (rrb.obj) PyBuffer_Release(&rrb);
     return result;
@@ -395,7 +490,7 @@ done:
 
 static PyMethodDef methods[] = {
     {"contact_math", contact_math, METH_VARARGS,
-     "contact_math(states, joints, hits, cmd, P, S, mu_map, rr_map) -> (joint_torques, applies, chassis_torque)\n\n"
+     "contact_math(states, joints, cmd, P, S, h_map, mu_map, rr_map) -> (joint_torques, applies, chassis_torque)\n\n"
      "C implementation of rvas_gym.sim.kernel.contact_math (bit-identical)."},
     {NULL, NULL, 0, NULL},
 };

@@ -2,17 +2,19 @@
 
 Per physics substep (:meth:`World._substep`, the hot loop of the whole package):
 
-1. one ``getLinkStates`` (six wheels, with velocities) and one ``getJointStates`` (twelve joints);
-2. one ``rayTestBatch``: a fan of ``rays_per_wheel`` rays from each wheel's static centre, in the
-   wheel's plane, spread over ``+-ray_spread_deg`` about the chassis's downward direction (fixed in
-   the chassis frame), hitting only the terrain (collision filter). The hits, in order, form a
-   polyline through the terrain's profile under the wheel; the tire touches at the polyline's point
-   ``q`` closest to the wheel centre ``c``, with deflection ``R - |c - q|`` and normal along
-   ``c - q``. A wheel rolling onto a step meets its edge (the polyline's corner) ahead of its
-   centre, its normal tilts back continuously, and it climbs; on a plane the contact is exact;
+1. one ``getLinkStates`` (six wheels, with velocities and forward kinematics: the wheels' state
+   now, not as Bullet cached it before the last step's integration) and one ``getJointStates`` (twelve joints);
+2. contact from the terrain's heights (:func:`rvas_gym.sim.kernel.profile_contact`): the wheel
+   plane's cut through the heightfield over the tire's footprint is an exact polyline (its vertices
+   are where the cut crosses the cells' edges, so every edge of the terrain under the tire, a
+   step's corner included, is one of them); the tire touches at the polyline's point ``q`` closest
+   to the wheel centre ``c``, with deflection ``R - |c - q|`` and normal along ``c - q``. A wheel
+   rolling onto a step meets its corner ahead of its centre, its normal tilts back continuously,
+   and it climbs; on a plane the contact is exact. No ray is cast: the heights PyBullet's
+   heightfield is built from are the kernel's input too;
 3. tire vertical force ``F_z = max(0, k_t delta - c_t (v . n))`` (carcass stiffness and damping);
-4. tire forces from the Fiala combined-slip model (:mod:`rvas_gym.sim.tire`), integrated
-   semi-implicitly (:func:`~rvas_gym.sim.tire.implicit_contact_force`) with the local friction
+4. tire forces from the Fiala combined-slip model (:mod:`rvas_gym.models.tire`), integrated
+   semi-implicitly (:func:`~rvas_gym.models.tire.implicit_contact_force`) with the local friction
    coefficient; rolling resistance as a forward shift ``f_rr R`` of the vertical force's point of
    action (the moment ``-f_rr R F_z`` about the spin axis, the physical mechanism);
 5. one ``applyExternalForce`` per wheel at ``c - R n`` (so the tire force's lever about the axle is
@@ -20,7 +22,7 @@ Per physics substep (:meth:`World._substep`, the hot loop of the whole package):
    self-aligning torques (a couple about the ground normal passes through the pitch joints rigidly);
 6. one ``setJointMotorControlArray`` (torque control, re-sent every substep): suspension torque
    ``preload - k_s (theta - theta_static) - c_d theta_dot`` at each pivot (eq. 10) and the motor
-   torque (:mod:`rvas_gym.sim.motor`) at each wheel. Where the drive torque reacts is the vehicle's
+   torque (:mod:`rvas_gym.models.motor`) at each wheel. Where the drive torque reacts is the vehicle's
    ``drive_reaction``: on the ``"chassis"`` (default; the arm pivot joint also carries ``+T``, so the
    arm sees only the tire force, as in the paper's arm moment balance, eq. 9) or on the ``"arm"``
    (an in-wheel motor's stator);
@@ -49,7 +51,7 @@ from pybullet_utils import bullet_client
 
 from rvas_gym.sim import kernel
 from rvas_gym.sim import terrain as terrain_mod
-from rvas_gym.sim.motor import IdealMotor, make_motor
+from rvas_gym.models.motor import IdealMotor, make_motor
 from rvas_gym.sim.urdf import urdf_path
 from rvas_gym.state import TruthState
 from rvas_gym.vehicle import GRAVITY, N_WHEELS, WHEEL_NAMES, VehicleParams, get_vehicle
@@ -105,8 +107,6 @@ class World:
     :param physics_dt: physics step, s (default 1/500). Must divide ``control_dt`` evenly.
     :param control_dt: control step, s (default 1/50): :meth:`step` advances this much.
     :param gui: open the PyBullet GUI instead of the headless DIRECT client.
-    :param rays_per_wheel: rays in each wheel's contact fan (default 5).
-    :param ray_spread_deg: half-angle of the fan about the body's downward direction (default 30).
     :param fixed_base: hold the chassis fixed in the air at its static ride height (a wheel test rig:
         the wheels press on the ground with their static loads but the vehicle cannot move).
     :param settle_time: seconds simulated with zero torque at each :meth:`reset` so the vehicle
@@ -128,8 +128,6 @@ class World:
         physics_dt: float = 1.0 / 500.0,
         control_dt: float = 1.0 / 50.0,
         gui: bool = False,
-        rays_per_wheel: int = 5,
-        ray_spread_deg: float = 30.0,
         fixed_base: bool = False,
         settle_time: float = 1.0,
         kernel: str = "auto",
@@ -139,12 +137,6 @@ class World:
         self.physics_dt = float(physics_dt)
         self.control_dt = float(control_dt)
         self._terrain_source = self._resolve_terrain(terrain)
-        if not (isinstance(rays_per_wheel, int) and 1 <= rays_per_wheel <= 32):
-            raise ValueError(f"rays_per_wheel must be an integer in [1, 32], got {rays_per_wheel!r}")
-        if not (math.isfinite(ray_spread_deg) and 0.0 <= ray_spread_deg < 80.0):
-            raise ValueError(f"ray_spread_deg must lie in [0, 80), got {ray_spread_deg!r}")
-        if rays_per_wheel == 1 and ray_spread_deg != 0.0:
-            ray_spread_deg = 0.0
         if not (math.isfinite(settle_time) and settle_time >= 0):
             raise ValueError(f"settle_time must be >= 0 s, got {settle_time!r}")
         if seed is not None and not isinstance(seed, (int, np.integer)):
@@ -158,11 +150,6 @@ class World:
         self.settle_time = float(settle_time)
         self.seed = seed
         self.motor = make_motor(self.params.motor)
-        self._betas = (
-            [0.0] if rays_per_wheel == 1
-            else list(np.linspace(-ray_spread_deg, ray_spread_deg, rays_per_wheel) * math.pi / 180.0)
-        )
-        self.rays_per_wheel = rays_per_wheel
         self._client: bullet_client.BulletClient | None = None
         self._closed = False
         self.terrain: terrain_mod.Terrain | None = None
@@ -220,19 +207,10 @@ class World:
 
     def _precompute(self) -> None:
         p = self.params
-        self._P = kernel.pack_params(p, self.physics_dt, self.rays_per_wheel)
+        self._P = kernel.pack_params(p, self.physics_dt)
         self._S = kernel.new_record()
         self._command = [0.0] * N_WHEELS
         self._base_vel_prev = (0.0, 0.0, 0.0)
-        # ray fans, fixed in the chassis frame from each wheel's static centre, long enough to reach
-        # flat ground at every angle with 15% of R of suspension travel
-        self._ray_len = 1.15 * p.R / math.cos(max(abs(b) for b in self._betas))
-        self._ray_from, self._ray_to = [], []
-        for c in p.wheel_centres_static():
-            for b in self._betas:
-                self._ray_from.append(tuple(float(v) for v in c))
-                self._ray_to.append((float(c[0] + self._ray_len * math.sin(b)), float(c[1]),
-                                     float(c[2] - self._ray_len * math.cos(b))))
 
     # ------------------------------------------------------------------ terrain
     def set_terrain(self, terrain, seed: int | None = None) -> float:
@@ -249,6 +227,7 @@ class World:
             t = terrain
         else:
             t = terrain_mod.generate(terrain, seed=seed)
+        kernel.check_grid(self.params.R, t.resolution)
         c = self._client
         h = t.heights
         ny, nx = h.shape
@@ -296,6 +275,7 @@ class World:
         self.terrain = t
         ny, nx = t.mu.shape
         kernel.set_grid(self._P, t.x0, t.y0, t.resolution, nx, ny)
+        self._h_map = array("d", h.ravel())
         self._mu_map = array("d", t.mu.ravel())
         self._rr_map = array("d", t.rolling_resistance.ravel())
         return elapsed
@@ -402,13 +382,11 @@ class World:
     def _substep(self) -> None:
         cid = self._cid
         body = self.body
-        states = pb.getLinkStates(body, self.wheel_joints, computeLinkVelocity=1, physicsClientId=cid)
+        states = pb.getLinkStates(body, self.wheel_joints, computeLinkVelocity=1, computeForwardKinematics=1,
+                                physicsClientId=cid)
         joints = pb.getJointStates(body, self._joints, physicsClientId=cid)
-        # the ray fans are fixed in the chassis frame: Bullet transforms them
-        hits = pb.rayTestBatch(self._ray_from, self._ray_to, parentObjectUniqueId=body, parentLinkIndex=-1,
-                               collisionFilterMask=_TERRAIN_GROUP, physicsClientId=cid)
-        forces, applies, torque = self._contact_math(states, joints, hits, self._command, self._P, self._S,
-                                                     self._mu_map, self._rr_map)
+        forces, applies, torque = self._contact_math(states, joints, self._command, self._P, self._S,
+                                                     self._h_map, self._mu_map, self._rr_map)
         links = self.wheel_joints
         for i, f, p in applies:
             pb.applyExternalForce(body, links[i], f, p, _WORLD_FRAME, physicsClientId=cid)
@@ -424,7 +402,7 @@ class World:
         pos, orn = c.getBasePositionAndOrientation(self.body)
         lin, ang = c.getBaseVelocity(self.body)
         rot = np.array(c.getMatrixFromQuaternion(orn)).reshape(3, 3)
-        states = c.getLinkStates(self.body, self.wheel_joints, computeLinkVelocity=1)
+        states = c.getLinkStates(self.body, self.wheel_joints, computeLinkVelocity=1, computeForwardKinematics=1)
         joints = c.getJointStates(self.body, self._joints)
         omega = np.empty(N_WHEELS)
         for i, st in enumerate(states):
@@ -481,7 +459,7 @@ class World:
                 raise ValueError(f"set_vehicle_params cannot change {f!r} (it is in the URDF's geometry); build a new World")
         self.params = params
         self.motor = make_motor(params.motor)
-        P = kernel.pack_params(params, self.physics_dt, self.rays_per_wheel)
+        P = kernel.pack_params(params, self.physics_dt)
         t = self.terrain
         kernel.set_grid(P, t.x0, t.y0, t.resolution, t.mu.shape[1], t.mu.shape[0])
         self._P = P
