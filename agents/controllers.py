@@ -35,7 +35,7 @@ class Controller:
             raise ValueError(f"{cls.__name__} needs obs_mode 'estimated' or 'ground_truth' (it reads the estimates)")
         if u.action_mode != "torque":
             raise ValueError(f"{cls.__name__} outputs torque commands: use action_mode='torque'")
-        return cls(u._base_params, u.dt, **kwargs)
+        return cls(u.params, u.dt, **kwargs)
 
     def reset(self) -> None:
         pass

@@ -147,7 +147,7 @@ def suite_physics(repeats: int = 5, substeps: int = 2000, seed: int = 0, kernel:
         "terrain": "rough",
         "kernel": kernel_name,
         "physics_dt": 1 / 500,
-        "rays_per_wheel": World.__init__.__kwdefaults__["rays_per_wheel"],
+        "contact": "heightfield profile (no rays)",
         "pybullet_calls_per_substep": calls_per_substep,
         "substep_us": full_s * 1e6,
         "floor_us": floor_s * 1e6,

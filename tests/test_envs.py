@@ -165,11 +165,11 @@ def test_domain_randomisation_is_seeded_and_changes_the_vehicle():
     env = gym.make("RVAS-v0", terrain=SMALL, domain_randomization=True)
     try:
         env.reset(seed=1)
-        m1 = env.unwrapped.params.m_s
+        m1 = env.unwrapped.world.params.m_s
         env.reset(seed=2)
-        m2 = env.unwrapped.params.m_s
+        m2 = env.unwrapped.world.params.m_s
         env.reset(seed=1)
-        assert env.unwrapped.params.m_s == m1 != m2
+        assert env.unwrapped.world.params.m_s == m1 != m2
         assert 0.9 * 833.4 <= m1 <= 1.1 * 833.4
     finally:
         env.close()
@@ -192,5 +192,36 @@ def test_friction_estimate_in_the_observation_finds_the_icy_side():
         mu = decode(obs, env.unwrapped.params)["friction_estimate"]
         assert np.all(mu[1::2] < 0.35), mu
         assert mu[0::2].min() > mu[1::2].max() + 0.2, mu
+    finally:
+        env.close()
+
+
+def test_randomised_truth_stays_in_the_simulator():
+    """With randomisation on, the estimator and the heuristic know the nominal vehicle (what a
+    real vehicle's designer knows), while the simulated one differs."""
+    from rvas_gym.vehicle import RVAS
+
+    env = gym.make("RVAS-v0", terrain=SMALL, domain_randomization=True, action_mode="residual")
+    try:
+        for seed in (1, 2, 3):
+            env.reset(seed=seed)
+            u = env.unwrapped
+            assert u.estimator.params == RVAS and u.params == RVAS
+            assert u.heuristic.params == RVAS
+            assert u.world.params.m_s != RVAS.m_s and u.world.params.motor != RVAS.motor
+    finally:
+        env.close()
+
+
+def test_randomised_reset_starts_at_rest_with_a_converged_attitude():
+    """After a randomised reset the vehicle stands (truth acceleration ~0, not the 0.7-11 m/s^2 a
+    settle that skipped the reference velocity gave) and the first pitch estimate is within the
+    IMU's bias-limited accuracy of the truth (the settle had left it 0.8 rad off)."""
+    env = gym.make("RVAS-v0", terrain=SMALL, domain_randomization=True)
+    try:
+        for seed in range(5):
+            _, info = env.reset(seed=seed)
+            assert np.linalg.norm(info["truth"]["acceleration"]) < 0.05
+            assert abs(info["estimate"]["rpy"][1] - info["truth"]["rpy"][1]) < 0.02
     finally:
         env.close()

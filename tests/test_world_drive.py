@@ -32,8 +32,8 @@ def test_cruise_force_is_fiala_at_the_reported_slip():
     with World("rvas", SMALL_FLAT) as w:
         tr = run(w, np.full(6, 0.15), 3.0)[-1]
         p = w.params.tire
-        fx, fy, _ = tire.fiala_forces(tr.slip_ratio, np.tan(tr.slip_angle), tr.vertical_force, tr.mu,
-                                      p.slip_stiffness_n, p.cornering_stiffness_n_rad, p.contact_half_length_m)
+        fx, fy, _ = tire.fiala_forces(w.params.R * tr.omega, tr.wheel_velocity_x, tr.wheel_velocity_y,
+                                      tr.vertical_force, tr.mu, p)
         # acceleration ~0.4 m/s^2 changes slip by < 1e-5 per physics step: 1% is generous
         np.testing.assert_allclose(tr.longitudinal_force, fx, rtol=0.01)
 

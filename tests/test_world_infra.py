@@ -99,7 +99,8 @@ def test_closed_world_refuses_work():
         ({"terrain": "moon"}, "unknown terrain"),
         ({"terrain": {"kind": "rough", "params": {"roughness": 1}}}, "unknown parameter"),
         ({"vehicle": "tank"}, "unknown vehicle"),
-        ({"rays_per_wheel": 0}, "rays_per_wheel"),
+        ({"physics_dt": 1e-7, "control_dt": 1e-7}, "finer than"),
+        ({"control_dt": True}, "control_dt"),
         ({"seed": 1.5}, "seed"),
     ],
 )

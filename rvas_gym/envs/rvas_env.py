@@ -38,9 +38,24 @@ _DEFAULTS: dict[str, Any] = {
 }
 
 
+_RATE_BOUNDS_HZ = {"control_hz": (1.0, 1000.0), "physics_hz": (100.0, 10000.0), "sensor_hz": (1.0, 10000.0)}
+"""Accepted rates: the tire model needs at least 100 Hz of physics (World's 10 ms limit); above
+10 kHz a step costs more than a real-time second is worth."""
+
+
 def default_config_dict() -> dict[str, Any]:
     """Every constructor argument and its default, in one place (HighwayEnv's ``default_config``)."""
     return dict(_DEFAULTS)
+
+
+def _as_action(action, step: int) -> np.ndarray:
+    """The action as six floats, or ``ValueError`` saying what is wrong with it."""
+    raw = np.asarray(action) if not isinstance(action, dict) else None
+    if raw is None or raw.dtype.kind not in "biuf":
+        raise ValueError(f"action must be 6 numbers (an array of shape (6,)), got {action!r} at step {step}")
+    if raw.shape != (6,):
+        raise ValueError(f"action must have shape (6,), got shape {raw.shape} at step {step}")
+    return raw.astype(float)
 
 
 class RVASEnv(gym.Env):
@@ -174,7 +189,6 @@ class RVASEnv(gym.Env):
             raise ValueError(f"unknown task {cfg['task']!r}; choose one of {sorted(task_mod.TASKS)}")
         self.task = task_mod.TASKS[cfg["task"]]
         self.params: VehicleParams = get_vehicle(cfg["vehicle"])
-        self._base_params = self.params
         if cfg["obs_mode"] not in ("estimated", "ground_truth", "raw_sensors"):
             raise ValueError(f"obs_mode must be 'estimated', 'ground_truth' or 'raw_sensors', got {cfg['obs_mode']!r}")
         if cfg["action_mode"] not in ("torque", "residual"):
@@ -183,11 +197,19 @@ class RVASEnv(gym.Env):
             raise ValueError(f"render_mode must be None, 'human' or 'rgb_array', got {cfg['render_mode']!r}")
         for key in ("control_hz", "physics_hz", "sensor_hz", "sensor_noise", "residual_scale"):
             v = cfg[key]
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            if isinstance(v, (bool, np.bool_)) or not (isinstance(v, (int, float, np.integer, np.floating))
+                                                       and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{key} must be a finite number >= 0, got {v!r}")
+        for key, (lo, hi) in _RATE_BOUNDS_HZ.items():
+            if not lo <= cfg[key] <= hi:
+                raise ValueError(f"{key}={cfg[key]!r} is outside [{lo:g}, {hi:g}] Hz")
         ctrl, phys, sens = float(cfg["control_hz"]), float(cfg["physics_hz"]), float(cfg["sensor_hz"])
-        if ctrl <= 0 or phys <= 0 or sens <= 0:
-            raise ValueError("control_hz, physics_hz and sensor_hz must be positive")
+        if not isinstance(cfg["privileged"], (bool, np.bool_)):
+            raise ValueError(f"privileged must be True or False, got {cfg['privileged']!r}")
+        rs = cfg["render_size"]
+        if not (isinstance(rs, (tuple, list)) and len(rs) == 2
+                and all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 16 <= v <= 4096 for v in rs)):
+            raise ValueError(f"render_size must be (width, height), two integers in [16, 4096], got {rs!r}")
         spp = sens / ctrl
         if abs(spp - round(spp)) > 1e-9 or round(spp) < 1 or abs(phys / sens - round(phys / sens)) > 1e-9:
             raise ValueError(f"sensor_hz={sens} must be a multiple of control_hz={ctrl} and divide physics_hz={phys}")
@@ -264,13 +286,14 @@ class RVASEnv(gym.Env):
             return out
         raise ValueError(f"domain_randomization must be a bool or a dict, got {dr!r}")
 
-    def _randomise(self, rng: np.random.Generator) -> None:
-        base = self._base_params
+    def _randomise(self, rng: np.random.Generator) -> float | None:
+        """Draw the true vehicle for this episode into the world (the nominal one, ``self.params``,
+        is what the estimator and the heuristic know); returns the friction scale, or ``None``."""
+        base = self.params
         if self.dr is None:
-            if self.params is not base:
-                self.params = base
+            if self.world.params is not base:
                 self.world.set_vehicle_params(base)
-            return
+            return None
         m = rng.uniform(*self.dr["mass"])
         k = rng.uniform(*self.dr["motor"])
         motor = base.motor
@@ -278,10 +301,11 @@ class RVASEnv(gym.Env):
             motor = dataclasses.replace(motor, max_torque_nm=motor.max_torque_nm * k, max_power_w=motor.max_power_w * k)
         elif isinstance(motor, DCMotorParams):
             motor = dataclasses.replace(motor, kt_rated_nm_a=motor.kt_rated_nm_a * k, kt_stall_nm_a=motor.kt_stall_nm_a * k)
-        self.params = base.replace(m_s=base.m_s * m, I_x=base.I_x * m, I_y=base.I_y * m, I_z=base.I_z * m, motor=motor)
-        self.world.set_vehicle_params(self.params)
-        self.world.set_friction_scale(float(rng.uniform(*self.dr["mu"])))
+        true = base.replace(m_s=base.m_s * m, I_x=base.I_x * m, I_y=base.I_y * m, I_z=base.I_z * m, motor=motor)
+        self.world.set_vehicle_params(true)
+        friction = float(rng.uniform(*self.dr["mu"]))
         self._noise_scale = self.sensor_noise * float(rng.uniform(*self.dr["sensor_noise"]))
+        return friction
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -292,15 +316,12 @@ class RVASEnv(gym.Env):
         sub = rng.integers(0, 2**31 - 1, size=4)
         terrain = self._fixed_terrain or task_mod.terrain_for(self.task, np.random.default_rng(sub[0]),
                                                                 self.params.terrain_scale)
-        self.world.reset(seed=int(sub[0]), terrain=terrain)
         self._noise_scale = self.sensor_noise
-        self._randomise(np.random.default_rng(sub[3]))
-        if self.dr is not None:
-            # settle again on the randomised vehicle
-            for _ in range(int(0.3 / self.world.physics_dt)):
-                self.world._substep()
+        # the true (randomised) vehicle goes into the world before it settles on the new terrain
+        friction = self._randomise(np.random.default_rng(sub[3]))
+        self.world.reset(seed=int(sub[0]), terrain=terrain, friction_scale=friction)
         cfg = self.sensor_config if self._noise_scale == self.sensor_noise else self.sensor_config.replace(noise_scale=self._noise_scale)
-        self.sensors = SensorSuite(self.params, cfg, seed=int(sub[1]))
+        self.sensors = SensorSuite(self.world.params, cfg, seed=int(sub[1]))
         self.estimator = Estimator(self.params, cfg, self.estimator_config)
         if isinstance(self._obs, obs_mod.RawSensorObservation):
             self._obs.reset()
@@ -326,9 +347,7 @@ class RVASEnv(gym.Env):
             raise RuntimeError("step() called on a closed RVASEnv")
         if self._needs_reset:
             raise RuntimeError("step() called before reset() (or after the episode ended): call reset() first")
-        a = np.asarray(action, dtype=float).reshape(-1)
-        if a.shape != (6,):
-            raise ValueError(f"action must have 6 entries, got shape {np.shape(action)} at step {self.steps}")
+        a = _as_action(action, self.steps)
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action at step {self.steps} is not finite: {a.tolist()}")
         clipped = int(np.count_nonzero((a < -1.0) | (a > 1.0)))

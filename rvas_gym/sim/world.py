@@ -82,7 +82,7 @@ def _select_kernel(name: str):
 
 def _check_dt(physics_dt: float, control_dt: float) -> int:
     for name, v in (("physics_dt", physics_dt), ("control_dt", control_dt)):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+        if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be a positive number of seconds, got {v!r}")
     ratio = control_dt / physics_dt
     n = int(round(ratio))
@@ -93,6 +93,10 @@ def _check_dt(physics_dt: float, control_dt: float) -> int:
         )
     if physics_dt > 0.01:
         raise ValueError(f"physics_dt={physics_dt} s is too coarse for the tire model (at most 0.01 s)")
+    if physics_dt < 1e-4:
+        raise ValueError(f"physics_dt={physics_dt} s is finer than 1e-4 s (10 kHz), which buys no accuracy")
+    if control_dt > 1.0:
+        raise ValueError(f"control_dt={control_dt} s is longer than 1 s")
     return n
 
 
@@ -281,13 +285,16 @@ class World:
         return elapsed
 
     # ------------------------------------------------------------------ reset
-    def reset(self, seed: int | None = None, terrain=None, pose: tuple[float, float, float] | None = None) -> TruthState:
+    def reset(self, seed: int | None = None, terrain=None, pose: tuple[float, float, float] | None = None,
+              friction_scale: float | None = None) -> TruthState:
         """Regenerate the terrain (new ``seed`` and/or ``terrain``) and place the vehicle at rest.
 
         :param seed: terrain seed; ``None`` keeps the current one.
         :param terrain: a new terrain spec; ``None`` keeps the current one.
         :param pose: ``(x, y, yaw)`` of the start; default the terrain's start, heading ``+x``.
-        :returns: the ground truth after settling.
+        :param friction_scale: multiply the terrain's friction by this (:meth:`set_friction_scale`)
+            before the vehicle settles; ``None`` keeps the terrain's own.
+        :returns: the ground truth after settling (:meth:`settle`, ``settle_time`` seconds).
         """
         self._require_open()
         if seed is not None:
@@ -298,15 +305,54 @@ class World:
             self._terrain_source = self._resolve_terrain(terrain)
         if self.terrain is None or seed is not None or terrain is not None:
             self.set_terrain(self._terrain_source, seed=self.seed)
+        if friction_scale is not None:
+            self.set_friction_scale(friction_scale)
         x, y, yaw = pose if pose is not None else (*self.terrain.start_xy, 0.0)
         self.place(x, y, yaw)
+        return self.settle()
+
+    def settle(self, duration: float | None = None, *, brake: bool = True) -> TruthState:
+        """Let the vehicle come to rest where it stands, then start the clock at zero.
+
+        Simulates ``duration`` seconds (default: ``settle_time``) with zero motor torque, the wheels
+        held by a brake of the motors' peak torque (``brake=True``, default), so that the vehicle
+        stands still on a slope instead of rolling away (zero torque free-wheels). The brake is
+        released afterwards: holding the vehicle is then the controller's job. The truth's body
+        acceleration is taken over the last physics step, as :meth:`step` does. Use it after
+        :meth:`place` or :meth:`set_vehicle_params` (a domain-randomisation step).
+
+        :returns: the ground truth at rest, at time 0.
+        """
+        self._require_open()
+        d = self.settle_time if duration is None else duration
+        if not (isinstance(d, (int, float)) and math.isfinite(d) and d >= 0):
+            raise ValueError(f"settle duration must be >= 0 s, got {duration!r}")
+        c = self._client
+        wheels = self.wheel_joints
+        if brake:
+            c.setJointMotorControlArray(self.body, wheels, pb.VELOCITY_CONTROL, targetVelocities=[0.0] * N_WHEELS,
+                                        forces=[float(self.motor.max_torque)] * N_WHEELS)
         self._command = [0.0] * N_WHEELS
-        n = int(round(self.settle_time / self.physics_dt))
-        for k in range(n):
-            if k == n - 1:
-                # the truth's acceleration is over the last physics step
-                self._base_vel_prev = self._client.getBaseVelocity(self.body)[0]
-            self._substep()
+        n = int(round(d / self.physics_dt))
+        try:
+            for k in range(n):
+                if k == n - 1:
+                    self._base_vel_prev = c.getBaseVelocity(self.body)[0]
+                self._substep()
+        finally:
+            if brake:
+                c.setJointMotorControlArray(self.body, wheels, pb.VELOCITY_CONTROL, forces=[0.0] * N_WHEELS)
+        if brake and n > 0:
+            # braked, the vehicle stands: the tire model's regularised slip (v_eps) lets a held wheel
+            # creep a few cm/s down a slope, which a real brake would not, so the settled state is
+            # put at rest exactly (positions and the suspension's deflection kept)
+            c.resetBaseVelocity(self.body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+            for j, (q, _, _, _) in zip(self._joints, c.getJointStates(self.body, self._joints)):
+                c.resetJointState(self.body, j, q, 0.0)
+            self._base_vel_prev = (0.0, 0.0, 0.0)
+            for i in range(N_WHEELS):
+                o = kernel.S_STRIDE * i
+                self._S[o + kernel.S_VX] = self._S[o + kernel.S_VY] = self._S[o + kernel.S_OMEGA] = 0.0
         self.time = 0.0
         return self.truth()
 

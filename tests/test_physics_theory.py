@@ -1,0 +1,195 @@
+"""Physics checked against theory: a vehicle standing for half a minute, current wheel states at
+speed, skid steering against Coulomb friction (Wong's turning resistance), a braked start on a
+slope, a tire meeting step corners, and the environment's bounds on its input."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+import rvas_gym  # noqa: F401  (registers the ids)
+from rvas_gym.models import tire
+from rvas_gym.sim import kernel
+from rvas_gym.sim.terrain import TerrainSpec
+from rvas_gym.sim.world import World
+from rvas_gym.vehicle import GRAVITY, RVAS
+
+FLAT = TerrainSpec("flat", size=(60.0, 20.0), resolution=1.0)
+
+
+def run(w, cmd, seconds):
+    return [w.step(cmd) for _ in range(int(round(seconds / w.control_dt)))]
+
+
+@pytest.mark.parametrize("terrain", [FLAT, TerrainSpec("steps", size=(30.0, 8.0))])
+def test_standing_still_for_30_s_stays_finite_and_at_rest(terrain):
+    """Zero command for 30 s: slips of ~1e-17 once made Fiala's trail 0/0 and the state NaN at
+    18-20 s. The vehicle stays put and its loads sum to m g."""
+    with World("rvas", terrain, seed=0) as w:
+        x0 = w.truth().position.copy()
+        for tr in run(w, np.zeros(6), 30.0):
+            assert np.all(np.isfinite(tr.position)) and np.all(np.isfinite(tr.aligning_torque))
+        assert np.linalg.norm(tr.position - x0) < 1e-3
+        assert tr.vertical_force.sum() == pytest.approx(w.params.m_total * GRAVITY, rel=1e-4)
+
+
+def test_env_standing_still_has_finite_rewards_past_the_old_failure():
+    env = gym.make("RVAS-v0", terrain="flat")
+    try:
+        env.reset(seed=0)
+        for k in range(1000):
+            obs, r, term, trunc, info = env.step(np.zeros(6, np.float32))
+            assert math.isfinite(r) and np.all(np.isfinite(obs)), f"step {k}"
+            assert np.all(np.isfinite(info["truth"]["aligning_torque"]))
+            if term or trunc:
+                break
+    finally:
+        env.close()
+
+
+def test_ride_height_at_top_speed_equals_ride_height_at_rest():
+    """On flat ground nothing but the load holds the tires down, so cruising at 6 m/s does not lower
+    the chassis. Wheel states one step old gave a false vertical velocity of omega v dt at the hub
+    (0.25 m/s), a tire damper force of ~ -500 N a wheel and a 2 mm drop."""
+    with World("rvas", TerrainSpec("flat", size=(210.0, 20.0), resolution=1.0)) as w:
+        z_rest = w.truth().position[2]
+        truths = run(w, np.full(6, 1.0), 6.0)
+        tr = truths[-1]
+        assert tr.velocity[0] > 5.8
+        assert abs(tr.position[2] - z_rest) < 3e-4
+        # the slip the truth reports is eq. 2 of the wheel speed against the hub speed now (they
+        # are read one physics step apart, in which the slip moves by ~1e-9 at cruise; stale
+        # states were off by 8e-4)
+        slip = tire.slip_ratio(tr.omega, w.params.R, tr.wheel_velocity_x, w.params.tire.v_eps_m_s)
+        np.testing.assert_allclose(tr.slip_ratio, slip, rtol=0, atol=1e-6)
+
+
+def _breakaway(params, mu):
+    """Skid steering by opposite commands, Coulomb friction and the static loads (Wong, Theory of
+    Ground Vehicles, ch. 7): every wheel sliding carries mu F_z; its longitudinal share is the drive
+    force T/R, so its lateral share is sqrt((mu F_z)^2 - (T/R)^2). The turning centre sits at the
+    middle axle (the loads' median: its wheels stick and balance the lateral forces), so the
+    turning resistance is sum_i sqrt(...) |x_i - x_m| over the front and rear wheels, against a
+    drive moment 6 (T/R) t_w. The command where the two meet is the breakaway command u*."""
+    c = params.wheel_centres_static()
+    fz = params.static_wheel_loads()
+    x, xm = c[:, 0], c[2, 0]
+    t_max = params.motor.max_torque_nm
+
+    def margin(u):
+        f = u * t_max / params.R
+        return 6 * f * params.t_w - np.sum(np.sqrt(np.maximum((mu * fz) ** 2 - f**2, 0.0)) * np.abs(x - xm))
+
+    resistance_free_rolling = np.sum(mu * fz * np.abs(x - xm))
+    return brentq(margin, 1e-3, 1.0), resistance_free_rolling
+
+
+def test_skid_steer_breakaway_agrees_with_coulomb_theory():
+    """Below the breakaway command static friction holds the vehicle (theory: no yaw); the tire's
+    regularisation lets it creep at most 3 mu F_z v_eps / (C_alpha |x_f - x_m|), the lateral slip
+    speed of a front wheel at the edge of adhesion. Above it, it turns at many times that."""
+    p = RVAS
+    mu = 0.8
+    u_star, m_r = _breakaway(p, mu)
+    assert 0.6 < u_star < 0.75 and m_r == pytest.approx(6993, rel=1e-3)  # the figures in the note
+    c = p.wheel_centres_static()
+    creep = 3 * mu * p.static_wheel_loads()[0] * p.tire.v_eps_m_s / (p.tire.cornering_stiffness_n_rad * (c[0, 0] - c[2, 0]))
+    rates = {}
+    for frac in (0.45, 0.9, 1.2, 1.5):
+        u = frac * u_star
+        with World(p, FLAT) as w:
+            truths = run(w, np.array([-u, u] * 3), 3.0)
+        rates[frac] = abs(np.mean([t.angular_velocity[2] for t in truths[-10:]]))
+    assert rates[0.45] < creep and rates[0.9] < creep
+    assert rates[1.2] > 5 * creep and rates[1.5] > rates[1.2]
+
+
+def test_slope_start_is_at_rest_and_braked_settle_holds():
+    """After a reset the vehicle stands on a 10% grade (the brakes held it while it settled), and
+    without torque it then rolls downhill (the brakes are released)."""
+    spec = TerrainSpec("slope", size=(60.0, 20.0), resolution=1.0, params={"grade": 0.1})
+    with World("rvas", spec) as w:
+        tr = w.reset(seed=3)
+        assert np.linalg.norm(tr.velocity) < 1e-9 and np.linalg.norm(tr.acceleration) < 1e-9
+        assert tr.rpy[1] == pytest.approx(-np.arctan(0.1), abs=0.02)
+        later = run(w, np.zeros(6), 1.0)[-1]
+        # free-rolling: the grade's g sin(atan 0.1) = 0.976 m/s^2, less rolling resistance
+        assert -0.976 < later.velocity[0] < -0.6
+    env = gym.make("RVAS-Traction-v0", terrain=spec.as_dict() if hasattr(spec, "as_dict") else
+                   {"kind": "slope", "size": (60.0, 20.0), "resolution": 1.0, "params": {"grade": 0.1}})
+    try:
+        _, info = env.reset(seed=0)
+        assert np.linalg.norm(info["truth"]["velocity"]) < 1e-9
+    finally:
+        env.close()
+
+
+def _true_overlap(terrain, R, cx, cy, cz, n=2001):
+    """The deepest intrusion of the true profile (the terrain's own interpolation) into the wheel's
+    disc, sampled every 2R/(n-1) along x in the wheel's (vertical) plane: an oracle independent of
+    the kernel's polyline."""
+    xs = cx + np.linspace(-R, R, n)
+    zs = terrain.height_at(xs, np.full_like(xs, cy))
+    return R - np.sqrt((xs - cx) ** 2 + (zs - cz) ** 2).min()
+
+
+@pytest.mark.parametrize("height", [0.1, 0.2, 0.3])
+@pytest.mark.parametrize("command", [0.3, 1.0])
+def test_tire_sees_step_corners(height, command):
+    """Driving over steps, the contact the kernel computes is the true overlap of the tire with the
+    profile, corners included (a +-30 degree ray fan missed the corner and let the tire sink
+    49-148 mm into 0.1-0.3 m steps). Tolerance: the oracle's sample spacing R/1000 (0.31 mm)."""
+    spec = TerrainSpec("steps", size=(30.0, 8.0), params={"step_height": height, "first_step_x": 2.0,
+                                                          "spacing": 4.0, "step_length": 1.5})
+    with World("rvas", spec, seed=0) as w:
+        t, R, c = w.terrain, w.params.R, w.client
+        P = w._P
+        worst = 0.0
+        in_contact_with_corner = 0
+        for _ in range(150):
+            tr = w.step(np.full(6, command))
+            assert abs(tr.rpy[0]) < 0.01  # straight over the steps: the wheel planes stay vertical
+            states = c.getLinkStates(w.body, w.wheel_joints, computeForwardKinematics=1)
+            qx, qy, qz, qw = states[0][1]
+            axis = (2 * (qx * qy - qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz + qw * qx))
+            for st in states:
+                cx, cy, cz = st[0]
+                d2, *_ = kernel.profile_contact(cx, cy, cz, *axis, R, w._h_map, P[kernel.P_X0], P[kernel.P_Y0],
+                                                P[kernel.P_INV_RES], int(P[kernel.P_GNX]), int(P[kernel.P_GNY]))
+                pen = R - math.sqrt(d2)
+                truth = _true_overlap(t, R, cx, cy, cz)
+                if truth > 0 or pen > 0:
+                    worst = max(worst, abs(max(pen, 0.0) - max(truth, 0.0)))
+                    in_contact_with_corner += abs(t.height_at(cx + R, cy) - t.height_at(cx - R, cy)) > 0.5 * height
+        assert in_contact_with_corner > 5  # the drive did meet the steps
+        assert worst <= R / 1000
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"physics_hz": 1e9}, "physics_hz"),
+    ({"control_hz": True}, "control_hz"),
+    ({"privileged": "no"}, "privileged"),
+    ({"render_size": (0, 0)}, "render_size"),
+])
+def test_env_rejects_bad_arguments_at_make(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("RVAS-v0", terrain="flat", **kwargs)
+
+
+@pytest.mark.parametrize("action, match", [
+    (np.zeros((2, 3)), r"shape \(6,\)"),
+    (np.zeros((6, 1)), r"shape \(6,\)"),
+    (["0.5"] * 6, "6 numbers"),
+    ({"FL": 0.5}, "6 numbers"),
+])
+def test_env_rejects_malformed_actions(action, match):
+    env = gym.make("RVAS-v0", terrain="flat").unwrapped
+    try:
+        env.reset(seed=0)
+        with pytest.raises(ValueError, match=match):
+            env.step(action)
+        env.step(np.zeros(6))  # and the env still works
+    finally:
+        env.close()
