@@ -15,9 +15,9 @@ Suites:
     factor, with the physics floor of the same steps from the same run.
 
 ``physics``
-    The physics substep rate of the full world (ray-cast contact, Fiala tire forces, suspension,
+    The physics substep rate of the full world (heightfield contact, brush tire forces, suspension,
     motors) on ``rough`` terrain, and in the same run the *bare floor*: the same PyBullet calls per
-    substep (``getLinkStates``, ``getJointStates``, ``rayTestBatch`` with the same rays, six
+    substep (``getLinkStates`` with forward kinematics, ``getJointStates``, six
     ``applyExternalForce``, one ``applyExternalTorque``, ``setJointMotorControlArray``,
     ``stepSimulation``) with no Python arithmetic between them. Reports both rates and their ratio
     (``ratio_to_floor``: 1.0 would mean the model's Python costs nothing). The floor replays the
@@ -26,9 +26,14 @@ Suites:
     regenerating the terrain at reset (new heights into the existing heightfield shape) against
     building the shape from scratch.
 
+``soak`` (not in the default run: about 20 minutes)
+    Every registered id, both vehicles, zero / constant / random commands for ``--soak-seconds``
+    (600) of simulated time each: the count of non-finite values, the worst energy gain with the
+    motors off, the worst tire deflection, and memory (:mod:`rvas_gym.soak`).
+
 Usage::
 
-    scripts/benchmark.py                      # every suite
+    scripts/benchmark.py                      # every suite but soak
     scripts/benchmark.py --suite physics --json out.json
 
 Timings are best-of-``--repeats`` medians on a shared machine: compare ratios within one run, not
@@ -53,7 +58,7 @@ from rvas_gym.sim import world as world_mod  # noqa: E402
 from rvas_gym.sim.world import World  # noqa: E402
 
 
-_RECORDED = ("getLinkStates", "getJointStates", "rayTestBatch", "applyExternalForce", "applyExternalTorque",
+_RECORDED = ("getLinkStates", "getJointStates", "applyExternalForce", "applyExternalTorque",
              "setJointMotorControlArray", "stepSimulation")
 
 
@@ -287,7 +292,27 @@ def suite_env(repeats: int = 3, substeps: int = 0, kernel: str = "auto", steps: 
         env.close()
 
 
-SUITES = {"physics": suite_physics, "estimator": suite_estimator, "env": suite_env}
+def suite_soak(seconds: float = 600.0, **_) -> dict:
+    """Every registered id, both vehicles, zero / constant / random commands, ``seconds`` of
+    simulated time each (:func:`rvas_gym.soak.soak`)."""
+    from rvas_gym import soak as soak_mod
+    from rvas_gym import _IDS
+
+    rows = {}
+    for env_id in _IDS:
+        for vehicle in ("rvas", "prototype"):
+            for command in soak_mod.COMMANDS:
+                t0 = time.perf_counter()
+                r = soak_mod.soak(env_id, vehicle, command, seconds=seconds)
+                r["wall_s"] = time.perf_counter() - t0
+                rows[f"{env_id}/{vehicle}/{command}"] = {k: v for k, v in r.items() if k not in ("env", "vehicle", "command")}
+                print(f"  {env_id:20s} {vehicle:9s} {command:8s} non-finite {r['non_finite']:3d}  "
+                      f"energy gain {r['worst_energy_gain_j']:9.3g} J  deflection {r['worst_tire_deflection_r']:.3f} R  "
+                      f"RSS {r['rss_start_mb']:.0f} -> {r['rss_end_mb']:.0f} MB", flush=True)
+    return rows
+
+
+SUITES = {"physics": suite_physics, "estimator": suite_estimator, "env": suite_env, "soak": suite_soak}
 
 
 def _print(res: dict, indent: str) -> None:
@@ -305,16 +330,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, help="write results to this JSON file")
     ap.add_argument("--repeats", type=int, default=5, help="timed repetitions (median reported)")
     ap.add_argument("--substeps", type=int, default=2000, help="physics substeps per repetition")
+    ap.add_argument("--soak-seconds", type=float, default=600.0, help="simulated seconds per soak run")
     ap.add_argument("--kernel", choices=["auto", "c", "python"], default="auto",
                     help="substep kernel of the full model (default: C when built)")
     args = ap.parse_args(argv)
     if args.repeats < 1 or args.substeps < 10:
         ap.error("--repeats must be >= 1 and --substeps >= 10")
-    suites = args.suite or sorted(SUITES)
+    suites = args.suite or sorted(set(SUITES) - {"soak"})
     results = {}
     for name in suites:
         print(f"== {name}", flush=True)
-        res = SUITES[name](repeats=args.repeats, substeps=args.substeps, kernel=args.kernel)
+        if name == "soak":
+            res = suite_soak(seconds=args.soak_seconds)
+        else:
+            res = SUITES[name](repeats=args.repeats, substeps=args.substeps, kernel=args.kernel)
         results[name] = res
         _print(res, "  ")
     if args.json:

@@ -14,7 +14,7 @@ from rvas_gym.models import tire
 from rvas_gym.sim import kernel
 from rvas_gym.sim.terrain import TerrainSpec
 from rvas_gym.sim.world import World
-from rvas_gym.vehicle import GRAVITY, RVAS
+from rvas_gym.vehicle import GRAVITY, RVAS, get_vehicle
 
 FLAT = TerrainSpec("flat", size=(60.0, 20.0), resolution=1.0)
 
@@ -193,3 +193,20 @@ def test_env_rejects_malformed_actions(action, match):
         env.step(np.zeros(6))  # and the env still works
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("env_id", ["RVAS-v0", "RVAS-Traction-v0", "RVAS-SkidSteer-v0"])
+@pytest.mark.parametrize("vehicle", ["rvas", "prototype"])
+def test_soak_is_clean(env_id, vehicle):
+    """A short soak (the benchmark runs 10 minutes each): nothing non-finite, no energy from
+    nowhere with the motors off (the chassis's kinetic plus potential energy may only fall, up to
+    1e-3 m g R, 4.5 J for the RVAS, of suspension settling), tires never pressed to half their radius."""
+    from rvas_gym.soak import soak
+
+    for command in ("zero", "random"):
+        r = soak(env_id, vehicle, command, seconds=3.0, seed=1)
+        assert r["non_finite"] == 0
+        assert r["worst_tire_deflection_r"] < 0.5
+        if command == "zero":
+            scale = get_vehicle(vehicle).m_total * GRAVITY * get_vehicle(vehicle).R
+            assert r["worst_energy_gain_j"] < 1e-3 * scale

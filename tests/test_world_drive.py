@@ -32,8 +32,11 @@ def test_cruise_force_is_fiala_at_the_reported_slip():
     with World("rvas", SMALL_FLAT) as w:
         tr = run(w, np.full(6, 0.15), 3.0)[-1]
         p = w.params.tire
-        fx, fy, _ = tire.fiala_forces(w.params.R * tr.omega, tr.wheel_velocity_x, tr.wheel_velocity_y,
-                                      tr.vertical_force, tr.mu, p)
+        # the tread speed the kernel saw at that slip (driving: lambda = (R omega - v) / R omega);
+        # the truth's omega is read a physics step later, which at 0.4 m/s^2 moves the slip by 9%
+        assert np.all(tr.slip_ratio > 0)
+        r_omega = tr.wheel_velocity_x / (1.0 - tr.slip_ratio)
+        fx, fy, _ = tire.fiala_forces(r_omega, tr.wheel_velocity_x, tr.wheel_velocity_y, tr.vertical_force, tr.mu, p)
         # acceleration ~0.4 m/s^2 changes slip by < 1e-5 per physics step: 1% is generous
         np.testing.assert_allclose(tr.longitudinal_force, fx, rtol=0.01)
 

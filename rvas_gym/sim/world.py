@@ -42,6 +42,7 @@ from __future__ import annotations
 import math
 import os
 import time
+import warnings
 from array import array
 from typing import Sequence
 
@@ -75,6 +76,9 @@ def _select_kernel(name: str):
             if name == "c":
                 raise ValueError("kernel='c' asked for, but the C kernel rvas_gym.sim._kernel was not built "
                                  "(reinstall with a C compiler: make install)") from None
+            warnings.warn("the C kernel rvas_gym.sim._kernel was not built (no C compiler at install?): the "
+                          "physics runs on the pure-Python kernel, several times slower; reinstall with a C "
+                          "compiler (make install) for the fast path", RuntimeWarning, stacklevel=3)
         else:
             return _kernel.contact_math, "c"
     return kernel.contact_math, "python"
