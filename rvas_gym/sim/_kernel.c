@@ -154,11 +154,6 @@ static inline double terrain_height(const double *h, double fx, double fy, long 
     return h00 + ty * (h01 - h00) + tx * (h11 - h01);
 }
 
-static int cmp_double(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
 /* rvas_gym.sim.kernel.profile_contact; returns d2 and the point q */
 static double profile_contact(double cx, double cy, double cz, double ax, double ay, double az, double R,
                               const double *h, double x0, double y0, double inv_res, long gnx, long gny,
@@ -195,7 +190,15 @@ static double profile_contact(double cx, double cy, double cz, double ax, double
             }
         }
     }
-    qsort(ss, (size_t)n, sizeof(double), cmp_double);
+    for (int a = 1; a < n; a++) { /* insertion sort: a few dozen values, three sorted runs */
+        double v = ss[a];
+        int b = a - 1;
+        while (b >= 0 && ss[b] > v) {
+            ss[b + 1] = ss[b];
+            b--;
+        }
+        ss[b + 1] = v;
+    }
     double best = R * R, bs = 0.0, bz = 0.0;
     double s0 = ss[0];
     double z0 = terrain_height(h, gx0 + s0 * gdx, gy0 + s0 * gdy, gnx, gny) - cz;
