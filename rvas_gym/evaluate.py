@@ -100,7 +100,7 @@ def evaluate(controllers: list[str], env_id: str = "RVAS-v0", episodes: int = 5,
              out: Path | None = None, env_kwargs: dict | None = None, progress: bool = True) -> dict:
     """Evaluate controllers on the held-out suite; returns ``{name: {metric: [per episode]}}`` and,
     with ``out``, writes ``out/evaluation.md`` and PNG plots."""
-    from agents import make_controller
+    from rvas_gym.controllers import make_controller
 
     if episodes < 1:
         raise ValueError("episodes must be >= 1")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import rvas_gym  # noqa: F401
-from agents import make_controller
+from rvas_gym.controllers import make_controller
 from rvas_gym.control import allocate, allocation_matrix
 from rvas_gym.evaluate import run_episode
 from rvas_gym.vehicle import RVAS

@@ -161,3 +161,20 @@ def test_terrain_regeneration_reuses_the_heightfield():
                 hit = c.rayTest([x, y, 5.0], [x, y, -5.0])[0]
                 assert hit[3][2] == pytest.approx(t.heights[j, i], abs=1e-5)
         assert w._terrain_shape == shape and w.terrain_replacements == 3
+
+
+def test_the_wheel_installs_only_the_rvas_gym_package(tmp_path):
+    """A top-level module such as ``agents`` would collide with other distributions (pip does not
+    catch overlapping files); the built wheel holds ``rvas_gym`` and its metadata, nothing else."""
+    import subprocess
+    import sys
+    import zipfile
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+                        "-w", str(tmp_path), str(root)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    (wheel,) = tmp_path.glob("rvas_gym-*.whl")
+    tops = {name.split("/")[0] for name in zipfile.ZipFile(wheel).namelist()}
+    assert {t for t in tops if not t.endswith(".dist-info")} == {"rvas_gym"}

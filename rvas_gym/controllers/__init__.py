@@ -10,8 +10,9 @@ ground truth in ``info``, unless built with ``oracle=True`` (for ablations).
 * :class:`SB3PolicyController`: a saved Stable-Baselines3 policy.
 """
 
-from agents.controllers import (CONTROLLERS, Controller, EqualTorqueController, FrictionCircleController,
-                                SB3PolicyController, SlipPIController, make_controller)
+from rvas_gym.controllers.library import (CONTROLLERS, Controller, EqualTorqueController,
+                                          FrictionCircleController, SB3PolicyController, SlipPIController,
+                                          make_controller)
 
 __all__ = ["Controller", "FrictionCircleController", "EqualTorqueController", "SlipPIController",
            "SB3PolicyController", "CONTROLLERS", "make_controller"]
