@@ -117,8 +117,8 @@ def test_slope_start_is_at_rest_and_braked_settle_holds():
         later = run(w, np.zeros(6), 1.0)[-1]
         # free-rolling: the grade's g sin(atan 0.1) = 0.976 m/s^2, less rolling resistance
         assert -0.976 < later.velocity[0] < -0.6
-    env = gym.make("RVAS-Traction-v0", terrain=spec.as_dict() if hasattr(spec, "as_dict") else
-                   {"kind": "slope", "size": (60.0, 20.0), "resolution": 1.0, "params": {"grade": 0.1}})
+    env = gym.make("RVAS-Traction-v0", terrain={"kind": "slope", "size": (60.0, 20.0), "resolution": 1.0,
+                                                 "params": {"grade": 0.1}})
     try:
         _, info = env.reset(seed=0)
         assert np.linalg.norm(info["truth"]["velocity"]) < 1e-9

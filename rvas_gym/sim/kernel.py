@@ -1,7 +1,7 @@
 """The arithmetic of one physics substep, between PyBullet's state readout and its force inputs.
 
-:func:`contact_math` turns what PyBullet returned this substep (wheel link states, joint states, the
-ray batch) into what it must be sent (joint torques, one force per wheel in contact, the chassis
+:func:`contact_math` turns what PyBullet returned this substep (wheel link states, joint states),
+with the terrain's height map, into what it must be sent (joint torques, one force per wheel in contact, the chassis
 torque), updating the per-wheel record ``S``. It is pure: no PyBullet, no NumPy. The simulator
 uses the C implementation in ``rvas_gym/sim/_kernel.c`` (the same statements, in the same order,
 so both give bit-identical results) when it has been built, and this one otherwise; a test holds
@@ -9,7 +9,9 @@ them equal. :mod:`rvas_gym.sim.world` documents the model.
 
 Layouts. ``P`` (``array('d')``, :func:`pack_params`) holds the parameters at the ``P_*`` indices;
 ``S`` (``array('d')`` of ``6 * S_STRIDE``) holds per wheel ``i`` the values at ``S_STRIDE * i +``
-``S_*``. Terrain maps ``mu_map`` and ``rr_map`` are ``array('d')``, row-major ``(ny, nx)``.
+``S_*``. Terrain maps ``h_map``, ``mu_map`` and ``rr_map`` are ``array('d')``, row-major ``(ny, nx)``.
+The C side reads the indices from ``_kernel_layout.h``, generated from this module
+(:func:`layout_header`).
 """
 
 from __future__ import annotations
