@@ -1,5 +1,5 @@
 """Torque distribution for six skid-steered wheels: the friction-circle allocation and its upper
-layer, shared by the controllers in :mod:`agents` and the environments' residual action mode.
+layer, shared by the controllers in :mod:`rvas_gym.controllers` and the environments' residual action mode.
 
 After K. Yi et al.'s torque distribution for six-wheeled vehicles using each wheel's friction
 circle (the paper's ref. [9]):
@@ -25,7 +25,7 @@ import math
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from rvas_gym.vehicle import DCMotorParams, VehicleParams
+from rvas_gym.vehicle import VehicleParams
 
 
 def allocation_matrix(params: VehicleParams) -> np.ndarray:
@@ -37,15 +37,7 @@ def allocation_matrix(params: VehicleParams) -> np.ndarray:
 def force_bounds(params: VehicleParams, mu, f_z, f_y) -> np.ndarray:
     """Per-wheel bound on ``|F_x|``: the friction circle's remainder and the motor's limit, N."""
     circle = np.sqrt(np.maximum((np.asarray(mu) * np.maximum(f_z, 0.0)) ** 2 - np.asarray(f_y) ** 2, 0.0))
-    return np.minimum(circle, peak_torque(params) / params.R)
-
-
-def peak_torque(params: VehicleParams) -> float:
-    """The motor's peak torque at the wheel, N m (for the DC motor: at stall, full duty)."""
-    m = params.motor
-    if isinstance(m, DCMotorParams):
-        return m.kt_stall_nm_a * m.i_stall_a
-    return m.max_torque_nm
+    return np.minimum(circle, params.peak_torque / params.R)
 
 
 def allocate(params: VehicleParams, fx_des: float, mz_des: float, mu, f_z, f_y) -> tuple[np.ndarray, bool]:
@@ -90,7 +82,7 @@ class UpperLayer:
         i_z = params.I_z + (params.m_w + params.m_arm) * float(np.sum(c[:, 0] ** 2 + c[:, 1] ** 2))
         self.kp_v, self.ki_v = m / tau_v, ki_ratio * m / tau_v**2
         self.kp_r, self.ki_r = i_z / tau_r, ki_ratio * i_z / tau_r**2
-        self.f_max = 6 * peak_torque(params) / params.R
+        self.f_max = 6 * params.peak_torque / params.R
         self.m_max = self.f_max * params.t_w
         self.reset()
 
@@ -117,7 +109,7 @@ def torques_from_forces(params: VehicleParams, f_x, omega_dot) -> np.ndarray:
 
 def command_from_torques(params: VehicleParams, torques) -> np.ndarray:
     """Normalised motor commands in ``[-1, 1]`` for wheel torques (a fraction of the peak torque)."""
-    return np.clip(np.asarray(torques, float) / peak_torque(params), -1.0, 1.0)
+    return np.clip(np.asarray(torques, float) / params.peak_torque, -1.0, 1.0)
 
 
 class FrictionEstimator:
@@ -170,7 +162,21 @@ class FrictionCircleAllocator:
         self.friction.reset()
         self.constrained = False
 
-    def __call__(self, v_cmd, r_cmd, v, r, slip, f_x, f_y, f_z, mu=None) -> np.ndarray:
+    def __call__(self, v_cmd: float, r_cmd: float, *, v: float, r: float, slip, f_x, f_y, f_z,
+                 mu=None) -> np.ndarray:
+        """Normalised wheel commands in ``[-1, 1]`` (FL, FR, ML, MR, RL, RR).
+
+        :param v_cmd: commanded body speed, m/s.
+        :param r_cmd: commanded yaw rate, rad/s.
+        :param v: (estimated) body speed ``v_x``, m/s.
+        :param r: (estimated) yaw rate, rad/s.
+        :param slip: slip ratio per wheel (eq. 2), used by the online friction estimate.
+        :param f_x: longitudinal tire force per wheel (eq. 16), N.
+        :param f_y: lateral tire force per wheel (eq. 20), N: it takes its share of the circle.
+        :param f_z: vertical tire force per wheel (eq. 19), N: the circle's radius is ``mu F_z``.
+        :param mu: an online friction estimate per wheel (with ``online_mu``); ``None``: this
+            allocator's own :class:`FrictionEstimator`.
+        """
         if not self.online_mu:
             mu_used = np.full(6, self.mu_nominal)
         else:

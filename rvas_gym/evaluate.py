@@ -1,5 +1,4 @@
-"""One evaluation harness for every controller: ``python -m rvas_gym.evaluate`` (or
-``scripts/evaluate.py``).
+"""One evaluation harness for every controller: ``rvas-evaluate`` (or ``python -m rvas_gym.evaluate``).
 
 Runs each controller (``friction_circle``, ``equal_torque``, ``slip_pi``, or a saved policy as
 ``sb3:PATH``) on the same seeded held-out suite: episodes ``k = 0..N-1`` of an environment id, reset
@@ -9,7 +8,8 @@ and PNG plots: the metrics per controller, and per-step traces of one episode (c
 actual speed and yaw rate, slip per wheel, estimated against true ``F_z``).
 
 Metrics per episode: return; speed and yaw-rate tracking RMSE (ground truth against the command);
-mean ``|slip ratio|``; energy per metre (drive energy drawn over distance covered); roll-over.
+mean ``|slip ratio|``; energy per metre (drive energy drawn, the integral of
+:func:`rvas_gym.envs.tasks.drive_power`, over the distance covered); roll-over.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ def run_episode(env, controller, seed: int, max_steps: int | None = None, record
         ev.append(tr["velocity"][0] - v_cmd)
         er.append(tr["angular_velocity"][2] - r_cmd)
         slip.append(np.abs(tr["slip_ratio"]).mean())
-        energy += float(np.sum(np.maximum(tr["motor_torque"] * tr["wheel_rate"], 0.0))) * dt
+        energy += info["drive_power"] * dt  # rvas_gym.envs.tasks.drive_power, the energy reward's too
         if record:
             trace["t"].append(k * dt)
             trace["v"].append(tr["velocity"][0])

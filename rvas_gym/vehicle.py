@@ -44,6 +44,7 @@ deflection lies on one plane, so the body can settle with all six arms at their 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -181,6 +182,8 @@ class VehicleParams:
     drive_reaction: str = "chassis"
     # scale of the terrain a kind name gives this vehicle (TerrainSpec.scale): lengths and heights
     terrain_scale: float = 1.0
+    # which sensor kit the vehicle carries (rvas_gym.sensors.SENSOR_KITS): "rvas" or "prototype"
+    sensor_kit: str = "rvas"
     # notes on choices made where the paper is silent or inconsistent
     notes: tuple[str, ...] = field(default=(), compare=False)
 
@@ -213,6 +216,8 @@ class VehicleParams:
                 )
         if not (math.isfinite(self.terrain_scale) and self.terrain_scale > 0):
             raise ValueError(f"VehicleParams.terrain_scale must be positive, got {self.terrain_scale!r}")
+        if not isinstance(self.sensor_kit, str) or not self.sensor_kit:
+            raise ValueError(f"VehicleParams.sensor_kit must be a sensor kit's name, got {self.sensor_kit!r}")
         if self.drive_reaction not in ("chassis", "arm"):
             raise ValueError(f"VehicleParams.drive_reaction must be 'chassis' or 'arm', got {self.drive_reaction!r}")
         if len(self.body_size) != 3 or not all(math.isfinite(s) and s > 0 for s in self.body_size):
@@ -245,6 +250,40 @@ class VehicleParams:
     def m_total(self) -> float:
         """Total vehicle mass, kg: sprung mass plus six arms and six wheels."""
         return self.m_s + 6.0 * (self.m_arm + self.m_w)
+
+    @property
+    def peak_torque(self) -> float:
+        """The motor's peak torque at the wheel, N m (the DC motor's: at stall, full duty,
+        ``k_t(i_stall) i_stall``, eq. 25); a normalised command of 1 asks for it."""
+        m = self.motor
+        if isinstance(m, DCMotorParams):
+            return m.kt_stall_nm_a * m.i_stall_a
+        return m.max_torque_nm
+
+    @property
+    def top_speed(self) -> float:
+        """The wheel's top spin rate, rad/s: the ideal motor's speed limit, or the DC motor's
+        no-load speed at full duty ``V / k_e``."""
+        m = self.motor
+        if isinstance(m, DCMotorParams):
+            return m.supply_v / m.back_emf_v_s_rad
+        return m.max_speed_rad_s
+
+    @property
+    def top_ground_speed(self) -> float:
+        """The vehicle's top speed on the ground without slip, ``R * top_speed``, m/s."""
+        return self.R * self.top_speed
+
+    @property
+    def peak_drive_power(self) -> float:
+        """Six motors at peak torque and top speed, ``6 T_peak omega_top``, W (the scale of the
+        energy reward and of the energy metrics)."""
+        return 6.0 * self.peak_torque * self.top_speed
+
+    @property
+    def mean_static_load(self) -> float:
+        """Mean static vertical tire force, ``m_total g / 6``, N."""
+        return float(self._static_loads.mean())
 
     @property
     def theta_static(self) -> np.ndarray:
@@ -280,11 +319,16 @@ class VehicleParams:
         return float(np.mean(self.R - deflection - z))
 
     def static_wheel_loads(self) -> np.ndarray:
-        """Static vertical tire force per wheel on flat ground, N, shape (6,).
+        """Static vertical tire force per wheel on flat ground, N, shape (6,) (a copy).
 
         Loads sum to ``m_total * g``, balance pitch about the vehicle's c.g., are symmetric left to
-        right, and are linear in the wheel-centre ``x`` (see the module docstring).
+        right, and are linear in the wheel-centre ``x`` (see the module docstring). Computed once
+        per parameter set.
         """
+        return self._static_loads.copy()
+
+    @functools.cached_property
+    def _static_loads(self) -> np.ndarray:
         centres = self.wheel_centres_static()
         x_w = centres[:, 0]
         # c.g. of the whole vehicle (body at the origin, arms at mid-length, wheels at centres)
@@ -296,7 +340,9 @@ class VehicleParams:
         n = len(d)
         a_mat = np.array([[n, d.sum()], [d.sum(), (d * d).sum()]])
         a, b = np.linalg.solve(a_mat, np.array([weight, 0.0]))
-        return a + b * d
+        loads = a + b * d
+        loads.flags.writeable = False
+        return loads
 
     def arm_preload_torques(self) -> np.ndarray:
         """Constant torque at each pivot (on the arm, about +y) that holds the static stance, N m.
@@ -435,6 +481,7 @@ PROTOTYPE = VehicleParams(
         i_stall_a=5.6,
     ),
     terrain_scale=0.1,
+    sensor_kit="prototype",
     notes=_PROTOTYPE_NOTES,
 )
 """The small experimental prototype of the paper's section 5."""

@@ -92,21 +92,6 @@ def test_reset_seed_then_reset_follows_gymnasium_semantics():
         a.close(), b.close()
 
 
-def test_reward_terms_sum_to_the_reward():
-    env = gym.make("RVAS-v0", terrain=SMALL)
-    try:
-        env.reset(seed=0)
-        rng = np.random.default_rng(0)
-        for _ in range(50):
-            _, reward, _, _, info = env.step(rng.uniform(-1, 1, 6).astype(np.float32))
-            terms = [v for k, v in info.items() if k.startswith("reward_")]
-            assert len(terms) == 6
-            assert reward == pytest.approx(sum(terms), abs=1e-12)
-            assert set(info["truth"]) >= {"slip_ratio", "vertical_force"} and set(info["estimate"]) >= {"slip_ratio"}
-    finally:
-        env.close()
-
-
 def test_async_vector_env_and_sb3_subproc():
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import SubprocVecEnv

@@ -1,4 +1,4 @@
-"""Controllers: the friction-circle heuristic and simpler baselines (see :mod:`agents`)."""
+"""Controllers: the friction-circle heuristic, simpler baselines and saved SB3 policies."""
 
 from __future__ import annotations
 
@@ -75,9 +75,9 @@ class FrictionCircleController(Controller):
     def act(self, obs, info) -> np.ndarray:
         s = self._state(obs, info)
         v_cmd, r_cmd = s["command"]
-        return self.allocator(v_cmd, r_cmd, s["velocity"][0], s["angular_velocity"][2], s["slip_ratio"],
-                              s["longitudinal_force"], s["lateral_force"], s["vertical_force"],
-                              s["friction_estimate"]).astype(np.float32)
+        return self.allocator(v_cmd, r_cmd, v=s["velocity"][0], r=s["angular_velocity"][2],
+                              slip=s["slip_ratio"], f_x=s["longitudinal_force"], f_y=s["lateral_force"],
+                              f_z=s["vertical_force"], mu=s["friction_estimate"]).astype(np.float32)
 
 
 class EqualTorqueController(Controller):

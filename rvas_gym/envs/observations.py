@@ -1,4 +1,9 @@
-"""Observation builders, one class per ``obs_mode`` (after HighwayEnv's observation types).
+"""Observation types, one class per ``obs_mode`` behind one interface (after HighwayEnv's
+observation types): :class:`ObservationType` has ``space()``, ``reset()`` and
+``observe(sources)``, and :data:`OBSERVATION_TYPES` maps each ``obs_mode`` name to its class. A user
+adds one by subclassing :class:`ObservationType` and passing the class as ``obs_mode`` (or
+registering it with :func:`register_observation_type`); the environment does no branching on the
+mode.
 
 ``estimated`` and ``ground_truth`` share one layout (:data:`STATE_LAYOUT`), filled from an
 :class:`~rvas_gym.state.EstimatedState` or a :class:`~rvas_gym.state.TruthState`, so the two are
@@ -14,7 +19,10 @@ import math
 
 import numpy as np
 
-from rvas_gym.control import peak_torque
+from dataclasses import dataclass
+
+from gymnasium import spaces
+
 from rvas_gym.vehicle import DCMotorParams, GRAVITY, VehicleParams
 
 OBS_CLIP = 10.0
@@ -32,21 +40,13 @@ RAW_LAYOUT = [
 ]
 
 
-def top_speed(params: VehicleParams) -> float:
-    """The vehicle's top wheel speed, rad/s (the motor's speed limit, or V / k_e)."""
-    m = params.motor
-    if isinstance(m, DCMotorParams):
-        return m.supply_v / m.back_emf_v_s_rad
-    return m.max_speed_rad_s
-
-
 def scales(params: VehicleParams) -> dict[str, float]:
     """The divisor of each observation entry (per name)."""
-    w_top = top_speed(params)
-    v_top = w_top * params.R
-    load = float(params.static_wheel_loads().mean())
+    w_top = params.top_speed
+    v_top = params.top_ground_speed
+    load = params.mean_static_load
     m = params.motor
-    i_scale = m.i_stall_a if isinstance(m, DCMotorParams) else peak_torque(params) * w_top / 400.0
+    i_scale = m.i_stall_a if isinstance(m, DCMotorParams) else params.peak_torque * w_top / 400.0
     return {
         "omega": w_top, "omega_dot": 10.0 * w_top, "slip_ratio": 1.0, "slip_angle": 1.0,
         "longitudinal_force": load, "lateral_force": load, "vertical_force": load,
@@ -59,7 +59,7 @@ def scales(params: VehicleParams) -> dict[str, float]:
 
 def command_scale(params: VehicleParams) -> np.ndarray:
     """Scale of the (speed, yaw-rate) command entries: top speed and 1 rad/s."""
-    return np.array([top_speed(params) * params.R, 1.0])
+    return np.array([params.top_ground_speed, 1.0])
 
 
 def _slices(layout):
@@ -84,19 +84,74 @@ def _divisors(params: VehicleParams, slices: dict, size: int) -> np.ndarray:
     return div
 
 
-class StateObservation:
-    """``estimated`` / ``ground_truth``: per wheel spin rate, its derivative, slip ratio, slip angle,
-    ``F_x``, ``F_y``, ``F_z``; body velocity ``(v_x, v_y)``, rates, roll and pitch; the friction
-    coefficient per wheel (the online estimate, or the truth); the command; the previous action."""
+@dataclass
+class ObservationSources:
+    """Everything an observation may be built from after a step (or a reset).
 
-    size = STATE_SIZE
+    :param truth: the simulator's ground truth (:class:`~rvas_gym.state.TruthState`).
+    :param estimate: the estimator's output (:class:`~rvas_gym.state.EstimatedState`).
+    :param reading: the latest sensor sample (:class:`~rvas_gym.sensors.SensorReading`).
+    :param friction_estimate: the online friction coefficient per wheel
+        (:class:`~rvas_gym.control.FrictionEstimator`).
+    :param command: ``(v_cmd, r_cmd)`` the next step is judged by.
+    :param previous_action: the last action taken (zeros after a reset), shape (6,).
+    :param readings: every sensor sample of the step, oldest first.
+    """
+
+    truth: object
+    estimate: object
+    reading: object
+    friction_estimate: np.ndarray
+    command: np.ndarray
+    previous_action: np.ndarray
+    readings: tuple = ()
+
+
+class ObservationType:
+    """The interface of an observation type: ``space()``, ``reset()``, ``observe(sources)``.
+
+    Built by the environment as ``cls(params, control_dt=..., sensor_config=...)`` for the nominal
+    vehicle; :meth:`observe` returns a ``float32`` vector (or what :meth:`space` says) from an
+    :class:`ObservationSources`. Subclass it, set :attr:`name`, and pass the class as ``obs_mode``.
+    """
+
+    name = "observation"
+    layout: list = []
+
+    def __init__(self, params: VehicleParams, control_dt: float = 0.02, sensor_config=None):
+        self.params = params
+        self.control_dt = float(control_dt)
+        self.sensor_config = sensor_config
+
+    @property
+    def size(self) -> int:
+        return sum(n for _, n in self.layout)
+
+    def space(self) -> spaces.Space:
+        """The Gymnasium space of :meth:`observe`'s output (default: the layout's size, +-10)."""
+        return spaces.Box(-OBS_CLIP, OBS_CLIP, (self.size,), np.float32)
+
+    def reset(self) -> None:
+        """Forget any state kept between steps (called at every environment reset)."""
+
+    def observe(self, src: ObservationSources) -> np.ndarray:  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class StateObservation(ObservationType):
+    """Per wheel spin rate, its derivative, slip ratio, slip angle, ``F_x``, ``F_y``, ``F_z``; body
+    velocity ``(v_x, v_y)``, rates, roll and pitch; the friction coefficient per wheel; the
+    command; the previous action (:data:`STATE_LAYOUT`), from a state record with
+    :class:`~rvas_gym.state.VehicleState`'s fields. Subclasses choose the record."""
+
     layout = STATE_LAYOUT
 
-    def __init__(self, params: VehicleParams):
-        self.params = params
+    def __init__(self, params: VehicleParams, control_dt: float = 0.02, sensor_config=None):
+        super().__init__(params, control_dt, sensor_config)
         self.div = _divisors(params, STATE_SLICES, STATE_SIZE)
 
     def build(self, state, command, previous_action, friction) -> np.ndarray:
+        """The scaled, clipped vector of ``state`` (any :class:`~rvas_gym.state.VehicleState`)."""
         v = np.empty(STATE_SIZE)
         for name in ("omega", "omega_dot", "slip_ratio", "slip_angle", "longitudinal_force", "lateral_force",
                      "vertical_force"):
@@ -110,18 +165,39 @@ class StateObservation:
         return np.clip(np.nan_to_num(v / self.div), -OBS_CLIP, OBS_CLIP).astype(np.float32)
 
 
-class RawSensorObservation:
+class EstimatedObservation(StateObservation):
+    """``estimated`` (the default): :data:`STATE_LAYOUT` from the estimator's output, with the
+    online friction estimate."""
+
+    name = "estimated"
+
+    def observe(self, src: ObservationSources) -> np.ndarray:
+        return self.build(src.estimate, src.command, src.previous_action, src.friction_estimate)
+
+
+class GroundTruthObservation(StateObservation):
+    """``ground_truth``: :data:`STATE_LAYOUT` from the simulator's truth, with the true friction
+    coefficients (an oracle's view; also the privileged critic's)."""
+
+    name = "ground_truth"
+
+    def observe(self, src: ObservationSources) -> np.ndarray:
+        return self.build(src.truth, src.command, src.previous_action, src.truth.mu)
+
+
+class RawSensorObservation(ObservationType):
     """``raw_sensors``: encoder speed (count difference over the control step), motor current,
     arm deflection from the static angle, accelerometer, gyro, the latest ground-speed sample, the
-    command, the previous action."""
+    command, the previous action (:data:`RAW_LAYOUT`). A missing sample (NaN) repeats the last
+    one."""
 
-    size = RAW_SIZE
+    name = "raw_sensors"
     layout = RAW_LAYOUT
 
-    def __init__(self, params: VehicleParams, counts_per_rev: int, control_dt: float):
-        self.params = params
-        self.rad_per_count = 2 * math.pi / counts_per_rev
-        self.control_dt = control_dt
+    def __init__(self, params: VehicleParams, control_dt: float = 0.02, sensor_config=None):
+        super().__init__(params, control_dt, sensor_config)
+        counts = 4096 if sensor_config is None else sensor_config.counts_per_rev
+        self.rad_per_count = 2 * math.pi / counts
         self.div = _divisors(params, RAW_SLICES, RAW_SIZE)
         self.reset()
 
@@ -130,6 +206,9 @@ class RawSensorObservation:
         self._ground_speed = np.zeros(2)
         self._last = {"motor_current": np.zeros(6), "arm_angle": self.params.theta_static.copy(),
                       "accel": np.array([0.0, 0.0, GRAVITY]), "gyro": np.zeros(3)}
+
+    def observe(self, src: ObservationSources) -> np.ndarray:
+        return self.build(src.reading, src.command, src.previous_action)
 
     def build(self, reading, command, previous_action) -> np.ndarray:
         v = np.zeros(RAW_SIZE)
@@ -153,6 +232,33 @@ class RawSensorObservation:
         v[RAW_SLICES["command"]] = command
         v[RAW_SLICES["previous_action"]] = previous_action
         return np.clip(np.nan_to_num(v / self.div), -OBS_CLIP, OBS_CLIP).astype(np.float32)
+
+
+OBSERVATION_TYPES: dict[str, type[ObservationType]] = {
+    c.name: c for c in (EstimatedObservation, GroundTruthObservation, RawSensorObservation)
+}
+"""``obs_mode`` name -> observation type."""
+
+
+def register_observation_type(cls: type[ObservationType]) -> type[ObservationType]:
+    """Make ``cls`` selectable as ``obs_mode=cls.name`` (usable as a class decorator)."""
+    if not (isinstance(cls, type) and issubclass(cls, ObservationType)):
+        raise ValueError(f"an observation type must subclass ObservationType, got {cls!r}")
+    if cls.name in OBSERVATION_TYPES and OBSERVATION_TYPES[cls.name] is not cls:
+        raise ValueError(f"obs_mode {cls.name!r} is already registered ({OBSERVATION_TYPES[cls.name].__name__})")
+    OBSERVATION_TYPES[cls.name] = cls
+    return cls
+
+
+def observation_type(mode) -> type[ObservationType]:
+    """The class for an ``obs_mode``: a registered name or an :class:`ObservationType` subclass."""
+    if isinstance(mode, type) and issubclass(mode, ObservationType):
+        return mode
+    try:
+        return OBSERVATION_TYPES[mode]
+    except (KeyError, TypeError):
+        raise ValueError(f"obs_mode must be one of {sorted(OBSERVATION_TYPES)} or an ObservationType "
+                         f"subclass, got {mode!r}") from None
 
 
 def decode(obs, params: VehicleParams, raw: bool = False) -> dict[str, np.ndarray]:

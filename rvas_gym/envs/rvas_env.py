@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rvas_gym.control import FrictionCircleAllocator, FrictionEstimator, peak_torque
+from rvas_gym.control import FrictionCircleAllocator, FrictionEstimator
 from rvas_gym.envs import observations as obs_mod
 from rvas_gym.envs import tasks as task_mod
 from rvas_gym.estimation import Estimator, EstimatorConfig
@@ -35,6 +35,9 @@ _DEFAULTS: dict[str, Any] = {
     "sensor_hz": 100.0,
     "render_mode": None,
     "render_size": (480, 360),
+    "reward_weights": None,
+    "reward_terms": None,
+    "kernel": "auto",
 }
 
 
@@ -56,6 +59,11 @@ def _as_action(action, step: int) -> np.ndarray:
     if raw.shape != (6,):
         raise ValueError(f"action must have shape (6,), got shape {raw.shape} at step {step}")
     return raw.astype(float)
+
+
+_NO_COPY = ("an RVASEnv cannot be copied or pickled: it owns a PyBullet physics client, which a copy would "
+            "share (stepping one would move the other). Build another with gym.make(env.spec.id, "
+            "**env.spec.kwargs), or hand a function that makes one to a vector env (its workers build their own)")
 
 
 class RVASEnv(gym.Env):
@@ -119,17 +127,29 @@ class RVASEnv(gym.Env):
     critic part is the ground-truth vector, true friction coefficients included (an asymmetric
     actor-critic's privileged information).
 
+    Each mode is an observation type (``rvas_gym.envs.observations``: ``space()``, ``reset()``,
+    ``observe(sources)``); pass a subclass of ``ObservationType`` as ``obs_mode`` to add one (it is
+    built from the nominal vehicle and sees the truth, the estimate, the sensor readings of the
+    step, the friction estimate, the command and the previous action).
+
     ## Rewards
 
-    The reward is the sum of these terms, each also in ``info`` as ``reward_<name>``; weights in
-    ``rvas_gym.envs.tasks.REWARD_WEIGHTS``, computed from the ground truth:
+    The reward is ``sum_k weight_k * term_k``, each weighted term also in ``info`` as
+    ``reward_<name>``. Each term is a pure function of the step's ground truth, command and action
+    (``rvas_gym.envs.tasks.REWARD_TERMS``, inputs ``RewardInputs``); the default weights
+    (``rvas_gym.envs.tasks.REWARD_WEIGHTS``) are the numbers below, and
+    ``gym.make(id, reward_weights={"slip": 0.0, ...})`` overrides any of them (0 switches a term off):
 
     - ``speed``: ``1.0 * exp(-((v_x - v_cmd) / 0.5)^2)`` (0.5 m/s times the vehicle's scale);
     - ``yaw_rate``: ``0.5 * exp(-((r - r_cmd) / 0.3)^2)``;
     - ``slip``: ``-2.0 * mean(slip_ratio^2)``;
-    - ``energy``: ``-0.2 * (drive power drawn) / (six motors' peak power)``;
+    - ``energy``: ``-0.2 * (drive power drawn) / (six motors' peak power)`` (``tasks.drive_power``:
+      the positive part of each motor's ``T omega``; also in ``info["drive_power"]``, W);
     - ``action_rate``: ``-0.1 * mean((a - a_prev)^2)``;
     - ``rollover``: ``-10`` on the step the vehicle rolls over.
+
+    ``reward_terms={"name": fn}`` adds terms of your own (``fn(RewardInputs) -> float``, weight 1
+    unless ``reward_weights`` gives one).
 
     ## Starting state
 
@@ -162,14 +182,22 @@ class RVASEnv(gym.Env):
     | ``control_hz`` | 50 | control rate (``env.unwrapped.dt = 1 / control_hz``) |
     | ``physics_hz`` | 500 | physics rate; must be a multiple of ``control_hz`` |
     | ``sensor_hz`` | 100 | sensor and estimator rate; must divide ``physics_hz`` and be a multiple of ``control_hz`` |
-    | ``render_mode`` | ``None`` | ``"human"`` (PyBullet GUI) or ``"rgb_array"`` (``render_size`` frames, headless) |
+    | ``render_mode`` | ``None`` | ``"human"`` (PyBullet GUI) or ``"rgb_array"`` (``render_size`` frames, headless); ``metadata["render_fps"]`` is ``control_hz`` |
+    | ``render_size`` | ``(480, 360)`` | width and height of ``rgb_array`` frames, pixels |
+    | ``reward_weights`` | ``None`` | ``{term: weight}`` overriding ``REWARD_WEIGHTS`` (see Rewards) |
+    | ``reward_terms`` | ``None`` | ``{name: fn}`` extra reward terms (see Rewards) |
+    | ``kernel`` | ``"auto"`` | the physics substep's arithmetic: ``"c"``, ``"python"`` or ``"auto"`` (C if built, else Python with a warning) |
 
-    Unknown arguments raise ``TypeError`` listing the valid ones.
+    Unknown arguments raise ``TypeError`` listing the valid ones; a bad value raises ``ValueError``
+    saying what is wrong, before anything is built.
+
+    An env cannot be copied (``copy.deepcopy``) or pickled: it owns a PyBullet client that a copy
+    would share. Make another with ``gym.make``; vector envs take a function that makes one.
 
     ## Info
 
-    ``truth`` and ``estimate`` (dicts of arrays with the ``TruthState`` field names), every
-    ``reward_*`` term, ``command`` (speed, yaw rate: the one the next step is judged by, as in the
+    ``truth`` and ``estimate`` (dicts of arrays with the ``TruthState`` / ``EstimatedState`` field
+    names), every ``reward_*`` term, ``drive_power`` (W), ``command`` (speed, yaw rate: the one the next step is judged by, as in the
     observation), ``command_applied`` (the one this step was judged by), ``clipped_actions``,
     ``terminated_by`` (``"rollover"``, ``"off_terrain"`` or ``None``), ``step``.
 
@@ -189,8 +217,9 @@ class RVASEnv(gym.Env):
             raise ValueError(f"unknown task {cfg['task']!r}; choose one of {sorted(task_mod.TASKS)}")
         self.task = task_mod.TASKS[cfg["task"]]
         self.params: VehicleParams = get_vehicle(cfg["vehicle"])
-        if cfg["obs_mode"] not in ("estimated", "ground_truth", "raw_sensors"):
-            raise ValueError(f"obs_mode must be 'estimated', 'ground_truth' or 'raw_sensors', got {cfg['obs_mode']!r}")
+        obs_cls = obs_mod.observation_type(cfg["obs_mode"])
+        self.reward_terms = task_mod.reward_terms(cfg["reward_terms"])
+        self.reward_weights = task_mod.reward_weights(cfg["reward_weights"], cfg["reward_terms"])
         if cfg["action_mode"] not in ("torque", "residual"):
             raise ValueError(f"action_mode must be 'torque' or 'residual', got {cfg['action_mode']!r}")
         if cfg["render_mode"] not in (None, "human", "rgb_array"):
@@ -214,7 +243,7 @@ class RVASEnv(gym.Env):
         if abs(spp - round(spp)) > 1e-9 or round(spp) < 1 or abs(phys / sens - round(phys / sens)) > 1e-9:
             raise ValueError(f"sensor_hz={sens} must be a multiple of control_hz={ctrl} and divide physics_hz={phys}")
         self.samples_per_step = int(round(spp))
-        self.obs_mode = cfg["obs_mode"]
+        self.obs_mode = obs_cls.name
         self.privileged = bool(cfg["privileged"])
         self.action_mode = cfg["action_mode"]
         self.residual_scale = float(cfg["residual_scale"])
@@ -235,29 +264,23 @@ class RVASEnv(gym.Env):
         self.sensor_config = default_config(self.params, rate_hz=sens, noise_scale=self.sensor_noise,
                                             ground_speed_rate_hz=min(10.0, sens))
         # spaces
-        if self.obs_mode == "raw_sensors":
-            self._obs = obs_mod.RawSensorObservation(self.params, self.sensor_config.counts_per_rev, 1.0 / ctrl)
-        else:
-            self._obs = obs_mod.StateObservation(self.params)
-        self._critic = obs_mod.StateObservation(self.params)
-        policy_space = spaces.Box(-obs_mod.OBS_CLIP, obs_mod.OBS_CLIP, (self._obs.size,), np.float32)
+        self._obs = obs_cls(self.params, control_dt=1.0 / ctrl, sensor_config=self.sensor_config)
+        self._critic = obs_mod.GroundTruthObservation(self.params, control_dt=1.0 / ctrl,
+                                                      sensor_config=self.sensor_config)
         if self.privileged:
-            self.observation_space = spaces.Dict({
-                "policy": policy_space,
-                "critic": spaces.Box(-obs_mod.OBS_CLIP, obs_mod.OBS_CLIP, (obs_mod.STATE_SIZE,), np.float32),
-            })
+            self.observation_space = spaces.Dict({"policy": self._obs.space(), "critic": self._critic.space()})
         else:
-            self.observation_space = policy_space
+            self.observation_space = self._obs.space()
         self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
         self.dt = 1.0 / ctrl
-        self.v_top = obs_mod.top_speed(self.params) * self.params.R
-        self.peak_power = 6 * peak_torque(self.params) * obs_mod.top_speed(self.params)
+        self.metadata = {**type(self).metadata, "render_fps": int(ctrl) if float(ctrl).is_integer() else ctrl}
+        self.v_top = self.params.top_ground_speed
         self.speed_sigma = task_mod.SPEED_SIGMA * self.params.terrain_scale
         # the world (built now so that errors surface at gym.make)
         rng = np.random.default_rng(0)
         terrain = self._fixed_terrain or task_mod.terrain_for(self.task, rng, self.params.terrain_scale)
         self.world = World(self.params, terrain, seed=0, physics_dt=1.0 / phys, control_dt=1.0 / ctrl,
-                           gui=self.render_mode == "human", settle_time=0.5)
+                           gui=self.render_mode == "human", settle_time=0.5, kernel=cfg["kernel"])
         self.sensors = SensorSuite(self.params, self.sensor_config, seed=0)
         self.estimator = Estimator(self.params, self.sensor_config, self.estimator_config)
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
@@ -323,8 +346,7 @@ class RVASEnv(gym.Env):
         cfg = self.sensor_config if self._noise_scale == self.sensor_noise else self.sensor_config.replace(noise_scale=self._noise_scale)
         self.sensors = SensorSuite(self.world.params, cfg, seed=int(sub[1]))
         self.estimator = Estimator(self.params, cfg, self.estimator_config)
-        if isinstance(self._obs, obs_mod.RawSensorObservation):
-            self._obs.reset()
+        self._obs.reset()
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
         self.friction.reset()
         self.schedule = task_mod.command_schedule(self.task, np.random.default_rng(sub[2]), self.v_top)
@@ -338,6 +360,7 @@ class RVASEnv(gym.Env):
             reading = self.sensors.sample(truth, np.zeros(6))
             est = self.estimator.update(reading, at_rest=True)
         self._truth, self._est, self._reading = truth, est, reading
+        self._readings = (reading,)
         self._needs_reset = False
         command = np.array(task_mod.command_at(self.schedule, 0.0))
         return self._observation(command), self._info(command, {}, 0)
@@ -361,56 +384,49 @@ class RVASEnv(gym.Env):
         else:
             cmd = a
         truths = self.world.step_sampled(cmd, self.samples_per_step)
+        readings = []
         for tr in truths:
             reading = self.sensors.sample(tr, cmd)
+            readings.append(reading)
             est = self.estimator.update(reading)
         truth = truths[-1]
-        self._truth, self._est, self._reading = truth, est, reading
+        self._truth, self._est, self._reading, self._readings = truth, est, reading, tuple(readings)
         self.friction.update(est.slip_ratio, est.longitudinal_force, est.lateral_force, est.vertical_force)
         self.steps += 1
-        w = task_mod.REWARD_WEIGHTS
-        terms = {
-            "speed": w["speed"] * task_mod.reward_speed(truth.velocity[0], v_cmd, self.speed_sigma),
-            "yaw_rate": w["yaw_rate"] * task_mod.reward_yaw_rate(truth.angular_velocity[2], r_cmd),
-            "slip": w["slip"] * task_mod.reward_slip(truth.slip_ratio),
-            "energy": w["energy"] * task_mod.reward_energy(truth.motor_torque, truth.wheel_rate, self.params, self.peak_power),
-            "action_rate": w["action_rate"] * task_mod.reward_action_rate(a, self.prev_action),
-            "rollover": 0.0,
-        }
         rolled = task_mod.rolled_over(truth.rpy)
         off = not self.world.on_terrain()
-        if rolled:
-            terms["rollover"] = -w["rollover"]
-        terminated = rolled or off
-        reward = float(sum(terms.values()))
+        terminated_by = "rollover" if rolled else ("off_terrain" if off else None)
+        terminated = terminated_by is not None
+        inputs = task_mod.RewardInputs(truth, (v_cmd, r_cmd), a, self.prev_action, self.params, self.speed_sigma,
+                                       terminated_by)
+        reward, terms = task_mod.compute_reward(inputs, self.reward_weights, self.reward_terms)
         self.prev_action = a
         command = np.array(task_mod.command_at(self.schedule, self.steps * self.dt))
         obs = self._observation(command)
         info = self._info(command, terms, clipped)
         info["command_applied"] = np.array([v_cmd, r_cmd])
-        info["terminated_by"] = "rollover" if rolled else ("off_terrain" if off else None)
+        info["terminated_by"] = terminated_by
         if terminated:
             self._needs_reset = True
         return obs, reward, terminated, False, info
 
     def _heuristic_command(self, v_cmd, r_cmd) -> np.ndarray:
         e = self._est
-        return self.heuristic(v_cmd, r_cmd, e.velocity[0], e.angular_velocity[2], e.slip_ratio,
-                              e.longitudinal_force, e.lateral_force, e.vertical_force, self.friction.mu)
+        return self.heuristic(v_cmd, r_cmd, v=e.velocity[0], r=e.angular_velocity[2], slip=e.slip_ratio,
+                              f_x=e.longitudinal_force, f_y=e.lateral_force, f_z=e.vertical_force,
+                              mu=self.friction.mu)
 
     def _observation(self, command):
-        if self.obs_mode == "estimated":
-            pol = self._obs.build(self._est, command, self.prev_action, self.friction.mu)
-        elif self.obs_mode == "ground_truth":
-            pol = self._obs.build(self._truth, command, self.prev_action, self._truth.mu)
-        else:
-            pol = self._obs.build(self._reading, command, self.prev_action)
+        src = obs_mod.ObservationSources(self._truth, self._est, self._reading, self.friction.mu, command,
+                                         self.prev_action, self._readings)
+        pol = self._obs.observe(src)
         if not self.privileged:
             return pol
-        return {"policy": pol, "critic": self._critic.build(self._truth, command, self.prev_action, self._truth.mu)}
+        return {"policy": pol, "critic": self._critic.observe(src)}
 
     def _info(self, command, terms, clipped) -> dict:
         info = {f"reward_{k}": v for k, v in terms.items()}
+        info["drive_power"] = task_mod.drive_power(self._truth.motor_torque, self._truth.wheel_rate)
         info["truth"] = self._truth.as_dict()
         info["estimate"] = self._est.as_dict()
         info["command"] = command
@@ -423,6 +439,12 @@ class RVASEnv(gym.Env):
             w, h = self.render_size
             return self.world.render(int(w), int(h))
         return None
+
+    def __deepcopy__(self, memo):
+        raise TypeError(_NO_COPY)
+
+    def __reduce_ex__(self, protocol):
+        raise TypeError(_NO_COPY)
 
     def close(self):
         if not self._closed:

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rvas_gym.sim.terrain import TerrainSpec
+from rvas_gym.state import TruthState
 from rvas_gym.vehicle import VehicleParams
 
 
@@ -88,36 +89,124 @@ def command_at(schedule, t: float) -> tuple[float, float]:
 
 
 # ------------------------------------------------------------------ reward terms (each a function)
-REWARD_WEIGHTS = {
-    "speed": 1.0, "yaw_rate": 0.5, "slip": 2.0, "energy": 0.2, "action_rate": 0.1, "rollover": 10.0,
-}
+@dataclass(frozen=True)
+class RewardInputs:
+    """What a reward term sees after a control step: the ground truth at its end, the command it
+    was judged by, the action, and the constants a term needs.
+
+    :param truth: the simulator's state at the end of the step (:class:`~rvas_gym.state.TruthState`).
+    :param command: ``(v_cmd, r_cmd)`` in force during the step, m/s and rad/s.
+    :param action: the action as applied, clipped to ``[-1, 1]``, shape (6,).
+    :param previous_action: the previous step's action (zeros after a reset), shape (6,).
+    :param params: the nominal vehicle (for its scales).
+    :param speed_sigma: width of the speed-tracking kernel, m/s.
+    :param terminated_by: ``"rollover"``, ``"off_terrain"`` or ``None``.
+    """
+
+    truth: TruthState
+    command: tuple[float, float]
+    action: np.ndarray
+    previous_action: np.ndarray
+    params: VehicleParams
+    speed_sigma: float
+    terminated_by: str | None = None
+
+
 SPEED_SIGMA, YAW_SIGMA = 0.5, 0.3  # m/s (times the vehicle's scale), rad/s
 
 
-def reward_speed(v: float, v_cmd: float, sigma: float) -> float:
-    """Speed tracking, in (0, 1]: ``exp(-((v - v_cmd) / sigma)^2)``."""
-    return float(np.exp(-((v - v_cmd) / sigma) ** 2))
+def drive_power(motor_torque, wheel_rate) -> float:
+    """Electrical drive power drawn by the six motors, W: the positive part of each motor's
+    mechanical power ``T_i omega_i`` (joint rate relative to the arm: the motor's own shaft speed),
+    summed; regeneration is not credited. The energy reward and the evaluation's energy metrics
+    both integrate this."""
+    return float(np.sum(np.maximum(np.asarray(motor_torque) * np.asarray(wheel_rate), 0.0)))
 
 
-def reward_yaw_rate(r: float, r_cmd: float, sigma: float = YAW_SIGMA) -> float:
-    """Yaw-rate tracking, in (0, 1]."""
-    return float(np.exp(-((r - r_cmd) / sigma) ** 2))
+def reward_speed(s: RewardInputs) -> float:
+    """Speed tracking, in (0, 1]: ``exp(-((v_x - v_cmd) / sigma)^2)``, ``sigma`` 0.5 m/s times the
+    vehicle's scale (:attr:`RewardInputs.speed_sigma`)."""
+    return float(np.exp(-((s.truth.velocity[0] - s.command[0]) / s.speed_sigma) ** 2))
 
 
-def reward_slip(slip) -> float:
-    """Slip penalty, <= 0: minus the mean squared slip ratio."""
-    return -float(np.mean(np.square(slip)))
+def reward_yaw_rate(s: RewardInputs) -> float:
+    """Yaw-rate tracking, in (0, 1]: ``exp(-((r - r_cmd) / 0.3)^2)``."""
+    return float(np.exp(-((s.truth.angular_velocity[2] - s.command[1]) / YAW_SIGMA) ** 2))
 
 
-def reward_energy(torque, omega, params: VehicleParams, peak_power: float) -> float:
-    """Energy penalty, in [-1, 0]: the drive power drawn (positive part) over the peak power."""
-    p = float(np.sum(np.maximum(np.asarray(torque) * np.asarray(omega), 0.0)))
-    return -min(p / peak_power, 1.0)
+def reward_slip(s: RewardInputs) -> float:
+    """Slip penalty, <= 0: minus the mean squared slip ratio (eq. 2) of the six wheels."""
+    return -float(np.mean(np.square(s.truth.slip_ratio)))
 
 
-def reward_action_rate(action, previous_action) -> float:
+def reward_energy(s: RewardInputs) -> float:
+    """Energy penalty, in [-1, 0]: :func:`drive_power` over the six motors' peak power
+    (:attr:`VehicleParams.peak_drive_power`)."""
+    return -min(drive_power(s.truth.motor_torque, s.truth.wheel_rate) / s.params.peak_drive_power, 1.0)
+
+
+def reward_action_rate(s: RewardInputs) -> float:
     """Action-rate penalty, <= 0: minus the mean squared change of the action."""
-    return -float(np.mean(np.square(np.asarray(action) - np.asarray(previous_action))))
+    return -float(np.mean(np.square(np.asarray(s.action) - np.asarray(s.previous_action))))
+
+
+def reward_rollover(s: RewardInputs) -> float:
+    """-1 on the step the vehicle rolls over, else 0."""
+    return -1.0 if s.terminated_by == "rollover" else 0.0
+
+
+REWARD_TERMS = {
+    "speed": reward_speed, "yaw_rate": reward_yaw_rate, "slip": reward_slip, "energy": reward_energy,
+    "action_rate": reward_action_rate, "rollover": reward_rollover,
+}
+"""The reward's terms by name; the reward is ``sum_k weight_k * term_k(inputs)``."""
+
+REWARD_WEIGHTS = {
+    "speed": 1.0, "yaw_rate": 0.5, "slip": 2.0, "energy": 0.2, "action_rate": 0.1, "rollover": 10.0,
+}
+"""Default weights (``gym.make(id, reward_weights={...})`` overrides some or all)."""
+
+
+def reward_weights(overrides=None, terms=None) -> dict[str, float]:
+    """The weights in force: :data:`REWARD_WEIGHTS` (and 1.0 for each extra term of ``terms``),
+    updated by ``overrides``; ``ValueError`` on an unknown name or a weight that is not a finite
+    number."""
+    names = dict(REWARD_TERMS, **(terms or {}))
+    weights = {k: REWARD_WEIGHTS.get(k, 1.0) for k in names}
+    if overrides is None:
+        return weights
+    if not isinstance(overrides, dict):
+        raise ValueError(f"reward_weights must be a dict of term name -> weight, got {overrides!r}")
+    unknown = sorted(set(overrides) - set(names))
+    if unknown:
+        raise ValueError(f"unknown reward term(s) {unknown}; terms: {sorted(names)}")
+    for k, w in overrides.items():
+        if isinstance(w, bool) or not isinstance(w, (int, float, np.integer, np.floating)) or not np.isfinite(w):
+            raise ValueError(f"reward_weights[{k!r}] must be a finite number, got {w!r}")
+        weights[k] = float(w)
+    return weights
+
+
+def reward_terms(terms=None) -> dict:
+    """The term functions in force: :data:`REWARD_TERMS` plus a user's ``{name: fn}``, each ``fn``
+    a callable of :class:`RewardInputs` returning a float."""
+    if terms is None:
+        return dict(REWARD_TERMS)
+    if not isinstance(terms, dict) or not all(isinstance(k, str) and callable(f) for k, f in terms.items()):
+        raise ValueError(f"reward_terms must be a dict of name -> callable(RewardInputs) -> float, got {terms!r}")
+    clash = sorted(set(terms) & set(REWARD_TERMS))
+    if clash:
+        raise ValueError(f"reward_terms {clash} would replace built-in terms; give them other names")
+    return dict(REWARD_TERMS, **terms)
+
+
+def compute_reward(inputs: RewardInputs, weights: dict[str, float], terms: dict) -> tuple[float, dict[str, float]]:
+    """``(reward, {name: weight * term})``; a term with weight 0 is not evaluated."""
+    out = {}
+    for name, fn in terms.items():
+        w = weights[name]
+        out[name] = w * float(fn(inputs)) if w != 0.0 else 0.0
+    return float(sum(out.values())), out
 
 
 def rolled_over(rpy, limit: float = 1.0) -> bool:
