@@ -26,10 +26,10 @@ demo: install
 	$(PY) -m rvas_gym.evaluate --episodes 3 --max-steps 500 --out out/demo
 
 bench: install
-	$(PY) scripts/benchmark.py
+	$(PY) -m rvas_gym.benchmark
 
 paper: install
-	$(PY) scripts/reproduce_paper.py --out out/paper
+	$(PY) -m rvas_gym.paper --out out/paper
 
 assets: install
 	$(PY) -m rvas_gym.sim.urdf

@@ -30,6 +30,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from rvas_gym.state import TruthState
 from rvas_gym.vehicle import GRAVITY, N_WHEELS, VehicleParams, get_vehicle
@@ -105,19 +106,30 @@ def hall_encoder(pulses_per_motor_rev: int = 11, gear_ratio: float = 34.0, quadr
     return int(round(pulses_per_motor_rev * gear_ratio * quadrature))
 
 
+SENSOR_KITS: dict[str, SensorConfig] = {
+    "rvas": SensorConfig(),
+    "prototype": SensorConfig(
+        counts_per_rev=hall_encoder(),
+        current_noise_a=0.02,
+        current_lsb_a=0.01,
+        ground_speed_noise=0.01,
+    ),
+}
+"""The sensor kits a vehicle can carry (:attr:`VehicleParams.sensor_kit`): ``"rvas"``, the
+full-size vehicle's (4096-count optical encoders, 0.2 A current noise); ``"prototype"``, the small
+prototype's (Hall encoders, a small-current ADC, a consumer IMU, a 10 Hz optical ground-speed
+sensor). Add an entry to give a custom vehicle its own kit."""
+
+
 def default_config(vehicle: str | VehicleParams = "rvas", **changes) -> SensorConfig:
-    """Default sensors for a vehicle: the RVAS's, or the prototype's (Hall encoders, a small-current
-    ADC, a consumer IMU, a 10 Hz optical ground-speed sensor)."""
+    """The sensors of a vehicle's kit (:data:`SENSOR_KITS`, chosen by
+    :attr:`VehicleParams.sensor_kit`), with ``changes`` applied to its fields."""
     p = get_vehicle(vehicle)
-    if p.name == "prototype":
-        base = SensorConfig(
-            counts_per_rev=hall_encoder(),
-            current_noise_a=0.02,
-            current_lsb_a=0.01,
-            ground_speed_noise=0.01,
-        )
-    else:
-        base = SensorConfig()
+    try:
+        base = SENSOR_KITS[p.sensor_kit]
+    except KeyError:
+        raise ValueError(f"vehicle {p.name!r} names an unknown sensor kit {p.sensor_kit!r}; "
+                         f"known: {sorted(SENSOR_KITS)} (add one to rvas_gym.sensors.SENSOR_KITS)") from None
     return base.replace(**changes) if changes else base
 
 
@@ -189,7 +201,7 @@ class SensorSuite:
         if c.current_lsb_a > 0:
             cur = np.round(cur / c.current_lsb_a) * c.current_lsb_a
         # IMU: specific force = a - g, g = (0, 0, -9.81) in the world
-        rot = _rotation(truth.orientation)
+        rot = Rotation.from_quat(truth.orientation).as_matrix()  # world from body
         g_body = rot.T @ np.array([0.0, 0.0, -GRAVITY])
         if s > 0 and dt > 0:
             self.accel_bias = self.accel_bias + rng.normal(0.0, c.accel_bias_walk * s * math.sqrt(dt), 3)
@@ -232,13 +244,3 @@ class SensorSuite:
 def _empty_like(r: SensorReading) -> SensorReading:
     """A reading with every measurement missing (before the latency queue has filled)."""
     return SensorReading(r.time, *(np.full_like(getattr(r, f), np.nan) for f in SensorReading.FIELDS))
-
-
-def _rotation(q: np.ndarray) -> np.ndarray:
-    """World-from-body rotation matrix of a quaternion ``(x, y, z, w)``."""
-    x, y, z, w = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])

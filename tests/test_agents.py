@@ -99,3 +99,202 @@ def test_unknown_controller_and_bad_modes():
             make_controller("friction_circle", env)
     finally:
         env.close()
+
+
+# --- saved Stable-Baselines3 policies (SB3PolicyController) -------------------------------------
+
+FLAT = {"kind": "flat", "size": (60.0, 20.0)}
+
+
+def tiny(on_policy=False):
+    """Small networks and, on-policy, one 32-step rollout per update (a fresh dict each time: SB3
+    writes into ``policy_kwargs``)."""
+    kw = {"policy_kwargs": {"net_arch": [16]}, "seed": 0, "device": "cpu", "verbose": 0}
+    return {"n_steps": 32, "batch_size": 32, "n_epochs": 1, **kw} if on_policy else kw
+
+
+@pytest.fixture(scope="module")
+def sb3():
+    sb3 = pytest.importorskip("stable_baselines3", reason='the SB3 loader tests need stable-baselines3: '
+                                                          'pip install "rvas-gym[train]"')
+    import torch
+
+    torch.set_num_threads(1)
+    return sb3
+
+
+@pytest.fixture(scope="module")
+def make_env():
+    """Small-terrain, 64-step envs, one per configuration, shared by the module's tests."""
+    made = {}
+
+    def make(**kw):
+        key = tuple(sorted(kw.items()))
+        if key not in made:
+            made[key] = gym.make("RVAS-v0", terrain=FLAT, max_episode_steps=64, **kw)
+        return made[key]
+
+    yield make
+    for env in made.values():
+        env.close()
+
+
+@pytest.fixture(scope="module")
+def saved(sb3, make_env, tmp_path_factory):
+    """A PPO and a SAC policy trained for 32 steps on the default (estimated, torque) env, saved
+    as ppo.zip and sac.zip in a fresh folder."""
+    env = make_env()
+    d = tmp_path_factory.mktemp("agents")
+    ppo = sb3.PPO("MlpPolicy", env, **tiny(True)).learn(32)
+    ppo.save(d / "ppo.zip")
+    sac = sb3.SAC("MlpPolicy", env, learning_starts=16, batch_size=16, buffer_size=64, **tiny()).learn(32)
+    sac.save(d / "sac.zip")
+    return d, {"PPO": ppo, "SAC": sac}
+
+
+def _acts_as(ctrl, env, expected, steps=6):
+    """Drive ``env`` with ``ctrl`` from seed 0; every action must equal ``expected(obs)``. Returns
+    the observations seen."""
+    obs, info = env.reset(seed=0)
+    ctrl.reset()
+    seen = []
+    for _ in range(steps):
+        a = ctrl.act(obs, info)
+        assert a.shape == (6,) and a.dtype == np.float32
+        np.testing.assert_allclose(a, expected(obs), rtol=0, atol=1e-6)
+        seen.append(obs)
+        obs, _, terminated, truncated, info = env.step(a)
+        assert not (terminated or truncated)
+    return seen
+
+
+@pytest.mark.parametrize("algo", ["PPO", "SAC"])
+def test_sb3_policy_loads_by_inference_and_acts_as_its_predict(saved, make_env, algo):
+    """A PPO and a SAC zip load through ``sb3:PATH`` with no ``algo=`` (the algorithm is read from
+    the zip) and act exactly as the trained model's ``predict(obs, deterministic=True)``."""
+    d, models = saved
+    env = make_env()
+    ctrl = make_controller(f"sb3:{d / algo.lower()}.zip", env)
+    assert type(ctrl.model).__name__ == algo and ctrl.algo == algo and ctrl.normalizer is None
+    _acts_as(ctrl, env, lambda o: models[algo].predict(o, deterministic=True)[0])
+
+
+@pytest.mark.parametrize("algo", ["A2C", "TD3", "DDPG"])
+def test_sb3_algorithm_told_apart_from_the_zip(sb3, make_env, tmp_path, algo):
+    """A2C (which shares PPO's policy class), TD3 and DDPG (which share TD3's) are each inferred
+    from their own zip (untrained models: only the saved data matters here)."""
+    env = make_env()
+    kw = {} if algo == "A2C" else {"buffer_size": 16}
+    getattr(sb3, algo)("MlpPolicy", env, **tiny(), **kw).save(tmp_path / "m.zip")
+    assert type(make_controller(f"sb3:{tmp_path / 'm.zip'}", env).model).__name__ == algo
+
+
+def test_sb3_algo_override_and_unknown_algorithms(sb3, make_env, tmp_path):
+    """``algo=`` overrides the inference (a DDPG zip loaded as TD3); an unknown name, and a zip whose
+    custom policy class names no algorithm, are ValueErrors listing the choices."""
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    env = make_env()
+    sb3.DDPG("MlpPolicy", env, buffer_size=16, **tiny()).save(tmp_path / "ddpg.zip")
+    assert type(make_controller(f"sb3:{tmp_path / 'ddpg.zip'}", env, algo="td3").model).__name__ == "TD3"
+    with pytest.raises(ValueError, match=r"unknown SB3 algorithm 'magic'.*'PPO'.*'SAC'"):
+        make_controller(f"sb3:{tmp_path / 'ddpg.zip'}", env, algo="magic")
+
+    class CustomPolicy(ActorCriticPolicy):
+        pass
+
+    sb3.PPO(CustomPolicy, env, **tiny(True)).save(tmp_path / "custom.zip")
+    with pytest.raises(ValueError, match=r"cannot tell which SB3 algorithm.*algo=.*'A2C'"):
+        make_controller(f"sb3:{tmp_path / 'custom.zip'}", env)
+
+
+def test_sb3_policy_normalises_with_the_saved_vecnormalize(sb3, make_env, tmp_path):
+    """With ``vecnormalize.pkl`` beside the policy the controller acts as
+    ``predict(vecnorm.normalize_obs(obs))``, which differs from ``predict(obs)``, and leaves the
+    statistics frozen; ``<stem>_vecnormalize.pkl`` is found too, ``normalizer=False`` uses none."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    env = make_env()
+    venv = VecNormalize(DummyVecEnv([lambda: env]))
+    model = sb3.PPO("MlpPolicy", venv, **tiny(True)).learn(32)
+    assert np.abs(venv.obs_rms.mean).max() > 0.1 and np.abs(venv.obs_rms.var - 1).max() > 0.1  # non-trivial
+    model.save(tmp_path / "model.zip")
+    venv.save(tmp_path / "vecnormalize.pkl")
+    ctrl = make_controller(f"sb3:{tmp_path}", env)  # the agents/<env id>/<algo>/ folder layout
+    assert ctrl.normalizer_path == tmp_path / "vecnormalize.pkl"
+    assert not ctrl.normalizer.training and not ctrl.normalizer.norm_reward
+    seen = _acts_as(ctrl, env, lambda o: model.predict(venv.normalize_obs(o), deterministic=True)[0])
+    assert any(not np.allclose(ctrl.act(o, {}), model.predict(o, deterministic=True)[0], atol=1e-3) for o in seen)
+    np.testing.assert_array_equal(ctrl.normalizer.obs_rms.mean, venv.obs_rms.mean)
+
+    other = tmp_path / "other"
+    other.mkdir()
+    model.save(other / "agent.zip")
+    venv.save(other / "agent_vecnormalize.pkl")
+    assert make_controller(f"sb3:{other / 'agent.zip'}", env).normalizer_path == other / "agent_vecnormalize.pkl"
+    assert make_controller(f"sb3:{other / 'agent.zip'}", env, normalizer=False).normalizer is None
+
+
+@pytest.mark.parametrize("mode", [{"obs_mode": "raw_sensors"}, {"action_mode": "residual"}, {"privileged": True}],
+                         ids=["raw_sensors", "residual", "privileged"])
+def test_sb3_policy_works_in_every_obs_and_action_mode(sb3, make_env, tmp_path, mode):
+    """A policy trained in a raw_sensors or residual env (both refused by the hand-written
+    controllers) or on the privileged Dict observation (here with a Dict VecNormalize) loads there
+    and drives the env exactly as its own ``predict``."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    env = make_env(**mode)
+    privileged = mode.get("privileged", False)
+    venv = VecNormalize(DummyVecEnv([lambda: env])) if privileged else env
+    model = sb3.PPO("MultiInputPolicy" if privileged else "MlpPolicy", venv, **tiny(True)).learn(32)
+    model.save(tmp_path / "m.zip")
+    if privileged:
+        venv.save(tmp_path / "m_vecnormalize.pkl")
+    else:
+        with pytest.raises(ValueError):
+            make_controller("friction_circle", env)
+    ctrl = make_controller(f"sb3:{tmp_path / 'm.zip'}", env)
+    assert (ctrl.normalizer is not None) == privileged
+    norm = venv.normalize_obs if privileged else (lambda o: o)
+    _acts_as(ctrl, env, lambda o: model.predict(norm(o), deterministic=True)[0])
+
+
+def test_sb3_policy_refused_where_the_spaces_differ(saved, make_env):
+    """A policy trained on obs_mode='estimated' (Box of 63) is refused in a raw_sensors env (Box of
+    34) and in a privileged one (Dict), and where the action bounds differ, each message naming the
+    space that differs and how."""
+    d, _ = saved
+    path = f"sb3:{d / 'ppo.zip'}"
+    with pytest.raises(ValueError, match=r"observation space: the policy's has shape \(63,\), the env's \(34,\)"):
+        make_controller(path, make_env(obs_mode="raw_sensors"))
+    with pytest.raises(ValueError, match=r"observation space: the policy's is Box\(63,\), the env's Dict\("):
+        make_controller(path, make_env(privileged=True))
+    rescaled = gym.wrappers.RescaleAction(make_env(), np.full(6, -2, np.float32), np.full(6, 2, np.float32))
+    with pytest.raises(ValueError, match=r"action space: the policy's bounds are \[-1, 1\], the env's \[-2, 2\]"):
+        make_controller(path, rescaled)
+
+
+def test_sb3_refuses_oracle_and_names_the_install_without_sb3(saved, make_env, monkeypatch):
+    """``oracle=True`` is refused for a policy; without stable_baselines3 importable the error tells
+    the user to ``pip install "rvas-gym[train]"``."""
+    import re
+    import sys
+
+    d, _ = saved
+    with pytest.raises(ValueError, match="oracle=True"):
+        make_controller(f"sb3:{d / 'ppo.zip'}", make_env(), oracle=True)
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)
+    with pytest.raises(ImportError, match=re.escape('pip install "rvas-gym[train]"')):
+        make_controller(f"sb3:{d / 'ppo.zip'}", make_env())
+
+
+def test_sb3_missing_file_is_a_value_error_naming_it(make_env, tmp_path):
+    """``sb3:`` with no file there (and a missing explicit normaliser) is a ValueError naming the path."""
+    import re
+
+    missing = tmp_path / "nowhere" / "policy.zip"
+    with pytest.raises(ValueError, match=re.escape(str(missing))):
+        make_controller(f"sb3:{missing}", make_env())
+    (tmp_path / "p.zip").write_bytes(b"")
+    with pytest.raises(ValueError, match=re.escape(str(tmp_path / "none.pkl"))):
+        make_controller(f"sb3:{tmp_path / 'p.zip'}", make_env(), normalizer=tmp_path / "none.pkl")

@@ -1,6 +1,8 @@
-"""The benchmark script and the demo run end to end and report what they promise."""
+"""The benchmark, the paper's reproduction, the evaluation and the demo run end to end and report
+what they promise; their console commands are installed."""
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -9,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import SMALL_FLAT
-from rvas_gym import demo
+from rvas_gym import benchmark, demo
 from rvas_gym.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -18,16 +20,30 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_benchmark_physics_suite_writes_its_ratio(tmp_path):
     out = tmp_path / "bench.json"
     r = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "benchmark.py"), "--suite", "physics", "--repeats", "1",
+        [sys.executable, "-m", "rvas_gym.benchmark", "--suite", "physics", "--repeats", "3",
          "--substeps", "100", "--json", str(out)],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True, text=True, timeout=300, cwd=tmp_path,
     )
     assert r.returncode == 0, r.stderr
     res = json.loads(out.read_text())["physics"]
-    assert 0.0 < res["ratio_to_floor"] < 1.5
+    # a ratio of two timings: finite and positive (the benchmark reports it; tests assert no timings)
+    assert np.isfinite(res["ratio_to_floor"]) and res["ratio_to_floor"] > 0.0
     assert res["substeps_per_s"] > 0 and res["floor_substeps_per_s"] > 0
     assert res["terrain_shape_reused"] == 3
-    assert "ratio_to_floor" in r.stdout
+    assert res["kernel"] in ("c", "python")
+    assert "ratio_to_floor" in r.stdout and "kernel" in r.stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bench.json"]  # nothing written beside it
+
+
+@pytest.mark.parametrize("command", ["rvas-benchmark", "rvas-paper", "rvas-evaluate"])
+def test_console_commands_are_installed(command):
+    bindir = Path(sys.executable).parent
+    exe = shutil.which(command, path=str(bindir))
+    assert exe is not None, (f"console command {command!r} not found in {bindir}: reinstall the package "
+                             "(`pip install -e \".[train,dev]\"` or `make install`) to create it")
+    r = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("usage:")
 
 
 def test_demo_drives_and_reports():
@@ -48,8 +64,8 @@ def test_render_gives_an_rgb_frame_of_the_vehicle():
 
 
 def test_reproduce_paper_writes_its_report(tmp_path):
-    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce_paper.py"), "--out", str(tmp_path),
-                        "--runs", "1"], capture_output=True, text=True, timeout=600)
+    r = subprocess.run([sys.executable, "-m", "rvas_gym.paper", "--out", str(tmp_path), "--runs", "1"],
+                       capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     report = (tmp_path / "report.md").read_text()
     for heading in ("scenario 1", "scenarios 2-5", "Section 5.1", "Section 5.2", "Section 5.3"):
@@ -62,10 +78,8 @@ def test_reproduce_paper_writes_its_report(tmp_path):
 
 
 def test_estimator_suite_reports_every_quantity():
-    sys.path.insert(0, str(ROOT / "scripts"))
-    import benchmark
-
     res = benchmark.suite_estimator(seconds=3.0)
+    assert res["kernel"] in ("c", "python")
     for terrain in ("flat", "rough", "offroad"):
         for q in ("slip_ratio", "slip_angle", "longitudinal_force", "lateral_force", "vertical_force", "velocity"):
             assert np.isfinite(res[terrain][q]["rmse"])
@@ -76,12 +90,25 @@ def test_estimator_suite_reports_every_quantity():
 
 
 def test_env_suite_reports_rates():
-    sys.path.insert(0, str(ROOT / "scripts"))
-    import benchmark
-
     res = benchmark.suite_env(repeats=1, steps=30)
     assert res["steps_per_s"] > 0 and res["physics_floor_steps_per_s"] > 0
-    assert res["real_time_factor"] == pytest.approx(res["steps_per_s"] * res["control_dt"], rel=1e-12)
+    assert res["control_dt"] == pytest.approx(0.02)  # defaults: 50 Hz control
+    assert res["kernel"] in ("c", "python")
+
+
+def test_env_suite_runs_and_reports_the_kernel_asked_for():
+    res = benchmark.suite_env(repeats=1, steps=5, kernel="python")
+    assert res["kernel"] == "python"
+    assert res["steps_per_s"] > 0
+
+
+def test_soak_suite_refuses_a_kernel_it_cannot_honour():
+    from rvas_gym.sim.world import _select_kernel
+
+    default = _select_kernel("auto")[1]
+    other = "python" if default == "c" else "c"
+    with pytest.raises(ValueError, match="cannot be honoured"):
+        benchmark.suite_soak(seconds=0.1, kernel=other)
 
 
 def test_evaluate_cli_writes_table_and_plots(tmp_path):

@@ -168,9 +168,10 @@ def test_bad_estimator_config_raises(change):
 
 
 def test_estimator_never_imports_pybullet():
+    """Nor the simulator: the estimator runs on recorded data without it."""
     import subprocess
     import sys
 
     code = ("import sys, rvas_gym.estimation, rvas_gym.sensors, rvas_gym.state; "
-            "sys.exit(1 if 'pybullet' in sys.modules else 0)")
+            "sys.exit(1 if 'pybullet' in sys.modules or any(m.startswith('rvas_gym.sim') for m in sys.modules) else 0)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0

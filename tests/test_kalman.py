@@ -35,8 +35,19 @@ def test_process_noise_is_the_integral_of_the_continuous_model():
     np.testing.assert_allclose(white_noise_q(n, h, q), Q, rtol=1e-9)
 
 
-@pytest.mark.parametrize("n", [3, 4, 5, 10])
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 10])
 def test_filter_agrees_with_filterpy(n):
+    """Step by step, state and covariance equal filterpy's KalmanFilter (Joseph-form update).
+
+    Both run the same recursion, so they differ only by rounding (operation order: our outer
+    products against filterpy's dot products, ``/ S`` against ``* S^-1``). The tolerances are
+    relative to each entry's scale, ``sqrt(P_ii P_jj)`` for ``P`` and ``max(|x_i|, sqrt(P_ii))``
+    for ``x`` (``P``'s entries span seven decades at order 10, so a plain ``rtol`` would test the
+    small off-diagonal entries' cancellation, not the filter): ``1e-13`` (~450 eps) for ``P`` and
+    ``2e-12`` for ``x``. Measured over these 300 steps: at most 1.2e-14 (P) and 3.6e-13 (x), at
+    order 10. The short-form update ``P - L C P`` differs from filterpy's Joseph form by about
+    1.5e-12 in ``P`` on the same data, so the ``P`` check also tells the two forms apart.
+    """
     h, q, r = 0.01, 50.0, 1e-3
     rng = np.random.default_rng(n)
     ys = np.cumsum(rng.normal(0, 0.1, (300, 6)), axis=0)
@@ -58,26 +69,65 @@ def test_filter_agrees_with_filterpy(n):
             kf.predict()
             if np.isfinite(y[c]):
                 kf.update(np.array([[y[c]]]))
-            np.testing.assert_allclose(x[c], kf.x[:, 0], rtol=1e-9, atol=1e-9)
-            np.testing.assert_allclose(ours.P[c], kf.P, rtol=1e-9, atol=1e-12)
+            sd = np.sqrt(np.diag(kf.P))
+            assert np.all(np.abs(x[c] - kf.x[:, 0]) <= 2e-12 * np.maximum(np.abs(kf.x[:, 0]), sd))
+            assert np.all(np.abs(ours.P[c] - kf.P) <= 1e-13 * np.outer(sd, sd))
     assert ours.skipped.sum() == np.isnan(ys).sum()
 
 
-def test_steady_state_gain_is_the_riccati_solution():
-    import scipy.linalg
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 10])
+def test_steady_state_covariance_is_a_fixed_point_of_the_recursion(n):
+    """The returned prior covariance survives one update + predict step with the returned gain:
+    ``P = A (P - L C P) A^T + Q``.
 
-    A, Q, R = taylor_transition(4, 0.01), white_noise_q(4, 0.01, 10.0), np.array([[1e-3]])
-    C = np.eye(1, 4)
+    The residual is the Riccati solver's accuracy, which worsens with the problem's conditioning:
+    relative to ``sqrt(P_ii P_jj)`` it is about 16 eps at order 3, 100 eps at order 5 and 440 eps
+    at order 10 (``cond(P)`` 5e9) with these parameters. ``1e-12`` (~4500 eps) bounds it with a
+    factor 10 to spare at order 10, and is 9 orders of magnitude below the residual of a wrong
+    answer (the posterior ``P - L C P`` in its place: 5e-3 to 0.14, checked last).
+    """
+    h, q, r = 0.01, 50.0, 1e-3
+    A, Q, R = taylor_transition(n, h), white_noise_q(n, h, q), np.array([[r]])
+    C = np.eye(1, n)
     L, P = steady_state_gain(A, C, Q, R)
-    P_ref = scipy.linalg.solve_discrete_are(A.T, C.T, Q, R)
-    np.testing.assert_allclose(P, P_ref)
-    # the time-varying filter's gain converges to it
-    kf = TaylorKalmanFilter(4, 0.01, 10.0, 1e-3, channels=1)
-    for _ in range(5000):
+    scale = np.sqrt(np.outer(np.diag(P), np.diag(P)))
+    step = lambda P_: A @ (P_ - L @ C @ P_) @ A.T + Q  # noqa: E731
+    assert np.all(np.abs(step(P) - P) <= 1e-12 * scale)
+    np.testing.assert_array_equal(P, P.T)
+    assert np.all(np.linalg.eigvalsh(P) > 0)
+    posterior = P - L @ C @ P
+    assert np.max(np.abs(step(posterior) - posterior) / scale) > 1e-3
+
+
+@pytest.mark.parametrize("n, steps", [(3, 2000), (5, 2000), (10, 8000)])
+def test_time_varying_filter_converges_to_the_steady_state(n, steps):
+    """From an arbitrary ``p0``, the time-varying filter's gain and prior covariance converge to
+    :func:`steady_state_gain`'s.
+
+    The covariance error contracts as ``rho^(2k)``, ``rho`` the spectral radius of the closed loop
+    ``A (I - L C)``: 0.937, 0.986 and 0.9966 at orders 3, 5 and 10 with these parameters, so order
+    10 needs 8000 steps where 2000 leave it at 1e-5 (the step counts are checked below to make the
+    transient negligible against ``p0``'s up to 1e5-fold relative error). What is left is rounding,
+    accumulated over the ``~1 / (1 - rho^2)`` steps the recursion remembers: measured 1.5e-14,
+    3e-13 and 2e-12 (gain, relative) at orders 3, 5 and 10, under the tolerance
+    ``10 n^2 eps / (1 - rho^2)`` (1.6e-13, 1.9e-12, 3.3e-11).
+    """
+    h, q, r = 0.01, 50.0, 1e-3
+    A, Q, R = taylor_transition(n, h), white_noise_q(n, h, q), np.array([[r]])
+    C = np.eye(1, n)
+    L_ss, P_ss = steady_state_gain(A, C, Q, R)
+    rho = np.max(np.abs(np.linalg.eigvals(A @ (np.eye(n) - L_ss @ C))))
+    tol = 10 * n**2 * np.finfo(float).eps / (1 - rho**2)
+    assert 1e5 * rho ** (2 * steps) < 1e-3 * tol
+    B = np.random.default_rng(n).normal(size=(n, n))
+    kf = TaylorKalmanFilter(n, h, q, r, channels=1, p0=10.0 * (B @ B.T + np.eye(n)))
+    for _ in range(steps):
         kf.update([0.0])
-    kf.predict()
-    S = kf.P[0, 0, 0] + 1e-3
-    np.testing.assert_allclose(kf.P[0][:, 0] / S, L[:, 0], rtol=1e-6)
+    kf.predict()  # the prior covariance, from which the next update's gain is formed
+    P = kf.P[0]
+    L = P[:, 0] / (P[0, 0] + r)
+    assert np.all(np.abs(L - L_ss[:, 0]) <= tol * np.abs(L_ss[:, 0]))
+    assert np.all(np.abs(P - P_ss) <= tol * np.sqrt(np.outer(np.diag(P_ss), np.diag(P_ss))))
 
 
 def test_tracks_a_constant_acceleration_without_bias():

@@ -1,9 +1,12 @@
 """Motor models: the section 5.3 torque-constant curve, eq. 24-25, and the ideal motor's limits."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from rvas_gym.models.motor import DCMotor, IdealMotor, make_motor
+from rvas_gym.estimation import forces
+from rvas_gym.models.motor import DCMotor, IdealMotor, make_motor, torque_constant
 from rvas_gym.vehicle import PROTOTYPE, RVAS
 
 
@@ -74,3 +77,40 @@ def test_vectorised_ideal_torque_matches_the_scalar_one():
     w = rng.uniform(-25, 25, 500)
     np.testing.assert_allclose(m.torque(u, w), [m.torque_damping_scalar(float(np.clip(a, -1, 1)), b)[0] for a, b in zip(u, w)],
                                rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("motor", [PROTOTYPE.motor,
+                                   # k_e = 12/32 exactly, so omega = +-32 gives an exactly zero current
+                                   dataclasses.replace(PROTOTYPE.motor, back_emf_v_s_rad=0.375)],
+                         ids=["prototype", "exact-zero-current"])
+def test_scalar_dc_torque_is_the_vectorised_law(motor):
+    """The physics substep's inline k_t(i) (``torque_damping_scalar``) gives eq. (25)'s torque with
+    :func:`torque_constant`, over currents below ``i_rated``, on the ramp, beyond ``i_stall``,
+    both signs (driving and braking, both bridge directions) and exactly zero.
+
+    The two write the ramp differently (``kt_rated + slope (|i| - i_rated)`` against
+    ``kt_rated - frac (kt_rated - kt_stall)``), a few roundings each: at most ``5 eps`` of ``k_t``,
+    ``8 eps`` relative to the torque once ``k_t`` has fallen to ``kt_stall`` (0.211/0.335); off
+    the ramp, below ``i_rated``, both are ``kt_rated`` exactly.
+    """
+    m = DCMotor(motor)
+    targets = np.concatenate([np.linspace(-9.0, 9.0, 361), [-motor.i_stall_a, -motor.i_rated_a, -1e-3, 0.0,
+                                                             1e-3, motor.i_rated_a, motor.i_stall_a]])
+    for u in (1.0, 0.6, 0.05, -0.05, -0.6, -1.0):
+        omega = (np.sign(u) * motor.supply_v - targets * motor.resistance_ohm) / motor.back_emf_v_s_rad
+        i = m.current(u, omega)
+        law = torque_constant(motor, i) * i * abs(u)
+        scalar = np.array([m.torque_damping_scalar(u, float(w))[0] for w in omega])
+        a = np.abs(i)
+        assert (a < motor.i_rated_a).any() and ((a > motor.i_rated_a) & (a < motor.i_stall_a)).any()
+        assert (i > motor.i_stall_a).any() and (i < -motor.i_stall_a).any()
+        if motor.back_emf_v_s_rad == 0.375:
+            assert (i == 0.0).any()
+        np.testing.assert_array_equal(m.torque(u, omega), law)
+        np.testing.assert_array_equal(forces.dc_motor_torque(i, u, motor), law)
+        below = a <= motor.i_rated_a
+        np.testing.assert_array_equal(scalar[below], law[below])
+        np.testing.assert_allclose(scalar, law, rtol=8 * np.finfo(float).eps, atol=0.0)
+        assert np.all(scalar[i == 0.0] == 0.0)
+    # zero duty: the bridge is open, no current and no torque on either path
+    assert m.torque_damping_scalar(0.0, 3.0) == (0.0, 0.0) and m.torque(0.0, 3.0) == 0.0

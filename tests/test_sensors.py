@@ -32,9 +32,11 @@ def test_ideal_sensors_are_truth_up_to_quantisation(truths):
     rs = _readings(truths, default_config(noise_scale=0.0))
     cpr = 4096
     for t, r in zip(truths, rs):
-        np.testing.assert_array_equal(r.encoder_counts, np.floor(t.wheel_angle / (2 * np.pi) * cpr))
-        rot_g = r.accel - t.acceleration  # = -g in the body frame
-        assert np.linalg.norm(rot_g) == pytest.approx(GRAVITY, rel=1e-9)
+        # an encoder reads the angle to within one count, never ahead of it
+        lag = t.wheel_angle - r.encoder_counts * (2 * np.pi / cpr)
+        assert np.all((lag >= 0.0) & (lag < 2 * np.pi / cpr))
+        rot_g = r.accel - t.acceleration  # the reaction to gravity, in the body frame: up, on flat ground
+        assert np.linalg.norm(rot_g) == pytest.approx(GRAVITY, rel=1e-9) and rot_g[2] > 0.999 * GRAVITY
         np.testing.assert_allclose(r.gyro, t.angular_velocity, atol=1e-12)
         assert np.all(np.abs(r.arm_angle - t.arm_angle) <= np.pi / 2**12 + 1e-12)
         # the current ADC's 0.05 A steps: rounding moves a reading by at most half a step
@@ -78,3 +80,19 @@ def test_prototype_has_hall_encoders():
 def test_bad_sensor_config_raises(change):
     with pytest.raises(ValueError):
         SensorConfig(**change)
+
+
+def test_accelerometer_sees_gravity_in_the_body_frame_of_any_orientation(truths):
+    """The IMU's rotation of gravity into the body frame agrees with PyBullet's quaternion matrix."""
+    import dataclasses
+
+    import pybullet as pb
+
+    rng = np.random.default_rng(3)
+    suite = SensorSuite("rvas", default_config(noise_scale=0.0), seed=0)
+    for k, q in enumerate(rng.normal(size=(20, 4))):
+        q = q / np.linalg.norm(q)
+        tr = dataclasses.replace(truths[k], orientation=q)
+        r = suite.sample(tr, np.zeros(6))
+        rot = np.array(pb.getMatrixFromQuaternion(q.tolist())).reshape(3, 3)  # world from body
+        np.testing.assert_allclose(r.accel - tr.acceleration, -rot.T @ np.array([0.0, 0.0, -GRAVITY]), atol=1e-12)

@@ -132,23 +132,268 @@ class SlipPIController(EqualTorqueController):
         return (base * (1.0 - cut)).astype(np.float32)
 
 
+_TRAIN_EXTRA = 'pip install "rvas-gym[train]"'
+
+_SB3_ALGOS = ("A2C", "DDPG", "PPO", "SAC", "TD3")
+"""Algorithms of ``stable_baselines3`` a saved policy may come from."""
+
+_CONTRIB_ALGOS = ("RecurrentPPO", "TQC", "TRPO")
+"""Algorithms of ``sb3_contrib``, used if that package is installed."""
+
+_POLICY_MODULE_ALGO = {
+    "stable_baselines3.sac.policies": "SAC",
+    "sb3_contrib.tqc.policies": "TQC",
+    "sb3_contrib.common.recurrent.policies": "RecurrentPPO",
+}
+"""Algorithm of a saved ``policy_class``'s module, where the module names one (TD3 and DDPG share
+``stable_baselines3.td3.policies``; PPO, A2C and TRPO share ``stable_baselines3.common.policies``:
+:func:`_infer_algo` tells them apart by the hyperparameters each saves)."""
+
+
+def _require_sb3():
+    try:
+        import stable_baselines3
+    except ImportError as e:
+        raise ImportError(f"SB3PolicyController needs stable-baselines3 (and torch): {_TRAIN_EXTRA}") from e
+    return stable_baselines3
+
+
+def _algo_class(name: str):
+    """The algorithm class for a (case-insensitive) name, or ``ValueError`` naming the choices."""
+    choices = {a.lower(): a for a in _SB3_ALGOS + _CONTRIB_ALGOS}
+    key = str(name).lower()
+    if key not in choices:
+        raise ValueError(f"unknown SB3 algorithm {name!r}; choose one of {sorted(_SB3_ALGOS + _CONTRIB_ALGOS)}")
+    algo = choices[key]
+    if algo in _SB3_ALGOS:
+        return getattr(_require_sb3(), algo)
+    try:
+        import sb3_contrib
+    except ImportError as e:
+        raise ImportError(f"a {algo} policy needs sb3-contrib: pip install sb3-contrib") from e
+    return getattr(sb3_contrib, algo)
+
+
+def _saved_data(path: Path) -> dict:
+    """The ``data`` JSON of an SB3 ``.zip`` (hyperparameters, ``policy_class``, spaces)."""
+    import json
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            return json.loads(z.read("data"))
+    except (zipfile.BadZipFile, KeyError, ValueError) as e:
+        raise ValueError(f"{path} is not a Stable-Baselines3 save (a .zip holding 'data'): {e}") from None
+
+
+def _infer_algo(path: Path) -> str:
+    """The algorithm that saved ``path``, from the module of its ``policy_class`` (and, where
+    algorithms share a policy, from the hyperparameters only one of them saves); then, for the
+    ``agents/<env id>/<algo>/model.zip`` layout, the folder's name. ``ValueError`` if neither tells."""
+    data = _saved_data(path)
+    pc = data.get("policy_class")
+    module = pc.get("__module__", "") if isinstance(pc, dict) else ""
+    algo = _POLICY_MODULE_ALGO.get(module)
+    if module == "stable_baselines3.td3.policies":
+        # DDPG is TD3 without its tricks: one policy update per critic update and no target noise
+        algo = "DDPG" if data.get("policy_delay") == 1 and data.get("target_noise_clip") == 0.0 else "TD3"
+    elif module == "stable_baselines3.common.policies":
+        algo = "PPO" if "clip_range" in data else ("TRPO" if "cg_max_steps" in data else "A2C")
+    if algo is None:
+        folder = {a.lower(): a for a in _SB3_ALGOS + _CONTRIB_ALGOS}.get(path.parent.name.lower())
+        if folder is None:
+            raise ValueError(f"cannot tell which SB3 algorithm saved {path} "
+                             f"(policy class from {module or 'nowhere'!r}); "
+                             f"pass algo=, one of {sorted(_SB3_ALGOS + _CONTRIB_ALGOS)}")
+        algo = folder
+    return algo
+
+
+def _describe(space) -> str:
+    from gymnasium import spaces
+
+    if isinstance(space, spaces.Dict):
+        return "Dict(" + ", ".join(f"{k}={_describe(v)}" for k, v in space.spaces.items()) + ")"
+    if isinstance(space, spaces.Box):
+        return f"Box{tuple(space.shape)}"
+    return repr(space)
+
+
+def _space_difference(saved, env_space, bounds: bool = False) -> str | None:
+    """How ``env_space`` differs from the policy's ``saved`` space (``None`` if it does not):
+    the kind of space, a Dict's keys, each Box's shape (and bounds, if ``bounds``)."""
+    from gymnasium import spaces
+
+    if isinstance(saved, spaces.Dict) or isinstance(env_space, spaces.Dict):
+        if not (isinstance(saved, spaces.Dict) and isinstance(env_space, spaces.Dict)):
+            return f"the policy's is {_describe(saved)}, the env's {_describe(env_space)}"
+        if set(saved.spaces) != set(env_space.spaces):
+            return (f"the policy's Dict has keys {sorted(saved.spaces)}, the env's {sorted(env_space.spaces)}")
+        for k in saved.spaces:
+            d = _space_difference(saved.spaces[k], env_space.spaces[k], bounds)
+            if d is not None:
+                return f"key {k!r}: {d}"
+        return None
+    if type(saved) is not type(env_space):
+        return f"the policy's is {_describe(saved)}, the env's {_describe(env_space)}"
+    if isinstance(saved, spaces.Box):
+        if saved.shape != env_space.shape:
+            return f"the policy's has shape {tuple(saved.shape)}, the env's {tuple(env_space.shape)}"
+        if bounds and not (np.array_equal(saved.low, env_space.low) and np.array_equal(saved.high, env_space.high)):
+            return (f"the policy's bounds are [{np.min(saved.low):g}, {np.max(saved.high):g}], "
+                    f"the env's [{np.min(env_space.low):g}, {np.max(env_space.high):g}]")
+        return None
+    return None if saved == env_space else f"the policy's is {saved}, the env's {env_space}"
+
+
 class SB3PolicyController(Controller):
-    """A saved Stable-Baselines3 policy (``.zip``), acting deterministically."""
+    """A saved Stable-Baselines3 policy, acting deterministically.
+
+    ``make_controller("sb3:PATH", env)`` (or ``SB3PolicyController.for_env(env, path=PATH)``)
+    loads it. The policy sees exactly the env's observation (whatever ``obs_mode`` and
+    ``privileged``) and its output is the env's action (a torque command, or with
+    ``action_mode="residual"`` the residual on the friction-circle heuristic): nothing is decoded.
+
+    **What it loads.**
+
+    * ``PATH``: the ``.zip`` that ``model.save`` wrote. ``PATH`` may omit the ``.zip``, or be a
+      folder holding ``model.zip`` (the ``agents/<env id>/<algo>/`` layout).
+    * The algorithm: PPO, A2C, SAC, TD3, DDPG, and, if ``sb3-contrib`` is installed, TQC,
+      RecurrentPPO and TRPO. By default it is read from the zip: the ``data`` JSON's
+      ``policy_class`` names its module (``stable_baselines3.sac.policies`` is SAC, ...); where
+      algorithms share a policy the saved hyperparameters decide (PPO saves ``clip_range``, A2C does
+      not; DDPG is TD3 saved with ``policy_delay=1`` and ``target_noise_clip=0``, and acts the same);
+      failing that, a parent folder named after an algorithm. ``algo="sac"`` (any case) overrides
+      the inference. An unknown name, or a zip that tells nothing (a custom policy class), is a
+      ``ValueError`` listing the choices.
+    * The observation normaliser: a pickled ``VecNormalize`` saved with the policy, the first of
+      ``<stem>_vecnormalize.pkl`` beside the zip, ``<stem>/vecnormalize.pkl`` (rl-baselines3-zoo's
+      place) and ``vecnormalize.pkl`` in the zip's folder; or ``normalizer=PATH`` (which must exist);
+      ``normalizer=False`` uses none. It is used frozen (``training=False``, ``norm_reward=False``):
+      each observation goes through its ``normalize_obs`` (Box or Dict) before ``predict``. No VecEnv
+      is needed, so ``.venv`` stays unset.
+
+    **What it checks** (``ValueError``, saying which differs):
+
+    * the saved model's ``observation_space`` against the env's (the outermost wrapper's): the kind
+      of space, the keys of a Dict (``privileged=True``) and each Box's shape; a normaliser's against
+      the policy's in the same way;
+    * the ``action_space``: shape and bounds.
+
+    Same shapes are all it can see: ``obs_mode="estimated"`` and ``"ground_truth"`` have the same
+    space, so a policy trained on one loads in the other (and ``action_mode`` does not change the
+    action space).
+
+    ``oracle=True`` is refused: a policy reads its observation, never ``info["truth"]`` (train it
+    with ``obs_mode="ground_truth"`` instead). Without ``stable_baselines3`` it raises
+    ``ImportError`` (``pip install "rvas-gym[train]"``); a missing file is a ``ValueError`` naming it.
+    Zips and pickles run code when loaded: load only files you trust.
+
+    :param params: the env's vehicle (unused by the policy; kept for the common interface).
+    :param dt: the env's control period.
+    :param path: the saved policy.
+    :param algo: the SB3 algorithm's name, overriding the inference.
+    :param normalizer: a ``VecNormalize`` pickle; ``None`` to look beside the policy (none found:
+        none used), ``True`` to look and require one, ``False`` for none.
+    :param device: torch device for the policy (``"cpu"``).
+    """
 
     name = "sb3"
 
-    def __init__(self, params, dt, path: str | Path, oracle: bool = False):
-        super().__init__(params, dt, oracle)
-        from stable_baselines3 import PPO
+    def __init__(self, params, dt, path: str | Path, oracle: bool = False, algo: str | None = None,
+                 normalizer: str | Path | bool | None = None, device: str = "cpu"):
+        if oracle:
+            raise ValueError("SB3PolicyController does not take oracle=True: a policy acts on its observation, "
+                             "never on info['truth'] (train one with obs_mode='ground_truth' instead)")
+        super().__init__(params, dt, oracle=False)
+        self.path = self._resolve(Path(path))
+        self.normalizer_path = self._find_normalizer(normalizer)
+        _require_sb3()
+        self.algo = _algo_class(algo).__name__ if algo is not None else _infer_algo(self.path)
+        self.model = _algo_class(self.algo).load(str(self.path), device=device)
+        self.normalizer = self._load_normalizer(self.normalizer_path) if self.normalizer_path else None
+        # the agents layout stores every policy as <env id>/<algo>/model.zip: name it by its folders
+        self.name = (f"sb3:{self.path.parent.parent.name}/{self.path.parent.name}" if self.path.stem == "model"
+                     else f"sb3:{self.path.stem}")
+        self.reset()
 
-        self.path = Path(path)
-        if not self.path.exists():
-            raise ValueError(f"no saved policy at {self.path}")
-        self.model = PPO.load(str(self.path), device="cpu")
-        self.name = f"sb3:{self.path.stem}"
+    @classmethod
+    def for_env(cls, env, **kwargs) -> "SB3PolicyController":
+        """The policy at ``path=`` for ``env``, any ``obs_mode``, ``action_mode`` and ``privileged``:
+        ``ValueError`` if the saved observation or action space is not the env's."""
+        if kwargs.get("oracle", False):
+            raise ValueError("SB3PolicyController does not take oracle=True: a policy acts on its observation, "
+                             "never on info['truth'] (train one with obs_mode='ground_truth' instead)")
+        u = env.unwrapped
+        ctrl = cls(u.params, u.dt, **kwargs)
+        ctrl.check_spaces(env.observation_space, env.action_space)
+        return ctrl
+
+    def check_spaces(self, observation_space, action_space) -> None:
+        """``ValueError`` unless the policy was trained on these spaces (see the class docstring)."""
+        d = _space_difference(self.model.observation_space, observation_space)
+        if d is not None:
+            raise ValueError(f"{self.path} was trained on another observation space: {d} "
+                             f"(check the env's obs_mode and privileged)")
+        d = _space_difference(self.model.action_space, action_space, bounds=True)
+        if d is not None:
+            raise ValueError(f"{self.path} was trained on another action space: {d}")
+
+    @staticmethod
+    def _resolve(path: Path) -> Path:
+        if path.is_dir():
+            path = path / "model.zip"
+        elif not path.exists() and path.suffix != ".zip" and path.with_name(path.name + ".zip").is_file():
+            path = path.with_name(path.name + ".zip")
+        if not path.is_file():
+            raise ValueError(f"no saved policy at {path}")
+        return path
+
+    def _find_normalizer(self, normalizer) -> Path | None:
+        if normalizer is False:
+            return None
+        if normalizer is not None and normalizer is not True:
+            p = Path(normalizer)
+            if not p.is_file():
+                raise ValueError(f"no VecNormalize statistics at {p}")
+            return p
+        stem, folder = self.path.stem, self.path.parent
+        for p in (folder / f"{stem}_vecnormalize.pkl", folder / stem / "vecnormalize.pkl", folder / "vecnormalize.pkl"):
+            if p.is_file():
+                return p
+        if normalizer is True:
+            raise ValueError(f"no VecNormalize statistics beside {self.path}")
+        return None
+
+    def _load_normalizer(self, path: Path):
+        import pickle
+
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        with open(path, "rb") as f:
+            vn = pickle.load(f)  # VecNormalize.load without set_venv: normalize_obs needs no VecEnv
+        if not isinstance(vn, VecNormalize):
+            raise ValueError(f"{path} holds a {type(vn).__name__}, not a VecNormalize")
+        vn.training = False
+        vn.norm_reward = False
+        d = _space_difference(self.model.observation_space, vn.observation_space)
+        if d is not None:
+            raise ValueError(f"the VecNormalize statistics {path} are for another observation space "
+                             f"than the policy's: {d}")
+        return vn
+
+    def reset(self) -> None:
+        self._hidden = None  # recurrent policies' state
+        self._episode_start = np.ones((1,), dtype=bool)
+
+    def normalize(self, obs):
+        """The observation as the policy was trained on it (through the normaliser, if any)."""
+        return obs if self.normalizer is None else self.normalizer.normalize_obs(obs)
 
     def act(self, obs, info) -> np.ndarray:
-        action, _ = self.model.predict(obs, deterministic=True)
+        action, self._hidden = self.model.predict(self.normalize(obs), state=self._hidden,
+                                                  episode_start=self._episode_start, deterministic=True)
+        self._episode_start = np.zeros((1,), dtype=bool)
         return np.asarray(action, dtype=np.float32)
 
 
@@ -156,7 +401,9 @@ CONTROLLERS = {c.name: c for c in (FrictionCircleController, EqualTorqueControll
 
 
 def make_controller(name: str, env, **kwargs) -> Controller:
-    """A controller by name (``friction_circle``, ``equal_torque``, ``slip_pi``, or ``sb3:PATH``)."""
+    """A controller by name (``friction_circle``, ``equal_torque``, ``slip_pi``, or ``sb3:PATH``);
+    ``kwargs`` go to its constructor (for ``sb3:``: ``algo=``, ``normalizer=``, see
+    :class:`SB3PolicyController`)."""
     if name.startswith("sb3:"):
         return SB3PolicyController.for_env(env, path=name[4:], **kwargs)
     try:

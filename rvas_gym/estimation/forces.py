@@ -14,6 +14,7 @@ import functools
 
 import numpy as np
 
+from rvas_gym.models.motor import torque_constant
 from rvas_gym.models.tire import rolling_resistance_moment
 from rvas_gym.vehicle import GRAVITY, DCMotorParams, VehicleParams
 
@@ -31,12 +32,10 @@ def rolling_resistance_nominal(fz, omega, params: VehicleParams, coefficient: fl
 
 
 def dc_motor_torque(current, pwm_fraction, motor: DCMotorParams):
-    """Eq. (24)-(25): ``T = k_t(|i|) i pwm/255`` from the measured current and the PWM duty."""
+    """Eq. (24)-(25): ``T = k_t(|i|) i pwm/255`` from the measured current and the PWM duty, with
+    the section 5.3 curve ``k_t(i)`` of :func:`rvas_gym.models.motor.torque_constant`."""
     i = np.asarray(current, float)
-    a = np.abs(i)
-    frac = np.clip((a - motor.i_rated_a) / (motor.i_stall_a - motor.i_rated_a), 0.0, 1.0)
-    kt = motor.kt_rated_nm_a - frac * (motor.kt_rated_nm_a - motor.kt_stall_nm_a)
-    return kt * i * np.abs(np.asarray(pwm_fraction, float))
+    return torque_constant(motor, i) * i * np.abs(np.asarray(pwm_fraction, float))
 
 
 @functools.lru_cache(maxsize=16)

@@ -20,8 +20,12 @@ the highest derivative ``y^(n-1)``. Its discretisation over a step ``h`` is::
 
 Update (eq. 15): ``x(k) = A x(k-1) + L(k) (y(k) - C A x(k-1))``, with the time-varying Kalman gain
 ``L(k)``, or, with ``steady_state=True``, the constant gain of the discrete algebraic Riccati
-equation (:func:`steady_state_gain`). A NaN measurement is skipped: the filter predicts through it,
-counts it in :attr:`TaylorKalmanFilter.skipped`, and recovers at the next finite sample.
+equation (:func:`steady_state_gain`). The time-varying filter updates its covariance in the Joseph
+form ``P = (I - L C) P (I - L C)^T + L R L^T`` (as filterpy's ``KalmanFilter.update`` does): equal
+to ``P - L C P`` for the optimal gain, but a sum of positive semi-definite terms in which an error
+of the gain (rounding) enters only to second order, the form more robust against rounding. A NaN
+measurement is skipped: the filter predicts through it, counts it in
+:attr:`TaylorKalmanFilter.skipped`, and recovers at the next finite sample.
 """
 
 from __future__ import annotations
@@ -145,9 +149,11 @@ class TaylorKalmanFilter:
         S = self.P[:, 0, 0] + self.r
         L = self.P[:, :, 0] / S[:, None]
         self.nis = np.where(ok, innov**2 / S, np.nan)
-        # with C = [1 0 ... 0]: P <- P - L (C P) = P - L P[0, :] (the standard form; equal to
-        # filterpy's Joseph form for this optimal gain up to rounding)
-        P_new = self.P - L[:, :, None] * self.P[:, None, 0, :]
+        # Joseph form P <- (I - L C) P (I - L C)^T + L R L^T, written out for C = [1 0 ... 0]:
+        # M = (I - L C) P = P - L P[0, :];  M (I - L C)^T = M - M[:, 0] L^T;  L R L^T = r L L^T
+        # (outer products per channel: O(n^2), no n x n matrix products)
+        M = self.P - L[:, :, None] * self.P[:, None, 0, :]
+        P_new = M - M[:, :, 0, None] * L[:, None, :] + self.r * (L[:, :, None] * L[:, None, :])
         if ok.all():
             self.P = P_new
         else:

@@ -1,6 +1,8 @@
 """The paper's six-part estimator as one pipeline, running live or on recorded data.
 
-Per sensor sample (:meth:`Estimator.update`):
+Per sensor sample (:meth:`Estimator.update`, one private method per step; the parts keep the
+numbers :mod:`~rvas_gym.estimation.forces` and :mod:`~rvas_gym.estimation.kinematics` use, and
+part 3 runs before part 2, whose spin rate needs the body's pitch rate):
 
 1. **Wheel state** (eq. 14-15): a :class:`~rvas_gym.estimation.kalman.TaylorKalmanFilter` of order
    ``kalman_order`` on the encoder angle (or on the speed from successive counts), giving the wheel
@@ -164,78 +166,23 @@ class Estimator:
 
         ``at_rest=True`` says the vehicle is known to stand still (before a drive): the attitude
         filter then trusts the accelerometer's tilt with a 0.1 s time constant instead of 5 s.
+
+        The steps run in this order (each a method below): wheel and arm states, IMU, attitude,
+        body velocity, wheel spin and wheel-centre velocities, longitudinal force, motor torque,
+        slip, vertical force, lateral force. The longitudinal force uses the *previous* sample's
+        torque and vertical force (eq. 16's ``T(k-1)``), so it runs before those are replaced.
         """
-        p, cfg = self.params, self.config
-        cpr = self.sensors.counts_per_rev
-        # 1. wheel and arm states
-        angle = reading.encoder_counts * (2 * math.pi / cpr)
-        if not self._started:
-            x0 = np.zeros((N_WHEELS, cfg.kalman_order))
-            x0[:, 0] = np.where(np.isfinite(angle), angle, 0.0) if cfg.measurement == "angle" else 0.0
-            self.wheel_kf.reset(x0, p0=1e2)
-            self._started = True
-        if cfg.measurement == "angle":
-            x = self.wheel_kf.update(angle)
-            wheel_angle, wheel_rate, wheel_acc = x[:, 0], x[:, 1], x[:, 2]
-        else:
-            y = np.full(N_WHEELS, np.nan) if self._last_counts is None else (angle - self._last_counts) / self.h
-            self._last_counts = np.where(np.isfinite(angle), angle, np.nan if self._last_counts is None else self._last_counts)
-            x = self.wheel_kf.update(y)
-            wheel_rate, wheel_acc = x[:, 0], x[:, 1]
-            wheel_angle = np.where(np.isfinite(angle), angle, np.nan)
-        a = self.arm_kf.update(reading.arm_angle)
-        arm, arm_rate, arm_acc = a[:, 0], a[:, 1], a[:, 2]
-        # 3. attitude and body velocity
-        gyro = np.asarray(reading.gyro, float)
-        accel = np.asarray(reading.accel, float)
-        if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
-            self.imu_skipped += 1
-        gyro_f = np.where(np.isfinite(gyro), gyro, 0.0)
-        # the body's own acceleration from the ground-speed sensor (low-passed differences, with the
-        # rotating-frame terms), so the attitude filter does not read acceleration as tilt
-        gs = np.asarray(reading.ground_speed, float)
-        if np.all(np.isfinite(gs)):
-            if self._gs_last is not None:
-                span = reading.time - self._gs_last[0]
-                if span > 0:
-                    d = (gs - self._gs_last[1]) / span
-                    k = min(span / 0.3, 1.0)
-                    self._a_motion[:2] += k * (d - self._a_motion[:2])
-            self._gs_last = (reading.time, gs.copy())
-        v_prev = self.body_velocity.x[:2]
-        a_motion = self._a_motion + np.array([-gyro_f[2] * v_prev[1], gyro_f[2] * v_prev[0], 0.0])
-        rpy = self.attitude.update(gyro, accel, a_motion, tau=0.1 if at_rest else None).copy()
-        accel_f = np.where(np.isfinite(accel), accel, np.array([0.0, 0.0, 9.81]))
-        a_body = accel_f + gravity_in_body(rpy[0], rpy[1])
-        v_xy = self.body_velocity.update(a_body, gyro_f[2], reading.ground_speed)
-        v = np.array([v_xy[0], v_xy[1], 0.0])
-        omega = wheel_rate + gyro_f[1] + arm_rate
-        omega_dot = wheel_acc + arm_acc
-        v_tx, v_ty = wheel_centre_velocity(p, v, gyro_f, arm, arm_rate)
-        # 2. longitudinal force from the torque of the previous sample (eq. 16)
-        m_rr = forces.rolling_resistance_nominal(self._fz_prev, omega, p, self.config.rolling_resistance)
-        f_x = forces.longitudinal_force(self._torque_prev + m_rr, omega_dot, p.R, p.J_w)
-        cmd = np.where(np.isfinite(reading.command), reading.command, 0.0)
-        if isinstance(p.motor, DCMotorParams):
-            cur = np.where(np.isfinite(reading.motor_current), reading.motor_current, 0.0)
-            torque = forces.dc_motor_torque(cur, cmd, p.motor)
-        else:
-            torque = np.asarray(self.motor.torque(cmd, wheel_rate), float)
-        self._torque_prev = torque
-        # 4. slip
-        veps = p.tire.v_eps_m_s
-        lam = slip_ratio(omega, p.R, v_tx, veps)
-        alpha = slip_angle(v_tx, v_ty, veps)
-        # 5. vertical force
-        if cfg.vertical_method == "arm":
-            f_z = forces.vertical_force_arm(p, arm, arm_rate, arm_acc, f_x, accel_f, torque)
-        else:
-            f_z = self.averaged_fz.update(arm, arm_rate, f_x, accel_f, torque)
-        f_z = np.maximum(f_z, 0.0)
-        self._fz_prev = f_z
-        # 6. lateral force
-        c_alpha = self.rls.update(a_body[1], alpha)
-        f_y = forces.lateral_force(c_alpha, alpha)
+        wheel_angle, wheel_rate, wheel_acc = self._wheel_state(reading)
+        arm, arm_rate, arm_acc = self._arm_state(reading)
+        gyro, gyro_f, accel = self._imu(reading)
+        rpy = self._attitude(reading, gyro, gyro_f, accel, at_rest)
+        accel_f, a_body, v = self._body_velocity(reading, gyro_f, accel, rpy)
+        omega, omega_dot, v_tx, v_ty = self._wheel_kinematics(wheel_rate, wheel_acc, gyro_f, arm, arm_rate, arm_acc, v)
+        f_x = self._longitudinal_force(omega, omega_dot)
+        torque = self._motor_torque(reading, wheel_rate)
+        lam, alpha = self._slip(omega, v_tx, v_ty)
+        f_z = self._vertical_force(arm, arm_rate, arm_acc, f_x, accel_f, torque)
+        c_alpha, f_y = self._lateral_force(a_body, alpha)
         return EstimatedState(
             time=float(reading.time),
             slip_ratio=lam,
@@ -261,6 +208,127 @@ class Estimator:
             skipped={"wheel": int(self.wheel_kf.skipped.sum()), "arm": int(self.arm_kf.skipped.sum()),
                      "imu": int(self.imu_skipped)},
         )
+
+    def _wheel_state(self, reading: SensorReading):
+        """Part 1, eq. (14)-(15): the wheel filter on the encoder angle (or on the speed from
+        successive counts); returns the wheel joint's angle, rate and acceleration (rad, rad/s,
+        rad/s^2; with speed measurements the angle is the encoder's own, NaN where it dropped out).
+        The first sample starts the filter at the measured angle."""
+        cfg = self.config
+        angle = reading.encoder_counts * (2 * math.pi / self.sensors.counts_per_rev)
+        if not self._started:
+            x0 = np.zeros((N_WHEELS, cfg.kalman_order))
+            x0[:, 0] = np.where(np.isfinite(angle), angle, 0.0) if cfg.measurement == "angle" else 0.0
+            self.wheel_kf.reset(x0, p0=1e2)
+            self._started = True
+        if cfg.measurement == "angle":
+            x = self.wheel_kf.update(angle)
+            return x[:, 0], x[:, 1], x[:, 2]
+        y = np.full(N_WHEELS, np.nan) if self._last_counts is None else (angle - self._last_counts) / self.h
+        self._last_counts = np.where(np.isfinite(angle), angle, np.nan if self._last_counts is None else self._last_counts)
+        x = self.wheel_kf.update(y)
+        return np.where(np.isfinite(angle), angle, np.nan), x[:, 0], x[:, 1]
+
+    def _arm_state(self, reading: SensorReading):
+        """Arm angle, rate and acceleration from a third-order filter of eq. (14)-(15) on the arm
+        angle (the ``theta_arm``, its rate and acceleration of eq. 3, 18 and 19)."""
+        a = self.arm_kf.update(reading.arm_angle)
+        return a[:, 0], a[:, 1], a[:, 2]
+
+    def _imu(self, reading: SensorReading):
+        """The raw gyro sample, the gyro rates with missing axes read as 0 (the body rates of eq. 3)
+        and the raw accelerometer sample; counts a sample with any missing axis in
+        :attr:`imu_skipped`."""
+        gyro = np.asarray(reading.gyro, float)
+        accel = np.asarray(reading.accel, float)
+        if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
+            self.imu_skipped += 1
+        return gyro, np.where(np.isfinite(gyro), gyro, 0.0), accel
+
+    def _motion_acceleration(self, reading: SensorReading, gyro_f) -> np.ndarray:
+        """The body's own acceleration in the body frame: low-passed differences of the ground-speed
+        samples plus the rotating-frame terms of the previous body velocity (not an equation of the
+        paper, which takes roll and pitch as measured), so the attitude filter does not read
+        acceleration as tilt."""
+        gs = np.asarray(reading.ground_speed, float)
+        if np.all(np.isfinite(gs)):
+            if self._gs_last is not None:
+                span = reading.time - self._gs_last[0]
+                if span > 0:
+                    d = (gs - self._gs_last[1]) / span
+                    k = min(span / 0.3, 1.0)
+                    self._a_motion[:2] += k * (d - self._a_motion[:2])
+            self._gs_last = (reading.time, gs.copy())
+        v_prev = self.body_velocity.x[:2]
+        return self._a_motion + np.array([-gyro_f[2] * v_prev[1], gyro_f[2] * v_prev[0], 0.0])
+
+    def _attitude(self, reading: SensorReading, gyro, gyro_f, accel, at_rest: bool) -> np.ndarray:
+        """Roll, pitch and yaw by the complementary filter (the body angles whose rates enter eq. 3;
+        the paper measures them), with the body's own acceleration taken out of the accelerometer's
+        tilt (:meth:`_motion_acceleration`)."""
+        a_motion = self._motion_acceleration(reading, gyro_f)
+        return self.attitude.update(gyro, accel, a_motion, tau=0.1 if at_rest else None).copy()
+
+    def _body_velocity(self, reading: SensorReading, gyro_f, accel, rpy):
+        """The body's acceleration (specific force plus gravity, a missing accelerometer read as
+        ``(0, 0, g)``) and its velocity ``(v_x, v_y, 0)`` from the IMU fused with the ground-speed
+        sensor: the ``v_x, v_y`` of eq. (3) and (22). Returns the filled specific force, the
+        acceleration and the velocity."""
+        accel_f = np.where(np.isfinite(accel), accel, np.array([0.0, 0.0, 9.81]))
+        a_body = accel_f + gravity_in_body(rpy[0], rpy[1])
+        v_xy = self.body_velocity.update(a_body, gyro_f[2], reading.ground_speed)
+        return accel_f, a_body, np.array([v_xy[0], v_xy[1], 0.0])
+
+    def _wheel_kinematics(self, wheel_rate, wheel_acc, gyro_f, arm, arm_rate, arm_acc, v):
+        """The wheel's inertial spin rate and acceleration (joint rate plus the body's pitch rate and
+        the arm's rate, eq. 6) and the wheel-centre velocities ``v_tx, v_ty`` (eq. 3)."""
+        omega = wheel_rate + gyro_f[1] + arm_rate
+        omega_dot = wheel_acc + arm_acc
+        v_tx, v_ty = wheel_centre_velocity(self.params, v, gyro_f, arm, arm_rate)
+        return omega, omega_dot, v_tx, v_ty
+
+    def _longitudinal_force(self, omega, omega_dot):
+        """Part 2, eq. (16) (eq. 26 for the prototype): ``F_x = (T(k-1) + M_rr - J_w omega_dot) / R``
+        with the previous sample's torque and, for the nominal rolling-resistance moment ``M_rr``,
+        the previous sample's vertical force."""
+        p = self.params
+        m_rr = forces.rolling_resistance_nominal(self._fz_prev, omega, p, self.config.rolling_resistance)
+        return forces.longitudinal_force(self._torque_prev + m_rr, omega_dot, p.R, p.J_w)
+
+    def _motor_torque(self, reading: SensorReading, wheel_rate):
+        """This sample's wheel torque, kept as the next sample's ``T(k-1)``: from the measured current
+        and the PWM duty by eq. (24)-(25) for a DC motor, else from the command and the motor map."""
+        p = self.params
+        cmd = np.where(np.isfinite(reading.command), reading.command, 0.0)
+        if isinstance(p.motor, DCMotorParams):
+            cur = np.where(np.isfinite(reading.motor_current), reading.motor_current, 0.0)
+            torque = forces.dc_motor_torque(cur, cmd, p.motor)
+        else:
+            torque = np.asarray(self.motor.torque(cmd, wheel_rate), float)
+        self._torque_prev = torque
+        return torque
+
+    def _slip(self, omega, v_tx, v_ty):
+        """Part 4, eq. (2): slip ratio and slip angle, denominators floored at the tire's ``v_eps``."""
+        veps = self.params.tire.v_eps_m_s
+        return slip_ratio(omega, self.params.R, v_tx, veps), slip_angle(v_tx, v_ty, veps)
+
+    def _vertical_force(self, arm, arm_rate, arm_acc, f_x, accel_f, torque):
+        """Part 5: eq. (19) (``vertical_method="arm"``) or eq. (17)-(18) (``"averaged"``), floored
+        at 0 and kept for the next sample's rolling resistance."""
+        if self.config.vertical_method == "arm":
+            f_z = forces.vertical_force_arm(self.params, arm, arm_rate, arm_acc, f_x, accel_f, torque)
+        else:
+            f_z = self.averaged_fz.update(arm, arm_rate, f_x, accel_f, torque)
+        f_z = np.maximum(f_z, 0.0)
+        self._fz_prev = f_z
+        return f_z
+
+    def _lateral_force(self, a_body, alpha):
+        """Part 6, eq. (20)-(23): the cornering stiffness by RLS on the lateral acceleration and the
+        slip angles, then ``F_y = C_alpha alpha``."""
+        c_alpha = self.rls.update(a_body[1], alpha)
+        return c_alpha, forces.lateral_force(c_alpha, alpha)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -4,7 +4,7 @@
   a peak torque, a power limit ``P / |omega|`` and a top speed.
 * :class:`DCMotor` (the :data:`~rvas_gym.vehicle.PROTOTYPE` preset, the CHR-GM25-370 gear motor):
   armature resistance, back-EMF, PWM duty and the current-dependent torque constant of the paper's
-  section 5.3, torque ``T = k_t(i) i pwm/255`` (eq. 24-25).
+  section 5.3 (:func:`torque_constant`), torque ``T = k_t(i) i pwm/255`` (eq. 24-25).
 
 Both take a *normalised* command ``u`` in ``[-1, 1]`` per wheel (for the DC motor ``u = pwm/255``
 with the sign choosing the H-bridge direction) and return the torque at the wheel and the current
@@ -18,6 +18,20 @@ import math
 import numpy as np
 
 from rvas_gym.vehicle import DCMotorParams, IdealMotorParams
+
+
+def torque_constant(params: DCMotorParams, current):
+    """``k_t(i)`` of the paper's section 5.3, N m/A, for the current ``i`` (A; its magnitude counts).
+
+    ``kt_rated`` for ``|i| <= i_rated``, falling linearly to ``kt_stall`` at ``i_stall`` and held
+    there beyond: the torque constant of eq. (24)-(25), ``T = k_t(|i|) i pwm/255``. Pure and
+    vectorised; the one definition that :class:`DCMotor` and the estimator
+    (:func:`rvas_gym.estimation.forces.dc_motor_torque`) use. (:meth:`DCMotor.torque_damping_scalar`
+    keeps an inline scalar copy for the physics substep, tested against this one.)
+    """
+    i = np.abs(np.asarray(current, float))
+    frac = np.clip((i - params.i_rated_a) / (params.i_stall_a - params.i_rated_a), 0.0, 1.0)
+    return params.kt_rated_nm_a - frac * (params.kt_rated_nm_a - params.kt_stall_nm_a)
 
 
 class IdealMotor:
@@ -100,11 +114,9 @@ class DCMotor:
         self.max_torque = params.kt_stall_nm_a * params.i_stall_a
 
     def torque_constant(self, current):
-        """``k_t(i)`` of section 5.3, N m/A, for current magnitude ``|i|`` (A)."""
-        p = self.params
-        i = np.abs(np.asarray(current, float))
-        frac = np.clip((i - p.i_rated_a) / (p.i_stall_a - p.i_rated_a), 0.0, 1.0)
-        return p.kt_rated_nm_a - frac * (p.kt_rated_nm_a - p.kt_stall_nm_a)
+        """``k_t(i)`` of section 5.3 (eq. 24-25), N m/A, for current magnitude ``|i|`` (A): the
+        module's :func:`torque_constant` with this motor's parameters."""
+        return torque_constant(self.params, current)
 
     def current(self, command, omega):
         """On-time armature current, A (what the current sensor reads)."""
@@ -122,7 +134,9 @@ class DCMotor:
     def torque_damping_scalar(self, u: float, omega: float) -> tuple[float, float]:
         """Torque and its damping ``b = -dT/domega >= 0`` (N m s/rad) for the physics substep.
 
-        ``b = |u| (k_t + k_t'(|i|) |i|) k_e / R_a``: the back-EMF brakes the wheel, and with the
+        The torque is eq. (25) with :func:`torque_constant`'s ``k_t(i)`` (eq. 24), written inline
+        for scalars because this runs in the physics hot loop (tests check it against the
+        vectorised law). ``b = |u| (k_t + k_t'(|i|) |i|) k_e / R_a``: the back-EMF brakes the wheel, and with the
         prototype's ``J_w`` (1.6e-5 kg m^2) that damping has a time constant of 0.3 ms, far below
         the physics step; the simulator integrates it implicitly.
         """

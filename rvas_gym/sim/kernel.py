@@ -3,9 +3,10 @@
 :func:`contact_math` turns what PyBullet returned this substep (wheel link states, joint states),
 with the terrain's height map, into what it must be sent (joint torques, one force per wheel in contact, the chassis
 torque), updating the per-wheel record ``S``. It is pure: no PyBullet, no NumPy. The simulator
-uses the C implementation in ``rvas_gym/sim/_kernel.c`` (the same statements, in the same order,
-so both give bit-identical results) when it has been built, and this one otherwise; a test holds
-them equal. :mod:`rvas_gym.sim.world` documents the model.
+uses the C implementation in ``rvas_gym/sim/_kernel.c`` (the same floating-point operations, in
+the same order, so both give bit-identical results; here they are split into named stages, one
+function each, where the C is one function) when it has been built, and this one otherwise; a
+test holds them equal. :mod:`rvas_gym.sim.world` documents the model.
 
 Layouts. ``P`` (``array('d')``, :func:`pack_params`) holds the parameters at the ``P_*`` indices;
 ``S`` (``array('d')`` of ``6 * S_STRIDE``) holds per wheel ``i`` the values at ``S_STRIDE * i +``
@@ -211,8 +212,193 @@ def profile_contact(cx, cy, cz, ax, ay, az, R, h_map, x0, y0, inv_res, gnx, gny)
     return best, cx + bs * dx + bz * wx, cy + bs * dy + bz * wy, cz + bz
 
 
+def _dot(u, v) -> float:
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+def _cross(u, v) -> tuple[float, float, float]:
+    return u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]
+
+
+def motor_for(P) -> IdealMotor | DCMotor:
+    """The motor model described by ``P``'s motor entries (built once per parameter set)."""
+    key = tuple(P[P_MOTOR:P_SIZE])
+    motor = _motor_cache.get(key)
+    if motor is None:
+        motor = _motor_cache[key] = _motor_from_params(P)
+    return motor
+
+
+def wheel_axle(orientation) -> tuple[float, float, float]:
+    """The wheels' common axle in the world frame: the chassis's y axis (the second column of the
+    rotation matrix of its quaternion ``(x, y, z, w)``), since every joint turns about it."""
+    qx, qy, qz, qw = orientation
+    return 2.0 * (qx * qy - qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz + qw * qx)
+
+
+def suspension_torques(P, joints) -> list[float]:
+    """The six arm joints' torques from the suspension: preload, spring ``k_s`` on the joint angle
+    and damper ``c_d`` on its rate."""
+    ks, cd = P[P_KS], P[P_CD]
+    return [P[P_PRELOAD + i] - ks * joints[i][0] - cd * joints[i][1] for i in range(6)]
+
+
+def implicit_motor_torque(P, torque: float, damping: float, net_torque: float) -> float:
+    """The motor torque with its speed dependence integrated by backward Euler over the substep.
+
+    ``T = T(omega) - b (omega' - omega)`` with ``omega' - omega = dt net_torque / J_w`` (the
+    wheel's net torque, the tire's reaction included) gives ``T = T(omega) - b dt net_torque /
+    (J_w + b dt)``; unchanged when the damping ``b`` is zero.
+    """
+    if damping > 0.0:
+        dt = P[P_DT]
+        torque -= damping * dt * net_torque / (P[P_JW] + damping * dt)
+    return torque
+
+
+def contact_frame(P, centre, closest, axle):
+    """Penetration, contact frame and contact point of a wheel touching the terrain.
+
+    :param closest: ``(d2, qx, qy, qz)`` from :func:`profile_contact`, with ``d2 < R^2``.
+    :returns: ``(pen, normal, heading, lateral, point)``: the penetration ``R - |c - q|``; the unit
+        normal from the closest point ``q`` to the centre ``c`` (straight up should the centre lie on
+        the surface); the heading ``axle x normal`` (normalised) and the lateral ``normal x
+        heading``; the contact point ``c - R normal`` on the tire's circumference.
+    """
+    R = P[P_R]
+    best, qx, qy, qz = closest
+    cx, cy, cz = centre
+    dist = math.sqrt(best)
+    pen = R - dist
+    if dist > 1e-9 * R:
+        inv = 1.0 / dist
+        normal = ((cx - qx) * inv, (cy - qy) * inv, (cz - qz) * inv)
+    else:  # the centre on the surface (never in a sane state): push straight up
+        normal = (0.0, 0.0, 1.0)
+    hx, hy, hz = _cross(axle, normal)
+    inv = 1.0 / math.sqrt(hx * hx + hy * hy + hz * hz)
+    heading = (hx * inv, hy * inv, hz * inv)
+    lateral = _cross(normal, heading)
+    point = (cx - R * normal[0], cy - R * normal[1], cz - R * normal[2])
+    return pen, normal, heading, lateral, point
+
+
+def normal_force(P, pen: float, velocity, normal) -> float:
+    """The tire's vertical force: spring ``k_t`` on the penetration and damper ``c_t`` on the hub's
+    velocity along the normal, never pulling (``>= 0``)."""
+    fz = P[P_KT] * pen - P[P_CT] * _dot(velocity, normal)
+    return 0.0 if fz < 0.0 else fz
+
+
+def surface_cell(P, point) -> int:
+    """Index into the friction and rolling-resistance maps of the grid node nearest the contact
+    point (clamped to the grid)."""
+    gnx, gny, inv_res = int(P[P_GNX]), int(P[P_GNY]), P[P_INV_RES]
+    ci = int((point[0] - P[P_X0]) * inv_res + 0.5)
+    cj = int((point[1] - P[P_Y0]) * inv_res + 0.5)
+    ci = 0 if ci < 0 else (gnx - 1 if ci >= gnx else ci)
+    cj = 0 if cj < 0 else (gny - 1 if cj >= gny else cj)
+    return cj * gnx + ci
+
+
+def rolling_resistance(P, f_rr: float, omega: float, fz: float) -> tuple[float, float]:
+    """Rolling resistance as ``F_z``'s point of action shifted forward by ``e = f_rr R fade(omega)``
+    (``fade`` ramps over ``|omega| <= omega_eps``): ``(e, M_rr = -e F_z)``."""
+    R = P[P_R]
+    fade = omega / P[P_WEPS]
+    fade = 1.0 if fade > 1.0 else (-1.0 if fade < -1.0 else fade)
+    e = f_rr * R * fade
+    return e, -e * fz
+
+
+def slip_state(P, omega: float, v_x: float) -> tuple[float, float, float]:
+    """``(s_x, den_x, den_y)``: the longitudinal slip velocity ``R omega - v_x`` and the slip
+    ratio's and slip angle's denominators ``max(|R omega|, |v_x|, v_eps)`` and ``max(|v_x|, v_eps)``."""
+    veps = P[P_VEPS]
+    r_omega = P[P_R] * omega
+    s_x = r_omega - v_x
+    ar = r_omega if r_omega > 0.0 else -r_omega
+    av = v_x if v_x > 0.0 else -v_x
+    den_x = ar if ar > av else av
+    if den_x < veps:
+        den_x = veps
+    den_y = av if av > veps else veps
+    return s_x, den_x, den_y
+
+
+def hub_acceleration(P, S, o: int, v_x: float, v_y: float) -> tuple[float, float]:
+    """The hub's acceleration from everything but this tire, from the last substep's record at
+    ``S[o:]`` (its velocity change less its own tire force over the wheel's mass share); zero
+    when the wheel was not in contact then."""
+    if S[o + S_CONTACT] == 0.0:
+        return 0.0, 0.0
+    inv_dt = 1.0 / P[P_DT]
+    a_x = (v_x - S[o + S_VX]) * inv_dt - S[o + S_FX] * P[P_INV_MSHARE]
+    a_y = (v_y - S[o + S_VY]) * inv_dt - S[o + S_FY] * (1.0 / P[P_MEY])
+    return a_x, a_y
+
+
+def tire_forces(P, s_x, v_y, torque, m_rr, den_x, den_y, mu_fz, hub_accel) -> tuple[float, float, float]:
+    """``(F_x, F_y, M_z)``: Fiala combined slip, semi-implicit over the substep
+    (:func:`rvas_gym.models.tire.implicit_contact_force`), and the aligning moment ``-trail F_y``."""
+    f_x, f_y, trail = implicit_contact_force(s_x, v_y, P[P_ROJ] * (torque + m_rr), den_x, den_y, mu_fz, P[P_CS],
+                                             P[P_CA], P[P_A], P[P_MEX], P[P_MEY], P[P_DT], hub_accel[0], hub_accel[1])
+    return f_x, f_y, -trail * f_y
+
+
+def airborne_wheel(P, S, o: int, i: int, torque: float, damping: float) -> float:
+    """A wheel off the ground: no tire force (its record at ``S[o:]`` zeroed), the motor torque
+    integrated against the wheel's inertia alone. Returns the wheel joint's torque."""
+    for k in (S_FX, S_FY, S_FZ, S_MZ, S_MRR, S_SLIP, S_TAN_ALPHA, S_VX, S_VY, S_CONTACT):
+        S[o + k] = 0.0
+    torque = implicit_motor_torque(P, torque, damping, torque)
+    if not math.isfinite(torque):
+        raise FloatingPointError(f"contact_math: non-finite motor torque at wheel {i}")
+    S[o + S_TORQUE] = torque
+    return torque
+
+
+def wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping, closest, mu_map, rr_map):
+    """A wheel touching the terrain, in stages: contact frame, normal force, surface at the contact
+    point, rolling resistance, slip, tire forces, motor torque; its record at ``S[o:]`` updated.
+
+    :returns: ``(torque, apply, normal, m_z)``: the wheel joint's torque; ``(i, force, point)``,
+        the tire's force on the wheel and its point of action, world frame; the contact normal and
+        the aligning moment about it.
+    """
+    pen, normal, heading, lateral, (px, py, pz) = contact_frame(P, state[0], closest, axle)
+    velocity = state[6]
+    fz = normal_force(P, pen, velocity, normal)
+    v_x = _dot(velocity, heading)
+    v_y = _dot(velocity, lateral)
+    cell = surface_cell(P, (px, py))
+    mu = mu_map[cell]
+    e, m_rr = rolling_resistance(P, rr_map[cell], omega, fz)
+    s_x, den_x, den_y = slip_state(P, omega, v_x)
+    hub_accel = hub_acceleration(P, S, o, v_x, v_y)
+    f_x, f_y, mz = tire_forces(P, s_x, v_y, torque, m_rr, den_x, den_y, mu * fz, hub_accel)
+    torque = implicit_motor_torque(P, torque, damping, torque + m_rr - P[P_R] * f_x)
+    if not math.isfinite(f_x + f_y + fz + mz + torque + e + px + py + pz):
+        raise FloatingPointError(f"contact_math: non-finite tire force or torque at wheel {i} "
+                                 f"(F_x={f_x}, F_y={f_y}, F_z={fz}, M_z={mz}, T={torque})")
+    S[o + S_FX], S[o + S_FY], S[o + S_FZ], S[o + S_MZ], S[o + S_MRR] = f_x, f_y, fz, mz, m_rr
+    S[o + S_SLIP], S[o + S_TAN_ALPHA], S[o + S_VX], S[o + S_VY] = s_x / den_x, -v_y / den_y, v_x, v_y
+    S[o + S_MU], S[o + S_CONTACT], S[o + S_TORQUE] = mu, 1.0, torque
+    hx, hy, hz = heading
+    lx, ly, lz = lateral
+    nx, ny, nz = normal
+    force = (f_x * hx + f_y * lx + fz * nx, f_x * hy + f_y * ly + fz * ny, f_x * hz + f_y * lz + fz * nz)
+    point = (px + e * hx, py + e * hy, pz + e * hz)
+    return torque, (i, force, point), normal, mz
+
+
 def contact_math(states, joints, cmd, P, S, h_map, mu_map, rr_map):
     """One substep's model arithmetic (see :mod:`rvas_gym.sim.world` for the model).
+
+    Per wheel: its spin about the axle (:func:`wheel_axle`), the motor's torque, the terrain's
+    closest point (:func:`profile_contact`), then :func:`airborne_wheel` or
+    :func:`wheel_in_contact`; then the suspension's torques (:func:`suspension_torques`), with the
+    drive torques' reaction on the chassis when so configured.
 
     :param states: ``getLinkStates`` of the six wheels with velocities, forward kinematics computed
         (the wheels' state now, not at the end of the last step).
@@ -225,116 +411,33 @@ def contact_math(states, joints, cmd, P, S, h_map, mu_map, rr_map):
     :raises FloatingPointError: when anything bound for PyBullet is not finite (a bug upstream:
         the laws are finite for every finite input).
     """
-    key = tuple(P[P_MOTOR:P_SIZE])
-    motor = _motor_cache.get(key)
-    if motor is None:
-        motor = _motor_cache[key] = _motor_from_params(P)
-    motor_td = motor.torque_damping_scalar
+    motor_td = motor_for(P).torque_damping_scalar
     R = P[P_R]
-    kt, ct, csl, cal, a_len = P[P_KT], P[P_CT], P[P_CS], P[P_CA], P[P_A]
-    veps, weps = P[P_VEPS], P[P_WEPS]
-    mex, mey, dt, roj, j_w = P[P_MEX], P[P_MEY], P[P_DT], P[P_ROJ], P[P_JW]
-    inv_dt, inv_mshare, inv_mey = 1.0 / dt, P[P_INV_MSHARE], 1.0 / mey
     x0, y0, inv_res, gnx, gny = P[P_X0], P[P_Y0], P[P_INV_RES], int(P[P_GNX]), int(P[P_GNY])
-    ks, cd = P[P_KS], P[P_CD]
-    sqrt = math.sqrt
-    isfinite = math.isfinite
     lim2 = R * R
-    # every joint turns about the chassis's y axis, so all wheel axes are the chassis's y axis
-    qx, qy, qz, qw = states[0][1]
-    ax = 2.0 * (qx * qy - qw * qz)
-    ay = 1.0 - 2.0 * (qx * qx + qz * qz)
-    az = 2.0 * (qy * qz + qw * qx)
-    forces = [P[P_PRELOAD + i] - ks * joints[i][0] - cd * joints[i][1] for i in range(6)]
+    axle = wheel_axle(states[0][1])
+    ax, ay, az = axle
+    forces = suspension_torques(P, joints)
     applies = []
     mz_x = mz_y = mz_z = 0.0
     for i in range(6):
         o = S_STRIDE * i
-        st = states[i]
-        cx, cy, cz = st[0]
-        wx, wy, wz = st[7]
-        omega = wx * ax + wy * ay + wz * az
-        S[o + S_OMEGA] = omega
+        state = states[i]
+        omega = S[o + S_OMEGA] = _dot(state[7], axle)
         torque, damping = motor_td(cmd[i], joints[6 + i][1])
-        best, qx, qy, qz = profile_contact(cx, cy, cz, ax, ay, az, R, h_map, x0, y0, inv_res, gnx, gny)
-        if best >= lim2:
-            for k in (S_FX, S_FY, S_FZ, S_MZ, S_MRR, S_SLIP, S_TAN_ALPHA, S_VX, S_VY, S_CONTACT):
-                S[o + k] = 0.0
-            if damping > 0.0:
-                torque -= damping * dt * torque / (j_w + damping * dt)
-            if not isfinite(torque):
-                raise FloatingPointError(f"contact_math: non-finite motor torque at wheel {i}")
-            S[o + S_TORQUE] = torque
-            forces.append(torque)
+        cx, cy, cz = state[0]
+        closest = profile_contact(cx, cy, cz, ax, ay, az, R, h_map, x0, y0, inv_res, gnx, gny)
+        if closest[0] >= lim2:
+            forces.append(airborne_wheel(P, S, o, i, torque, damping))
             continue
-        dist = sqrt(best)
-        pen = R - dist
-        if dist > 1e-9 * R:
-            inv = 1.0 / dist
-            nx_, ny_, nz_ = (cx - qx) * inv, (cy - qy) * inv, (cz - qz) * inv
-        else:  # the centre on the surface (never in a sane state): push straight up
-            nx_, ny_, nz_ = 0.0, 0.0, 1.0
-        vx, vy, vz = st[6]
-        fz = kt * pen - ct * (vx * nx_ + vy * ny_ + vz * nz_)
-        if fz < 0.0:
-            fz = 0.0
-        # contact frame: heading = axis x normal, lateral = normal x heading
-        hx_, hy_, hz_ = ay * nz_ - az * ny_, az * nx_ - ax * nz_, ax * ny_ - ay * nx_
-        inv = 1.0 / sqrt(hx_ * hx_ + hy_ * hy_ + hz_ * hz_)
-        hx_, hy_, hz_ = hx_ * inv, hy_ * inv, hz_ * inv
-        lx, ly, lz = ny_ * hz_ - nz_ * hy_, nz_ * hx_ - nx_ * hz_, nx_ * hy_ - ny_ * hx_
-        v_x = vx * hx_ + vy * hy_ + vz * hz_
-        v_y = vx * lx + vy * ly + vz * lz
-        px, py, pz = cx - R * nx_, cy - R * ny_, cz - R * nz_
-        ci = int((px - x0) * inv_res + 0.5)
-        cj = int((py - y0) * inv_res + 0.5)
-        ci = 0 if ci < 0 else (gnx - 1 if ci >= gnx else ci)
-        cj = 0 if cj < 0 else (gny - 1 if cj >= gny else cj)
-        cell = cj * gnx + ci
-        mu = mu_map[cell]
-        mu_fz = mu * fz
-        # rolling resistance: F_z's point of action shifted forward by e = f_rr R fade(omega)
-        fade = omega / weps
-        fade = 1.0 if fade > 1.0 else (-1.0 if fade < -1.0 else fade)
-        e = rr_map[cell] * R * fade
-        m_rr = -e * fz
-        r_omega = R * omega
-        s_x = r_omega - v_x
-        ar = r_omega if r_omega > 0.0 else -r_omega
-        av = v_x if v_x > 0.0 else -v_x
-        den_x = ar if ar > av else av
-        if den_x < veps:
-            den_x = veps
-        den_y = av if av > veps else veps
-        # the hub's acceleration from everything but this tire, from the last substep
-        if S[o + S_CONTACT] != 0.0:
-            a_x = (v_x - S[o + S_VX]) * inv_dt - S[o + S_FX] * inv_mshare
-            a_y = (v_y - S[o + S_VY]) * inv_dt - S[o + S_FY] * inv_mey
-        else:
-            a_x = a_y = 0.0
-        # Fiala combined slip, semi-implicit
-        f_x, f_y, trail = implicit_contact_force(s_x, v_y, roj * (torque + m_rr), den_x, den_y, mu_fz, csl, cal,
-                                                 a_len, mex, mey, dt, a_x, a_y)
-        mz = -trail * f_y
-        if damping > 0.0:
-            # motor speed dependence, backward Euler: T = T(omega) - b (omega' - omega)
-            torque -= damping * dt * (torque + m_rr - R * f_x) / (j_w + damping * dt)
-        if not isfinite(f_x + f_y + fz + mz + torque + e + px + py + pz):
-            raise FloatingPointError(f"contact_math: non-finite tire force or torque at wheel {i} "
-                                     f"(F_x={f_x}, F_y={f_y}, F_z={fz}, M_z={mz}, T={torque})")
-        S[o + S_FX], S[o + S_FY], S[o + S_FZ], S[o + S_MZ], S[o + S_MRR] = f_x, f_y, fz, mz, m_rr
-        S[o + S_SLIP], S[o + S_TAN_ALPHA], S[o + S_VX], S[o + S_VY] = s_x / den_x, -v_y / den_y, v_x, v_y
-        S[o + S_MU], S[o + S_CONTACT], S[o + S_TORQUE] = mu, 1.0, torque
+        torque, apply, (nx, ny, nz), mz = wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping, closest,
+                                                           mu_map, rr_map)
         forces.append(torque)
-        applies.append((
-            i,
-            (f_x * hx_ + f_y * lx + fz * nx_, f_x * hy_ + f_y * ly + fz * ny_, f_x * hz_ + f_y * lz + fz * nz_),
-            (px + e * hx_, py + e * hy_, pz + e * hz_),
-        ))
-        mz_x += mz * nx_
-        mz_y += mz * ny_
-        mz_z += mz * nz_
-    if not isfinite(forces[0] + forces[1] + forces[2] + forces[3] + forces[4] + forces[5]):
+        applies.append(apply)
+        mz_x += mz * nx
+        mz_y += mz * ny
+        mz_z += mz * nz
+    if not math.isfinite(forces[0] + forces[1] + forces[2] + forces[3] + forces[4] + forces[5]):
         raise FloatingPointError(f"contact_math: non-finite suspension torque {forces[:6]}")
     if P[P_CHASSIS] != 0.0:
         # the drive torque's reaction goes to the chassis, not the arm: an arm torque of +T

@@ -49,6 +49,7 @@ from typing import Sequence
 import numpy as np
 import pybullet as pb
 from pybullet_utils import bullet_client
+from scipy.spatial.transform import Rotation
 
 from rvas_gym.sim import kernel
 from rvas_gym.sim import terrain as terrain_mod
@@ -61,6 +62,10 @@ _TERRAIN_GROUP = 2
 _VEHICLE_GROUP = 1
 _WORLD_FRAME = pb.WORLD_FRAME
 _TORQUE_CONTROL = pb.TORQUE_CONTROL
+
+
+_NO_COPY = ("a World cannot be copied or pickled: it owns a PyBullet physics client, which a copy would share "
+            "(stepping one would move the other); build another World from the same vehicle, terrain and seed")
 
 
 def _select_kernel(name: str):
@@ -385,7 +390,7 @@ class World:
         fwd /= np.linalg.norm(fwd)
         left = np.cross(n, fwd)
         rot = np.stack([fwd, left, n], axis=1)  # world from body
-        quat = _quat_from_matrix(rot)
+        quat = Rotation.from_matrix(rot).as_quat(canonical=True).tolist()  # (x, y, z, w), w >= 0
         pos = np.array([x, y, z0]) + n * (p.ride_height + 1e-4)
         c = self._client
         c.resetBasePositionAndOrientation(self.body, pos.tolist(), quat)
@@ -454,11 +459,9 @@ class World:
         rot = np.array(c.getMatrixFromQuaternion(orn)).reshape(3, 3)
         states = c.getLinkStates(self.body, self.wheel_joints, computeLinkVelocity=1, computeForwardKinematics=1)
         joints = c.getJointStates(self.body, self._joints)
-        omega = np.empty(N_WHEELS)
-        for i, st in enumerate(states):
-            qx, qy, qz, qw = st[1]
-            axis = np.array([2.0 * (qx * qy - qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz + qw * qx)])
-            omega[i] = float(np.dot(axis, st[7]))
+        # spin rate: each wheel's angular velocity along its own axle (the link frame's y axis)
+        axles = Rotation.from_quat([st[1] for st in states]).as_matrix()[:, :, 1]
+        omega = np.einsum("ij,ij->i", axles, np.array([st[7] for st in states]))
         rec = np.frombuffer(self._S, dtype=np.float64).reshape(N_WHEELS, kernel.S_STRIDE)
         omega_dot = (omega - rec[:, kernel.S_OMEGA]) / self.physics_dt
         accel_world = (np.asarray(lin) - np.asarray(self._base_vel_prev)) / self.physics_dt
@@ -583,6 +586,12 @@ class World:
             self._client = None
         self._closed = True
 
+    def __deepcopy__(self, memo):
+        raise TypeError(_NO_COPY)
+
+    def __reduce_ex__(self, protocol):
+        raise TypeError(_NO_COPY)
+
     def __enter__(self) -> "World":
         return self
 
@@ -608,21 +617,3 @@ def _height_bounds(t: terrain_mod.Terrain) -> tuple[float, float]:
     if spec.kind == "steps":
         return (-0.1 * spec.scale, spec.param("step_height") + 0.1 * spec.scale)
     return (-0.1 * spec.scale, 0.1 * spec.scale)
-
-
-def _quat_from_matrix(m: np.ndarray) -> list[float]:
-    """Quaternion ``(x, y, z, w)`` of a rotation matrix."""
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        w, x, y, z = 0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
-        w, x, y, z = (m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s
-    elif m[1, 1] > m[2, 2]:
-        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
-        w, x, y, z = (m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s
-    else:
-        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
-        w, x, y, z = (m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s
-    return [float(x), float(y), float(z), float(w)]

@@ -1,0 +1,368 @@
+"""rvas-gym benchmark suite (``rvas-benchmark``, ``python -m rvas_gym.benchmark``).
+
+Suites:
+
+``estimator``
+    Accuracy of the estimator against ground truth on ``flat``, ``rough`` and ``offroad`` drives of
+    the RVAS with the default sensors: RMSE, bias and 95th-percentile error of slip ratio, slip angle,
+    ``F_x``, ``F_y``, ``F_z`` and body speed; the wheel filter's consistency (share of normalised
+    innovations squared inside the chi-square 95% band); the lag of the Kalman and moving-average
+    wheel speeds behind the truth; and the estimator's cost against the physics of the same steps.
+
+``env``
+    Steps per second of ``RVAS-v0`` at default settings (estimator in the loop) and the real-time
+    factor, with the physics floor of the same steps from the same run.
+
+``physics``
+    The physics substep rate of the full world (heightfield contact, brush tire forces, suspension,
+    motors) on ``rough`` terrain, and in the same run the *bare floor*: the same PyBullet calls per
+    substep (``getLinkStates`` with forward kinematics, ``getJointStates``, six
+    ``applyExternalForce``, one ``applyExternalTorque``, ``setJointMotorControlArray``,
+    ``stepSimulation``) with no Python arithmetic between them. Reports both rates and their ratio
+    (``ratio_to_floor``: 1.0 would mean the model's Python costs nothing). The floor replays the
+    exact calls (functions and arguments) recorded from the full model over the same stretch, from
+    the same saved state, so both follow the same trajectory. Also the cost of
+    regenerating the terrain at reset (new heights into the existing heightfield shape) against
+    building the shape from scratch.
+
+``soak`` (not in the default run: about 20 minutes)
+    Every registered id, both vehicles, zero / constant / random commands for ``--soak-seconds``
+    (600) of simulated time each: the count of non-finite values, the worst energy gain with the
+    motors off, the worst tire deflection, and memory (:mod:`rvas_gym.soak`).
+
+Every suite runs the substep kernel ``--kernel`` asks for (``auto``: C when built) and reports the
+one that ran as ``kernel``.
+
+Usage::
+
+    rvas-benchmark                            # every suite but soak
+    rvas-benchmark --suite physics --json out.json
+    python -m rvas_gym.benchmark --suite env --kernel python
+
+Timings are best-of-``--repeats`` medians on a shared machine: compare ratios within one run, not
+absolute numbers across runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pybullet as pb
+
+from rvas_gym.sim.terrain import TerrainSpec, generate
+from rvas_gym.sim import world as world_mod
+from rvas_gym.sim.world import World
+
+
+_RECORDED = ("getLinkStates", "getJointStates", "applyExternalForce", "applyExternalTorque",
+             "setJointMotorControlArray", "stepSimulation")
+
+
+class _Recorder:
+    """Stands in for the ``pybullet`` module inside ``rvas_gym.sim.world``, logging the hot-loop calls."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple] = []
+
+    def __getattr__(self, name):
+        fn = getattr(pb, name)
+        if name not in _RECORDED:
+            return fn
+        calls = self.calls
+
+        def recorded(*args, **kwargs):
+            calls.append((fn, args, kwargs))
+            return fn(*args, **kwargs)
+
+        return recorded
+
+
+def _record(world: World, n: int) -> list[tuple]:
+    """The exact PyBullet calls (functions and arguments) of ``n`` full substeps."""
+    rec = _Recorder()
+    world_mod.pb = rec
+    try:
+        for _ in range(n):
+            world._substep()
+    finally:
+        world_mod.pb = pb
+    return rec.calls
+
+
+def _replay(calls: list[tuple]) -> float:
+    """Seconds to issue the recorded calls back to back: the bare floor."""
+    t0 = time.perf_counter()
+    for fn, args, kwargs in calls:
+        fn(*args, **kwargs)
+    return time.perf_counter() - t0
+
+
+def _world_substeps(world: World, n: int) -> float:
+    t0 = time.perf_counter()
+    for _ in range(n):
+        world._substep()
+    return time.perf_counter() - t0
+
+
+def suite_physics(repeats: int = 5, substeps: int = 2000, seed: int = 0, kernel: str = "auto") -> dict:
+    """Full substep rate against the bare floor on rough terrain, plus terrain regeneration cost."""
+    world = World("rvas", "rough", seed=seed, kernel=kernel)
+    kernel_name = world.kernel
+    try:
+        world._command = [0.4] * 6
+        _world_substeps(world, 200)  # get moving
+        c = world.client
+        saved = c.saveState()
+        calls = _record(world, substeps)
+        calls_per_substep = len(calls) / substeps
+        full, floor = [], []
+        for _ in range(repeats):
+            # both start from the same state and follow the same trajectory (the replay issues the
+            # very calls the model made); interleaved so both see the same machine load
+            c.restoreState(saved)
+            floor.append(_replay(calls) / substeps)
+            c.restoreState(saved)
+            full.append(_world_substeps(world, substeps) / substeps)
+        full_s, floor_s = float(np.median(full)), float(np.median(floor))
+        regen = []
+        for k in range(3):
+            spec = world.terrain.spec
+            t0 = time.perf_counter()
+            terr = generate(spec, seed=seed + 1 + k)
+            gen_s = time.perf_counter() - t0
+            bullet_s = world.set_terrain(terr)
+            regen.append((gen_s, bullet_s))
+        reused = world.terrain_replacements
+        cells = int(np.prod(world.terrain.shape))
+    finally:
+        world.close()
+    # building a heightfield shape from scratch, for comparison
+    fresh = World("rvas", TerrainSpec("flat", size=(20.0, 20.0), resolution=1.0), settle_time=0.0, kernel=kernel)
+    try:
+        terr = generate(TerrainSpec("rough"), seed=seed + 10)
+        fresh._hf_shape = (0, 0)  # force a new shape
+        build_s = fresh.set_terrain(terr)
+    finally:
+        fresh.close()
+    return {
+        "terrain": "rough",
+        "kernel": kernel_name,
+        "physics_dt": 1 / 500,
+        "contact": "heightfield profile (no rays)",
+        "pybullet_calls_per_substep": calls_per_substep,
+        "substep_us": full_s * 1e6,
+        "floor_us": floor_s * 1e6,
+        "substeps_per_s": 1.0 / full_s,
+        "floor_substeps_per_s": 1.0 / floor_s,
+        "ratio_to_floor": floor_s / full_s,
+        "real_time_factor_physics_only": (1 / 500) / full_s,
+        "terrain_cells": cells,
+        "terrain_generate_s": float(np.median([g for g, _ in regen])),
+        "terrain_replace_s": float(np.median([b for _, b in regen])),
+        "terrain_shape_reused": reused,
+        "terrain_build_new_shape_s": build_s,
+    }
+
+
+def _estimator_drive(world: World, seconds: float, seed: int = 0):
+    """Drive the RVAS in ``world`` with a varying torque and a weave; yield (truth, reading, physics
+    seconds per sample) at 100 Hz."""
+    from rvas_gym.sensors import SensorSuite, default_config
+
+    suite = SensorSuite("rvas", default_config(), seed=seed)
+    for k in range(int(round(seconds / world.control_dt))):
+        t = k * world.control_dt
+        # torque varying between about 0 and 40% of peak (the speed stays below the top speed),
+        # then braking
+        base = 0.2 + 0.2 * np.sin(0.6 * t) if t < 0.7 * seconds else -0.15
+        u = np.clip(base + np.array([-1, 1] * 3) * 0.08 * np.sin(0.4 * t), -1, 1)
+        t0 = time.perf_counter()
+        truths = world.step_sampled(u, 2)
+        physics_s = time.perf_counter() - t0
+        for tr in truths:
+            yield tr, suite.sample(tr, u), physics_s / len(truths)
+        if not world.on_terrain() or abs(truths[-1].rpy[0]) > 1.0:
+            break  # off the edge or rolled over: the rest would not be a drive
+
+
+def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seconds: float = 20.0) -> dict:
+    """Estimation accuracy against ground truth on flat, rough and offroad drives, the wheel filter's
+    consistency, its lag against the moving average, and the estimator's cost per control step."""
+    from rvas_gym.estimation import Estimator, EstimatorConfig, MovingAverageDifferentiator
+    from rvas_gym.estimation.metrics import error_stats, lag_seconds
+    from rvas_gym.vehicle import RVAS
+
+    out = {"kernel": None, "seconds_per_drive": seconds,
+           "static_wheel_load_mean_n": float(RVAS.static_wheel_loads().mean())}
+    quantities = ["slip_ratio", "slip_angle", "longitudinal_force", "lateral_force", "vertical_force"]
+    est_time = phys_time = 0.0
+    n_samples = 0
+    for terrain in ("flat", "rough", "offroad"):
+        est = Estimator("rvas")
+        # the other vertical-force form (eq. 17-18), for the choice of the default (eq. 19)
+        est_avg = Estimator("rvas", config=EstimatorConfig(vertical_method="averaged"))
+        fz_avg_err = []
+        ma = MovingAverageDifferentiator(est.h, 40, 50)
+        errs = {q: [] for q in quantities + ["velocity", "slip_ratio_above_1m_s"]}
+        nis, w_true, w_kf, w_ma = [], [], [], []
+        with World("rvas", terrain, seed=0, kernel=kernel) as world:
+            out["kernel"] = world.kernel
+            for tr, reading, phys in _estimator_drive(world, seconds):
+                t0 = time.perf_counter()
+                e = est.update(reading)
+                est_time += time.perf_counter() - t0
+                phys_time += phys
+                n_samples += 1
+                v_ma, _ = ma.update(reading.encoder_counts * 2 * np.pi / est.sensors.counts_per_rev)
+                e_avg = est_avg.update(reading)
+                if tr.time < 1.0:
+                    continue  # start-up
+                fz_avg_err.append(e_avg.vertical_force - tr.vertical_force)
+                for q in quantities:
+                    errs[q].append(getattr(e, q) - getattr(tr, q))
+                errs["velocity"].append(np.linalg.norm(e.velocity[:2] - tr.velocity[:2]))
+                if abs(tr.velocity[0]) > 1.0:  # away from the regularised slip of near-standstill
+                    errs["slip_ratio_above_1m_s"].append(e.slip_ratio - tr.slip_ratio)
+                nis.append(est.wheel_kf.nis)
+                w_true.append(tr.wheel_rate[0])
+                w_kf.append(e.wheel_rate[0])
+                w_ma.append(v_ma[0])
+        res = {q: error_stats(v) for q, v in errs.items()}
+        res["vertical_force_averaged_eq17"] = error_stats(fz_avg_err)
+        nis = np.asarray(nis).ravel()
+        nis = nis[np.isfinite(nis)]
+        # chi-square with one degree of freedom: 95% of the NIS should fall in [0.00098, 5.024]
+        res["wheel_filter_nis_in_95_band"] = float(np.mean((nis > 0.00098) & (nis < 5.024)))
+        res["wheel_filter_nis_mean"] = float(np.mean(nis))
+        h = est.h
+        res["lag_kalman_s"] = lag_seconds(np.array(w_true), np.array(w_kf), h)
+        res["lag_moving_average_s"] = lag_seconds(np.array(w_true), np.array(w_ma), h)
+        out[terrain] = res
+    out["estimator_us_per_sample"] = est_time / n_samples * 1e6
+    out["estimator_share_of_physics"] = est_time / phys_time
+    return out
+
+
+def suite_env(repeats: int = 3, substeps: int = 0, kernel: str = "auto", steps: int = 500) -> dict:
+    """Environment steps per second at default settings (``RVAS-v0``, estimator in the loop), the
+    real-time factor, and in the same run the bare physics floor of those steps' substeps."""
+    import gymnasium as gym
+
+    import rvas_gym  # noqa: F401
+
+    env = gym.make("RVAS-v0", kernel=kernel)
+    try:
+        u = env.unwrapped
+        env.reset(seed=0)
+        action = np.full(6, 0.3, np.float32)
+        for _ in range(50):
+            env.step(action)
+        world = u.world
+        c = world.client
+        rates, floors, phys = [], [], []
+        for _ in range(repeats):
+            saved = c.saveState()
+            calls = _record(world, steps * world.n_substeps)
+            c.restoreState(saved)
+            floors.append(_replay(calls) / steps)
+            c.restoreState(saved)
+            phys.append(_world_substeps(world, steps * world.n_substeps) / steps)
+            c.restoreState(saved)
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                _, _, term, trunc, _ = env.step(action)
+                if term or trunc:
+                    env.reset(seed=1)
+            rates.append((time.perf_counter() - t0) / steps)
+        step_s, floor_s, phys_s = float(np.median(rates)), float(np.median(floors)), float(np.median(phys))
+        return {
+            "env": "RVAS-v0", "kernel": world.kernel, "obs_mode": u.obs_mode, "control_dt": u.dt,
+            "substeps_per_step": world.n_substeps,
+            "steps_per_s": 1.0 / step_s,
+            "real_time_factor": u.dt / step_s,
+            "physics_only_steps_per_s": 1.0 / phys_s,
+            "physics_floor_steps_per_s": 1.0 / floor_s,
+            "physics_share_of_step": phys_s / step_s,
+            "ratio_to_floor": floor_s / step_s,
+        }
+    finally:
+        env.close()
+
+
+def suite_soak(seconds: float = 600.0, kernel: str = "auto", **_) -> dict:
+    """Every registered id, both vehicles, zero / constant / random commands, ``seconds`` of
+    simulated time each (:func:`rvas_gym.soak.soak`).
+
+    :func:`rvas_gym.soak.soak` builds its environments with the default kernel (``"auto"``) and
+    takes no kernel of its own, so another ``kernel`` is refused rather than silently ignored.
+    """
+    from rvas_gym import soak as soak_mod
+    from rvas_gym import _IDS
+
+    ran = world_mod._select_kernel("auto")[1]  # what the environments' default resolves to
+    if kernel not in ("auto", ran):
+        raise ValueError(f"the soak suite runs the default kernel ({ran!r}): rvas_gym.soak.soak takes no "
+                         f"kernel, so kernel={kernel!r} cannot be honoured")
+    rows = {"kernel": ran}
+    for env_id in _IDS:
+        for vehicle in ("rvas", "prototype"):
+            for command in soak_mod.COMMANDS:
+                t0 = time.perf_counter()
+                r = soak_mod.soak(env_id, vehicle, command, seconds=seconds)
+                r["wall_s"] = time.perf_counter() - t0
+                rows[f"{env_id}/{vehicle}/{command}"] = {k: v for k, v in r.items() if k not in ("env", "vehicle", "command")}
+                print(f"  {env_id:20s} {vehicle:9s} {command:8s} non-finite {r['non_finite']:3d}  "
+                      f"energy gain {r['worst_energy_gain_j']:9.3g} J  deflection {r['worst_tire_deflection_r']:.3f} R  "
+                      f"RSS {r['rss_start_mb']:.0f} -> {r['rss_end_mb']:.0f} MB", flush=True)
+    return rows
+
+
+SUITES = {"physics": suite_physics, "estimator": suite_estimator, "env": suite_env, "soak": suite_soak}
+
+
+def _print(res: dict, indent: str) -> None:
+    for k, v in res.items():
+        if isinstance(v, dict):
+            print(f"{indent}{k}:")
+            _print(v, indent + "  ")
+        else:
+            print(f"{indent}{k:32s} {v:.4g}" if isinstance(v, float) else f"{indent}{k:32s} {v}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=(
+        "rvas-gym benchmark suites: physics (substep rate against the bare PyBullet floor), estimator "
+        "(accuracy against ground truth), env (RVAS-v0 steps per second), soak (long runs; not in the "
+        "default run). Timings are medians on a shared machine: compare ratios within one run."))
+    ap.add_argument("--suite", choices=sorted(SUITES), action="append", help="suite to run (repeatable; default all)")
+    ap.add_argument("--json", type=Path, help="write results to this JSON file")
+    ap.add_argument("--repeats", type=int, default=5, help="timed repetitions (median reported)")
+    ap.add_argument("--substeps", type=int, default=2000, help="physics substeps per repetition")
+    ap.add_argument("--soak-seconds", type=float, default=600.0, help="simulated seconds per soak run")
+    ap.add_argument("--kernel", choices=["auto", "c", "python"], default="auto",
+                    help="substep kernel of every suite (default: C when built); each reports the one that ran")
+    args = ap.parse_args(argv)
+    if args.repeats < 1 or args.substeps < 10:
+        ap.error("--repeats must be >= 1 and --substeps >= 10")
+    suites = args.suite or sorted(set(SUITES) - {"soak"})
+    results = {}
+    for name in suites:
+        print(f"== {name}", flush=True)
+        if name == "soak":
+            res = suite_soak(seconds=args.soak_seconds, kernel=args.kernel)
+        else:
+            res = SUITES[name](repeats=args.repeats, substeps=args.substeps, kernel=args.kernel)
+        results[name] = res
+        _print(res, "  ")
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2))
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
