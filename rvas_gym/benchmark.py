@@ -295,26 +295,18 @@ def suite_env(repeats: int = 3, substeps: int = 0, kernel: str = "auto", steps: 
 
 def suite_soak(seconds: float = 600.0, kernel: str = "auto", **_) -> dict:
     """Every registered id, both vehicles, zero / constant / random commands, ``seconds`` of
-    simulated time each (:func:`rvas_gym.soak.soak`).
-
-    :func:`rvas_gym.soak.soak` builds its environments with the default kernel (``"auto"``) and
-    takes no kernel of its own, so another ``kernel`` is refused rather than silently ignored.
-    """
+    simulated time each (:func:`rvas_gym.soak.soak`), on ``kernel``."""
     from rvas_gym import soak as soak_mod
     from rvas_gym import _IDS
 
-    ran = world_mod._select_kernel("auto")[1]  # what the environments' default resolves to
-    if kernel not in ("auto", ran):
-        raise ValueError(f"the soak suite runs the default kernel ({ran!r}): rvas_gym.soak.soak takes no "
-                         f"kernel, so kernel={kernel!r} cannot be honoured")
-    rows = {"kernel": ran}
+    rows = {"kernel": world_mod._select_kernel(kernel)[1]}
     for env_id in _IDS:
         for vehicle in ("rvas", "prototype"):
             for command in soak_mod.COMMANDS:
                 t0 = time.perf_counter()
-                r = soak_mod.soak(env_id, vehicle, command, seconds=seconds)
+                r = soak_mod.soak(env_id, vehicle, command, seconds=seconds, kernel=kernel)
                 r["wall_s"] = time.perf_counter() - t0
-                rows[f"{env_id}/{vehicle}/{command}"] = {k: v for k, v in r.items() if k not in ("env", "vehicle", "command")}
+                rows[f"{env_id}/{vehicle}/{command}"] = {k: v for k, v in r.items() if k not in ("env", "vehicle", "command", "kernel")}
                 print(f"  {env_id:20s} {vehicle:9s} {command:8s} non-finite {r['non_finite']:3d}  "
                       f"energy gain {r['worst_energy_gain_j']:9.3g} J  deflection {r['worst_tire_deflection_r']:.3f} R  "
                       f"RSS {r['rss_start_mb']:.0f} -> {r['rss_end_mb']:.0f} MB", flush=True)

@@ -5,7 +5,7 @@ command (``"zero"``, ``"constant"`` or ``"random"``), resetting as episodes end,
 must not happen in hours of training: non-finite numbers anywhere in observations, rewards or the
 ground truth; energy appearing from nowhere (with zero torque the chassis's kinetic plus potential
 energy may only fall: motors off, every tire force dissipative); tires pressed beyond reason into the
-ground; memory that grows. ``scripts/benchmark.py --suite soak`` runs it over every registered id,
+ground; memory that grows. ``rvas-benchmark --suite soak`` runs it over every registered id,
 both vehicles and the three commands.
 """
 
@@ -48,8 +48,11 @@ def _finite_count(x) -> int:
 
 
 def soak(env_id: str, vehicle: str = "rvas", command: str = "random", seconds: float = 600.0,
-         seed: int = 0) -> dict:
+         seed: int = 0, kernel: str = "auto") -> dict:
     """Drive ``env_id`` for ``seconds`` of simulated time; see the module docstring.
+
+    :param kernel: the physics kernel (``"auto"``, ``"c"``, ``"python"``); ``kernel`` in the result
+        names the one that ran.
 
     :returns: ``non_finite`` (count over every observation, reward and info value), ``episodes``,
         ``worst_energy_gain_j`` (zero command only: the largest rise of the chassis's translational
@@ -60,7 +63,7 @@ def soak(env_id: str, vehicle: str = "rvas", command: str = "random", seconds: f
     if command not in COMMANDS:
         raise ValueError(f"command must be one of {COMMANDS}, got {command!r}")
     params = get_vehicle(vehicle)
-    env = gym.make(env_id, vehicle=vehicle)
+    env = gym.make(env_id, vehicle=vehicle, kernel=kernel)
     rng = np.random.default_rng(seed)
     try:
         obs, info = env.reset(seed=seed)
@@ -93,7 +96,8 @@ def soak(env_id: str, vehicle: str = "rvas", command: str = "random", seconds: f
                 episodes += 1
                 e0 = None
         return {
-            "env": env_id, "vehicle": vehicle, "command": command, "steps": n, "episodes": episodes,
+            "env": env_id, "vehicle": vehicle, "command": command, "kernel": env.unwrapped.world.kernel,
+            "steps": n, "episodes": episodes,
             "non_finite": bad, "worst_energy_gain_j": worst_gain if command == "zero" else float("nan"),
             "worst_tire_deflection_r": worst_defl, "rss_start_mb": rss0, "rss_end_mb": rss_mb(),
         }

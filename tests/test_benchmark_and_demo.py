@@ -102,13 +102,11 @@ def test_env_suite_runs_and_reports_the_kernel_asked_for():
     assert res["steps_per_s"] > 0
 
 
-def test_soak_suite_refuses_a_kernel_it_cannot_honour():
-    from rvas_gym.sim.world import _select_kernel
+def test_soak_runs_the_kernel_asked_for():
+    from rvas_gym.soak import soak
 
-    default = _select_kernel("auto")[1]
-    other = "python" if default == "c" else "c"
-    with pytest.raises(ValueError, match="cannot be honoured"):
-        benchmark.suite_soak(seconds=0.1, kernel=other)
+    r = soak("RVAS-v0", "rvas", "zero", seconds=0.1, kernel="python")
+    assert r["kernel"] == "python" and r["non_finite"] == 0
 
 
 def test_evaluate_cli_writes_table_and_plots(tmp_path):

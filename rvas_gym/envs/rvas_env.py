@@ -37,6 +37,7 @@ _DEFAULTS: dict[str, Any] = {
     "render_size": (480, 360),
     "reward_weights": None,
     "reward_terms": None,
+    "only_positive_rewards": True,
     "kernel": "auto",
 }
 
@@ -146,7 +147,14 @@ class RVASEnv(gym.Env):
     - ``energy``: ``-0.2 * (drive power drawn) / (six motors' peak power)`` (``tasks.drive_power``:
       the positive part of each motor's ``T omega``; also in ``info["drive_power"]``, W);
     - ``action_rate``: ``-0.1 * mean((a - a_prev)^2)``;
-    - ``rollover``: ``-10`` on the step the vehicle rolls over.
+    - ``rollover``: ``-10`` on the step the vehicle rolls over;
+    - ``off_terrain``: ``-10`` on the step the vehicle leaves the terrain.
+
+    With ``only_positive_rewards=True`` (default) the reward is ``max(sum of the running terms,
+    0)`` plus the two termination terms: a step never earns less than 0 and ending an episode
+    never earns more than 0, so no policy can raise its return by quitting (without the clip, a
+    PPO policy learned to drive off the terrain to stop paying the slip and energy penalties).
+    The ``reward_*`` entries in ``info`` are the weighted terms before the clip.
 
     ``reward_terms={"name": fn}`` adds terms of your own (``fn(RewardInputs) -> float``, weight 1
     unless ``reward_weights`` gives one).
@@ -186,6 +194,7 @@ class RVASEnv(gym.Env):
     | ``render_size`` | ``(480, 360)`` | width and height of ``rgb_array`` frames, pixels |
     | ``reward_weights`` | ``None`` | ``{term: weight}`` overriding ``REWARD_WEIGHTS`` (see Rewards) |
     | ``reward_terms`` | ``None`` | ``{name: fn}`` extra reward terms (see Rewards) |
+    | ``only_positive_rewards`` | ``True`` | clip the running reward at 0 (see Rewards) |
     | ``kernel`` | ``"auto"`` | the physics substep's arithmetic: ``"c"``, ``"python"`` or ``"auto"`` (C if built, else Python with a warning) |
 
     Unknown arguments raise ``TypeError`` listing the valid ones; a bad value raises ``ValueError``
@@ -220,6 +229,13 @@ class RVASEnv(gym.Env):
         obs_cls = obs_mod.observation_type(cfg["obs_mode"])
         self.reward_terms = task_mod.reward_terms(cfg["reward_terms"])
         self.reward_weights = task_mod.reward_weights(cfg["reward_weights"], cfg["reward_terms"])
+        if not isinstance(cfg["only_positive_rewards"], (bool, np.bool_)):
+            raise ValueError(f"only_positive_rewards must be True or False, got {cfg['only_positive_rewards']!r}")
+        self.only_positive_rewards = bool(cfg["only_positive_rewards"])
+        paid_to_quit = sorted(k for k in task_mod.TERMINATION_TERMS if self.reward_weights[k] < 0)
+        if paid_to_quit:
+            raise ValueError(f"negative weights on termination terms {paid_to_quit} would pay a policy for "
+                             "ending its episodes; use weights >= 0")
         if cfg["action_mode"] not in ("torque", "residual"):
             raise ValueError(f"action_mode must be 'torque' or 'residual', got {cfg['action_mode']!r}")
         if cfg["render_mode"] not in (None, "human", "rgb_array"):
@@ -399,7 +415,8 @@ class RVASEnv(gym.Env):
         terminated = terminated_by is not None
         inputs = task_mod.RewardInputs(truth, (v_cmd, r_cmd), a, self.prev_action, self.params, self.speed_sigma,
                                        terminated_by)
-        reward, terms = task_mod.compute_reward(inputs, self.reward_weights, self.reward_terms)
+        reward, terms = task_mod.compute_reward(inputs, self.reward_weights, self.reward_terms,
+                                                self.only_positive_rewards)
         self.prev_action = a
         command = np.array(task_mod.command_at(self.schedule, self.steps * self.dt))
         obs = self._observation(command)

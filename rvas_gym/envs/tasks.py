@@ -151,18 +151,28 @@ def reward_action_rate(s: RewardInputs) -> float:
 
 
 def reward_rollover(s: RewardInputs) -> float:
-    """-1 on the step the vehicle rolls over, else 0."""
+    """-1 on the step the vehicle rolls over, else 0 (a termination term)."""
     return -1.0 if s.terminated_by == "rollover" else 0.0
+
+
+def reward_off_terrain(s: RewardInputs) -> float:
+    """-1 on the step the vehicle leaves the terrain, else 0 (a termination term)."""
+    return -1.0 if s.terminated_by == "off_terrain" else 0.0
 
 
 REWARD_TERMS = {
     "speed": reward_speed, "yaw_rate": reward_yaw_rate, "slip": reward_slip, "energy": reward_energy,
-    "action_rate": reward_action_rate, "rollover": reward_rollover,
+    "action_rate": reward_action_rate, "rollover": reward_rollover, "off_terrain": reward_off_terrain,
 }
-"""The reward's terms by name; the reward is ``sum_k weight_k * term_k(inputs)``."""
+"""The reward's terms by name (see :func:`compute_reward` for how they combine)."""
+
+TERMINATION_TERMS = frozenset({"rollover", "off_terrain"})
+"""Terms paid only on the step an episode terminates; :func:`compute_reward` keeps them out of the
+non-negative clip, so ending an episode can only cost."""
 
 REWARD_WEIGHTS = {
     "speed": 1.0, "yaw_rate": 0.5, "slip": 2.0, "energy": 0.2, "action_rate": 0.1, "rollover": 10.0,
+    "off_terrain": 10.0,
 }
 """Default weights (``gym.make(id, reward_weights={...})`` overrides some or all)."""
 
@@ -200,13 +210,27 @@ def reward_terms(terms=None) -> dict:
     return dict(REWARD_TERMS, **terms)
 
 
-def compute_reward(inputs: RewardInputs, weights: dict[str, float], terms: dict) -> tuple[float, dict[str, float]]:
-    """``(reward, {name: weight * term})``; a term with weight 0 is not evaluated."""
+def compute_reward(inputs: RewardInputs, weights: dict[str, float], terms: dict,
+                   only_positive: bool = True) -> tuple[float, dict[str, float]]:
+    """``(reward, {name: weight * term})``; a term with weight 0 is not evaluated.
+
+    The reward is ``max(sum of the running terms, 0) + sum of the termination terms`` with
+    ``only_positive`` (the default; legged_gym's ``only_positive_rewards``), else the plain sum. Every
+    running step then earns at least 0 and terminating earns at most 0 (with non-negative
+    weights on :data:`TERMINATION_TERMS`), so an episode's return can never rise by ending it
+    early: whatever a policy earns before quitting, it would have kept and added to by going on.
+    Without the clip, the penalties (slip, energy, action rate) outweigh the tracking terms on a
+    bad step, and a policy learns to end episodes to stop paying them.
+    """
     out = {}
     for name, fn in terms.items():
         w = weights[name]
         out[name] = w * float(fn(inputs)) if w != 0.0 else 0.0
-    return float(sum(out.values())), out
+    running = sum(v for k, v in out.items() if k not in TERMINATION_TERMS)
+    ending = sum(v for k, v in out.items() if k in TERMINATION_TERMS)
+    if only_positive:
+        running = max(running, 0.0)
+    return float(running + ending), out
 
 
 def rolled_over(rpy, limit: float = 1.0) -> bool:

@@ -18,7 +18,7 @@ part 3 runs before part 2, whose spin rate needs the body's pitch rate):
 4. **Slip** (eq. 2): slip ratio and angle with the simulator's regularisation: denominators are
    floored at the tire's ``v_eps`` so both stay finite and tend to 0 at standstill.
 5. **Vertical force**: eq. (19) (``vertical_method="arm"``, the default) or eq. (17)-(18)
-   (``"averaged"``). Measured (``scripts/benchmark.py --suite estimator``, 20 s drives): RMSE
+   (``"averaged"``). Measured (``rvas-benchmark --suite estimator``, 20 s drives): RMSE
    388 N (eq. 19) against 638 N (eq. 17-18) on ``rough`` and 378 against 630 on ``offroad``, where
    the arm's own dynamics matter; on ``flat`` the averaged form wins, 26 N against 156 N (there
    the arm hardly moves and eq. 19's arm-acceleration term is mostly noise). The default follows

@@ -31,7 +31,7 @@ Per physics substep (:meth:`World._substep`, the hot loop of the whole package):
 Steps 2-6's arithmetic is one call, :func:`rvas_gym.sim.kernel.contact_math`, pure and scalar on the
 tuples PyBullet returns (for six wheels that beats building NumPy arrays), in C when the optional
 extension was built (``rvas_gym/sim/_kernel.c``, bit-identical to the Python). The bare cost of
-the same PyBullet calls is measured by ``scripts/benchmark.py --suite physics``.
+the same PyBullet calls is measured by ``rvas-benchmark --suite physics``.
 
 Body and arm links keep Bullet's rigid contact with the terrain (bottoming out, roll-over); the
 wheels have no collision shape.
@@ -39,8 +39,10 @@ wheels have no collision shape.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import sys
 import time
 import warnings
 from array import array
@@ -66,6 +68,28 @@ _TORQUE_CONTROL = pb.TORQUE_CONTROL
 
 _NO_COPY = ("a World cannot be copied or pickled: it owns a PyBullet physics client, which a copy would share "
             "(stepping one would move the other); build another World from the same vehicle, terrain and seed")
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silence the process's C-level standard output (file descriptor 1) for the block."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # no real file behind sys.stdout (a notebook)
+        fd = 1
+    sys.stdout.flush()
+    try:
+        saved = os.dup(fd)
+    except OSError:
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), fd)
+            yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
 
 
 def _select_kernel(name: str):
@@ -184,7 +208,8 @@ class World:
     # ------------------------------------------------------------------ construction
     def _build(self) -> None:
         p = self.params
-        self._client = bullet_client.BulletClient(connection_mode=pb.GUI if self.gui else pb.DIRECT)
+        with _quiet_stdout():  # PyBullet prints "argv[0]=" on every connection
+            self._client = bullet_client.BulletClient(connection_mode=pb.GUI if self.gui else pb.DIRECT)
         c = self._client
         self._cid = c._client
         c.setGravity(0, 0, -GRAVITY)
