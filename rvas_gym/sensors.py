@@ -30,7 +30,6 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as pb
 
 from rvas_gym.state import TruthState
 from rvas_gym.vehicle import GRAVITY, N_WHEELS, VehicleParams, get_vehicle
@@ -173,6 +172,11 @@ class SensorSuite:
         self.config = config if config is not None else default_config(self.params)
         if not isinstance(self.config, SensorConfig):
             raise ValueError(f"config must be a SensorConfig, got {type(self.config).__name__}")
+        # PyBullet's quaternion conversion (a C call, 8x cheaper than scipy's for one quaternion),
+        # imported here so that the configuration, which the estimator reads, needs no PyBullet
+        from pybullet import getMatrixFromQuaternion
+
+        self._matrix_from_quaternion = getMatrixFromQuaternion
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:
@@ -201,8 +205,7 @@ class SensorSuite:
         if c.current_lsb_a > 0:
             cur = np.round(cur / c.current_lsb_a) * c.current_lsb_a
         # IMU: specific force = a - g, g = (0, 0, -9.81) in the world
-        # world from body (PyBullet's conversion: a C call, 8x cheaper than scipy's for one quaternion)
-        rot = np.array(pb.getMatrixFromQuaternion(truth.orientation)).reshape(3, 3)
+        rot = np.array(self._matrix_from_quaternion(truth.orientation)).reshape(3, 3)  # world from body
         g_body = rot.T @ np.array([0.0, 0.0, -GRAVITY])
         if s > 0 and dt > 0:
             self.accel_bias = self.accel_bias + rng.normal(0.0, c.accel_bias_walk * s * math.sqrt(dt), 3)

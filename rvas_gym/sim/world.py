@@ -484,9 +484,9 @@ class World:
         rot = np.array(c.getMatrixFromQuaternion(orn)).reshape(3, 3)
         states = c.getLinkStates(self.body, self.wheel_joints, computeLinkVelocity=1, computeForwardKinematics=1)
         joints = c.getJointStates(self.body, self._joints)
-        # spin rate: each wheel's angular velocity along its own axle (the link frame's y axis)
-        axles = Rotation.from_quat([st[1] for st in states]).as_matrix()[:, :, 1]
-        omega = np.einsum("ij,ij->i", axles, np.array([st[7] for st in states]))
+        # spin rate: each wheel's angular velocity along its axle, the chassis's y axis (arms and
+        # wheels turn about it, so every wheel link's y axis is the chassis's), as the kernel takes it
+        omega = np.array([st[7] for st in states]) @ rot[:, 1]
         rec = np.frombuffer(self._S, dtype=np.float64).reshape(N_WHEELS, kernel.S_STRIDE)
         omega_dot = (omega - rec[:, kernel.S_OMEGA]) / self.physics_dt
         accel_world = (np.asarray(lin) - np.asarray(self._base_vel_prev)) / self.physics_dt
