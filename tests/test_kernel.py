@@ -143,3 +143,18 @@ def test_c_kernel_rejects_malformed_input():
         _c.contact_math((), (), [0.0] * 6, P[:3], pykernel.new_record(), grid, grid, grid)
     with pytest.raises(ValueError, match="smaller than the grid"):
         _c.contact_math((), (), [0.0] * 6, P, pykernel.new_record(), grid[:4], grid, grid)
+
+
+@pytest.mark.parametrize("params", [RVAS, PROTOTYPE], ids=["rvas", "prototype"])
+def test_kernel_suspension_is_the_shared_law_of_eq_10(params):
+    """The substep's per-joint suspension torque is :func:`rvas_gym.models.suspension.suspension_torque`
+    (which the estimator's eq. 19 uses) on the joint angle ``theta - theta_static``."""
+    from rvas_gym.models.suspension import suspension_torque
+
+    rng = np.random.default_rng(3)
+    P = pykernel.pack_params(params, 0.002)
+    for _ in range(200):
+        q, qd = rng.uniform(-0.6, 0.6, 6), rng.normal(0, 3, 6)
+        joints = [(q[i], qd[i]) for i in range(6)] + [(0.0, 0.0)] * 6
+        law = suspension_torque(params, params.theta_static + q, qd)
+        np.testing.assert_allclose(pykernel.suspension_torques(P, joints), law, rtol=1e-12, atol=1e-12 * params.k_s)

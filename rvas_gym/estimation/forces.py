@@ -15,6 +15,7 @@ import functools
 import numpy as np
 
 from rvas_gym.models.motor import torque_constant
+from rvas_gym.models.suspension import suspension_torque
 from rvas_gym.models.tire import rolling_resistance_moment
 from rvas_gym.vehicle import GRAVITY, DCMotorParams, VehicleParams
 
@@ -52,12 +53,6 @@ def _arm_terms(params: VehicleParams, theta):
     small = 0.05 * params.l_arm
     lever = np.where(np.abs(lever) < small, np.where(lever < 0, -small, small), lever)
     return th, lever, params.l_arm * np.sin(th), params.m_w + 0.5 * params.m_arm
-
-
-def suspension_torque(params: VehicleParams, theta, theta_dot):
-    """Torque of the arm's spring, damper and preload on the arm (eq. 10 about the static angle), N m."""
-    preload, _, theta_static, _ = _static_terms(params)
-    return preload - params.k_s * (np.asarray(theta, float) - theta_static) - params.c_d * np.asarray(theta_dot, float)
 
 
 def vertical_force_arm(params: VehicleParams, theta, theta_dot, theta_ddot, f_x, accel, drive_torque=None):
