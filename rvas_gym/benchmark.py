@@ -134,20 +134,14 @@ def suite_physics(repeats: int = 5, substeps: int = 2000, seed: int = 0, kernel:
             t0 = time.perf_counter()
             terr = generate(spec, seed=seed + 1 + k)
             gen_s = time.perf_counter() - t0
-            bullet_s = world.set_terrain(terr)
-            regen.append((gen_s, bullet_s))
-        reused = world.terrain_replacements
+            maps_s = world.set_terrain(terr)
+            refills0, refill_s0 = world.patch_refills, world.patch_refill_s
+            world.place(*terr.start_xy)
+            regen.append((gen_s, maps_s, (world.patch_refill_s - refill_s0) / (world.patch_refills - refills0)))
         cells = int(np.prod(world.terrain.shape))
+        patch_cells = world._patch_n**2
     finally:
         world.close()
-    # building a heightfield shape from scratch, for comparison
-    fresh = World("rvas", TerrainSpec("flat", size=(20.0, 20.0), resolution=1.0), settle_time=0.0, kernel=kernel)
-    try:
-        terr = generate(TerrainSpec("rough"), seed=seed + 10)
-        fresh._hf_shape = (0, 0)  # force a new shape
-        build_s = fresh.set_terrain(terr)
-    finally:
-        fresh.close()
     return {
         "terrain": "rough",
         "kernel": kernel_name,
@@ -161,10 +155,10 @@ def suite_physics(repeats: int = 5, substeps: int = 2000, seed: int = 0, kernel:
         "ratio_to_floor": floor_s / full_s,
         "real_time_factor_physics_only": (1 / 500) / full_s,
         "terrain_cells": cells,
-        "terrain_generate_s": float(np.median([g for g, _ in regen])),
-        "terrain_replace_s": float(np.median([b for _, b in regen])),
-        "terrain_shape_reused": reused,
-        "terrain_build_new_shape_s": build_s,
+        "terrain_generate_s": float(np.median([g for g, _, _ in regen])),
+        "terrain_maps_s": float(np.median([m for _, m, _ in regen])),
+        "collision_patch_cells": patch_cells,
+        "collision_patch_refill_s": float(np.median([r for _, _, r in regen])),
     }
 
 

@@ -29,7 +29,7 @@ def test_benchmark_physics_suite_writes_its_ratio(tmp_path):
     # a ratio of two timings: finite and positive (the benchmark reports it; tests assert no timings)
     assert np.isfinite(res["ratio_to_floor"]) and res["ratio_to_floor"] > 0.0
     assert res["substeps_per_s"] > 0 and res["floor_substeps_per_s"] > 0
-    assert res["terrain_shape_reused"] == 3
+    assert res["collision_patch_cells"] == 81 * 81 and res["collision_patch_refill_s"] > 0
     assert res["kernel"] in ("c", "python")
     assert "ratio_to_floor" in r.stdout and "kernel" in r.stdout
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bench.json"]  # nothing written beside it

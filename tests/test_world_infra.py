@@ -9,7 +9,7 @@ import pytest
 
 from conftest import SMALL_FLAT, run
 from rvas_gym.sim.terrain import TerrainSpec
-from rvas_gym.sim.world import World
+from rvas_gym.sim.world import World, _triangulated_heights
 from rvas_gym.vehicle import RVAS
 
 ROUGH = TerrainSpec("rough", size=(40.0, 12.0), resolution=0.2)
@@ -148,19 +148,65 @@ def test_out_of_range_commands_are_clipped():
         np.testing.assert_array_equal(a.motor_torque, b.motor_torque)
 
 
-def test_terrain_regeneration_reuses_the_heightfield():
+def _ray_heights(w, points):
+    c = w.client
+    return np.array([c.rayTest([x, y, 50.0], [x, y, -50.0])[0][3][2] for x, y in points])
+
+
+@pytest.mark.parametrize("kinds", [("rough", "slope", "flat", "steps", "offroad")])
+def test_the_collision_patch_is_the_terrain_under_the_chassis_whatever_the_kind(kinds):
+    """One heightfield shape for the world's life; after each new terrain it holds that terrain's
+    triangulated surface around the vehicle, the one the tires' kernel reads (at any point, to
+    PyBullet's float32 storage), also once the vehicle has driven away from where it was filled."""
     with World("rvas", ROUGH, seed=1) as w:
-        shape = w._terrain_shape
-        for seed in (2, 3, 4):
-            w.reset(seed=seed)
-            # the new heights are what the rays see (at grid vertices, exactly)
+        shape = w._patch_shape
+        for k, kind in enumerate(kinds):
+            spec = {"kind": kind, "size": (60.0, 16.0), "resolution": 0.2 if kind in ("rough", "offroad") else 1.0}
+            w.reset(seed=10 + k, terrain=spec)
             t = w.terrain
-            c = w.client
-            for j, i in [(10, 30), (30, 100), (50, 150)]:
-                x, y = t.x0 + i * t.resolution, t.y0 + j * t.resolution
-                hit = c.rayTest([x, y, 5.0], [x, y, -5.0])[0]
-                assert hit[3][2] == pytest.approx(t.heights[j, i], abs=1e-5)
-        assert w._terrain_shape == shape and w.terrain_replacements == 3
+            x, y = t.start_xy
+            rng = np.random.default_rng(k)
+            pts = np.column_stack([x + rng.uniform(-7.0, 7.0, 40), y + rng.uniform(-5.0, 5.0, 40)])
+            want = _triangulated_heights(t, pts[:, 0], pts[:, 1])
+            np.testing.assert_allclose(_ray_heights(w, pts), want, atol=2e-5)
+        assert w._patch_shape == shape
+        # drive 12 m: the patch follows (it is 16 m a side, refilled a quarter side off centre)
+        refills = w.patch_refills
+        for _ in range(400):
+            tr = w.step(np.full(6, 0.6))
+            if tr.position[0] > x + 12.0:
+                break
+        assert tr.position[0] > x + 12.0 and w.patch_refills > refills
+        px, py = tr.position[0] + 2.0, tr.position[1]
+        want = float(_triangulated_heights(w.terrain, px, py))
+        np.testing.assert_allclose(_ray_heights(w, [(px, py)]), [want], atol=2e-5)
+
+
+def test_memory_stays_flat_across_terrain_kinds():
+    """PyBullet never frees a heightfield it built (110 MB a 210 m x 40 m round, once): with the
+    collision patch nothing is built again, so 24 resets cycling the traction task's three kinds
+    leave the resident memory within 30 MB of where the first six did."""
+    import gymnasium as gym
+
+    import rvas_gym  # noqa: F401
+
+    def rss_mb():
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * 4096 / 2**20
+
+    env = gym.make("RVAS-Traction-v0")
+    try:
+        for seed in range(6):
+            env.reset(seed=seed)
+        before = rss_mb()
+        kinds = set()
+        for seed in range(6, 30):
+            env.reset(seed=seed)
+            kinds.add(env.unwrapped.world.terrain.spec.kind)
+        assert kinds == {"offroad", "split_mu", "slope"}
+        assert rss_mb() - before < 30.0
+    finally:
+        env.close()
 
 
 def test_the_wheel_installs_only_the_rvas_gym_package(tmp_path):

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
-from scipy import ndimage
+from scipy import ndimage, sparse
 
 SURFACES: dict[str, tuple[float, float]] = {
     "pavement": (0.8, 0.015),
@@ -230,6 +230,20 @@ def _grid(spec: TerrainSpec) -> tuple[np.ndarray, np.ndarray, float]:
     return x, y, res
 
 
+def _bspline_weights(coords: np.ndarray, size: int):
+    """Sparse ``(len(coords), size)`` matrix of the cubic B-spline basis: row ``i`` holds the four
+    weights by which spline coefficients ``floor(c_i) - 1 .. floor(c_i) + 2`` make the spline's
+    value at ``c_i`` (what ``ndimage.map_coordinates(order=3, prefilter=False)`` sums)."""
+    base = np.floor(coords).astype(int)
+    t = coords - base
+    w = np.stack([(1 - t) ** 3, 3 * t**3 - 6 * t**2 + 4, -3 * t**3 + 3 * t**2 + 3 * t + 1, t**3], axis=1) / 6.0
+    cols = base[:, None] + np.arange(-1, 3)[None, :]
+    if cols.min() < 0 or cols.max() >= size:
+        raise ValueError("spline lattice too small for the grid")
+    rows = np.repeat(np.arange(len(coords)), 4)
+    return sparse.csr_matrix((w.ravel(), (rows, cols.ravel())), shape=(len(coords), size))
+
+
 def fractal_noise(shape: tuple[int, int], resolution: float, wavelength: float, octaves: int, persistence: float,
                   rng: np.random.Generator) -> np.ndarray:
     """Zero-mean, unit-RMS multi-octave value noise on a grid (cubic-spline interpolated lattices).
@@ -247,12 +261,12 @@ def fractal_noise(shape: tuple[int, int], resolution: float, wavelength: float, 
         cy = int(math.ceil(ny / cells)) + 4
         cx = int(math.ceil(nx / cells)) + 4
         lattice = rng.standard_normal((cy, cx))
-        coords_y = np.arange(ny) / cells + 1.5
-        coords_x = np.arange(nx) / cells + 1.5
-        layer = ndimage.map_coordinates(
-            ndimage.spline_filter(lattice, order=3), np.meshgrid(coords_y, coords_x, indexing="ij"),
-            order=3, prefilter=False,
-        )
+        coeffs = ndimage.spline_filter(lattice, order=3)
+        # the cubic spline through the lattice at the grid's nodes: separable on a tensor grid, so
+        # two sparse products (4 weights a row) instead of ndimage.map_coordinates' per-point sum
+        wy = _bspline_weights(np.arange(ny) / cells + 1.5, cy)
+        wx = _bspline_weights(np.arange(nx) / cells + 1.5, cx)
+        layer = (wx @ (wy @ coeffs).T).T
         total += persistence**k * layer
     total -= total.mean()
     rms = float(np.sqrt(np.mean(total**2)))

@@ -10,8 +10,8 @@ Per physics substep (:meth:`World._substep`, the hot loop of the whole package):
    step's corner included, is one of them); the tire touches at the polyline's point ``q`` closest
    to the wheel centre ``c``, with deflection ``R - |c - q|`` and normal along ``c - q``. A wheel
    rolling onto a step meets its corner ahead of its centre, its normal tilts back continuously,
-   and it climbs; on a plane the contact is exact. No ray is cast: the heights PyBullet's
-   heightfield is built from are the kernel's input too;
+   and it climbs; on a plane the contact is exact. No ray is cast: the kernel reads the
+   terrain's own height map;
 3. tire vertical force ``F_z = max(0, k_t delta - c_t (v . n))`` (carcass stiffness and damping);
 4. tire forces from the Fiala combined-slip model (:mod:`rvas_gym.models.tire`), integrated
    semi-implicitly (:func:`~rvas_gym.models.tire.implicit_contact_force`) with the local friction
@@ -35,6 +35,18 @@ the same PyBullet calls is measured by ``rvas-benchmark --suite physics``.
 
 Body and arm links keep Bullet's rigid contact with the terrain (bottoming out, roll-over); the
 wheels have no collision shape.
+
+Terrain in PyBullet
+-------------------
+The tires never touch a PyBullet shape: they read the terrain's full maps. PyBullet needs the
+ground only for the chassis and arms, so it holds a *collision patch*: one heightfield shape of
+``collision_patch`` metres a side (16 m for the RVAS, 81 x 81 nodes at 0.2 m), built once with the
+world and refilled in place (``replaceHeightfieldIndex``) with the terrain's triangulated surface
+around the chassis whenever the chassis has moved a quarter side from the patch's centre, and at
+every :meth:`World.place`. Refilling it costs a few milliseconds, where building a 210 m x 40 m
+heightfield cost 0.8-1.5 s and refilling one 0.3 s, and PyBullet never frees a heightfield it built
+(``removeBody`` keeps its memory, ``removeCollisionShape`` refuses one in use): memory stays flat
+however often the terrain changes. Renders show the patch, not the whole course.
 """
 
 from __future__ import annotations
@@ -60,6 +72,7 @@ from rvas_gym.sim.urdf import urdf_path
 from rvas_gym.state import TruthState
 from rvas_gym.vehicle import GRAVITY, N_WHEELS, WHEEL_NAMES, VehicleParams, get_vehicle
 
+_QUARTER_TURN = (0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5))  # +90 degrees about z
 _TERRAIN_GROUP = 2
 _VEHICLE_GROUP = 1
 _WORLD_FRAME = pb.WORLD_FRAME
@@ -72,12 +85,13 @@ _NO_COPY = ("a World cannot be copied or pickled: it owns a PyBullet physics cli
 
 @contextlib.contextmanager
 def _quiet_stdout():
-    """Silence the process's C-level standard output (file descriptor 1) for the block."""
+    """Silence the process's C-level standard output (file descriptor 1, where PyBullet's printf
+    goes whatever ``sys.stdout`` is) for the block."""
+    fd = 1
     try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # no real file behind sys.stdout (a notebook)
-        fd = 1
-    sys.stdout.flush()
+        sys.stdout.flush()
+    except (AttributeError, OSError, ValueError):
+        pass
     try:
         saved = os.dup(fd)
     except OSError:
@@ -148,6 +162,9 @@ class World:
         the wheels press on the ground with their static loads but the vehicle cannot move).
     :param settle_time: seconds simulated with zero torque at each :meth:`reset` so the vehicle
         starts at rest on its suspension (default 1.0 s; the time is reset to 0 afterwards).
+    :param collision_patch: side of the square of terrain, m, that PyBullet holds under the chassis
+        for its body and arm collisions (default ``16 m`` times the vehicle's ``terrain_scale``); see
+        the module docstring's *Terrain in PyBullet*.
     :param kernel: the substep arithmetic: ``"c"`` (the compiled :mod:`rvas_gym.sim._kernel`),
         ``"python"`` (:mod:`rvas_gym.sim.kernel`, bit-identical, slower) or ``"auto"`` (default: C
         when it was built; the environment variable ``RVAS_GYM_KERNEL=python`` forces Python).
@@ -168,6 +185,7 @@ class World:
         fixed_base: bool = False,
         settle_time: float = 1.0,
         kernel: str = "auto",
+        collision_patch: float | None = None,
     ):
         self.params = get_vehicle(vehicle)
         self.n_substeps = _check_dt(physics_dt, control_dt)
@@ -179,6 +197,11 @@ class World:
         if seed is not None and not isinstance(seed, (int, np.integer)):
             raise ValueError(f"seed must be an int or None, got {seed!r}")
         self._contact_math, self.kernel = _select_kernel(kernel)
+        patch = 16.0 * self.params.terrain_scale if collision_patch is None else collision_patch
+        if isinstance(patch, bool) or not (isinstance(patch, (int, float)) and math.isfinite(patch)
+                                           and patch >= 4.0 * max(self.params.body_size[0], 2 * self.params.t_w)):
+            raise ValueError(f"collision_patch must be a side in m of at least four vehicle lengths, got {collision_patch!r}")
+        self.collision_patch = float(patch)
         if gui and not os.environ.get("DISPLAY") and os.name != "nt" and not os.environ.get("WAYLAND_DISPLAY"):
             raise ValueError("gui=True needs a display, and DISPLAY is not set (headless: use rendering to "
                              "arrays instead, World.render or render_mode='rgb_array')")
@@ -216,13 +239,7 @@ class World:
         c.setPhysicsEngineParameter(fixedTimeStep=self.physics_dt, numSubSteps=0, deterministicOverlappingPairs=1)
         if self.gui:
             c.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0)
-        self._terrain_body = -1
-        self._terrain_shape = -1
-        self._hf_range = (0.0, 0.0)
-        self._hf_shape = (0, 0)
-        self._hf_resolution = 0.0
-        self._terrain_offset = 0.0
-        self.terrain_replacements = 0
+        self._build_patch()
         start = [0.0, 0.0, 1.0]
         self.body = c.loadURDF(
             urdf_path(p), start, [0, 0, 0, 1],
@@ -251,14 +268,73 @@ class World:
         self._base_vel_prev = (0.0, 0.0, 0.0)
 
     # ------------------------------------------------------------------ terrain
+    def _build_patch(self) -> None:
+        """The PyBullet heightfield under the chassis: one shape for the world's whole life."""
+        c = self._client
+        res = 0.2 * self.params.terrain_scale
+        half = int(math.ceil(0.5 * self.collision_patch / res))
+        n = 2 * half + 1
+        self._patch_res = res
+        self._patch_n = n
+        self._patch_bound = 0.5 * self.collision_patch  # heights within +-half the side of the centre's
+        data = [0.0] * (n * n)
+        data[0], data[-1] = -self._patch_bound, self._patch_bound
+        self._patch_shape = c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0],
+                                                   numHeightfieldRows=n, numHeightfieldColumns=n, heightfieldData=data)
+        self._terrain_body = c.createMultiBody(0, self._patch_shape)
+        c.changeDynamics(self._terrain_body, -1, lateralFriction=0.8, restitution=0.0)
+        c.setCollisionFilterGroupMask(self._terrain_body, -1, _TERRAIN_GROUP, _VEHICLE_GROUP)
+        c.changeVisualShape(self._terrain_body, -1, rgbaColor=[0.55, 0.5, 0.42, 1])
+        self._patch_centre: tuple[float, float] | None = None
+        self.patch_refills = 0
+        self.patch_refill_s = 0.0
+
+    def _refill_patch(self, x: float, y: float) -> None:
+        """Centre the PyBullet heightfield on ``(x, y)``: the terrain's triangulated surface sampled
+        at the patch's nodes (exact where the grids align), relative to its height at the centre."""
+        t0 = time.perf_counter()
+        t = self.terrain
+        res, n = self._patch_res, self._patch_n
+        # centre on a node of the terrain's grid when the grids share a resolution (exact copy)
+        step = t.resolution if abs(t.resolution - res) < 1e-12 else res
+        cx = t.x0 + round((x - t.x0) / step) * step
+        cy = t.y0 + round((y - t.y0) / step) * step
+        k = (np.arange(n) - (n - 1) // 2) * res
+        heights = _triangulated_heights(t, cx + k[None, :], cy + k[:, None])
+        z_ref = float(heights[(n - 1) // 2, (n - 1) // 2])
+        rel = heights - z_ref
+        b = self._patch_bound
+        if np.any(np.abs(rel) > b):
+            warnings.warn(f"the terrain rises more than {b:g} m within the collision patch at ({cx:.1f}, {cy:.1f}): "
+                          "chassis collisions there see it clipped (the tires do not)", RuntimeWarning, stacklevel=3)
+            rel = np.clip(rel, -b, b)
+        # Bullet splits each cell along its (i+1, j)-(i, j+1) diagonal, the tires' kernel along
+        # (i, j)-(i+1, j+1): the patch's rows are stored a quarter turn round (np.rot90) and its body
+        # turned back by +90 degrees about z, which maps Bullet's diagonal onto the kernel's, so the
+        # chassis and the tires see one triangulated surface (a test ray-casts it)
+        data = np.rot90(rel, 1).ravel().tolist()
+        data[0], data[-1] = -b, b  # Bullet keeps a shape's first height bounds: pin them at the corners
+        c = self._client
+        c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0], numHeightfieldRows=n,
+                               numHeightfieldColumns=n, heightfieldData=data, replaceHeightfieldIndex=self._patch_shape)
+        c.resetBasePositionAndOrientation(self._terrain_body, [cx, cy, z_ref], _QUARTER_TURN)
+        self._patch_centre = (cx, cy)
+        self.patch_refills += 1
+        self.patch_refill_s += time.perf_counter() - t0
+
+    def _follow(self, x: float, y: float) -> None:
+        """Recentre the collision patch once the chassis is a quarter side from its centre."""
+        cx, cy = self._patch_centre
+        if max(abs(x - cx), abs(y - cy)) > 0.25 * self.collision_patch:
+            self._refill_patch(x, y)
+
     def set_terrain(self, terrain, seed: int | None = None) -> float:
         """Replace the terrain (a spec, name, dict or generated :class:`Terrain`).
 
-        Reuses the PyBullet heightfield shape in place (``replaceHeightfieldIndex``) when the grid
-        has the same shape, resolution and height bounds (:func:`_height_bounds`, a function of the
-        terrain's kind and parameters: Bullet keeps a shape's original bounds); otherwise builds a
-        new shape.
-        Returns the seconds spent in PyBullet.
+        The tires read the terrain's full height, friction and rolling-resistance maps (the
+        kernel's input); PyBullet only holds the collision patch under the chassis, refilled at the
+        next :meth:`place` (no shape is ever built again, whatever the terrain's size or kind).
+        Returns the seconds this took (the terrain's generation excluded).
         """
         self._require_open()
         if isinstance(terrain, terrain_mod.Terrain):
@@ -266,57 +342,15 @@ class World:
         else:
             t = terrain_mod.generate(terrain, seed=seed)
         kernel.check_grid(self.params.R, t.resolution)
-        c = self._client
-        h = t.heights
-        ny, nx = h.shape
-        h_min, h_max = float(h.min()), float(h.max())
-        data = h.ravel().tolist()
         t0 = time.perf_counter()
-        lo, hi = _height_bounds(t)
-        if h_min < lo or h_max > hi:  # a terrain passed in ready-made, outside its kind's bounds
-            lo, hi = min(lo, h_min - 0.1), max(hi, h_max + 0.1)
-        # Bullet centres a heightfield between its min and max height; pin both with the two far
-        # corner cells (outside the drivable area) to bounds that depend on the terrain's spec only,
-        # so that the same terrain gives bit-identical geometry whatever was loaded before
-        data[0] = lo
-        data[-1] = hi
-        reuse = (
-            self._terrain_shape >= 0
-            and (ny, nx) == self._hf_shape
-            and t.resolution == self._hf_resolution
-            and (lo, hi) == self._hf_range
-        )
-        if reuse:
-            c.createCollisionShape(
-                pb.GEOM_HEIGHTFIELD, meshScale=[t.resolution, t.resolution, 1.0],
-                numHeightfieldRows=nx, numHeightfieldColumns=ny, heightfieldData=data,
-                replaceHeightfieldIndex=self._terrain_shape,
-            )
-            self.terrain_replacements += 1
-        else:
-            if self._terrain_body >= 0:
-                c.removeBody(self._terrain_body)
-            self._terrain_shape = c.createCollisionShape(
-                pb.GEOM_HEIGHTFIELD, meshScale=[t.resolution, t.resolution, 1.0],
-                numHeightfieldRows=nx, numHeightfieldColumns=ny, heightfieldData=data,
-            )
-            self._terrain_body = c.createMultiBody(0, self._terrain_shape)
-            self._hf_range = (lo, hi)
-            self._hf_shape = (ny, nx)
-            self._hf_resolution = t.resolution
-            self._terrain_offset = 0.5 * (lo + hi)
-            c.resetBasePositionAndOrientation(self._terrain_body, [0, 0, self._terrain_offset], [0, 0, 0, 1])
-            c.changeDynamics(self._terrain_body, -1, lateralFriction=0.8, restitution=0.0)
-            c.setCollisionFilterGroupMask(self._terrain_body, -1, _TERRAIN_GROUP, _VEHICLE_GROUP)
-            c.changeVisualShape(self._terrain_body, -1, rgbaColor=[0.55, 0.5, 0.42, 1])
-        elapsed = time.perf_counter() - t0
         self.terrain = t
         ny, nx = t.mu.shape
         kernel.set_grid(self._P, t.x0, t.y0, t.resolution, nx, ny)
-        self._h_map = array("d", h.ravel())
-        self._mu_map = array("d", t.mu.ravel())
-        self._rr_map = array("d", t.rolling_resistance.ravel())
-        return elapsed
+        self._h_map = _as_doubles(t.heights)
+        self._mu_map = _as_doubles(t.mu)
+        self._rr_map = _as_doubles(t.rolling_resistance)
+        self._patch_centre = None
+        return time.perf_counter() - t0
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, terrain=None, pose: tuple[float, float, float] | None = None,
@@ -424,6 +458,7 @@ class World:
             c.resetJointState(self.body, j, 0.0, 0.0)
         self._S = kernel.new_record()
         self._base_vel_prev = (0.0, 0.0, 0.0)
+        self._refill_patch(x, y)
 
     # ------------------------------------------------------------------ stepping
     def step(self, command: Sequence[float]) -> TruthState:
@@ -457,6 +492,8 @@ class World:
             self._substep()
             self.time += per * self.physics_dt
             out.append(self.truth())
+        pos = out[-1].position
+        self._follow(pos[0], pos[1])
         return out
 
     def _substep(self) -> None:
@@ -630,15 +667,25 @@ class World:
             pass
 
 
-def _height_bounds(t: terrain_mod.Terrain) -> tuple[float, float]:
-    """Height bounds of a terrain's heightfield shape, from its spec alone (kind and parameters)."""
-    spec = t.spec
-    length = -2.0 * t.x0
-    if spec.kind in ("rough", "offroad"):
-        a = 6.0 * spec.param("amplitude") + 0.1 * spec.scale
-        return (-a, a)
-    if spec.kind == "slope":
-        return (-0.1 * spec.scale, spec.param("grade") * length + 0.1 * spec.scale)
-    if spec.kind == "steps":
-        return (-0.1 * spec.scale, spec.param("step_height") + 0.1 * spec.scale)
-    return (-0.1 * spec.scale, 0.1 * spec.scale)
+def _as_doubles(grid: np.ndarray) -> array:
+    """A grid as the flat ``array('d')`` the kernel reads (row-major, x fastest), copied as bytes."""
+    out = array("d")
+    out.frombytes(np.ascontiguousarray(grid, dtype=np.float64).tobytes())
+    return out
+
+
+def _triangulated_heights(t: terrain_mod.Terrain, x, y) -> np.ndarray:
+    """The terrain's height at world points ``(x, y)`` (broadcast), on the triangulated surface the
+    tires see (:func:`rvas_gym.sim.kernel.terrain_height`, vectorised), clamped at the edges."""
+    h = t.heights
+    ny, nx = h.shape
+    fx = np.clip((np.asarray(x, float) - t.x0) / t.resolution, 0.0, nx - 1.0)
+    fy = np.clip((np.asarray(y, float) - t.y0) / t.resolution, 0.0, ny - 1.0)
+    fx, fy = np.broadcast_arrays(fx, fy)
+    i = np.minimum(fx.astype(int), nx - 2)
+    j = np.minimum(fy.astype(int), ny - 2)
+    tx, ty = fx - i, fy - j
+    h00, h11 = h[j, i], h[j + 1, i + 1]
+    lower = tx >= ty
+    h10, h01 = h[j, i + 1], h[j + 1, i]
+    return np.where(lower, h00 + tx * (h10 - h00) + ty * (h11 - h10), h00 + ty * (h01 - h00) + tx * (h11 - h01))
