@@ -139,26 +139,37 @@ class TaylorKalmanFilter:
             raise ValueError(f"measurement must have shape ({self.m},), got {y.shape}")
         self.predict()
         ok = np.isfinite(y)
-        if not ok.all():
+        full = bool(ok.all())
+        if not full:
             self.skipped += ~ok
-        innov = np.where(ok, y - self.x[:, 0], 0.0)
+            innov = np.where(ok, y - self.x[:, 0], 0.0)
+        else:
+            innov = y - self.x[:, 0]
         if self.steady_state:
-            self.nis = np.where(ok, innov**2 / (self.P_ss[0, 0] + self.r), np.nan)
-            self.x = self.x + np.where(ok[:, None], self.L_ss[:, 0][None, :] * innov[:, None], 0.0)
+            nis = innov**2 / (self.P_ss[0, 0] + self.r)
+            step = self.L_ss[:, 0][None, :] * innov[:, None]
+            self.nis = nis if full else np.where(ok, nis, np.nan)
+            self.x = self.x + (step if full else np.where(ok[:, None], step, 0.0))
             return self.x
-        S = self.P[:, 0, 0] + self.r
-        L = self.P[:, :, 0] / S[:, None]
-        self.nis = np.where(ok, innov**2 / S, np.nan)
+        P = self.P
+        S = P[:, 0, 0] + self.r
+        L = P[:, :, 0] / S[:, None]
+        nis = innov**2 / S
         # Joseph form P <- (I - L C) P (I - L C)^T + L R L^T, written out for C = [1 0 ... 0]:
         # M = (I - L C) P = P - L P[0, :];  M (I - L C)^T = M - M[:, 0] L^T;  L R L^T = r L L^T
         # (outer products per channel: O(n^2), no n x n matrix products)
-        M = self.P - L[:, :, None] * self.P[:, None, 0, :]
-        P_new = M - M[:, :, 0, None] * L[:, None, :] + self.r * (L[:, :, None] * L[:, None, :])
-        if ok.all():
+        Lc = L[:, :, None]
+        M = P - Lc * P[:, None, 0, :]
+        P_new = M - (M[:, :, 0, None] - self.r * Lc) * L[:, None, :]
+        step = L * innov[:, None]
+        if full:  # the common case: every channel measured
             self.P = P_new
+            self.nis = nis
+            self.x = self.x + step
         else:
-            self.P = np.where(ok[:, None, None], P_new, self.P)
-        self.x = self.x + np.where(ok[:, None], L * innov[:, None], 0.0)
+            self.P = np.where(ok[:, None, None], P_new, P)
+            self.nis = np.where(ok, nis, np.nan)
+            self.x = self.x + np.where(ok[:, None], step, 0.0)
         return self.x
 
     @property
