@@ -18,4 +18,4 @@ _IDS = {
 for _id, (_task, _steps) in _IDS.items():
     if _id not in registry:
         register(id=_id, entry_point="rvas_gym.envs.rvas_env:RVASEnv", max_episode_steps=_steps,
-                 kwargs={"task": _task})
+                 kwargs={"task": _task}, vector_entry_point="rvas_gym.envs.vector:RVASVectorEnv")

@@ -217,7 +217,10 @@ class RVASEnv(gym.Env):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
-    def __init__(self, **kwargs):
+    def __init__(self, _shared: dict | None = None, **kwargs):
+        # _shared (internal, for RVASVectorEnv): {"client", "slot", "settler"}: this env's world joins
+        # a shared PyBullet client, and resets settle in the settler's own client
+        _shared = _shared or {}
         unknown = sorted(set(kwargs) - set(_DEFAULTS))
         if unknown:
             raise TypeError(f"unknown argument(s) {unknown} for RVASEnv; valid: {sorted(_DEFAULTS)}")
@@ -295,8 +298,10 @@ class RVASEnv(gym.Env):
         # the world (built now so that errors surface at gym.make)
         rng = np.random.default_rng(0)
         terrain = self._fixed_terrain or task_mod.terrain_for(self.task, rng, self.params.terrain_scale)
+        self._settler = _shared.get("settler")
         self.world = World(self.params, terrain, seed=0, physics_dt=1.0 / phys, control_dt=1.0 / ctrl,
-                           gui=self.render_mode == "human", settle_time=0.5, kernel=cfg["kernel"])
+                           gui=self.render_mode == "human", settle_time=0.5, kernel=cfg["kernel"],
+                           client=_shared.get("client"), slot=_shared.get("slot", 0))
         self.sensors = SensorSuite(self.params, self.sensor_config, seed=0)
         self.estimator = Estimator(self.params, self.sensor_config, self.estimator_config)
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
@@ -325,13 +330,13 @@ class RVASEnv(gym.Env):
             return out
         raise ValueError(f"domain_randomization must be a bool or a dict, got {dr!r}")
 
-    def _randomise(self, rng: np.random.Generator) -> float | None:
-        """Draw the true vehicle for this episode into the world (the nominal one, ``self.params``,
+    def _randomise(self, rng: np.random.Generator, world: World) -> float | None:
+        """Draw the true vehicle for this episode into ``world`` (the nominal one, ``self.params``,
         is what the estimator and the heuristic know); returns the friction scale, or ``None``."""
         base = self.params
         if self.dr is None:
-            if self.world.params is not base:
-                self.world.set_vehicle_params(base)
+            if world.params is not base:
+                world.set_vehicle_params(base)
             return None
         m = rng.uniform(*self.dr["mass"])
         k = rng.uniform(*self.dr["motor"])
@@ -341,7 +346,7 @@ class RVASEnv(gym.Env):
         elif isinstance(motor, DCMotorParams):
             motor = dataclasses.replace(motor, kt_rated_nm_a=motor.kt_rated_nm_a * k, kt_stall_nm_a=motor.kt_stall_nm_a * k)
         true = base.replace(m_s=base.m_s * m, I_x=base.I_x * m, I_y=base.I_y * m, I_z=base.I_z * m, motor=motor)
-        self.world.set_vehicle_params(true)
+        world.set_vehicle_params(true)
         friction = float(rng.uniform(*self.dr["mu"]))
         self._noise_scale = self.sensor_noise * float(rng.uniform(*self.dr["sensor_noise"]))
         return friction
@@ -356,9 +361,14 @@ class RVASEnv(gym.Env):
         terrain = self._fixed_terrain or task_mod.terrain_for(self.task, np.random.default_rng(sub[0]),
                                                                 self.params.terrain_scale)
         self._noise_scale = self.sensor_noise
-        # the true (randomised) vehicle goes into the world before it settles on the new terrain
-        friction = self._randomise(np.random.default_rng(sub[3]))
-        self.world.reset(seed=int(sub[0]), terrain=terrain, friction_scale=friction)
+        # the true (randomised) vehicle goes into the world before it settles on the new terrain;
+        # a world on a shared client (a vector env's) is settled in the settler's own client and
+        # handed over in that state
+        target = self.world if self._settler is None else self._settler
+        friction = self._randomise(np.random.default_rng(sub[3]), target)
+        target.reset(seed=int(sub[0]), terrain=terrain, friction_scale=friction)
+        if self._settler is not None:
+            self.world.restore(self._settler.snapshot())
         cfg = self.sensor_config if self._noise_scale == self.sensor_noise else self.sensor_config.replace(noise_scale=self._noise_scale)
         self.sensors = SensorSuite(self.world.params, cfg, seed=int(sub[1]))
         self.estimator = Estimator(self.params, cfg, self.estimator_config)
@@ -382,6 +392,12 @@ class RVASEnv(gym.Env):
         return self._observation(command), self._info(command, {}, 0)
 
     def step(self, action):
+        cmd, ctx = self._begin_step(action)
+        return self._end_step(self.world.step_sampled(cmd, self.samples_per_step), cmd, ctx)
+
+    def _begin_step(self, action) -> tuple[np.ndarray, tuple]:
+        """Check the action and turn it into the six motor commands of this step (the residual on
+        the heuristic, if so configured); the physics then runs, alone or batched."""
         if self._closed:
             raise RuntimeError("step() called on a closed RVASEnv")
         if self._needs_reset:
@@ -390,16 +406,19 @@ class RVASEnv(gym.Env):
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action at step {self.steps} is not finite: {a.tolist()}")
         clipped = int(np.count_nonzero((a < -1.0) | (a > 1.0)))
-        self.clipped_total += clipped
         a = np.clip(a, -1.0, 1.0)
-        t = self.steps * self.dt
-        v_cmd, r_cmd = task_mod.command_at(self.schedule, t)
+        v_cmd, r_cmd = task_mod.command_at(self.schedule, self.steps * self.dt)
         if self.action_mode == "residual":
             base = self._heuristic_command(v_cmd, r_cmd)
             cmd = np.clip(base + self.residual_scale * a, -1.0, 1.0)
         else:
             cmd = a
-        truths = self.world.step_sampled(cmd, self.samples_per_step)
+        return cmd, (a, clipped, v_cmd, r_cmd)
+
+    def _end_step(self, truths, cmd, ctx):
+        """Sensors, estimator, reward, termination and observation after the physics of a step."""
+        a, clipped, v_cmd, r_cmd = ctx
+        self.clipped_total += clipped
         readings = []
         for tr in truths:
             reading = self.sensors.sample(tr, cmd)

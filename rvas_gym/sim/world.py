@@ -73,8 +73,16 @@ from rvas_gym.state import TruthState
 from rvas_gym.vehicle import GRAVITY, N_WHEELS, WHEEL_NAMES, VehicleParams, get_vehicle
 
 _QUARTER_TURN = (0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5))  # +90 degrees about z
-_TERRAIN_GROUP = 2
-_VEHICLE_GROUP = 1
+
+
+def new_client(physics_dt: float, gui: bool = False) -> bullet_client.BulletClient:
+    """A PyBullet client set up as every world needs it: gravity, a fixed step of ``physics_dt``
+    with no substeps, deterministic pair ordering; PyBullet's connection banner silenced."""
+    with _quiet_stdout():  # PyBullet prints "argv[0]=" on every connection
+        c = bullet_client.BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
+    c.setGravity(0, 0, -GRAVITY)
+    c.setPhysicsEngineParameter(fixedTimeStep=physics_dt, numSubSteps=0, deterministicOverlappingPairs=1)
+    return c
 _WORLD_FRAME = pb.WORLD_FRAME
 _TORQUE_CONTROL = pb.TORQUE_CONTROL
 
@@ -165,6 +173,14 @@ class World:
     :param collision_patch: side of the square of terrain, m, that PyBullet holds under the chassis
         for its body and arm collisions (default ``16 m`` times the vehicle's ``terrain_scale``); see
         the module docstring's *Terrain in PyBullet*.
+    :param client: a PyBullet client to share with other worlds (a vector environment's): this world
+        then adds its vehicle and its collision patch to it, never steps it (:meth:`apply_substep`
+        prepares a substep, the client's owner calls ``stepSimulation`` once for every vehicle),
+        starts unsettled (:meth:`restore` a :meth:`snapshot` of a settled world) and leaves the
+        client connected when closed. ``None`` (default): its own client.
+    :param slot: which of the 16 collision-filter pairs this world's vehicle and patch use in a
+        shared client (vehicles in different slots pass through each other: they can share one
+        place).
     :param kernel: the substep arithmetic: ``"c"`` (the compiled :mod:`rvas_gym.sim._kernel`),
         ``"python"`` (:mod:`rvas_gym.sim.kernel`, bit-identical, slower) or ``"auto"`` (default: C
         when it was built; the environment variable ``RVAS_GYM_KERNEL=python`` forces Python).
@@ -186,6 +202,8 @@ class World:
         settle_time: float = 1.0,
         kernel: str = "auto",
         collision_patch: float | None = None,
+        client: bullet_client.BulletClient | None = None,
+        slot: int = 0,
     ):
         self.params = get_vehicle(vehicle)
         self.n_substeps = _check_dt(physics_dt, control_dt)
@@ -210,12 +228,23 @@ class World:
         self.settle_time = float(settle_time)
         self.seed = seed
         self.motor = make_motor(self.params.motor)
-        self._client: bullet_client.BulletClient | None = None
+        if not (isinstance(slot, (int, np.integer)) and not isinstance(slot, bool) and 0 <= slot < 16):
+            raise ValueError(f"slot must be an integer in [0, 16), got {slot!r}")
+        if client is not None and gui:
+            raise ValueError("a world on a shared client cannot open its own GUI")
+        self._vehicle_group, self._terrain_group = 1 << (2 * int(slot)), 1 << (2 * int(slot) + 1)
+        self._owns_client = client is None
+        self._client: bullet_client.BulletClient | None = client
         self._closed = False
         self.terrain: terrain_mod.Terrain | None = None
         try:
             self._build()
-            self.reset(seed=seed)
+            if self._owns_client:
+                self.reset(seed=seed)
+            else:
+                self.set_terrain(self._terrain_source, seed=seed)
+                self.place(*self.terrain.start_xy)
+                self.time = 0.0
         except BaseException:
             self.close()
             raise
@@ -231,12 +260,10 @@ class World:
     # ------------------------------------------------------------------ construction
     def _build(self) -> None:
         p = self.params
-        with _quiet_stdout():  # PyBullet prints "argv[0]=" on every connection
-            self._client = bullet_client.BulletClient(connection_mode=pb.GUI if self.gui else pb.DIRECT)
+        if self._owns_client:
+            self._client = new_client(self.physics_dt, gui=self.gui)
         c = self._client
         self._cid = c._client
-        c.setGravity(0, 0, -GRAVITY)
-        c.setPhysicsEngineParameter(fixedTimeStep=self.physics_dt, numSubSteps=0, deterministicOverlappingPairs=1)
         if self.gui:
             c.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0)
         self._build_patch()
@@ -253,7 +280,7 @@ class World:
         for link in [-1] + list(range(c.getNumJoints(self.body))):
             c.changeDynamics(self.body, link, linearDamping=0.0, angularDamping=0.0, lateralFriction=0.8,
                              restitution=0.0, jointDamping=0.0)
-            c.setCollisionFilterGroupMask(self.body, link, _VEHICLE_GROUP, _TERRAIN_GROUP)
+            c.setCollisionFilterGroupMask(self.body, link, self._vehicle_group, self._terrain_group)
             if link >= 0:
                 # Bullet caps joint speeds at 100 rad/s by default: a wheel spinning free can exceed it
                 c.changeDynamics(self.body, link, maxJointVelocity=1e4)
@@ -283,7 +310,7 @@ class World:
                                                    numHeightfieldRows=n, numHeightfieldColumns=n, heightfieldData=data)
         self._terrain_body = c.createMultiBody(0, self._patch_shape)
         c.changeDynamics(self._terrain_body, -1, lateralFriction=0.8, restitution=0.0)
-        c.setCollisionFilterGroupMask(self._terrain_body, -1, _TERRAIN_GROUP, _VEHICLE_GROUP)
+        c.setCollisionFilterGroupMask(self._terrain_body, -1, self._terrain_group, self._vehicle_group)
         c.changeVisualShape(self._terrain_body, -1, rgbaColor=[0.55, 0.5, 0.42, 1])
         self._patch_centre: tuple[float, float] | None = None
         self.patch_refills = 0
@@ -391,7 +418,7 @@ class World:
 
         :returns: the ground truth at rest, at time 0.
         """
-        self._require_open()
+        self._require_owner("settle")
         d = self.settle_time if duration is None else duration
         if not (isinstance(d, (int, float)) and math.isfinite(d) and d >= 0):
             raise ValueError(f"settle duration must be >= 0 s, got {duration!r}")
@@ -474,7 +501,7 @@ class World:
         """Like :meth:`step`, returning the ground truth at ``samples`` evenly spaced instants of the
         control step (the last at its end): how sensors faster than the control rate see it.
         ``samples`` must divide the number of physics substeps per control step."""
-        self._require_open()
+        self._require_owner("step")
         u = np.asarray(command, dtype=float)
         if u.shape != (N_WHEELS,):
             raise ValueError(f"command must have shape (6,), got {u.shape}")
@@ -497,6 +524,13 @@ class World:
         return out
 
     def _substep(self) -> None:
+        self.apply_substep()
+        pb.stepSimulation(physicsClientId=self._cid)
+
+    def apply_substep(self) -> None:
+        """Everything of a physics substep but ``stepSimulation``: read the wheel and joint states,
+        run the kernel, apply the tire forces and the joint torques (the module docstring's steps
+        1-6). A shared client's owner calls it for every world, then steps the client once."""
         cid = self._cid
         body = self.body
         states = pb.getLinkStates(body, self.wheel_joints, computeLinkVelocity=1, computeForwardKinematics=1,
@@ -509,7 +543,6 @@ class World:
             pb.applyExternalForce(body, links[i], f, p, _WORLD_FRAME, physicsClientId=cid)
         pb.applyExternalTorque(body, -1, torque, _WORLD_FRAME, physicsClientId=cid)
         pb.setJointMotorControlArray(body, self._joints, _TORQUE_CONTROL, forces=forces, physicsClientId=cid)
-        pb.stepSimulation(physicsClientId=cid)
 
     # ------------------------------------------------------------------ ground truth
     def truth(self) -> TruthState:
@@ -581,12 +614,54 @@ class World:
         self._client.changeDynamics(self.body, -1, mass=params.m_s,
                                     localInertiaDiagonal=[params.I_x, params.I_y, params.I_z])
 
+    def snapshot(self) -> dict:
+        """This world's state, for :meth:`restore` into another world of the same vehicle (how a
+        vector environment hands a vehicle settled in a world of its own to its shared client): the
+        terrain and its maps, the vehicle's parameters, pose, velocities and joint states, the
+        kernel's record, the command and the clock."""
+        self._require_open()
+        c = self._client
+        pos, orn = c.getBasePositionAndOrientation(self.body)
+        lin, ang = c.getBaseVelocity(self.body)
+        joints = [(q, qd) for q, qd, _, _ in c.getJointStates(self.body, self._joints)]
+        return {"params": self.params, "terrain": self.terrain, "maps": (self._h_map, self._mu_map, self._rr_map),
+                "pose": (pos, orn), "velocity": (lin, ang), "joints": joints, "S": array("d", self._S),
+                "base_vel_prev": tuple(self._base_vel_prev), "command": list(self._command), "time": self.time,
+                "seed": self.seed}
+
+    def restore(self, snap: dict) -> TruthState:
+        """Take the state of :meth:`snapshot` (from a world of the same vehicle geometry): terrain,
+        parameters, pose, velocities, joints and records, exactly; the collision patch is refilled
+        under the vehicle. Returns the ground truth then."""
+        self._require_open()
+        if snap["params"] != self.params:
+            self.set_vehicle_params(snap["params"])
+        t = snap["terrain"]
+        kernel.check_grid(self.params.R, t.resolution)
+        self.terrain = t
+        ny, nx = t.mu.shape
+        kernel.set_grid(self._P, t.x0, t.y0, t.resolution, nx, ny)
+        self._h_map, self._mu_map, self._rr_map = snap["maps"]
+        c = self._client
+        pos, orn = snap["pose"]
+        c.resetBasePositionAndOrientation(self.body, pos, orn)
+        c.resetBaseVelocity(self.body, *snap["velocity"])
+        for j, (q, qd) in zip(self._joints, snap["joints"]):
+            c.resetJointState(self.body, j, q, qd)
+        self._S = array("d", snap["S"])
+        self._base_vel_prev = snap["base_vel_prev"]
+        self._command = list(snap["command"])
+        self.time = snap["time"]
+        self.seed = snap["seed"]
+        self._refill_patch(pos[0], pos[1])
+        return self.truth()
+
     def set_friction_scale(self, scale: float) -> None:
         """Multiply the terrain's friction map by ``scale`` (until the next terrain change)."""
         self._require_open()
         if not (math.isfinite(scale) and 0.05 <= scale <= 3.0):
             raise ValueError(f"friction scale must lie in [0.05, 3], got {scale!r}")
-        self._mu_map = array("d", (self.terrain.mu * scale).ravel())
+        self._mu_map = _as_doubles(self.terrain.mu * scale)
 
     def on_terrain(self, margin: float | None = None) -> bool:
         """Whether the chassis is over the terrain, at least ``margin`` (default: the vehicle's
@@ -634,18 +709,24 @@ class World:
     def closed(self) -> bool:
         return self._closed
 
+    def _require_owner(self, what: str) -> None:
+        self._require_open()
+        if not self._owns_client:
+            raise RuntimeError(f"cannot {what} a World that shares its PyBullet client: stepping it would move "
+                               "every vehicle in the client; its owner steps them together (apply_substep)")
+
     def _require_open(self) -> None:
         if self._closed or self._client is None:
             raise RuntimeError("this World is closed")
 
     def close(self) -> None:
-        """Disconnect the PyBullet client (idempotent)."""
-        if self._client is not None:
+        """Disconnect the PyBullet client (idempotent); a shared client stays connected."""
+        if self._client is not None and self._owns_client:
             try:
                 self._client.disconnect()
             except pb.error:
                 pass
-            self._client = None
+        self._client = None
         self._closed = True
 
     def __deepcopy__(self, memo):
@@ -689,3 +770,56 @@ def _triangulated_heights(t: terrain_mod.Terrain, x, y) -> np.ndarray:
     lower = tx >= ty
     h10, h01 = h[j, i + 1], h[j + 1, i]
     return np.where(lower, h00 + tx * (h10 - h00) + ty * (h11 - h10), h00 + ty * (h01 - h00) + tx * (h11 - h01))
+
+
+def step_shared(worlds: Sequence[World], commands, samples: int) -> list[list[TruthState]]:
+    """Advance every world of one shared PyBullet client by a control step, together: each world's
+    :meth:`World.apply_substep`, then one ``stepSimulation`` for all, per physics substep. The
+    result for world ``i`` is what ``worlds[i].step_sampled(commands[i], samples)`` gives a world
+    with a client of its own (vehicles in different slots never touch, and Bullet solves each
+    vehicle's contacts and joints as its own island: the trajectories agree to rounding, 3e-15 m
+    after 4 s in the test).
+
+    :param worlds: worlds built with the same ``client`` (and the same physics and control steps).
+    :param commands: ``(len(worlds), 6)`` normalised motor commands; clipped to ``[-1, 1]``.
+    :param samples: truth samples per control step (it must divide the substeps).
+    """
+    if not worlds:
+        return []
+    first = worlds[0]
+    client = first._client
+    for w in worlds:
+        w._require_open()
+        if w._client is not client or w._owns_client and len(worlds) > 1:
+            raise ValueError("step_shared needs worlds that share one client (built with client=...)")
+        if w.n_substeps != first.n_substeps:
+            raise ValueError("step_shared needs worlds with the same physics and control steps")
+    u = np.asarray(commands, dtype=float)
+    if u.shape != (len(worlds), N_WHEELS):
+        raise ValueError(f"commands must have shape ({len(worlds)}, 6), got {u.shape}")
+    if not np.all(np.isfinite(u)):
+        bad = sorted(set(np.nonzero(~np.isfinite(u))[0].tolist()))
+        raise ValueError(f"commands of world(s) {bad} are not finite")
+    n = first.n_substeps
+    if not (isinstance(samples, (int, np.integer)) and samples >= 1 and n % samples == 0):
+        raise ValueError(f"samples={samples!r} must divide the {n} physics substeps of a control step")
+    for w, row in zip(worlds, np.clip(u, -1.0, 1.0)):
+        w._command = row.tolist()
+    cid = first._cid
+    per = n // samples
+    out: list[list[TruthState]] = [[] for _ in worlds]
+    for _ in range(samples):
+        for k in range(per):
+            if k == per - 1:
+                for w in worlds:
+                    w._base_vel_prev = pb.getBaseVelocity(w.body, physicsClientId=cid)[0]
+            for w in worlds:
+                w.apply_substep()
+            pb.stepSimulation(physicsClientId=cid)
+        for w, o in zip(worlds, out):
+            w.time += per * w.physics_dt
+            o.append(w.truth())
+    for w, o in zip(worlds, out):
+        pos = o[-1].position
+        w._follow(pos[0], pos[1])
+    return out
