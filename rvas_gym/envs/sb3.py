@@ -1,0 +1,253 @@
+"""Stable-Baselines3 on the vector environment: :class:`SB3VecEnv` adapts one
+:class:`~rvas_gym.envs.vector.RVASVectorEnv` to SB3's ``VecEnv``, :class:`SubprocSB3VecEnv` runs
+several in processes of their own (one per core) behind one ``VecEnv``, and
+:func:`make_sb3_vec_env` picks between them::
+
+    from stable_baselines3 import PPO
+    from rvas_gym.envs import make_sb3_vec_env
+
+    venv = make_sb3_vec_env("RVAS-v0", num_envs=16, num_processes=2)   # 2 x 8 vehicles
+    PPO("MlpPolicy", venv).learn(100_000)
+
+What SB3 gets per sub-environment: the observation, the reward, ``done = terminated or
+truncated``, and an info dict with ``terminal_observation`` and ``TimeLimit.truncated`` when an
+episode ends (SB3's conventions, which match the vector env's ``SAME_STEP`` autoreset), plus the
+scalar entries named in ``info_keys`` (default: the weighted reward terms and the terminating
+cause), so that logging them costs nothing else.
+
+This module needs ``stable-baselines3`` (``pip install "rvas-gym[train]"``); nothing else in
+:mod:`rvas_gym.envs` imports it.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+try:
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+except ImportError as e:  # pragma: no cover - depends on the install
+    raise ImportError('rvas_gym.envs.sb3 needs stable-baselines3: pip install "rvas-gym[train]"') from e
+
+DEFAULT_INFO_KEYS = ("reward_speed", "reward_yaw_rate", "reward_slip", "reward_energy", "reward_action_rate",
+                     "reward_rollover", "reward_off_terrain", "terminated_by")
+
+
+def _info_list(infos: dict, n: int, keys: Sequence[str]) -> list[dict]:
+    """Gymnasium's masked vector ``info`` as SB3's list of per-environment dicts (only ``keys``,
+    and the end-of-episode entries)."""
+    out: list[dict] = [{} for _ in range(n)]
+    for key in keys:
+        if key in infos:
+            vals, mask = infos[key], infos.get(f"_{key}", np.ones(n, bool))
+            for i in np.nonzero(mask)[0]:
+                v = vals[i]
+                out[i][key] = v.item() if isinstance(v, np.generic) else v
+    if "final_obs" in infos:
+        final = infos["final_info"]
+        for i in np.nonzero(infos["_final_obs"])[0]:
+            out[i]["terminal_observation"] = infos["final_obs"][i]
+            trunc = bool(final["_terminated_by"][i]) and final["terminated_by"][i] is None
+            out[i]["TimeLimit.truncated"] = trunc
+            for key in keys:
+                if key in final and final.get(f"_{key}", np.ones(n, bool))[i]:
+                    v = final[key][i]
+                    out[i][key] = v.item() if isinstance(v, np.generic) else v
+    return out
+
+
+class SB3VecEnv(VecEnv):
+    """SB3's ``VecEnv`` over one Gymnasium vector env of this package (or a ``gym.make_vec`` id).
+
+    :param venv: an :class:`~rvas_gym.envs.vector.RVASVectorEnv` (or any Gymnasium ``VectorEnv``
+        with ``SAME_STEP`` autoreset).
+    :param info_keys: scalar info entries passed on to SB3 each step.
+    """
+
+    def __init__(self, venv: gym.vector.VectorEnv, info_keys: Sequence[str] = DEFAULT_INFO_KEYS):
+        from gymnasium.vector import AutoresetMode
+
+        if venv.metadata.get("autoreset_mode") != AutoresetMode.SAME_STEP:
+            raise ValueError("SB3VecEnv needs a vector env with SAME_STEP autoreset (SB3's convention)")
+        self.venv = venv
+        self.info_keys = tuple(info_keys)
+        self._seeds: list[int | None] = [None] * venv.num_envs
+        self._actions = None
+        super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+
+    def reset(self):
+        seeds = self._seeds
+        obs, _ = self.venv.reset(seed=None if all(s is None for s in seeds) else seeds)
+        self._seeds = [None] * self.num_envs
+        self._reset_infos = [{} for _ in range(self.num_envs)]
+        return obs
+
+    def seed(self, seed: int | None = None):
+        self._seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
+        return self._seeds
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self):
+        obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
+        dones = terminated | truncated
+        return obs, rewards.astype(np.float32), dones, _info_list(infos, self.num_envs, self.info_keys)
+
+    def close(self) -> None:
+        self.venv.close()
+
+    # attributes of the sub-environments (SB3's VecEnv interface)
+    def _targets(self, indices):
+        envs = getattr(self.venv, "envs", None)
+        if envs is None:
+            raise AttributeError("the wrapped vector env exposes no sub-environments")
+        return [envs[i] for i in self._get_indices(indices)]
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(e, attr_name) for e in self._targets(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        for e in self._targets(indices):
+            setattr(e, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        return [getattr(e, method_name)(*method_args, **method_kwargs) for e in self._targets(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+
+def _worker(remote, env_id: str, num_envs: int, kwargs: dict, info_keys: tuple) -> None:
+    import rvas_gym  # noqa: F401  (registers the ids in a fresh interpreter)
+
+    try:
+        venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+    except BaseException as e:  # noqa: BLE001 - reported to the parent
+        remote.send(("error", repr(e)))
+        remote.close()
+        return
+    remote.send(("ok", None))
+    try:
+        while True:
+            cmd, data = remote.recv()
+            if cmd == "step":
+                obs, rew, term, trunc, infos = venv.step(data)
+                remote.send((obs, rew, term | trunc, _info_list(infos, num_envs, info_keys)))
+            elif cmd == "reset":
+                obs, _ = venv.reset(seed=data)
+                remote.send(obs)
+            elif cmd == "close":
+                break
+    except (EOFError, KeyboardInterrupt):
+        pass
+    finally:
+        venv.close()
+        remote.close()
+
+
+class SubprocSB3VecEnv(VecEnv):
+    """Several :class:`~rvas_gym.envs.vector.RVASVectorEnv`, one per process, as one SB3 ``VecEnv``
+    (the sub-environments in process order). Processes start with ``spawn`` (a fresh interpreter:
+    PyBullet and torch threads stay out of each other's way).
+
+    :param env_id: a registered id.
+    :param num_envs: sub-environments in all; split evenly over ``num_processes``.
+    :param num_processes: worker processes (use the cores you have).
+    :param kwargs: ``gym.make`` keyword arguments for every sub-environment.
+    """
+
+    def __init__(self, env_id: str, num_envs: int, num_processes: int = 2, info_keys=DEFAULT_INFO_KEYS, **kwargs):
+        if not (isinstance(num_processes, int) and num_processes >= 1 and num_envs % num_processes == 0):
+            raise ValueError(f"num_envs={num_envs} must split evenly over num_processes={num_processes}")
+        self.per = num_envs // num_processes
+        probe = gym.make(env_id, **kwargs)  # validates the arguments here, and gives the spaces
+        obs_space, act_space = probe.observation_space, probe.action_space
+        probe.close()
+        ctx = mp.get_context("spawn")
+        self.remotes, self.processes = [], []
+        for _ in range(num_processes):
+            parent, child = ctx.Pipe()
+            p = ctx.Process(target=_worker, args=(child, env_id, self.per, kwargs, tuple(info_keys)), daemon=True)
+            p.start()
+            child.close()
+            self.remotes.append(parent)
+            self.processes.append(p)
+        for r in self.remotes:
+            status, err = r.recv()
+            if status != "ok":
+                self.close()
+                raise RuntimeError(f"a worker could not build its vector env: {err}")
+        self._seeds: list[int | None] = [None] * num_envs
+        self._closed = False
+        super().__init__(num_envs, obs_space, act_space)
+
+    def reset(self):
+        for k, r in enumerate(self.remotes):
+            seeds = self._seeds[k * self.per:(k + 1) * self.per]
+            r.send(("reset", None if all(s is None for s in seeds) else seeds))
+        self._seeds = [None] * self.num_envs
+        self._reset_infos = [{} for _ in range(self.num_envs)]
+        return self._stack([r.recv() for r in self.remotes])
+
+    def seed(self, seed: int | None = None):
+        self._seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
+        return self._seeds
+
+    def step_async(self, actions: np.ndarray) -> None:
+        for k, r in enumerate(self.remotes):
+            r.send(("step", actions[k * self.per:(k + 1) * self.per]))
+
+    def step_wait(self):
+        results = [r.recv() for r in self.remotes]
+        obs = self._stack([o for o, _, _, _ in results])
+        rew = np.concatenate([x for _, x, _, _ in results]).astype(np.float32)
+        dones = np.concatenate([d for _, _, d, _ in results])
+        infos = [i for _, _, _, inf in results for i in inf]
+        return obs, rew, dones, infos
+
+    @staticmethod
+    def _stack(parts):
+        if isinstance(parts[0], dict):
+            return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        return np.concatenate(parts)
+
+    def close(self) -> None:
+        if getattr(self, "_closed", True) and not getattr(self, "processes", None):
+            return
+        for r in self.remotes:
+            try:
+                r.send(("close", None))
+            except (BrokenPipeError, EOFError, OSError):
+                pass
+        for p in self.processes:
+            p.join(timeout=10)
+            if p.is_alive():
+                p.terminate()
+        self.processes = []
+        self._closed = True
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        if attr_name == "render_mode":  # asked by SB3's VecEnv; the vector envs render nothing
+            return [None for _ in self._get_indices(indices)]
+        raise AttributeError("SubprocSB3VecEnv keeps its sub-environments in other processes")
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        raise AttributeError("SubprocSB3VecEnv keeps its sub-environments in other processes")
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        raise AttributeError("SubprocSB3VecEnv keeps its sub-environments in other processes")
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+
+def make_sb3_vec_env(env_id: str = "RVAS-v0", num_envs: int = 8, num_processes: int = 1, **kwargs) -> VecEnv:
+    """An SB3 ``VecEnv`` of ``num_envs`` sub-environments of ``env_id``: one vector env in this
+    process (``num_processes=1``) or ``num_processes`` of them in worker processes."""
+    if num_processes == 1:
+        return SB3VecEnv(gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs))
+    return SubprocSB3VecEnv(env_id, num_envs, num_processes, **kwargs)

@@ -1,0 +1,139 @@
+"""The vector environment: N vehicles in one PyBullet client, each the single env of its seed;
+Gymnasium's vector semantics; bad input; SB3 on it."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rvas_gym  # noqa: F401
+from rvas_gym import _IDS
+from rvas_gym.envs import RVASVectorEnv
+
+SMALL = {"kind": "rough", "size": (60.0, 16.0), "resolution": 0.2, "params": {"amplitude": 0.05}}
+
+
+@pytest.mark.parametrize("env_id", list(_IDS))
+def test_make_vec_gives_the_vector_env_for_every_id(env_id):
+    venv = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", terrain=SMALL)
+    try:
+        assert isinstance(venv.unwrapped, RVASVectorEnv) and venv.num_envs == 2
+        assert venv.single_observation_space.shape == (63,) and venv.observation_space.shape == (2, 63)
+        assert venv.unwrapped.max_episode_steps == gym.spec(env_id).max_episode_steps
+        obs, info = venv.reset(seed=0)
+        assert obs.shape == (2, 63) and venv.observation_space.contains(obs)
+        obs, r, term, trunc, info = venv.step(np.zeros((2, 6), np.float32))
+        assert r.shape == term.shape == trunc.shape == (2,)
+        assert info["reward_speed"].shape == (2,) and info["_reward_speed"].all()
+    finally:
+        venv.close()
+
+
+def test_each_sub_environment_is_the_single_env_of_its_seed():
+    """Sub-environment i reset with seed s + i follows gym.make(id) reset with s + i: the same first
+    observation, and positions and rewards equal to rounding over 200 random-action steps (Bullet
+    solves each vehicle as its own island; what differs is rounding in its batched solver, 3e-14 m
+    after 300 steps when measured; 1e-9 m bounds that with margin, while a real difference, a
+    substep's motion, is 1e-3 m)."""
+    n, seed = 3, 50
+    venv = gym.make_vec("RVAS-v0", num_envs=n, vectorization_mode="vector_entry_point", terrain=SMALL)
+    singles = [gym.make("RVAS-v0", terrain=SMALL) for _ in range(n)]
+    try:
+        obs, _ = venv.reset(seed=seed)
+        for i, s in enumerate(singles):
+            np.testing.assert_array_equal(obs[i], s.reset(seed=seed + i)[0])
+        rng = np.random.default_rng(0)
+        for _ in range(200):
+            a = rng.uniform(-1, 1, (n, 6)).astype(np.float32)
+            _, rewards, _, _, info = venv.step(a)
+            for i, s in enumerate(singles):
+                _, r, _, _, si = s.step(a[i])
+                np.testing.assert_allclose(info["truth"]["position"][i], si["truth"]["position"], rtol=0, atol=1e-9)
+                assert rewards[i] == pytest.approx(r, abs=1e-9)
+    finally:
+        venv.close()
+        for s in singles:
+            s.close()
+
+
+def test_same_step_autoreset_hands_back_the_final_observation():
+    venv = RVASVectorEnv(num_envs=2, max_episode_steps=5, terrain=SMALL)
+    try:
+        venv.reset(seed=1)
+        for k in range(5):
+            obs, _, term, trunc, info = venv.step(np.zeros((2, 6), np.float32))
+        assert trunc.all() and not term.any() and info["_final_obs"].all()
+        assert all(e.steps == 0 for e in venv.envs)  # already reset: obs is the new episode's first
+        assert not np.array_equal(info["final_obs"][0], obs[0])
+        assert info["final_info"]["step"].tolist() == [5, 5]
+        _, _, _, trunc, info = venv.step(np.zeros((2, 6), np.float32))
+        assert not trunc.any() and "final_obs" not in info
+    finally:
+        venv.close()
+
+
+def test_reset_mask_resets_only_the_masked_sub_environments():
+    venv = RVASVectorEnv(num_envs=3, terrain=SMALL)
+    try:
+        venv.reset(seed=2)
+        for _ in range(10):
+            venv.step(np.full((3, 6), 0.5, np.float32))
+        before = [e.world.truth().position.copy() for e in venv.envs]
+        venv.reset(seed=[None, 7, None], options={"reset_mask": np.array([False, True, False])})
+        assert [e.steps for e in venv.envs] == [10, 0, 10]
+        after = [e.world.truth().position for e in venv.envs]
+        np.testing.assert_array_equal(after[0], before[0])
+        np.testing.assert_array_equal(after[2], before[2])
+        assert not np.allclose(after[1], before[1])
+    finally:
+        venv.close()
+
+
+def test_bad_actions_name_the_sub_environment_and_move_nothing():
+    venv = RVASVectorEnv(num_envs=3, terrain=SMALL)
+    try:
+        venv.reset(seed=3)
+        venv.step(np.full((3, 6), 0.5, np.float32))
+        before = [(e.steps, e.world.truth().position.copy(), e.world.time) for e in venv.envs]
+        a = np.full((3, 6), 0.5, np.float32)
+        a[1, 4] = np.nan
+        with pytest.raises(ValueError, match="sub-environment 1"):
+            venv.step(a)
+        with pytest.raises(ValueError, match=r"shape \(3, 6\)"):
+            venv.step(np.zeros((2, 6), np.float32))
+        for e, (steps, pos, t) in zip(venv.envs, before):
+            assert e.steps == steps and e.world.time == t
+            np.testing.assert_array_equal(e.world.truth().position, pos)
+    finally:
+        venv.close()
+    with pytest.raises(ValueError, match="num_envs"):
+        RVASVectorEnv(num_envs=17)
+    with pytest.raises(ValueError, match="renders nothing"):
+        RVASVectorEnv(num_envs=2, render_mode="rgb_array")
+    with pytest.raises(TypeError, match="valid"):
+        RVASVectorEnv(num_envs=2, turbo=True)
+
+
+def test_sb3_trains_on_the_vector_env_and_sees_episode_ends():
+    pytest.importorskip("stable_baselines3", reason="the SB3 adapter needs the train extra")
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from rvas_gym.envs import SB3VecEnv
+
+    torch.set_num_threads(1)
+    venv = SB3VecEnv(RVASVectorEnv(num_envs=2, max_episode_steps=20, terrain=SMALL))
+    try:
+        obs = venv.reset()
+        assert obs.shape == (2, 63)
+        for k in range(20):
+            venv.step_async(np.zeros((2, 6), np.float32))
+            obs, rew, dones, infos = venv.step_wait()
+        assert dones.all() and all(i["TimeLimit.truncated"] for i in infos)
+        assert infos[0]["terminal_observation"].shape == (63,) and "reward_speed" in infos[0]
+        model = PPO("MlpPolicy", VecMonitor(venv), n_steps=20, batch_size=40, n_epochs=1, device="cpu",
+                    policy_kwargs={"net_arch": [16]})
+        model.learn(80)
+        assert model.num_timesteps >= 80 and len(model.ep_info_buffer) >= 2
+    finally:
+        venv.close()
