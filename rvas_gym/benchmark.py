@@ -307,7 +307,128 @@ def suite_soak(seconds: float = 600.0, kernel: str = "auto", **_) -> dict:
     return rows
 
 
-SUITES = {"physics": suite_physics, "estimator": suite_estimator, "env": suite_env, "soak": suite_soak}
+def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", steps: int = 100,
+                 sizes: tuple[int, ...] = (1, 4, 16)) -> dict:
+    """The vector env's time per environment step at N vehicles, against the bare PyBullet floor of
+    the same steps (their recorded hot-loop calls replayed back to back), and the single env's, in
+    one run. ``time_per_floor`` is what the training-grade goal bounds (1.3 at N = 16)."""
+    import gymnasium as gym
+
+    import rvas_gym  # noqa: F401
+    from rvas_gym.envs.vector import RVASVectorEnv
+
+    out: dict = {}
+    # the single env, measured the same way
+    env = gym.make("RVAS-v0", kernel=kernel)
+    try:
+        env.reset(seed=0)
+        a = np.full(6, 0.3, np.float32)
+        def run(n):
+            for _ in range(n):
+                _, _, term, trunc, _ = env.step(a)
+                if term or trunc:
+                    env.reset()
+
+        run(20)
+        times, floors = [], []
+        for _ in range(repeats):
+            rec = _Recorder()
+            world_mod.pb = rec
+            try:
+                run(steps)
+            finally:
+                world_mod.pb = pb
+            floors.append(_replay(rec.calls) / steps)
+            t0 = time.perf_counter()
+            run(steps)
+            times.append((time.perf_counter() - t0) / steps)
+        t, f = float(np.median(times)), float(np.median(floors))
+        out["single"] = {"kernel": env.unwrapped.world.kernel, "ms_per_env_step": t * 1e3,
+                         "floor_ms_per_env_step": f * 1e3, "time_per_floor": t / f, "env_steps_per_s": 1.0 / t}
+    finally:
+        env.close()
+    for n in sizes:
+        venv = RVASVectorEnv(num_envs=n, kernel=kernel)
+        try:
+            venv.reset(seed=0)
+            a = np.full((n, 6), 0.3, np.float32)
+            for _ in range(20):
+                venv.step(a)
+            times, floors = [], []
+            for _ in range(repeats):
+                rec = _Recorder()
+                world_mod.pb = rec
+                try:
+                    for _ in range(steps):
+                        venv.step(a)
+                finally:
+                    world_mod.pb = pb
+                floors.append(_replay(rec.calls) / (steps * n))
+                t0 = time.perf_counter()
+                for _ in range(steps):
+                    venv.step(a)
+                times.append((time.perf_counter() - t0) / (steps * n))
+            t, f = float(np.median(times)), float(np.median(floors))
+            out[f"N={n}"] = {"ms_per_env_step": t * 1e3, "floor_ms_per_env_step": f * 1e3, "time_per_floor": t / f,
+                             "env_steps_per_s": 1.0 / t}
+        finally:
+            venv.close()
+    return out
+
+
+def suite_resets(repeats: int = 1, substeps: int = 0, kernel: str = "auto", resets: int = 1000,
+                 early: int = 50) -> dict:
+    """Reset cost and memory: per id, the mean reset time against an episode's wall time (its
+    steps at the measured step time); for RVAS-Traction-v0 (three terrain kinds drawn per episode)
+    the resident memory after ``early`` and after ``resets`` resets."""
+    import gymnasium as gym
+
+    import rvas_gym  # noqa: F401
+    from rvas_gym import _IDS
+
+    def rss_mb() -> float:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * 4096 / 2**20
+
+    out: dict = {}
+    for env_id, (_, max_steps) in _IDS.items():
+        env = gym.make(env_id, kernel=kernel)
+        try:
+            env.reset(seed=0)
+            t0 = time.perf_counter()
+            for k in range(10):
+                env.reset(seed=1 + k)
+            reset_s = (time.perf_counter() - t0) / 10
+            a = np.full(6, 0.3, np.float32)
+            t0 = time.perf_counter()
+            for _ in range(200):
+                _, _, term, trunc, _ = env.step(a)
+                if term or trunc:
+                    env.reset()
+            step_s = (time.perf_counter() - t0) / 200
+            episode_s = max_steps * step_s
+            out[env_id] = {"reset_s": reset_s, "episode_s": episode_s, "reset_share": reset_s / (reset_s + episode_s)}
+        finally:
+            env.close()
+    env = gym.make("RVAS-Traction-v0", kernel=kernel)
+    try:
+        for k in range(early):
+            env.reset(seed=k)
+        after_early = rss_mb()
+        kinds: dict[str, int] = {}
+        for k in range(early, resets):
+            env.reset(seed=k)
+            kind = env.unwrapped.world.terrain.spec.kind
+            kinds[kind] = kinds.get(kind, 0) + 1
+        out["memory"] = {"resets": resets, "rss_after_early_mb": after_early, "rss_after_all_mb": rss_mb(),
+                         "growth_mb": rss_mb() - after_early, "kinds": kinds}
+    finally:
+        env.close()
+    return out
+
+
+SUITES = {"physics": suite_physics, "estimator": suite_estimator, "env": suite_env, "soak": suite_soak,
+          "vector": suite_vector, "resets": suite_resets}
 
 
 def _print(res: dict, indent: str) -> None:
@@ -322,8 +443,9 @@ def _print(res: dict, indent: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(
         "rvas-gym benchmark suites: physics (substep rate against the bare PyBullet floor), estimator "
-        "(accuracy against ground truth), env (RVAS-v0 steps per second), soak (long runs; not in the "
-        "default run). Timings are medians on a shared machine: compare ratios within one run."))
+        "(accuracy against ground truth), env (RVAS-v0 steps per second), vector (the vector env against its "
+        "floor at N = 1, 4, 16), resets (reset share of an episode, memory over 1,000 resets) and soak (long "
+        "runs); the last two are not in the default run. Timings are medians on a shared machine: compare ratios within one run."))
     ap.add_argument("--suite", choices=sorted(SUITES), action="append", help="suite to run (repeatable; default all)")
     ap.add_argument("--json", type=Path, help="write results to this JSON file")
     ap.add_argument("--repeats", type=int, default=5, help="timed repetitions (median reported)")
@@ -334,7 +456,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.repeats < 1 or args.substeps < 10:
         ap.error("--repeats must be >= 1 and --substeps >= 10")
-    suites = args.suite or sorted(set(SUITES) - {"soak"})
+    suites = args.suite or sorted(set(SUITES) - {"soak", "resets"})
     results = {}
     for name in suites:
         print(f"== {name}", flush=True)

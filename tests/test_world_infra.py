@@ -224,3 +224,37 @@ def test_the_wheel_installs_only_the_rvas_gym_package(tmp_path):
     (wheel,) = tmp_path.glob("rvas_gym-*.whl")
     tops = {name.split("/")[0] for name in zipfile.ZipFile(wheel).namelist()}
     assert {t for t in tops if not t.endswith(".dist-info")} == {"rvas_gym"}
+
+
+@pytest.mark.parametrize("slot", [0, 15])
+def test_a_shared_client_world_is_its_own_world_in_every_slot(slot):
+    """A world on a shared client, restored from a settled world of its own, follows that world
+    to rounding while a second vehicle in another slot stands at the same place (they pass
+    through each other); and its chassis lands on its own collision patch when dropped upside
+    down (the slot's collision bits work, bit 31 included)."""
+    from rvas_gym.sim.world import new_client, step_shared
+
+    with World("rvas", ROUGH, seed=1) as own:
+        client = new_client(own.physics_dt)
+        try:
+            ours = World("rvas", ROUGH, seed=2, client=client, slot=slot)
+            other = World("rvas", ROUGH, seed=2, client=client, slot=(slot + 1) % 16)
+            ours.restore(own.snapshot())
+            other.restore(own.snapshot())
+            for _ in range(50):
+                (a,), (b,) = step_shared([ours, other], [[0.6] * 6, [-0.6] * 6], 1)
+                ref = own.step([0.6] * 6)
+            np.testing.assert_allclose(a.position, ref.position, rtol=0, atol=1e-12)
+            assert b.position[0] < ref.position[0] - 1.0  # the other went its own way, through ours
+            with pytest.raises(RuntimeError, match="shares its PyBullet client"):
+                ours.step([0.0] * 6)
+            x, y, z = a.position
+            client.resetBasePositionAndOrientation(ours.body, [x, y, z + 0.4], client.getQuaternionFromEuler([math.pi, 0, 0]))
+            client.resetBaseVelocity(ours.body, [0, 0, 0], [0, 0, 0])
+            for _ in range(50):
+                (a,), _ = step_shared([ours, other], [[0.0] * 6, [0.0] * 6], 1)
+            ground = float(_triangulated_heights(ours.terrain, a.position[0], a.position[1]))
+            assert a.position[2] > ground  # resting on its chassis, not fallen through the patch
+            ours.close(), other.close()
+        finally:
+            client.disconnect()

@@ -75,6 +75,10 @@ from rvas_gym.vehicle import GRAVITY, N_WHEELS, WHEEL_NAMES, VehicleParams, get_
 _QUARTER_TURN = (0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5))  # +90 degrees about z
 
 
+def _signed32(v: int) -> int:
+    return v - (1 << 32) if v >= 1 << 31 else v
+
+
 def new_client(physics_dt: float, gui: bool = False) -> bullet_client.BulletClient:
     """A PyBullet client set up as every world needs it: gravity, a fixed step of ``physics_dt``
     with no substeps, deterministic pair ordering; PyBullet's connection banner silenced."""
@@ -232,7 +236,8 @@ class World:
             raise ValueError(f"slot must be an integer in [0, 16), got {slot!r}")
         if client is not None and gui:
             raise ValueError("a world on a shared client cannot open its own GUI")
-        self._vehicle_group, self._terrain_group = 1 << (2 * int(slot)), 1 << (2 * int(slot) + 1)
+        # two of the 32 collision-filter bits per slot (as signed C ints: bit 31 is negative)
+        self._vehicle_group, self._terrain_group = (_signed32(1 << (2 * int(slot) + k)) for k in (0, 1))
         self._owns_client = client is None
         self._client: bullet_client.BulletClient | None = client
         self._closed = False
