@@ -323,3 +323,18 @@ def test_truth_and_estimate_share_their_common_fields_by_construction():
 
     assert {f.name for f in dataclasses.fields(TruthState)} == set(COMMON_FIELDS) | truth_only
     assert {f.name for f in dataclasses.fields(EstimatedState)} == set(COMMON_FIELDS) | est_only
+
+
+def test_minimal_info_leaves_out_the_state_dicts_and_nothing_else():
+    full = gym.make("RVAS-v0", terrain=SMALL)
+    lean = gym.make("RVAS-v0", terrain=SMALL, info_level="minimal")
+    try:
+        full.reset(seed=0), lean.reset(seed=0)
+        a = np.full(6, 0.4, np.float32)
+        _, r_full, _, _, i_full = full.step(a)
+        _, r_lean, _, _, i_lean = lean.step(a)
+        assert set(i_full) - set(i_lean) == {"truth", "estimate"} and r_full == r_lean
+    finally:
+        full.close(), lean.close()
+    with pytest.raises(ValueError, match="info_level"):
+        gym.make("RVAS-v0", info_level="some")

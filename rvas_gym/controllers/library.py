@@ -33,6 +33,8 @@ class Controller:
         u = env.unwrapped
         if u.obs_mode == "raw_sensors" and not kwargs.get("oracle", False):
             raise ValueError(f"{cls.__name__} needs obs_mode 'estimated' or 'ground_truth' (it reads the estimates)")
+        if kwargs.get("oracle", False) and getattr(u, "info_level", "full") != "full":
+            raise ValueError(f"{cls.__name__}(oracle=True) reads info['truth']: use info_level='full'")
         if u.action_mode != "torque":
             raise ValueError(f"{cls.__name__} outputs torque commands: use action_mode='torque'")
         return cls(u.params, u.dt, **kwargs)

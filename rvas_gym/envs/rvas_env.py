@@ -38,6 +38,7 @@ _DEFAULTS: dict[str, Any] = {
     "reward_weights": None,
     "reward_terms": None,
     "only_positive_rewards": True,
+    "info_level": "full",
     "kernel": "auto",
 }
 
@@ -195,6 +196,7 @@ class RVASEnv(gym.Env):
     | ``reward_weights`` | ``None`` | ``{term: weight}`` overriding ``REWARD_WEIGHTS`` (see Rewards) |
     | ``reward_terms`` | ``None`` | ``{name: fn}`` extra reward terms (see Rewards) |
     | ``only_positive_rewards`` | ``True`` | clip the running reward at 0 (see Rewards) |
+    | ``info_level`` | ``"full"`` | ``"minimal"`` leaves ``truth`` and ``estimate`` out of ``info`` (what training needs, cheaper) |
     | ``kernel`` | ``"auto"`` | the physics substep's arithmetic: ``"c"``, ``"python"`` or ``"auto"`` (C if built, else Python with a warning) |
 
     Unknown arguments raise ``TypeError`` listing the valid ones; a bad value raises ``ValueError``
@@ -235,6 +237,9 @@ class RVASEnv(gym.Env):
         if not isinstance(cfg["only_positive_rewards"], (bool, np.bool_)):
             raise ValueError(f"only_positive_rewards must be True or False, got {cfg['only_positive_rewards']!r}")
         self.only_positive_rewards = bool(cfg["only_positive_rewards"])
+        if cfg["info_level"] not in ("full", "minimal"):
+            raise ValueError(f"info_level must be 'full' or 'minimal', got {cfg['info_level']!r}")
+        self.info_level = cfg["info_level"]
         paid_to_quit = sorted(k for k in task_mod.TERMINATION_TERMS if self.reward_weights[k] < 0)
         if paid_to_quit:
             raise ValueError(f"negative weights on termination terms {paid_to_quit} would pay a policy for "
@@ -463,8 +468,9 @@ class RVASEnv(gym.Env):
     def _info(self, command, terms, clipped) -> dict:
         info = {f"reward_{k}": v for k, v in terms.items()}
         info["drive_power"] = task_mod.drive_power(self._truth.motor_torque, self._truth.wheel_rate)
-        info["truth"] = self._truth.as_dict()
-        info["estimate"] = self._est.as_dict()
+        if self.info_level == "full":
+            info["truth"] = self._truth.as_dict()
+            info["estimate"] = self._est.as_dict()
         info["command"] = command
         info["clipped_actions"] = clipped
         info["step"] = self.steps

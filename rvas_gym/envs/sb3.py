@@ -247,7 +247,9 @@ class SubprocSB3VecEnv(VecEnv):
 
 def make_sb3_vec_env(env_id: str = "RVAS-v0", num_envs: int = 8, num_processes: int = 1, **kwargs) -> VecEnv:
     """An SB3 ``VecEnv`` of ``num_envs`` sub-environments of ``env_id``: one vector env in this
-    process (``num_processes=1``) or ``num_processes`` of them in worker processes."""
+    process (``num_processes=1``) or ``num_processes`` of them in worker processes. ``kwargs`` go to
+    every sub-environment (``info_level="minimal"`` unless given: SB3 reads no truth dicts)."""
+    kwargs.setdefault("info_level", "minimal")  # SB3 reads no truth or estimate dicts
     if num_processes == 1:
         return SB3VecEnv(gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs))
     return SubprocSB3VecEnv(env_id, num_envs, num_processes, **kwargs)
