@@ -427,8 +427,21 @@ def suite_resets(repeats: int = 1, substeps: int = 0, kernel: str = "auto", rese
     return out
 
 
+def suite_reliability(repeats: int = 1, substeps: int = 0, kernel: str = "auto", episodes: int = 1000,
+                      steps: int = 100) -> dict:
+    """:func:`rvas_gym.soak.reliability`: ``episodes`` random-action episodes of ``steps`` steps over
+    every terrain kind and both vehicles, single and vector, with the counts of bad ones."""
+    from rvas_gym.soak import reliability
+
+    t0 = time.perf_counter()
+    res = reliability(episodes=episodes, steps=steps)
+    res["wall_s"] = time.perf_counter() - t0
+    res["examples"] = [" ".join(map(str, e)) for e in res["examples"]]
+    return res
+
+
 SUITES = {"physics": suite_physics, "estimator": suite_estimator, "env": suite_env, "soak": suite_soak,
-          "vector": suite_vector, "resets": suite_resets}
+          "vector": suite_vector, "resets": suite_resets, "reliability": suite_reliability}
 
 
 def _print(res: dict, indent: str) -> None:
@@ -445,7 +458,7 @@ def main(argv: list[str] | None = None) -> int:
         "rvas-gym benchmark suites: physics (substep rate against the bare PyBullet floor), estimator "
         "(accuracy against ground truth), env (RVAS-v0 steps per second), vector (the vector env against its "
         "floor at N = 1, 4, 16), resets (reset share of an episode, memory over 1,000 resets) and soak (long "
-        "runs); the last two are not in the default run. Timings are medians on a shared machine: compare ratios within one run."))
+        "runs), reliability (1,000 random episodes); the last three are not in the default run. Timings are medians on a shared machine: compare ratios within one run."))
     ap.add_argument("--suite", choices=sorted(SUITES), action="append", help="suite to run (repeatable; default all)")
     ap.add_argument("--json", type=Path, help="write results to this JSON file")
     ap.add_argument("--repeats", type=int, default=5, help="timed repetitions (median reported)")
@@ -456,7 +469,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.repeats < 1 or args.substeps < 10:
         ap.error("--repeats must be >= 1 and --substeps >= 10")
-    suites = args.suite or sorted(set(SUITES) - {"soak", "resets"})
+    suites = args.suite or sorted(set(SUITES) - {"soak", "resets", "reliability"})
     results = {}
     for name in suites:
         print(f"== {name}", flush=True)

@@ -7,6 +7,10 @@ ground truth; energy appearing from nowhere (with zero torque the chassis's kine
 energy may only fall: motors off, every tire force dissipative); tires pressed beyond reason into the
 ground; memory that grows. ``rvas-benchmark --suite soak`` runs it over every registered id,
 both vehicles and the three commands.
+
+:func:`reliability` runs many short random-action episodes over every terrain kind and both
+vehicles, in single and in vector environments, and counts the episodes with a non-finite value or
+a body beyond physical bounds (:func:`out_of_bounds`); ``rvas-benchmark --suite reliability``.
 """
 
 from __future__ import annotations
@@ -103,3 +107,106 @@ def soak(env_id: str, vehicle: str = "rvas", command: str = "random", seconds: f
         }
     finally:
         env.close()
+
+
+KINDS = ("flat", "rough", "offroad", "split_mu", "slope", "steps")
+
+
+def out_of_bounds(truth: dict, params, terrain) -> list[str]:
+    """What in a truth record (``info["truth"]``) lies beyond physical bounds: the c.g. off the
+    terrain's extent by more than a vehicle length, or more than 5 m (times the vehicle's scale)
+    above its highest point or 1 m below its lowest; a speed above three times the top ground
+    speed; a wheel spinning faster than three times the top speed; a tire force above twenty
+    times the static wheel load."""
+    bad = []
+    x, y, z = np.asarray(truth["position"], float)
+    x0, x1, y0, y1 = terrain.extent
+    m = params.body_size[0]
+    s = params.terrain_scale
+    if not (x0 - m <= x <= x1 + m and y0 - m <= y <= y1 + m):
+        bad.append("position")
+    if not (float(terrain.heights.min()) - 1.0 * s <= z <= float(terrain.heights.max()) + 5.0 * s):
+        bad.append("height")
+    if np.linalg.norm(truth["velocity"]) > 3.0 * params.top_ground_speed:
+        bad.append("speed")
+    if np.max(np.abs(truth["omega"])) > 3.0 * params.top_speed:
+        bad.append("wheel speed")
+    f = np.hypot(np.hypot(truth["longitudinal_force"], truth["lateral_force"]), truth["vertical_force"])
+    if np.max(f) > 20.0 * params.mean_static_load:
+        bad.append("tire force")
+    return bad
+
+
+def reliability(episodes: int = 1000, steps: int = 100, seed: int = 0, num_envs: int = 8) -> dict:
+    """Random-action episodes of ``steps`` steps over every terrain kind and both vehicles, half in
+    single environments and half in vector environments of ``num_envs``; counts episodes with any
+    non-finite observation, reward or info value and episodes with a body beyond
+    :func:`out_of_bounds`.
+
+    :returns: ``episodes``, ``steps``, ``non_finite_episodes``, ``out_of_bounds_episodes`` and the
+        first few offending ``(mode, vehicle, kind, seed, what)``.
+    """
+    from rvas_gym.envs.vector import RVASVectorEnv
+
+    rng = np.random.default_rng(seed)
+    combos = [(v, k) for v in ("rvas", "prototype") for k in KINDS]
+    counts = {"episodes": 0, "steps": 0, "non_finite_episodes": 0, "out_of_bounds_episodes": 0, "examples": []}
+
+    def record(mode, vehicle, kind, ep_seed, nonfinite, oob):
+        counts["episodes"] += 1
+        counts["non_finite_episodes"] += int(nonfinite > 0)
+        counts["out_of_bounds_episodes"] += int(bool(oob))
+        if (nonfinite or oob) and len(counts["examples"]) < 10:
+            counts["examples"].append((mode, vehicle, kind, ep_seed, "non-finite" if nonfinite else ",".join(oob)))
+
+    single_eps = episodes // 2
+    per_combo = max(1, math.ceil(single_eps / len(combos)))
+    for vehicle, kind in combos:
+        env = gym.make("RVAS-v0", vehicle=vehicle, terrain=kind, max_episode_steps=steps)
+        params, ep = env.unwrapped.params, 0
+        try:
+            while ep < per_combo and counts["episodes"] < single_eps:
+                ep_seed = int(rng.integers(2**31))
+                obs, info = env.reset(seed=ep_seed)
+                bad, oob = _finite_count(obs) + _finite_count(info), set()
+                while True:
+                    obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 6).astype(np.float32))
+                    counts["steps"] += 1
+                    bad += _finite_count(obs) + _finite_count(r) + _finite_count(info)
+                    oob.update(out_of_bounds(info["truth"], params, env.unwrapped.world.terrain))
+                    if term or trunc:
+                        break
+                record("single", vehicle, kind, ep_seed, bad, sorted(oob))
+                ep += 1
+        finally:
+            env.close()
+    vector_eps = episodes - counts["episodes"]
+    per_combo = max(1, math.ceil(vector_eps / len(combos)))
+    for vehicle, kind in combos:
+        if counts["episodes"] >= episodes:
+            break
+        venv = RVASVectorEnv(num_envs=num_envs, vehicle=vehicle, terrain=kind, max_episode_steps=steps)
+        params, done = venv.envs[0].params, 0
+        try:
+            ep_seed = int(rng.integers(2**31))
+            obs, info = venv.reset(seed=ep_seed)
+            bad = np.zeros(num_envs, int)
+            oob = [set() for _ in range(num_envs)]
+            while done < per_combo and counts["episodes"] < episodes:
+                terrains = [e.world.terrain for e in venv.envs]  # an ended episode's, before its autoreset
+                obs, r, term, trunc, info = venv.step(rng.uniform(-1, 1, (num_envs, 6)).astype(np.float32))
+                counts["steps"] += num_envs
+                for i in range(num_envs):
+                    bad[i] += _finite_count(obs[i]) + _finite_count(r[i])
+                    ended = term[i] or trunc[i]
+                    src = info["final_info"] if ended else info
+                    t = {k: v[i] for k, v in src["truth"].items()}
+                    bad[i] += _finite_count(t)
+                    oob[i].update(out_of_bounds(t, params, terrains[i]))
+                    if ended:
+                        record("vector", vehicle, kind, ep_seed + i, bad[i], sorted(oob[i]))
+                        bad[i], oob[i] = 0, set()
+                        done += 1
+        finally:
+            venv.close()
+    return counts

@@ -210,3 +210,13 @@ def test_soak_is_clean(env_id, vehicle):
         if command == "zero":
             scale = get_vehicle(vehicle).m_total * GRAVITY * get_vehicle(vehicle).R
             assert r["worst_energy_gain_j"] < 1e-3 * scale
+
+
+def test_random_episodes_on_every_kind_and_vehicle_stay_finite_and_in_bounds():
+    """A small run of the reliability benchmark (which runs 1,000): 24 random-action episodes of 30
+    steps over the six terrain kinds and both vehicles, half single, half vector."""
+    from rvas_gym.soak import reliability
+
+    r = reliability(episodes=24, steps=30, num_envs=2)
+    assert r["episodes"] == 24
+    assert r["non_finite_episodes"] == 0 and r["out_of_bounds_episodes"] == 0, r["examples"]
