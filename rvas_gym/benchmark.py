@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from pathlib import Path
 
@@ -56,6 +57,7 @@ import pybullet as pb
 from rvas_gym.sim.terrain import TerrainSpec, generate
 from rvas_gym.sim import world as world_mod
 from rvas_gym.sim.world import World
+from rvas_gym.vehicle import RVAS
 
 
 _RECORDED = ("getLinkStates", "getJointStates", "applyExternalForce", "applyExternalTorque",
@@ -440,8 +442,56 @@ def suite_reliability(repeats: int = 1, substeps: int = 0, kernel: str = "auto",
     return res
 
 
+def _rate_run(physics_hz: float, seconds: float, seed: int, nudge: float = 0.0, kernel: str = "auto"):
+    """A 10 s drive on rough terrain at ``physics_hz`` (50 Hz control): a torque ramp with a weave,
+    the same at every rate; returns per control step the position, slip ratios and F_z."""
+    spec = TerrainSpec("rough", size=(120.0, 30.0), resolution=0.2)
+    with World("rvas", spec, seed=seed, physics_dt=1.0 / physics_hz, control_dt=0.02, kernel=kernel) as w:
+        if nudge:
+            c = w.client
+            pos, orn = c.getBasePositionAndOrientation(w.body)
+            c.resetBasePositionAndOrientation(w.body, [pos[0] + nudge, pos[1], pos[2]], orn)
+        rows = []
+        for k in range(int(round(seconds / 0.02))):
+            t = 0.02 * k
+            base = min(0.6, 0.2 * t)
+            weave = 0.25 * math.sin(0.8 * t)
+            tr = w.step([base - weave, base + weave] * 3)
+            rows.append((tr.position.copy(), tr.slip_ratio.copy(), tr.vertical_force.copy()))
+    return [np.array(x) for x in zip(*rows)]
+
+
+def suite_rates(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seconds: float = 10.0,
+                rates: tuple[float, ...] = (200.0, 250.0, 500.0, 1000.0), reference: float = 2000.0,
+                seed: int = 3) -> dict:
+    """How the physics rate trades accuracy for speed: the same 10 s drive on rough terrain at each
+    rate against a ``reference`` rate, as position error (final and worst), slip-ratio and F_z RMSE,
+    and wall time. The yardstick is the drive's own sensitivity: the reference run again with the
+    chassis nudged 1 um at the start (on rough ground trajectories diverge from any difference)."""
+    ref_t = time.perf_counter()
+    ref = _rate_run(reference, seconds, seed, kernel=kernel)
+    ref_wall = time.perf_counter() - ref_t
+    load = RVAS.mean_static_load
+
+    def compare(run):
+        pos, slip, fz = run
+        d = np.linalg.norm(pos - ref[0], axis=1)
+        return {"position_error_final_m": float(d[-1]), "position_error_max_m": float(d.max()),
+                "slip_rmse": float(np.sqrt(np.mean((slip - ref[1]) ** 2))),
+                "fz_rmse_of_static_load": float(np.sqrt(np.mean((fz - ref[2]) ** 2)) / load)}
+
+    out = {"reference_hz": reference, "reference_wall_s": ref_wall,
+           "distance_m": float(np.linalg.norm(ref[0][-1] - ref[0][0])),
+           "sensitivity (1 um nudge)": compare(_rate_run(reference, seconds, seed, nudge=1e-6, kernel=kernel))}
+    for hz in rates:
+        t0 = time.perf_counter()
+        run = _rate_run(hz, seconds, seed, kernel=kernel)
+        out[f"{hz:g} Hz"] = {**compare(run), "wall_s": time.perf_counter() - t0}
+    return out
+
+
 SUITES = {"physics": suite_physics, "estimator": suite_estimator, "env": suite_env, "soak": suite_soak,
-          "vector": suite_vector, "resets": suite_resets, "reliability": suite_reliability}
+          "vector": suite_vector, "resets": suite_resets, "reliability": suite_reliability, "rates": suite_rates}
 
 
 def _print(res: dict, indent: str) -> None:
@@ -458,7 +508,8 @@ def main(argv: list[str] | None = None) -> int:
         "rvas-gym benchmark suites: physics (substep rate against the bare PyBullet floor), estimator "
         "(accuracy against ground truth), env (RVAS-v0 steps per second), vector (the vector env against its "
         "floor at N = 1, 4, 16), resets (reset share of an episode, memory over 1,000 resets) and soak (long "
-        "runs), reliability (1,000 random episodes); the last three are not in the default run. Timings are medians on a shared machine: compare ratios within one run."))
+        "runs), reliability (1,000 random episodes), rates (physics rate against accuracy); the last four "
+        "are not in the default run. Timings are medians on a shared machine: compare ratios within one run."))
     ap.add_argument("--suite", choices=sorted(SUITES), action="append", help="suite to run (repeatable; default all)")
     ap.add_argument("--json", type=Path, help="write results to this JSON file")
     ap.add_argument("--repeats", type=int, default=5, help="timed repetitions (median reported)")
@@ -469,7 +520,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.repeats < 1 or args.substeps < 10:
         ap.error("--repeats must be >= 1 and --substeps >= 10")
-    suites = args.suite or sorted(set(SUITES) - {"soak", "resets", "reliability"})
+    suites = args.suite or sorted(set(SUITES) - {"soak", "resets", "reliability", "rates"})
     results = {}
     for name in suites:
         print(f"== {name}", flush=True)
