@@ -490,8 +490,34 @@ def suite_rates(repeats: int = 1, substeps: int = 0, kernel: str = "auto", secon
     return out
 
 
+def suite_train(repeats: int = 1, substeps: int = 0, kernel: str = "auto", timesteps: int = 8192,
+                num_envs: int = 16, num_processes: int = 2) -> dict:
+    """SB3 PPO (MlpPolicy, SB3's defaults but ``n_steps`` fitted to the batch) on the vector env
+    through :func:`rvas_gym.envs.make_sb3_vec_env`: environment steps per second including the
+    policy updates, one torch thread in this process."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from rvas_gym.envs import make_sb3_vec_env
+
+    torch.set_num_threads(1)
+    venv = make_sb3_vec_env("RVAS-v0", num_envs=num_envs, num_processes=num_processes, kernel=kernel)
+    try:
+        n_steps = 128
+        model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=256, device="cpu", verbose=0)
+        model.learn(n_steps * num_envs)  # warm-up: one rollout and update
+        t0 = time.perf_counter()
+        model.learn(timesteps, reset_num_timesteps=False)
+        wall = time.perf_counter() - t0
+    finally:
+        venv.close()
+    return {"algo": "PPO", "num_envs": num_envs, "num_processes": num_processes, "timesteps": timesteps,
+            "env_steps_per_s_with_updates": timesteps / wall, "wall_s": wall}
+
+
 SUITES = {"physics": suite_physics, "estimator": suite_estimator, "env": suite_env, "soak": suite_soak,
-          "vector": suite_vector, "resets": suite_resets, "reliability": suite_reliability, "rates": suite_rates}
+          "vector": suite_vector, "resets": suite_resets, "reliability": suite_reliability, "rates": suite_rates,
+          "train": suite_train}
 
 
 def _print(res: dict, indent: str) -> None:
@@ -508,8 +534,8 @@ def main(argv: list[str] | None = None) -> int:
         "rvas-gym benchmark suites: physics (substep rate against the bare PyBullet floor), estimator "
         "(accuracy against ground truth), env (RVAS-v0 steps per second), vector (the vector env against its "
         "floor at N = 1, 4, 16), resets (reset share of an episode, memory over 1,000 resets) and soak (long "
-        "runs), reliability (1,000 random episodes), rates (physics rate against accuracy); the last four "
-        "are not in the default run. Timings are medians on a shared machine: compare ratios within one run."))
+        "runs), reliability (1,000 random episodes), rates (physics rate against accuracy), train (SB3 PPO "
+        "steps per second on the vector env); the last five are not in the default run. Timings are medians on a shared machine: compare ratios within one run."))
     ap.add_argument("--suite", choices=sorted(SUITES), action="append", help="suite to run (repeatable; default all)")
     ap.add_argument("--json", type=Path, help="write results to this JSON file")
     ap.add_argument("--repeats", type=int, default=5, help="timed repetitions (median reported)")
@@ -520,7 +546,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.repeats < 1 or args.substeps < 10:
         ap.error("--repeats must be >= 1 and --substeps >= 10")
-    suites = args.suite or sorted(set(SUITES) - {"soak", "resets", "reliability", "rates"})
+    suites = args.suite or sorted(set(SUITES) - {"soak", "resets", "reliability", "rates", "train"})
     results = {}
     for name in suites:
         print(f"== {name}", flush=True)

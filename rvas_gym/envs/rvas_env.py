@@ -212,6 +212,13 @@ class RVASEnv(gym.Env):
     observation), ``command_applied`` (the one this step was judged by), ``clipped_actions``,
     ``terminated_by`` (``"rollover"``, ``"off_terrain"`` or ``None``), ``step``.
 
+    ## Vector form
+
+    ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point", **kwargs)`` gives
+    :class:`~rvas_gym.envs.vector.RVASVectorEnv`: up to 16 of these in one PyBullet client, each
+    the single env of its seed (to rounding), with ``SAME_STEP`` autoreset;
+    :mod:`rvas_gym.envs.sb3` adapts it to Stable-Baselines3.
+
     ## Version history
 
     - v0: first version.
