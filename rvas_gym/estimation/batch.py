@@ -1,0 +1,651 @@
+"""The six-part estimator of :mod:`rvas_gym.estimation.pipeline`, batched over ``N`` vehicles.
+
+A vector environment simulates ``N`` vehicles at once; running ``N`` :class:`~rvas_gym.estimation.Estimator`
+objects costs ``N`` times a single one's ~0.45 ms a sample, almost all of it NumPy's per-call
+overhead on arrays of six elements. :class:`BatchEstimator` holds the ``N`` vehicles' estimator
+states as arrays with a leading axis of length ``N`` and runs every step of
+:meth:`Estimator.update <rvas_gym.estimation.Estimator.update>` once for all of them, so one call
+for ``N = 16`` costs little more than one for ``N = 1``. All ``N`` vehicles share one vehicle
+model, one sensor configuration and one :class:`~rvas_gym.estimation.EstimatorConfig`.
+
+Usage::
+
+    from rvas_gym.estimation.batch import BatchEstimator, BatchReading
+
+    est = BatchEstimator(n, "rvas", sensors, config)
+    out = est.update(BatchReading.stack(readings), at_rest=mask)   # readings: n SensorReadings
+    out.slip_ratio                                                # (n, 6)
+    out.row(2)                                                    # vehicle 2 as an EstimatedState
+    est.reset(mask)                                               # a new episode for some vehicles
+
+Semantics. Each vehicle's estimate is the one an :class:`Estimator` of its own would give for
+the same readings (equal to rounding: the arithmetic is the same expression for expression, and
+only the order of a few BLAS sums and the last bit of some ``sin``/``atan2`` may differ), every
+branch of the single estimator becoming a per-vehicle mask:
+
+1. **Wheel state** (eq. 14-15): one :class:`~rvas_gym.estimation.kalman.TaylorKalmanFilter` over
+   ``6 N`` channels (channel ``6 i + w`` is vehicle ``i``'s wheel ``w``), Joseph form and NaN
+   skipping as there; a vehicle's first sample after a reset restarts its rows at the measured
+   angle (``measurement="angle"``) or at zero (``"speed"``, which differentiates successive counts
+   and remembers the last finite count per wheel). The arm filters (third order) are a second
+   filter over ``6 N`` channels.
+2. **Longitudinal force** (eq. 16; eq. 26 for the prototype) with the nominal rolling-resistance
+   moment from the previous sample's vertical force, and the motor torque kept as ``T(k-1)``:
+   the motor map for an ideal motor, eq. (24)-(25) from current and PWM duty for a DC motor.
+3. **Velocities** (eq. 3): the complementary attitude filter and the 4-state body-velocity Kalman
+   filter (``[v_x, v_y, b_x, b_y]``, updated by the ground-speed sensor when its sample is finite)
+   as arrays over ``N`` (the filter's 4 x 4 products as stacked matrix products), with the
+   ground-speed low-pass of the motion acceleration per vehicle; then the wheel-centre velocities.
+4. **Slip** (eq. 2), floored at the tire's ``v_eps``.
+5. **Vertical force**: eq. (19) (``vertical_method="arm"``) or eq. (17)-(18) (``"averaged"``, with
+   a window of the last ``vertical_window`` finite deviations per vehicle), floored at 0.
+6. **Lateral force** (eq. 20-23): the cornering-stiffness RLS as ``N`` scalars, a mask choosing
+   the vehicles whose sample updates it (finite, ``|a_y| < 3 m/s^2``, enough slip-angle
+   excitation), then ``F_y = C_alpha alpha``.
+
+No Python loop over the vehicles runs per sample; the parameters (noise variances, gains,
+bounds) are read from a template :class:`Estimator` built with the same arguments, so the two
+cannot drift apart. Cost (measured once, median of 700 calls on a shared 2-core machine, RVAS on
+rough terrain): one :meth:`BatchEstimator.update` 0.67 ms for ``N = 1`` and 0.89 ms for
+``N = 16``, against 0.52 ms for one :meth:`Estimator.update` (8.4 ms for 16 of them). The growth
+with ``N`` is mostly the two Taylor filters' stacked ``n x n`` products; for ``N = 1`` the batch
+is slower than the single estimator, whose attitude filter and RLS are scalar Python arithmetic.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rvas_gym.estimation import forces
+from rvas_gym.estimation.kalman import TaylorKalmanFilter
+from rvas_gym.estimation.pipeline import Estimator, EstimatorConfig
+from rvas_gym.models.tire import slip_angle, slip_ratio
+from rvas_gym.sensors import SensorConfig, SensorReading
+from rvas_gym.state import EstimatedState
+from rvas_gym.vehicle import GRAVITY, DCMotorParams, N_WHEELS, VehicleParams
+
+__all__ = ["BatchReading", "BatchEstimate", "BatchEstimator"]
+
+_WIDTHS = {"encoder_counts": N_WHEELS, "motor_current": N_WHEELS, "accel": 3, "gyro": 3,
+           "arm_angle": N_WHEELS, "ground_speed": 2, "command": N_WHEELS}
+
+
+@dataclass
+class BatchReading:
+    """One sensor sample of ``N`` vehicles: the :class:`~rvas_gym.sensors.SensorReading` fields with
+    a leading axis of length ``N`` (NaN where a sample is missing).
+
+    :ivar time: time stamps, shape ``(N,)``, s.
+    :ivar encoder_counts: wheel encoder counts, ``(N, 6)``.
+    :ivar motor_current: motor currents, A, ``(N, 6)``.
+    :ivar accel: accelerometer specific force in the body frame, m/s^2, ``(N, 3)``.
+    :ivar gyro: gyro rates about the body axes, rad/s, ``(N, 3)``.
+    :ivar arm_angle: arm angles, rad, ``(N, 6)``.
+    :ivar ground_speed: body velocity ``(v_x, v_y)``, m/s, ``(N, 2)``, NaN between its samples.
+    :ivar command: motor commands in force, ``(N, 6)``.
+    """
+
+    time: np.ndarray
+    encoder_counts: np.ndarray
+    motor_current: np.ndarray
+    accel: np.ndarray
+    gyro: np.ndarray
+    arm_angle: np.ndarray
+    ground_speed: np.ndarray
+    command: np.ndarray
+
+    FIELDS = SensorReading.FIELDS
+
+    def __post_init__(self) -> None:
+        self.time = np.asarray(self.time, float).reshape(-1)
+        n = self.time.shape[0]
+        for name, k in _WIDTHS.items():
+            a = np.asarray(getattr(self, name), float)
+            if a.shape != (n, k):
+                raise ValueError(f"BatchReading.{name} must have shape ({n}, {k}), got {a.shape}")
+            setattr(self, name, a)
+
+    def __len__(self) -> int:
+        return self.time.shape[0]
+
+    @classmethod
+    def stack(cls, readings) -> "BatchReading":
+        """Stack a sequence of ``N`` :class:`SensorReading` (vehicle ``i`` the ``i``-th) into one."""
+        readings = list(readings)
+        if not readings:
+            raise ValueError("BatchReading.stack needs at least one SensorReading")
+        return cls(np.array([float(r.time) for r in readings]),
+                   *(np.stack([np.asarray(getattr(r, f), float) for r in readings]) for f in SensorReading.FIELDS))
+
+    def row(self, i: int) -> SensorReading:
+        """Vehicle ``i``'s sample as a :class:`SensorReading` (copies)."""
+        return SensorReading(float(self.time[i]), *(getattr(self, f)[i].copy() for f in SensorReading.FIELDS))
+
+
+@dataclass
+class BatchEstimate:
+    """The estimates of ``N`` vehicles after one sample: every
+    :class:`~rvas_gym.state.EstimatedState` field stacked over the vehicles (same names, units and
+    signs): per-wheel fields ``(N, 6)``, ``rpy``, ``velocity``, ``acceleration`` and
+    ``angular_velocity`` ``(N, 3)``, ``time`` and ``cornering_stiffness`` ``(N,)``, ``low_slip``
+    ``(N,)`` bool, and ``skipped`` a dict of three ``(N,)`` int arrays (``"wheel"``, ``"arm"``,
+    ``"imu"``: missing samples so far per vehicle). :meth:`row` gives one vehicle's
+    :class:`EstimatedState`.
+    """
+
+    time: np.ndarray
+    slip_ratio: np.ndarray
+    slip_angle: np.ndarray
+    longitudinal_force: np.ndarray
+    lateral_force: np.ndarray
+    vertical_force: np.ndarray
+    omega: np.ndarray
+    omega_dot: np.ndarray
+    wheel_angle: np.ndarray
+    wheel_rate: np.ndarray
+    wheel_velocity_x: np.ndarray
+    wheel_velocity_y: np.ndarray
+    arm_angle: np.ndarray
+    arm_rate: np.ndarray
+    motor_torque: np.ndarray
+    rpy: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    angular_velocity: np.ndarray
+    cornering_stiffness: np.ndarray
+    low_slip: np.ndarray
+    skipped: dict
+
+    def __len__(self) -> int:
+        return self.time.shape[0]
+
+    def row(self, i: int) -> EstimatedState:
+        """Vehicle ``i``'s estimate as an :class:`EstimatedState` (copies; scalars as Python
+        ``float``, ``bool`` and ``int`` as :meth:`Estimator.update` returns them)."""
+        arrays = {f.name: np.array(getattr(self, f.name)[i]) for f in dataclasses.fields(EstimatedState)
+                  if f.name not in ("time", "cornering_stiffness", "low_slip", "skipped")}
+        return EstimatedState(time=float(self.time[i]), cornering_stiffness=float(self.cornering_stiffness[i]),
+                              low_slip=bool(self.low_slip[i]),
+                              skipped={k: int(v[i]) for k, v in self.skipped.items()}, **arrays)
+
+
+class BatchEstimator:
+    """The six-part estimator for ``n`` vehicles at once (module docstring).
+
+    :param n: number of vehicles, >= 1.
+    :param vehicle: the vehicle model the estimator assumes (preset name or parameters), shared.
+    :param sensors: the sensors' configuration, shared (default: the vehicle's kit).
+    :param config: :class:`~rvas_gym.estimation.EstimatorConfig`, shared.
+
+    :attr:`params`, :attr:`sensors`, :attr:`config`, :attr:`h` and :attr:`motor` are those an
+    :class:`Estimator` with the same arguments has.
+    """
+
+    def __init__(self, n: int, vehicle: str | VehicleParams = "rvas", sensors: SensorConfig | None = None,
+                 config: EstimatorConfig | None = None):
+        if isinstance(n, bool) or not (isinstance(n, (int, np.integer)) and n >= 1):
+            raise ValueError(f"n must be a positive integer, got {n!r}")
+        self.n = int(n)
+        t = Estimator(vehicle, sensors, config)  # the template: parameters exactly as the single one derives them
+        self.params, self.sensors, self.config, self.h, self.motor = t.params, t.sensors, t.config, t.h, t.motor
+        self._dc = isinstance(self.params.motor, DCMotorParams)
+        cfg, p, m = self.config, self.params, self.n * N_WHEELS
+        self._lsb = 2 * math.pi / self.sensors.counts_per_rev
+        self.wheel_kf = TaylorKalmanFilter(cfg.kalman_order, self.h, t.wheel_kf.q, t.wheel_kf.r, channels=m,
+                                           steady_state=cfg.steady_state, p0=1e2)
+        self._arm_x0 = t.arm_kf.x.copy()          # (6, 3): static angle, at rest
+        self._arm_p0 = t.arm_kf.P[0].copy()       # 1e-2 I
+        self.arm_kf = TaylorKalmanFilter(3, self.h, t.arm_kf.q, t.arm_kf.r, channels=m,
+                                         x0=np.tile(self._arm_x0, (self.n, 1)), p0=self._arm_p0)
+        # attitude filter (AttitudeFilter)
+        self._tau = float(t.attitude.tau)
+        self._k_rest = self.h / (0.1 + self.h)        # AttitudeFilter's k = h / (tau + h) at rest ...
+        self._k_move = self.h / (self._tau + self.h)  # ... and driving
+        # body-velocity filter (BodyVelocityFilter)
+        bv = t.body_velocity
+        self._bv_qv, self._bv_qb, self._bv_r = bv.q_v, bv.q_b, bv.r
+        self._bv_P0 = bv.P.copy()
+        h = self.h
+        self._bv_F0 = np.array([[1.0, 0.0, -h, 0.0], [0.0, 1.0, 0.0, -h], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
+        self._bv_Q = np.diag([bv.q_v, bv.q_v, bv.q_b, bv.q_b])  # the process noise added to P's diagonal
+        # cornering-stiffness RLS (CorneringStiffnessRLS)
+        rls = t.rls
+        self._rls_c0, self._rls_P0, self._rls_Pmax = rls.c, rls.P, rls.P_max
+        self._rls_lo, self._rls_hi = rls.c_bounds
+        self._rls_m, self._rls_lam, self._rls_min = rls.m, rls.lam, rls.min_excitation
+        self._rls_aylim = rls.A_Y_LIMIT
+        # averaged vertical force (AveragedVerticalForce): eq. (18)'s static term, computed as there
+        self._window = t.averaged_fz.window
+        self._fz_static = t.averaged_fz.static
+        self._dev_static = forces.vertical_force_arm(p, p.theta_static, np.zeros(6), np.zeros(6), np.zeros(6),
+                                                     np.array([0.0, 0.0, GRAVITY]), np.zeros(6))
+        self._fz0 = p.static_wheel_loads()
+        self._piv = p.pivot_positions
+        self._accel_fill = np.array([0.0, 0.0, 9.81])
+        self._allocate()
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def _allocate(self) -> None:
+        n = self.n
+        self._started = np.zeros(n, bool)
+        self._last_counts = np.full((n, N_WHEELS), np.nan)   # speed mode: NaN = no count yet
+        self._rpy = np.zeros((n, 3))
+        self._bv_x = np.zeros((n, 4))
+        self._bv_P = np.broadcast_to(self._bv_P0, (n, 4, 4)).copy()
+        self._bv_F = np.broadcast_to(self._bv_F0, (n, 4, 4)).copy()  # the transition; its yaw terms set per sample
+        self.body_velocity_skipped = np.zeros(n, int)
+        self._gs_t = np.full(n, np.nan)                      # time of the last finite ground speed (NaN: none)
+        self._gs_v = np.full((n, 2), np.nan)
+        self._a_motion = np.zeros((n, 2))
+        self._rls_c = np.full(n, self._rls_c0)
+        self._rls_P = np.full(n, self._rls_P0)
+        self.low_slip = np.ones(n, bool)
+        self.rls_updates = np.zeros(n, int)
+        self._buf = np.zeros((n, self._window, N_WHEELS))    # right-aligned: newest at the end, zeros before the oldest
+        self._buf_count = np.zeros(n, int)
+        self._torque_prev = np.zeros((n, N_WHEELS))
+        self._fz_prev = np.tile(self._fz0, (n, 1))
+        self.imu_skipped = np.zeros(n, int)
+
+    def reset(self, mask=None) -> None:
+        """Forget everything (a new episode) for every vehicle (``mask=None``) or only for those
+        where the boolean ``mask`` (shape ``(N,)``) is true, or whose indices it lists; the others
+        carry on untouched. A reset vehicle is then exactly a fresh :class:`Estimator`: its wheel
+        filter restarts at its next sample's measured angle."""
+        if mask is None:
+            sel = np.ones(self.n, bool)
+        else:
+            a = np.asarray(mask)
+            if a.dtype == bool:
+                if a.shape != (self.n,):
+                    raise ValueError(f"reset mask must have shape ({self.n},), got {a.shape}")
+                sel = a.copy()
+            else:
+                sel = np.zeros(self.n, bool)
+                sel[a.astype(int).reshape(-1)] = True
+        if not sel.any():
+            return
+        rows = np.repeat(sel, N_WHEELS)
+        self._reset_kf_rows(self.wheel_kf, rows, 0.0, 1e2 * np.eye(self.config.kalman_order))
+        self._reset_kf_rows(self.arm_kf, rows, np.tile(self._arm_x0, (self.n, 1))[rows], self._arm_p0)
+        self._started[sel] = False
+        self._last_counts[sel] = np.nan
+        self._rpy[sel] = 0.0
+        self._bv_x[sel] = 0.0
+        self._bv_P[sel] = self._bv_P0
+        self.body_velocity_skipped[sel] = 0
+        self._gs_t[sel] = np.nan
+        self._gs_v[sel] = np.nan
+        self._a_motion[sel] = 0.0
+        self._rls_c[sel] = self._rls_c0
+        self._rls_P[sel] = self._rls_P0
+        self.low_slip[sel] = True
+        self.rls_updates[sel] = 0
+        self._buf[sel] = 0.0
+        self._buf_count[sel] = 0
+        # fresh arrays: the previous estimate's motor_torque and vertical_force are these
+        self._torque_prev = np.where(sel[:, None], 0.0, self._torque_prev)
+        self._fz_prev = np.where(sel[:, None], self._fz0, self._fz_prev)
+        self.imu_skipped[sel] = 0
+
+    _ROW_STATE = ("_started", "_last_counts", "_rpy", "_bv_x", "_bv_P", "_bv_F", "body_velocity_skipped", "_gs_t",
+                  "_gs_v", "_a_motion", "_rls_c", "_rls_P", "low_slip", "rls_updates", "_buf", "_buf_count",
+                  "_torque_prev", "_fz_prev", "imu_skipped")
+    """The per-vehicle state arrays (leading axis N) besides the two filters' channels."""
+
+    def copy_row(self, i: int, src: "BatchEstimator", j: int = 0) -> None:
+        """Make vehicle ``i``'s estimator state that of ``src``'s vehicle ``j`` (same vehicle,
+        sensors and configuration): how a vector environment hands over the state a sub-environment's
+        reset warmed up in an estimator of its own, without touching the other vehicles."""
+        if not (0 <= i < self.n and 0 <= j < src.n):
+            raise ValueError(f"rows {i} (of {self.n}) and {j} (of {src.n}) must exist")
+        if (src.params, src.sensors, src.config) != (self.params, self.sensors, self.config):
+            raise ValueError("copy_row needs estimators of the same vehicle, sensors and configuration")
+        for name in self._ROW_STATE:
+            dst = getattr(self, name).copy()  # fresh arrays: estimates handed out keep their values
+            dst[i] = getattr(src, name)[j]
+            setattr(self, name, dst)
+        rows, src_rows = slice(N_WHEELS * i, N_WHEELS * (i + 1)), slice(N_WHEELS * j, N_WHEELS * (j + 1))
+        for kf, skf in ((self.wheel_kf, src.wheel_kf), (self.arm_kf, src.arm_kf)):
+            x, P = kf.x.copy(), kf.P.copy()
+            x[rows], P[rows] = skf.x[src_rows], skf.P[src_rows]
+            kf.x, kf.P = x, P
+            kf.skipped[rows] = skf.skipped[src_rows]
+            kf.nis[rows] = skf.nis[src_rows]
+
+    @staticmethod
+    def _reset_kf_rows(kf: TaylorKalmanFilter, rows: np.ndarray, x0, p0: np.ndarray) -> None:
+        """:meth:`TaylorKalmanFilter.reset` for the channels ``rows`` only (fresh arrays, so views
+        handed out in earlier estimates keep their values)."""
+        x = kf.x.copy()
+        x[rows] = x0
+        P = kf.P.copy()
+        P[rows] = kf.P_ss if kf.steady_state else p0
+        kf.x, kf.P = x, P
+        kf.skipped[rows] = 0
+        kf.nis[rows] = np.nan
+
+    # ------------------------------------------------------------------ one sample
+    def update(self, readings: BatchReading, at_rest: np.ndarray | bool = False) -> BatchEstimate:
+        """Process one sample of every vehicle; returns the estimates after it.
+
+        :param readings: a :class:`BatchReading` of ``N`` vehicles (:meth:`BatchReading.stack`).
+        :param at_rest: per vehicle (shape ``(N,)``) or for all: the vehicle is known to stand still,
+            so its attitude filter trusts the accelerometer's tilt with a 0.1 s time constant
+            instead of 5 s (:meth:`Estimator.update`).
+
+        The steps and their order are :meth:`Estimator.update`'s: wheel and arm states, IMU,
+        attitude, body velocity, wheel kinematics, longitudinal force (with the previous sample's
+        torque and vertical force), motor torque, slip, vertical force, lateral force.
+        """
+        if not isinstance(readings, BatchReading):
+            raise ValueError(f"readings must be a BatchReading, got {type(readings).__name__}")
+        if len(readings) != self.n:
+            raise ValueError(f"readings hold {len(readings)} vehicles, the estimator {self.n}")
+        if isinstance(at_rest, (bool, np.bool_)):
+            rest = bool(at_rest)
+        else:
+            rest = np.asarray(at_rest, bool)
+            if rest.shape not in ((), (self.n,)):
+                raise ValueError(f"at_rest must be a bool or have shape ({self.n},), got {rest.shape}")
+            rest = bool(rest) if rest.ndim == 0 else rest
+        wheel_angle, wheel_rate, wheel_acc = self._wheel_state(readings)
+        arm, arm_rate, arm_acc = self._arm_state(readings)
+        gyro, gyro_f, accel = self._imu(readings)
+        rpy = self._attitude(readings, gyro, gyro_f, accel, rest)
+        accel_f, a_body, v = self._body_velocity(readings, gyro_f, accel, rpy)
+        omega, omega_dot, v_tx, v_ty = self._wheel_kinematics(wheel_rate, wheel_acc, gyro_f, arm, arm_rate, arm_acc, v)
+        f_x = self._longitudinal_force(omega, omega_dot)
+        torque = self._motor_torque(readings, wheel_rate)
+        lam, alpha = self._slip(omega, v_tx, v_ty)
+        f_z = self._vertical_force(arm, arm_rate, arm_acc, f_x, accel_f, torque)
+        c_alpha, f_y = self._lateral_force(a_body, alpha)
+        n = self.n
+        return BatchEstimate(
+            time=readings.time.copy(),
+            slip_ratio=lam,
+            slip_angle=alpha,
+            longitudinal_force=f_x,
+            lateral_force=f_y,
+            vertical_force=f_z,
+            omega=omega,
+            omega_dot=omega_dot,
+            wheel_angle=wheel_angle,
+            wheel_rate=wheel_rate,
+            wheel_velocity_x=v_tx,
+            wheel_velocity_y=v_ty,
+            arm_angle=arm,
+            arm_rate=arm_rate,
+            motor_torque=torque,
+            rpy=rpy,
+            velocity=v,
+            acceleration=a_body,
+            angular_velocity=gyro_f,
+            cornering_stiffness=c_alpha,
+            low_slip=self.low_slip.copy(),
+            skipped={"wheel": self.wheel_kf.skipped.reshape(n, N_WHEELS).sum(axis=1),
+                     "arm": self.arm_kf.skipped.reshape(n, N_WHEELS).sum(axis=1),
+                     "imu": self.imu_skipped.copy()},
+        )
+
+    def _wheel_state(self, r: BatchReading):
+        """Part 1, eq. (14)-(15), for every wheel of every vehicle: the wheel joint's angle, rate and
+        acceleration, each ``(N, 6)`` (:meth:`Estimator._wheel_state`). A vehicle's first sample
+        after a reset starts its rows at the measured angle (0 where it is missing, and 0 with
+        speed measurements)."""
+        n, kf = self.n, self.wheel_kf
+        angle = r.encoder_counts * self._lsb
+        if not self._started.all():
+            new = ~self._started
+            x0 = np.zeros((n, N_WHEELS, self.config.kalman_order))
+            if self.config.measurement == "angle":
+                x0[:, :, 0] = np.where(np.isfinite(angle), angle, 0.0)
+            rows = np.repeat(new, N_WHEELS)
+            self._reset_kf_rows(kf, rows, x0.reshape(n * N_WHEELS, -1)[rows], 1e2 * np.eye(self.config.kalman_order))
+            self._started[:] = True
+        if self.config.measurement == "angle":
+            x = kf.update(angle.reshape(-1)).reshape(n, N_WHEELS, -1)
+            return x[:, :, 0], x[:, :, 1], x[:, :, 2]
+        # speed from successive counts; a wheel with no finite count yet (NaN) gives NaN
+        fin = np.isfinite(angle)
+        y = (angle - self._last_counts) / self.h
+        self._last_counts = np.where(fin, angle, self._last_counts)
+        x = kf.update(y.reshape(-1)).reshape(n, N_WHEELS, -1)
+        return np.where(fin, angle, np.nan), x[:, :, 0], x[:, :, 1]
+
+    def _arm_state(self, r: BatchReading):
+        """Arm angle, rate and acceleration, ``(N, 6)`` each, from the third-order filter of
+        eq. (14)-(15) on the arm angle."""
+        a = self.arm_kf.update(r.arm_angle.reshape(-1)).reshape(self.n, N_WHEELS, 3)
+        return a[:, :, 0], a[:, :, 1], a[:, :, 2]
+
+    def _imu(self, r: BatchReading):
+        """The raw gyro, the gyro with missing axes read as 0 (eq. 3's body rates) and the raw
+        accelerometer, ``(N, 3)`` each; a vehicle's sample with any missing axis counts in
+        :attr:`imu_skipped`. (Keeps the per-vehicle flags ``_gyro_ok`` and ``_accel_ok`` of this
+        sample for the later steps.)"""
+        gyro, accel = r.gyro, r.accel
+        gfin = np.isfinite(gyro)
+        self._gyro_ok = g_ok = gfin.all(axis=1)
+        self._accel_ok = a_ok = np.isfinite(accel).all(axis=1)
+        ok = g_ok & a_ok
+        self._imu_all = bool(ok.all())
+        if self._imu_all:
+            return gyro, gyro.copy(), accel  # a copy: the estimate's angular_velocity
+        self.imu_skipped += ~ok
+        return gyro, np.where(gfin, gyro, 0.0), accel
+
+    def _motion_acceleration(self, r: BatchReading, gyro_f):
+        """The body's own acceleration, ``(N, 2)`` horizontal part (its vertical part is 0): the
+        ground-speed differences low-passed with ``k = min(span / 0.3 s, 1)`` over the span since a
+        vehicle's last finite ground-speed sample (none before its first, nor for a zero span),
+        plus the rotating-frame terms of the previous body velocity
+        (:meth:`Estimator._motion_acceleration`)."""
+        gs, t = r.ground_speed, r.time
+        ok = np.isfinite(gs).all(axis=1)
+        if ok.any():
+            span = t - self._gs_t                  # NaN before a vehicle's first finite sample
+            upd = ok & (span > 0)
+            if upd.any():
+                s = np.where(upd, span, 1.0)
+                d = (gs - self._gs_v) / s[:, None]
+                k = np.minimum(s / 0.3, 1.0)[:, None]
+                am = self._a_motion
+                self._a_motion = np.where(upd[:, None], am + k * (d - am), am)
+            self._gs_t = np.where(ok, t, self._gs_t)
+            self._gs_v = np.where(ok[:, None], gs, self._gs_v)
+        vx, vy = self._bv_x[:, 0], self._bv_x[:, 1]
+        gz = gyro_f[:, 2]
+        return self._a_motion[:, 0] + -gz * vy, self._a_motion[:, 1] + gz * vx
+
+    def _attitude(self, r: BatchReading, gyro, gyro_f, accel, rest) -> np.ndarray:
+        """Roll, pitch and yaw, ``(N, 3)``, by :class:`~rvas_gym.estimation.kinematics.AttitudeFilter`'s
+        complementary filter: the gyro's Euler rates (ZYX) integrated for the vehicles whose three
+        gyro axes are finite; then, where the accelerometer minus the motion acceleration is finite
+        and longer than g/2, a pull toward its tilt with ``k = h / (tau + h)``, ``tau`` 0.1 s for
+        vehicles at rest and 5 s otherwise."""
+        h = self.h
+        amx, amy = self._motion_acceleration(r, gyro_f)
+        ax, ay, az = accel[:, 0] - amx, accel[:, 1] - amy, accel[:, 2]  # the vertical motion term is 0
+        rpy = self._rpy
+        rr, p, y = rpy[:, 0], rpy[:, 1], rpy[:, 2]
+        gx, gy, gz = gyro[:, 0], gyro[:, 1], gyro[:, 2]
+        sin, cos = np.sin(rpy[:, :2]), np.cos(rpy[:, :2])
+        sr, cr, cp = sin[:, 0], cos[:, 0], cos[:, 1]
+        cp = np.where(np.abs(cp) > 1e-6, cp, 1e-6)
+        tp = sin[:, 1] / cp
+        out = np.empty((self.n, 3))
+        out[:, 0] = rr + h * (gx + sr * tp * gy + cr * tp * gz)
+        out[:, 1] = p + h * (cr * gy - sr * gz)
+        out[:, 2] = y + h * (sr * gy + cr * gz) / cp
+        if not self._gyro_ok.all():
+            out = np.where(self._gyro_ok[:, None], out, rpy)
+        a_ok = ax * ax + ay * ay + az * az > (0.5 * GRAVITY) ** 2
+        if not self._accel_ok.all():
+            a_ok &= np.isfinite(ax) & np.isfinite(ay) & np.isfinite(az)
+        if a_ok.any():
+            k = self._k_rest if rest is True else self._k_move if rest is False else np.where(rest, self._k_rest, self._k_move)
+            rr, p = out[:, 0], out[:, 1]
+            r2 = rr + k * (np.arctan2(ay, az) - rr)
+            p2 = p + k * (np.arctan2(-ax, np.hypot(ay, az)) - p)
+            if a_ok.all():
+                out[:, 0], out[:, 1] = r2, p2
+            else:
+                out[:, 0], out[:, 1] = np.where(a_ok, r2, rr), np.where(a_ok, p2, p)
+        self._rpy = out
+        return out.copy()
+
+    def _body_velocity(self, r: BatchReading, gyro_f, accel, rpy):
+        """The filled specific force (a missing axis read as ``(0, 0, g)``'s), the body acceleration
+        (specific force plus gravity in the body frame) and the velocity ``(v_x, v_y, 0)``, ``(N, 3)``
+        each, by :class:`~rvas_gym.estimation.kinematics.BodyVelocityFilter` batched over the
+        vehicles (its 4 x 4 products as stacked matrix products): the eq. (3) ``v_x, v_y`` (also
+        eq. 22's)."""
+        h, n = self.h, self.n
+        accel_f = accel if self._accel_ok.all() else np.where(np.isfinite(accel), accel, self._accel_fill)
+        sin, cos = np.sin(rpy[:, :2]), np.cos(rpy[:, :2])
+        g_body = np.empty((n, 3))
+        g_body[:, 0] = -GRAVITY * -sin[:, 1]
+        g_body[:, 1] = -GRAVITY * (sin[:, 0] * cos[:, 1])
+        g_body[:, 2] = -GRAVITY * (cos[:, 0] * cos[:, 1])
+        a_body = accel_f + g_body
+        # predict (a skipped vehicle keeps its state, with 10 times the process noise)
+        a0, a1, yaw = a_body[:, 0], a_body[:, 1], gyro_f[:, 2]
+        ok = np.isfinite(a_body[:, :2]).all(axis=1) & np.isfinite(yaw)
+        x, P = self._bv_x, self._bv_P
+        vx, vy, bx, by = x[:, 0], x[:, 1], x[:, 2], x[:, 3]
+        F = self._bv_F
+        F[:, 0, 1] = h * yaw
+        F[:, 1, 0] = -h * yaw
+        x_pred = x.copy()
+        x_pred[:, 0] = vx + h * (a0 - bx + yaw * vy)
+        x_pred[:, 1] = vy + h * (a1 - by - yaw * vx)
+        P_pred = F @ P @ F.transpose(0, 2, 1)
+        if ok.all():
+            x, P = x_pred, P_pred
+            P += self._bv_Q
+        else:
+            x = np.where(ok[:, None], x_pred, x)
+            P = np.where(ok[:, None, None], P_pred, P) + np.where(ok[:, None, None], self._bv_Q, 10 * self._bv_Q)
+            self.body_velocity_skipped += ~ok
+        # update with the ground speed, H = [I 0] (the 2 x 2 inverse written out), Joseph form
+        z = r.ground_speed
+        z_ok = np.isfinite(z).all(axis=1)
+        if z_ok.any():
+            rv = self._bv_r
+            s00, s01, s11 = P[:, 0, 0] + rv, P[:, 0, 1], P[:, 1, 1] + rv
+            det = s00 * s11 - s01 * s01
+            S_inv = np.empty((n, 2, 2))
+            S_inv[:, 0, 0], S_inv[:, 0, 1], S_inv[:, 1, 0], S_inv[:, 1, 1] = s11, -s01, -s01, s00
+            S_inv /= det[:, None, None]
+            K = P[:, :, :2] @ S_inv
+            x_up = x + (K @ (z - x[:, :2])[:, :, None])[:, :, 0]
+            I_KH = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+            I_KH[:, :, :2] -= K
+            P_up = I_KH @ P @ I_KH.transpose(0, 2, 1) + rv * (K @ K.transpose(0, 2, 1))
+            if z_ok.all():
+                x, P = x_up, P_up
+            else:
+                x = np.where(z_ok[:, None], x_up, x)
+                P = np.where(z_ok[:, None, None], P_up, P)
+        self._bv_x, self._bv_P = x, P
+        v = np.zeros((n, 3))
+        v[:, :2] = x[:, :2]
+        return accel_f, a_body, v
+
+    def _wheel_kinematics(self, wheel_rate, wheel_acc, gyro_f, arm, arm_rate, arm_acc, v):
+        """The wheels' inertial spin rate and acceleration (joint rate plus the body's pitch rate and
+        the arm's rate, eq. 6) and the wheel-centre velocities ``v_tx, v_ty`` of eq. (3)
+        (:func:`~rvas_gym.estimation.kinematics.wheel_centre_velocity`, written out over ``N``)."""
+        wx, wy, wz = gyro_f[:, 0:1], gyro_f[:, 1:2], gyro_f[:, 2:3]
+        omega = wheel_rate + wy + arm_rate
+        omega_dot = wheel_acc + arm_acc
+        l_arm, piv = self.params.l_arm, self._piv
+        ox = l_arm * np.cos(arm)
+        oz = -l_arm * np.sin(arm)
+        rx, ry, rz = piv[:, 0] + ox, piv[:, 1], piv[:, 2] + oz
+        v_tx = v[:, 0:1] + (wy * rz - wz * ry) + arm_rate * oz
+        v_ty = v[:, 1:2] + (wz * rx - wx * rz)
+        return omega, omega_dot, v_tx, v_ty
+
+    def _longitudinal_force(self, omega, omega_dot):
+        """Part 2, eq. (16) (eq. 26 for the prototype): ``F_x = (T(k-1) + M_rr - J_w omega_dot) / R``
+        with each vehicle's previous torque and, for ``M_rr``, its previous vertical force."""
+        p = self.params
+        m_rr = forces.rolling_resistance_nominal(self._fz_prev, omega, p, self.config.rolling_resistance)
+        return forces.longitudinal_force(self._torque_prev + m_rr, omega_dot, p.R, p.J_w)
+
+    def _motor_torque(self, r: BatchReading, wheel_rate):
+        """This sample's wheel torques, ``(N, 6)``, kept as the next sample's ``T(k-1)``: eq. (24)-(25)
+        from the measured current and the PWM duty for a DC motor, else the motor map of the
+        command; missing commands and currents read as 0."""
+        cmd = np.where(np.isfinite(r.command), r.command, 0.0)
+        if self._dc:
+            cur = np.where(np.isfinite(r.motor_current), r.motor_current, 0.0)
+            torque = forces.dc_motor_torque(cur, cmd, self.params.motor)
+        else:
+            torque = np.asarray(self.motor.torque(cmd, wheel_rate), float)
+        self._torque_prev = torque
+        return torque
+
+    def _slip(self, omega, v_tx, v_ty):
+        """Part 4, eq. (2): slip ratios and angles, ``(N, 6)``, denominators floored at ``v_eps``."""
+        veps = self.params.tire.v_eps_m_s
+        return slip_ratio(omega, self.params.R, v_tx, veps), slip_angle(v_tx, v_ty, veps)
+
+    def _vertical_force(self, arm, arm_rate, arm_acc, f_x, accel_f, torque):
+        """Part 5, ``(N, 6)``: eq. (19) (``"arm"``) or eq. (17)-(18) (``"averaged"``: the static load
+        plus the mean of a vehicle's last ``vertical_window`` eq. (18) deviations, a sample whose six
+        deviations are not all finite left out), floored at 0 and kept for the next sample's rolling
+        resistance."""
+        p = self.params
+        a = accel_f.T[:, :, None]  # (3, N, 1): forces' a[0], a[2] become per-vehicle columns
+        if self.config.vertical_method == "arm":
+            f_z = forces.vertical_force_arm(p, arm, arm_rate, arm_acc, f_x, a, torque)
+        else:
+            steady = forces.vertical_force_arm(p, arm, arm_rate, np.zeros(6), f_x, a, torque)
+            d = steady - self._dev_static
+            add = np.isfinite(d).all(axis=1)
+            if add.any():
+                shifted = np.concatenate([self._buf[:, 1:], d[:, None, :]], axis=1)
+                self._buf = np.where(add[:, None, None], shifted, self._buf)
+                self._buf_count = np.minimum(self._buf_count + add, self._window)
+            cnt = self._buf_count
+            mean = np.where(cnt[:, None] > 0, self._buf.sum(axis=1) / np.maximum(cnt, 1)[:, None], 0.0)
+            f_z = self._fz_static + mean
+        f_z = np.maximum(f_z, 0.0)
+        self._fz_prev = f_z
+        return f_z
+
+    def _lateral_force(self, a_body, alpha):
+        """Part 6, eq. (20)-(23): one RLS step of the cornering stiffness per vehicle
+        (:class:`~rvas_gym.estimation.forces.CorneringStiffnessRLS`) on ``m a_y = C_alpha sum alpha``,
+        applied where the sample is finite, in the low-slip regime (which also sets
+        :attr:`low_slip`) and excites the regression; then ``F_y = C_alpha alpha`` (eq. 20).
+        Returns ``C_alpha`` ``(N,)`` and ``F_y`` ``(N, 6)``."""
+        a_y = a_body[:, 1]
+        phi = np.sum(alpha, axis=1)
+        fin = np.isfinite(a_y) & np.isfinite(phi)
+        low = np.abs(a_y) < self._rls_aylim
+        if fin.all():
+            self.low_slip = low
+            use = low & (np.abs(phi) >= self._rls_min)
+        else:
+            self.low_slip = np.where(fin, low, self.low_slip)
+            use = fin & low & (np.abs(phi) >= self._rls_min)
+        if use.any():
+            c, P, lam = self._rls_c, self._rls_P, self._rls_lam
+            y = self._rls_m * a_y
+            k = P * phi / (lam + phi * phi * P)
+            c_new = np.minimum(np.maximum(c + k * (y - c * phi), self._rls_lo), self._rls_hi)
+            P_new = np.minimum((P - k * phi * P) / lam, self._rls_Pmax)
+            self._rls_c = np.where(use, c_new, c)
+            self._rls_P = np.where(use, P_new, P)
+            self.rls_updates += use
+        c_alpha = self._rls_c.copy()
+        return c_alpha, forces.lateral_force(c_alpha[:, None], alpha)
