@@ -30,7 +30,8 @@ def test_make_vec_gives_the_vector_env_for_every_id(env_id):
 
 def test_each_sub_environment_is_the_single_env_of_its_seed():
     """Sub-environment i reset with seed s + i follows gym.make(id) reset with s + i: the same first
-    observation, and positions and rewards equal to rounding over 200 random-action steps (Bullet
+    observation, and positions, rewards and observations (the vector env's batched estimator
+    against the single env's) equal to rounding over 200 random-action steps (Bullet
     solves each vehicle as its own island; what differs is rounding in its batched solver, 3e-14 m
     after 300 steps when measured; 1e-9 m bounds that with margin, while a real difference, a
     substep's motion, is 1e-3 m)."""
@@ -44,11 +45,14 @@ def test_each_sub_environment_is_the_single_env_of_its_seed():
         rng = np.random.default_rng(0)
         for _ in range(200):
             a = rng.uniform(-1, 1, (n, 6)).astype(np.float32)
-            _, rewards, _, _, info = venv.step(a)
+            obs, rewards, _, _, info = venv.step(a)
             for i, s in enumerate(singles):
-                _, r, _, _, si = s.step(a[i])
+                o, r, _, _, si = s.step(a[i])
                 np.testing.assert_allclose(info["truth"]["position"][i], si["truth"]["position"], rtol=0, atol=1e-9)
                 assert rewards[i] == pytest.approx(r, abs=1e-9)
+                # the batched estimator agrees with the single one to rounding: the scaled float32
+                # observation to a few float32 steps (obs are of order 1, clipped at 10)
+                np.testing.assert_allclose(obs[i], o, rtol=0, atol=1e-5)
     finally:
         venv.close()
         for s in singles:

@@ -394,8 +394,10 @@ class RVASEnv(gym.Env):
         truth = self.world.truth()
         # the estimator watches the vehicle standing for half a second of sensor samples (no physics
         # needed: it stands still), so that the first observation is already a converged estimate
+        self._warmup_readings = []
         for _ in range(max(int(round(0.5 / self.sensor_config.period)), self.samples_per_step)):
             reading = self.sensors.sample(truth, np.zeros(6))
+            self._warmup_readings.append(reading)
             est = self.estimator.update(reading, at_rest=True)
         self._truth, self._est, self._reading = truth, est, reading
         self._readings = (reading,)
@@ -427,17 +429,22 @@ class RVASEnv(gym.Env):
             cmd = a
         return cmd, (a, clipped, v_cmd, r_cmd)
 
-    def _end_step(self, truths, cmd, ctx):
-        """Sensors, estimator, reward, termination and observation after the physics of a step."""
+    def _sense(self, truths, cmd) -> list:
+        """The sensor samples of a step, one per truth sample."""
+        return [self.sensors.sample(tr, cmd) for tr in truths]
+
+    def _end_step(self, truths, cmd, ctx, readings=None, est=None):
+        """Sensors, estimator, reward, termination and observation after the physics of a step
+        (a vector env passes the readings and the estimate it computed for all its vehicles)."""
         a, clipped, v_cmd, r_cmd = ctx
         self.clipped_total += clipped
-        readings = []
-        for tr in truths:
-            reading = self.sensors.sample(tr, cmd)
-            readings.append(reading)
-            est = self.estimator.update(reading)
+        if readings is None:
+            readings = self._sense(truths, cmd)
+        if est is None:
+            for reading in readings:
+                est = self.estimator.update(reading)
         truth = truths[-1]
-        self._truth, self._est, self._reading, self._readings = truth, est, reading, tuple(readings)
+        self._truth, self._est, self._reading, self._readings = truth, est, readings[-1], tuple(readings)
         self.friction.update(est.slip_ratio, est.longitudinal_force, est.lateral_force, est.vertical_force)
         self.steps += 1
         rolled = task_mod.rolled_over(truth.rpy)

@@ -38,6 +38,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
 from rvas_gym.envs.rvas_env import RVASEnv
+from rvas_gym.estimation.batch import BatchEstimator, BatchReading
 from rvas_gym.sim.world import new_client, step_shared
 
 MAX_ENVS = 16
@@ -88,6 +89,11 @@ class RVASVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.dt = first.dt
+        # one estimator for every vehicle (BatchEstimator), and one of a single vehicle in which a
+        # sub-environment's reset warms its estimate up before handing it over (copy_row)
+        est_args = (first.params, first.sensor_config, first.estimator_config)
+        self._batch = BatchEstimator(self.num_envs, *est_args)
+        self._warm = BatchEstimator(1, *est_args)
         self.metadata = {**type(self).metadata, "render_fps": first.metadata["render_fps"]}
         self._obs = create_empty_array(self.single_observation_space, n=self.num_envs, fn=np.zeros)
         self._env_obs: list = [None] * self.num_envs
@@ -121,7 +127,7 @@ class RVASVectorEnv(VectorEnv):
                 raise ValueError("the first reset must reset every sub-environment (no reset_mask)")
         infos: dict = {}
         for i in np.nonzero(mask)[0]:
-            self._env_obs[i], info = self.envs[i].reset(seed=seeds[i], options=options or None)
+            self._env_obs[i], info = self._reset_one(int(i), seed=seeds[i], options=options or None)
             infos = self._add_info(infos, info, int(i))
             self._terminations[i] = self._truncations[i] = False
         self._needs_reset = False
@@ -143,15 +149,18 @@ class RVASVectorEnv(VectorEnv):
                              f"was stepped)")
         begun = [env._begin_step(a[i]) for i, env in enumerate(self.envs)]
         truths = step_shared(self.worlds, [cmd for cmd, _ in begun], self.samples_per_step)
+        readings = [env._sense(truths[i], begun[i][0]) for i, env in enumerate(self.envs)]
+        for k in range(self.samples_per_step):
+            est = self._batch.update(BatchReading.stack([r[k] for r in readings]))
         infos: dict = {}
         for i, env in enumerate(self.envs):
             cmd, ctx = begun[i]
-            obs, reward, terminated, _, info = env._end_step(truths[i], cmd, ctx)
+            obs, reward, terminated, _, info = env._end_step(truths[i], cmd, ctx, readings[i], est.row(i))
             truncated = self.max_episode_steps is not None and env.steps >= self.max_episode_steps
             self._rewards[i], self._terminations[i], self._truncations[i] = reward, terminated, truncated and not terminated
             if terminated or truncated:
                 infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
-                obs, info = env.reset()
+                obs, info = self._reset_one(i)
             self._env_obs[i] = obs
             infos = self._add_info(infos, info, i)
         self._obs = concatenate(self.single_observation_space, self._env_obs, self._obs)
@@ -171,6 +180,17 @@ class RVASVectorEnv(VectorEnv):
         self._closed = True
 
     # ------------------------------------------------------------------ helpers
+    def _reset_one(self, i: int, seed=None, options=None):
+        """Reset sub-environment ``i``; its estimate, warmed up on the vehicle standing, goes into
+        row ``i`` of the shared estimator."""
+        env = self.envs[i]
+        obs, info = env.reset(seed=seed, options=options)
+        self._warm.reset()
+        for r in env._warmup_readings:
+            self._warm.update(BatchReading.stack([r]), at_rest=True)
+        self._batch.copy_row(i, self._warm)
+        return obs, info
+
     def _copy_obs(self):
         o = self._obs
         return {k: v.copy() for k, v in o.items()} if isinstance(o, dict) else o.copy()
