@@ -313,7 +313,8 @@ def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", step
                  sizes: tuple[int, ...] = (1, 4, 16)) -> dict:
     """The vector env's time per environment step at N vehicles, against the bare PyBullet floor of
     the same steps (their recorded hot-loop calls replayed back to back), and the single env's, in
-    one run. ``time_per_floor`` is what the training-grade goal bounds (1.3 at N = 16)."""
+    one run, both with ``info_level="minimal"`` (what training uses). ``time_per_floor`` is what the
+    training-grade goal bounds (1.3 at N = 16)."""
     import gymnasium as gym
 
     import rvas_gym  # noqa: F401
@@ -350,7 +351,7 @@ def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", step
     finally:
         env.close()
     for n in sizes:
-        venv = RVASVectorEnv(num_envs=n, kernel=kernel)
+        venv = RVASVectorEnv(num_envs=n, kernel=kernel, info_level="minimal")
         try:
             venv.reset(seed=0)
             a = np.full((n, 6), 0.3, np.float32)
