@@ -258,3 +258,27 @@ def test_a_shared_client_world_is_its_own_world_in_every_slot(slot):
             ours.close(), other.close()
         finally:
             client.disconnect()
+
+
+def test_batch_truth_is_each_worlds_own_truth_bit_for_bit():
+    import dataclasses
+
+    from rvas_gym.sim.world import batch_truth, new_client, step_shared
+
+    with World("rvas", ROUGH, seed=1) as own:
+        client = new_client(own.physics_dt)
+        try:
+            worlds = [World("rvas", ROUGH, seed=2, client=client, slot=k) for k in range(3)]
+            for w in worlds:
+                w.restore(own.snapshot())
+            for _ in range(30):
+                step_shared(worlds, [[0.5] * 6, [0.2, 0.8] * 3, [-0.4] * 6], 2)
+                for w, b in zip(worlds, batch_truth(worlds)):
+                    t = w.truth()
+                    for f in dataclasses.fields(t):
+                        np.testing.assert_array_equal(np.asarray(getattr(b, f.name)), np.asarray(getattr(t, f.name)),
+                                                      err_msg=f.name)
+            for w in worlds:
+                w.close()
+        finally:
+            client.disconnect()

@@ -448,7 +448,7 @@ class RVASEnv(gym.Env):
         self.friction.update(est.slip_ratio, est.longitudinal_force, est.lateral_force, est.vertical_force)
         self.steps += 1
         rolled = task_mod.rolled_over(truth.rpy)
-        off = not self.world.on_terrain()
+        off = not self.world.terrain.contains(truth.position[0], truth.position[1], margin=self.params.body_size[0])
         terminated_by = "rollover" if rolled else ("off_terrain" if off else None)
         terminated = terminated_by is not None
         inputs = task_mod.RewardInputs(truth, (v_cmd, r_cmd), a, self.prev_action, self.params, self.speed_sigma,

@@ -821,10 +821,73 @@ def step_shared(worlds: Sequence[World], commands, samples: int) -> list[list[Tr
             for w in worlds:
                 w.apply_substep()
             pb.stepSimulation(physicsClientId=cid)
-        for w, o in zip(worlds, out):
+        for w in worlds:
             w.time += per * w.physics_dt
-            o.append(w.truth())
+        for o, tr in zip(out, batch_truth(worlds)):
+            o.append(tr)
     for w, o in zip(worlds, out):
         pos = o[-1].position
         w._follow(pos[0], pos[1])
+    return out
+
+
+def batch_truth(worlds: Sequence[World]) -> list[TruthState]:
+    """:meth:`World.truth` of several worlds at once (what a shared client's owner takes after each
+    sample): the PyBullet reads per vehicle, the arithmetic once over all of them. Equal to each
+    world's own :meth:`World.truth` (the same operations on the same numbers, test-checked); the
+    records' arrays are views into shared batch arrays, which nothing writes to afterwards."""
+    n = len(worlds)
+    if n == 0:
+        return []
+    cid = worlds[0]._cid
+    pos, orn, lin, ang, rot, rpy, wvel, jq, jqd = ([] for _ in range(9))
+    for w in worlds:
+        w._require_open()
+        p, o = pb.getBasePositionAndOrientation(w.body, physicsClientId=cid)
+        v, a = pb.getBaseVelocity(w.body, physicsClientId=cid)
+        states = pb.getLinkStates(w.body, w.wheel_joints, computeLinkVelocity=1, computeForwardKinematics=1,
+                                  physicsClientId=cid)
+        joints = pb.getJointStates(w.body, w._joints, physicsClientId=cid)
+        pos.append(p), orn.append(o), lin.append(v), ang.append(a)
+        rot.append(pb.getMatrixFromQuaternion(o, physicsClientId=cid))
+        rpy.append(pb.getEulerFromQuaternion(o, physicsClientId=cid))
+        wvel.append([st[7] for st in states])
+        jq.append([j[0] for j in joints])
+        jqd.append([j[1] for j in joints])
+    R = np.array(rot).reshape(n, 3, 3)
+    omega = (np.array(wvel) @ R[:, :, 1, None])[:, :, 0]
+    rec = np.stack([np.frombuffer(w._S, dtype=np.float64).reshape(N_WHEELS, kernel.S_STRIDE) for w in worlds])
+    dts = np.array([w.physics_dt for w in worlds])
+    omega_dot = (omega - rec[:, :, kernel.S_OMEGA]) / dts[:, None]
+    lin_a = np.array(lin)
+    accel_world = (lin_a - np.array([w._base_vel_prev for w in worlds])) / dts[:, None]
+    RT = np.transpose(R, (0, 2, 1))
+    vel_b = (RT @ lin_a[:, :, None])[:, :, 0]  # R^T v per vehicle, as World.truth computes it
+    acc_b = (RT @ accel_world[:, :, None])[:, :, 0]
+    ang_b = (RT @ np.array(ang)[:, :, None])[:, :, 0]
+    q, qd = np.array(jq), np.array(jqd)
+    slip_angle = np.arctan(rec[:, :, kernel.S_TAN_ALPHA])
+    fields = {name: rec[:, :, idx].copy() for name, idx in (
+        ("slip_ratio", kernel.S_SLIP), ("longitudinal_force", kernel.S_FX), ("lateral_force", kernel.S_FY),
+        ("vertical_force", kernel.S_FZ), ("aligning_torque", kernel.S_MZ), ("rolling_resistance_torque", kernel.S_MRR),
+        ("wheel_velocity_x", kernel.S_VX), ("wheel_velocity_y", kernel.S_VY), ("mu", kernel.S_MU),
+        ("motor_torque", kernel.S_TORQUE))}
+    contact = rec[:, :, kernel.S_CONTACT] != 0.0
+    P, O, RPY = np.array(pos), np.array(orn), np.array(rpy)
+    out = []
+    for i, w in enumerate(worlds):
+        wheel_rate = qd[i, 6:]
+        torque = fields["motor_torque"][i]
+        out.append(TruthState(
+            slip_ratio=fields["slip_ratio"][i], slip_angle=slip_angle[i],
+            longitudinal_force=fields["longitudinal_force"][i], lateral_force=fields["lateral_force"][i],
+            vertical_force=fields["vertical_force"][i], aligning_torque=fields["aligning_torque"][i],
+            rolling_resistance_torque=fields["rolling_resistance_torque"][i], omega=omega[i], omega_dot=omega_dot[i],
+            wheel_angle=q[i, 6:], wheel_rate=wheel_rate, wheel_velocity_x=fields["wheel_velocity_x"][i],
+            wheel_velocity_y=fields["wheel_velocity_y"][i], mu=fields["mu"][i], contact=contact[i],
+            arm_angle=w.params.theta_static + q[i, :6], arm_rate=qd[i, :6], motor_torque=torque,
+            motor_current=w._motor_current(np.asarray(w._command), torque, wheel_rate),
+            time=float(w.time), position=P[i], orientation=O[i], rpy=RPY[i], velocity=vel_b[i],
+            acceleration=acc_b[i], angular_velocity=ang_b[i],
+        ))
     return out
