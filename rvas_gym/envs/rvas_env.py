@@ -189,7 +189,7 @@ class RVASEnv(gym.Env):
     | ``estimator`` | ``None`` | ``EstimatorConfig`` fields as a dict (Kalman order, steady state, ...) |
     | ``domain_randomization`` | ``False`` | ``True`` or a dict of ranges: ``mass`` (+-10%), ``mu`` (+-20%), ``motor`` (+-10%), ``sensor_noise`` (0.5-1.5) |
     | ``control_hz`` | 50 | control rate (``env.unwrapped.dt = 1 / control_hz``) |
-    | ``physics_hz`` | 500 | physics rate; must be a multiple of ``control_hz`` |
+    | ``physics_hz`` | 500 | physics rate; must be a multiple of ``control_hz``; 200 halves the physics time for training at an error far below the estimator's (``rvas-benchmark --suite rates``) |
     | ``sensor_hz`` | 100 | sensor and estimator rate; must divide ``physics_hz`` and be a multiple of ``control_hz`` |
     | ``render_mode`` | ``None`` | ``"human"`` (PyBullet GUI) or ``"rgb_array"`` (``render_size`` frames, headless); ``metadata["render_fps"]`` is ``control_hz`` |
     | ``render_size`` | ``(480, 360)`` | width and height of ``rgb_array`` frames, pixels |
