@@ -248,3 +248,74 @@ class SensorSuite:
 def _empty_like(r: SensorReading) -> SensorReading:
     """A reading with every measurement missing (before the latency queue has filled)."""
     return SensorReading(r.time, *(np.full_like(getattr(r, f), np.nan) for f in SensorReading.FIELDS))
+
+
+def sample_batch(suites: list[SensorSuite], truths: list[TruthState], commands) -> list[SensorReading]:
+    """:meth:`SensorSuite.sample` of several suites at once (a vector environment's vehicles): each
+    suite draws its noise from its own stream, in the order and amounts it would alone, and the
+    arithmetic runs once over all vehicles. Every reading equals the suite's own ``sample`` (test
+    checked, bit for bit), and each suite's state (biases, sample count, clock) advances as if it
+    had sampled alone. Suites must share one configuration; with latency the suites sample one by
+    one."""
+    n = len(suites)
+    if n == 0:
+        return []
+    c = suites[0].config
+    if any(s.config != c for s in suites) or c.latency > 0:
+        return [s.sample(t, u) for s, t, u in zip(suites, truths, commands)]
+    sc = c.noise_scale
+    every = int(round(c.rate_hz / c.ground_speed_rate_hz))
+    time_ = np.array([t.time for t in truths], float)
+    last = np.array([c.period if s._last_time is None else np.nan for s in suites])
+    prev = np.array([np.nan if s._last_time is None else s._last_time for s in suites])
+    dt = np.where(np.isnan(prev), last, np.maximum(time_ - np.nan_to_num(prev), 0.0))
+    walk = (sc > 0) & (dt > 0)
+    gs_due = np.array([s._n % every == 0 for s in suites])
+    # each suite's draws in its own order: current (6), [accel walk (3), gyro walk (3)], accel (3),
+    # gyro (3), arm (6), [ground speed (2)]; then the dropout uniforms
+    z = np.zeros((n, 26))
+    for i, s in enumerate(suites):
+        k = 6 + (6 if walk[i] else 0) + 12 + (2 if gs_due[i] else 0)
+        d = s.rng.standard_normal(k)
+        z[i, :6] = d[:6]
+        o = 6
+        if walk[i]:
+            z[i, 6:12] = d[6:12]
+            o = 12
+        z[i, 12:24] = d[o:o + 12]
+        if gs_due[i]:
+            z[i, 24:26] = d[o + 12:o + 14]
+    wa = np.array([t.wheel_angle for t in truths])
+    counts = np.floor(wa / (2 * np.pi) * c.counts_per_rev)
+    cur = np.array([t.motor_current for t in truths]) + z[:, :6] * c.current_noise_a * sc
+    if c.current_lsb_a > 0:
+        cur = np.round(cur / c.current_lsb_a) * c.current_lsb_a
+    rot = np.array([s._matrix_from_quaternion(t.orientation) for s, t in zip(suites, truths)]).reshape(n, 3, 3)
+    g_body = (np.transpose(rot, (0, 2, 1)) @ np.array([0.0, 0.0, -GRAVITY])[None, :, None])[:, :, 0]
+    ab = np.array([s.accel_bias for s in suites])
+    gb = np.array([s.gyro_bias for s in suites])
+    sq = np.sqrt(np.where(walk, dt, 0.0))[:, None]
+    ab = np.where(walk[:, None], ab + z[:, 6:9] * (c.accel_bias_walk * sc * sq), ab)
+    gb = np.where(walk[:, None], gb + z[:, 9:12] * (c.gyro_bias_walk * sc * sq), gb)
+    accel = np.array([t.acceleration for t in truths]) - g_body + ab + z[:, 12:15] * c.accel_noise * sc
+    gyro = np.array([t.angular_velocity for t in truths]) + gb + z[:, 15:18] * c.gyro_noise * sc
+    lsb = 2 * np.pi / 2**c.arm_bits
+    arm = np.round((np.array([t.arm_angle for t in truths]) + z[:, 18:24] * c.arm_noise_rad * sc) / lsb) * lsb
+    vel = np.array([t.velocity[:2] for t in truths])
+    gs = np.where(gs_due[:, None], vel + z[:, 24:26] * c.ground_speed_noise * sc, np.nan)
+    out = []
+    for i, (s, t, u) in enumerate(zip(suites, truths, commands)):
+        s.accel_bias, s.gyro_bias = ab[i], gb[i]
+        s._last_time = t.time
+        s._n += 1
+        r = SensorReading(time=float(t.time), encoder_counts=counts[i].astype(float), motor_current=cur[i],
+                          accel=accel[i], gyro=gyro[i], arm_angle=arm[i], ground_speed=gs[i],
+                          command=np.full(N_WHEELS, np.nan) if u is None else np.asarray(u, float).copy())
+        if c.dropout > 0:
+            for name in ("encoder_counts", "motor_current", "accel", "gyro", "arm_angle", "ground_speed"):
+                arr = getattr(r, name)
+                lost = s.rng.random(arr.shape) < c.dropout
+                s.dropouts += int(np.count_nonzero(lost & ~np.isnan(arr)))
+                arr[lost] = np.nan
+        out.append(r)
+    return out

@@ -96,3 +96,25 @@ def test_accelerometer_sees_gravity_in_the_body_frame_of_any_orientation(truths)
         r = suite.sample(tr, np.zeros(6))
         rot = np.array(pb.getMatrixFromQuaternion(q.tolist())).reshape(3, 3)  # world from body
         np.testing.assert_allclose(r.accel - tr.acceleration, -rot.T @ np.array([0.0, 0.0, -GRAVITY]), atol=1e-12)
+
+
+@pytest.mark.parametrize("change", [{}, {"dropout": 0.1}, {"noise_scale": 0.0}])
+def test_batched_sampling_is_each_suites_own_bit_for_bit(change):
+    """sample_batch (the vector env's) gives each suite the reading its own sample would, and
+    leaves its noise stream and biases where sampling alone would."""
+    from rvas_gym.sensors import sample_batch
+
+    cfg = default_config(**change)
+    with World("rvas", SMALL_FLAT, control_dt=0.01) as w:
+        truths = [w.step(np.full(6, 0.3 + 0.1 * (k % 3))) for k in range(60)]
+    alone = [SensorSuite("rvas", cfg, seed=5 + i) for i in range(3)]
+    batch = [SensorSuite("rvas", cfg, seed=5 + i) for i in range(3)]
+    for k in range(0, 60, 3):
+        trs = truths[k:k + 3]
+        cmds = [np.full(6, 0.1 * i) for i in range(3)]
+        for a, b in zip([s.sample(t, u) for s, t, u in zip(alone, trs, cmds)], sample_batch(batch, trs, cmds)):
+            for f in ("time",) + a.FIELDS:
+                np.testing.assert_array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)), err_msg=f)
+    for a, b in zip(alone, batch):
+        np.testing.assert_array_equal(a.accel_bias, b.accel_bias)
+        assert a.rng.random() == b.rng.random() and a.dropouts == b.dropouts

@@ -39,6 +39,7 @@ from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
 from rvas_gym.envs.rvas_env import RVASEnv
 from rvas_gym.estimation.batch import BatchEstimator, BatchReading
+from rvas_gym.sensors import sample_batch
 from rvas_gym.sim.world import new_client, step_shared
 
 MAX_ENVS = 16
@@ -149,9 +150,13 @@ class RVASVectorEnv(VectorEnv):
                              f"was stepped)")
         begun = [env._begin_step(a[i]) for i, env in enumerate(self.envs)]
         truths = step_shared(self.worlds, [cmd for cmd, _ in begun], self.samples_per_step)
-        readings = [env._sense(truths[i], begun[i][0]) for i, env in enumerate(self.envs)]
+        suites = [env.sensors for env in self.envs]
+        cmds = [cmd for cmd, _ in begun]
+        per_sample = []
         for k in range(self.samples_per_step):
-            est = self._batch.update(BatchReading.stack([r[k] for r in readings]))
+            per_sample.append(sample_batch(suites, [t[k] for t in truths], cmds))
+            est = self._batch.update(BatchReading.stack(per_sample[-1]))
+        readings = [[row[i] for row in per_sample] for i in range(self.num_envs)]
         infos: dict = {}
         for i, env in enumerate(self.envs):
             cmd, ctx = begun[i]
