@@ -11,7 +11,12 @@ collision-filter bits (``slot`` 0-15), so the vehicles pass through each other a
 the same place, on the coordinates their single-env twins use; their tires read their own terrain
 maps. Bullet solves each vehicle as an island of its own, so sub-environment ``i`` follows the
 trajectory of ``gym.make(id)`` reset with the same seed to rounding (3e-15 m after 4 s; the test
-bounds it over an episode). A reset settles the vehicle in a world of its own (the *settler*, one
+bounds it over 200 steps). What is batched over the vehicles: the physics step, the truth
+(:func:`~rvas_gym.sim.world.batch_truth`), the sensors (:func:`~rvas_gym.sensors.sample_batch`,
+each vehicle's noise stream its own) and the estimator
+(:class:`~rvas_gym.estimation.batch.BatchEstimator`), each equal to its single-vehicle form
+(bit for bit, or to rounding for the estimator); rewards and observations are still computed per
+vehicle. A reset settles the vehicle in a world of its own (the *settler*, one
 per vector env) and hands the settled state to the shared client: the other vehicles do not move
 meanwhile.
 
