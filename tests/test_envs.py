@@ -192,6 +192,8 @@ def test_randomised_truth_stays_in_the_simulator():
             env.reset(seed=seed)
             u = env.unwrapped
             assert u.estimator.params == RVAS and u.params == RVAS
+            assert u.estimator.sensors == u.sensor_config  # tuned to the nominal sensors ...
+            assert u.sensors.config.noise_scale != u.sensor_config.noise_scale  # ... not the drawn noise
             assert u.heuristic.params == RVAS
             assert u.world.params.m_s != RVAS.m_s and u.world.params.motor != RVAS.motor
     finally:

@@ -141,3 +141,34 @@ def test_sb3_trains_on_the_vector_env_and_sees_episode_ends():
         assert model.num_timesteps >= 80 and len(model.ep_info_buffer) >= 2
     finally:
         venv.close()
+
+
+@pytest.mark.parametrize("kwargs", [
+    {"obs_mode": "raw_sensors"}, {"obs_mode": "ground_truth", "privileged": True}, {"action_mode": "residual"},
+    {"vehicle": "prototype"}, {"domain_randomization": True}, {"sensor_noise": 0.0, "estimator": {"kalman_order": 5}},
+], ids=["raw", "privileged", "residual", "prototype", "randomised", "ideal-sensors"])
+def test_every_mode_runs_vectorised_as_its_single_env_does(kwargs):
+    """In each observation, action, vehicle and randomisation mode, sub-environment 1 (seed s + 1)
+    gives the single env's observations and rewards over 25 steps, to rounding."""
+    terrain = SMALL if kwargs.get("vehicle") != "prototype" else None
+    extra = {} if terrain is None else {"terrain": terrain}
+    venv = RVASVectorEnv(num_envs=2, **extra, **kwargs)
+    single = gym.make("RVAS-v0", **extra, **kwargs)
+    try:
+        obs, _ = venv.reset(seed=20)
+        o1, _ = single.reset(seed=21)
+        rng = np.random.default_rng(1)
+        for _ in range(25):
+            a = rng.uniform(-1, 1, (2, 6)).astype(np.float32)
+            obs, rew, _, _, _ = venv.step(a)
+            o1, r1, _, _, _ = single.step(a[1])
+            assert venv.observation_space.contains(obs)
+            if isinstance(o1, dict):
+                for k in o1:
+                    np.testing.assert_allclose(obs[k][1], o1[k], rtol=0, atol=1e-5, err_msg=k)
+            else:
+                np.testing.assert_allclose(obs[1], o1, rtol=0, atol=1e-5)
+            assert rew[1] == pytest.approx(r1, abs=1e-9)
+    finally:
+        venv.close()
+        single.close()

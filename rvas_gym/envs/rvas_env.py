@@ -187,7 +187,7 @@ class RVASEnv(gym.Env):
     | ``residual_scale`` | 0.3 | size of the residual correction |
     | ``sensor_noise`` | 1.0 | scale of every sensor noise (0: ideal sensors) |
     | ``estimator`` | ``None`` | ``EstimatorConfig`` fields as a dict (Kalman order, steady state, ...) |
-    | ``domain_randomization`` | ``False`` | ``True`` or a dict of ranges: ``mass`` (+-10%), ``mu`` (+-20%), ``motor`` (+-10%), ``sensor_noise`` (0.5-1.5) |
+    | ``domain_randomization`` | ``False`` | ``True`` or a dict of ranges: ``mass`` (+-10%), ``mu`` (+-20%), ``motor`` (+-10%), ``sensor_noise`` (0.5-1.5); the estimator and the heuristic keep the nominal vehicle and sensors |
     | ``control_hz`` | 50 | control rate (``env.unwrapped.dt = 1 / control_hz``) |
     | ``physics_hz`` | 500 | physics rate; must be a multiple of ``control_hz``; 200 halves the physics time for training at an error far below the estimator's (``rvas-benchmark --suite rates``) |
     | ``sensor_hz`` | 100 | sensor and estimator rate; must divide ``physics_hz`` and be a multiple of ``control_hz`` |
@@ -383,7 +383,9 @@ class RVASEnv(gym.Env):
             self.world.restore(self._settler.snapshot())
         cfg = self.sensor_config if self._noise_scale == self.sensor_noise else self.sensor_config.replace(noise_scale=self._noise_scale)
         self.sensors = SensorSuite(self.world.params, cfg, seed=int(sub[1]))
-        self.estimator = Estimator(self.params, cfg, self.estimator_config)
+        # the estimator is tuned to the nominal sensors, as it would be on a real vehicle: the
+        # randomised noise level is the truth's, like the randomised mass
+        self.estimator = Estimator(self.params, self.sensor_config, self.estimator_config)
         self._obs.reset()
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
         self.friction.reset()
