@@ -172,3 +172,20 @@ def test_every_mode_runs_vectorised_as_its_single_env_does(kwargs):
     finally:
         venv.close()
         single.close()
+
+
+def test_bad_seeds_and_splits_are_refused_with_what_is_wrong():
+    venv = RVASVectorEnv(num_envs=2, terrain=SMALL)
+    try:
+        for bad in ("a", 1.5, [1, 2, 3], [1, "x"], True):
+            with pytest.raises(ValueError, match="seed must be an int, None, or a list of 2"):
+                venv.reset(seed=bad)
+    finally:
+        venv.close()
+    pytest.importorskip("stable_baselines3", reason="the SB3 adapters need the train extra")
+    from rvas_gym.envs import make_sb3_vec_env
+
+    with pytest.raises(ValueError, match="exceeds the 16 vehicles.*num_processes >= 3"):
+        make_sb3_vec_env("RVAS-v0", num_envs=40, num_processes=2)
+    with pytest.raises(ValueError, match="num_processes must be an integer >= 1"):
+        make_sb3_vec_env("RVAS-v0", num_envs=4, num_processes=0)

@@ -161,8 +161,7 @@ class SubprocSB3VecEnv(VecEnv):
     """
 
     def __init__(self, env_id: str, num_envs: int, num_processes: int = 2, info_keys=DEFAULT_INFO_KEYS, **kwargs):
-        if not (isinstance(num_processes, int) and num_processes >= 1 and num_envs % num_processes == 0):
-            raise ValueError(f"num_envs={num_envs} must split evenly over num_processes={num_processes}")
+        _check_split(num_envs, num_processes)
         self.per = num_envs // num_processes
         probe = gym.make(env_id, **kwargs)  # validates the arguments here, and gives the spaces
         obs_space, act_space = probe.observation_space, probe.action_space
@@ -185,7 +184,12 @@ class SubprocSB3VecEnv(VecEnv):
         self._closed = False
         super().__init__(num_envs, obs_space, act_space)
 
+    def _require_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("the SubprocSB3VecEnv is closed (its worker processes have ended)")
+
     def reset(self):
+        self._require_open()
         for k, r in enumerate(self.remotes):
             seeds = self._seeds[k * self.per:(k + 1) * self.per]
             r.send(("reset", None if all(s is None for s in seeds) else seeds))
@@ -198,6 +202,7 @@ class SubprocSB3VecEnv(VecEnv):
         return self._seeds
 
     def step_async(self, actions: np.ndarray) -> None:
+        self._require_open()
         for k, r in enumerate(self.remotes):
             r.send(("step", actions[k * self.per:(k + 1) * self.per]))
 
@@ -227,6 +232,8 @@ class SubprocSB3VecEnv(VecEnv):
             p.join(timeout=10)
             if p.is_alive():
                 p.terminate()
+        for r in self.remotes:
+            r.close()
         self.processes = []
         self._closed = True
 
@@ -245,10 +252,25 @@ class SubprocSB3VecEnv(VecEnv):
         return [False for _ in self._get_indices(indices)]
 
 
+def _check_split(num_envs, num_processes) -> None:
+    from rvas_gym.envs.vector import MAX_ENVS
+
+    if isinstance(num_processes, bool) or not (isinstance(num_processes, int) and num_processes >= 1):
+        raise ValueError(f"num_processes must be an integer >= 1, got {num_processes!r}")
+    if isinstance(num_envs, bool) or not (isinstance(num_envs, int) and num_envs >= 1):
+        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+    if num_envs % num_processes:
+        raise ValueError(f"num_envs={num_envs} must split evenly over num_processes={num_processes}")
+    if num_envs // num_processes > MAX_ENVS:
+        raise ValueError(f"num_envs / num_processes = {num_envs // num_processes} exceeds the {MAX_ENVS} vehicles "
+                         f"one vector env (one process) holds: use num_processes >= {-(-num_envs // MAX_ENVS)}")
+
+
 def make_sb3_vec_env(env_id: str = "RVAS-v0", num_envs: int = 8, num_processes: int = 1, **kwargs) -> VecEnv:
     """An SB3 ``VecEnv`` of ``num_envs`` sub-environments of ``env_id``: one vector env in this
     process (``num_processes=1``) or ``num_processes`` of them in worker processes. ``kwargs`` go to
     every sub-environment (``info_level="minimal"`` unless given: SB3 reads no truth dicts)."""
+    _check_split(num_envs, num_processes)
     kwargs.setdefault("info_level", "minimal")  # SB3 reads no truth or estimate dicts
     if num_processes == 1:
         return SB3VecEnv(gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs))

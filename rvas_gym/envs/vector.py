@@ -10,8 +10,8 @@ PyBullet heightfield under its chassis, :mod:`rvas_gym.sim.world`) use their own
 collision-filter bits (``slot`` 0-15), so the vehicles pass through each other and can all stand in
 the same place, on the coordinates their single-env twins use; their tires read their own terrain
 maps. Bullet solves each vehicle as an island of its own, so sub-environment ``i`` follows the
-trajectory of ``gym.make(id)`` reset with the same seed to rounding (3e-15 m after 4 s; the test
-bounds it over 200 steps). What is batched over the vehicles: the physics step, the truth
+trajectory of ``gym.make(id)`` reset with the same seed to rounding (3e-15 m after 4 s, 3e-14 m
+after 6 s when measured; the test bounds it over 200 steps). What is batched over the vehicles: the physics step, the truth
 (:func:`~rvas_gym.sim.world.batch_truth`), the sensors (:func:`~rvas_gym.sensors.sample_batch`,
 each vehicle's noise stream its own) and the estimator
 (:class:`~rvas_gym.estimation.batch.BatchEstimator`), each equal to its single-vehicle form
@@ -29,7 +29,8 @@ Semantics (Gymnasium 1.x):
   ``options={"reset_mask": mask}`` resets only those;
 * ``info`` is Gymnasium's vector form: each key an array over sub-environments with a boolean
   ``_key`` mask;
-* truncation at ``max_episode_steps`` (the registration's, or the keyword);
+* truncation at ``max_episode_steps`` (the registration's, or the keyword), as Gymnasium's
+  ``TimeLimit`` does it (``truncated`` is also true when the episode terminated on that step);
 * a bad action (wrong shape, NaN) raises ``ValueError`` naming the sub-environment, before any
   sub-environment has moved.
 """
@@ -117,9 +118,10 @@ class RVASVectorEnv(VectorEnv):
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [int(seed) + i for i in range(self.num_envs)]
         else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"reset got {len(seeds)} seeds for {self.num_envs} sub-environments")
+            seeds = list(seed) if isinstance(seed, (list, tuple, np.ndarray)) else None
+            if seeds is None or len(seeds) != self.num_envs or not all(
+                    s is None or isinstance(s, (int, np.integer)) and not isinstance(s, bool) for s in seeds):
+                raise ValueError(f"seed must be an int, None, or a list of {self.num_envs} ints or None, got {seed!r}")
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if mask is None:
@@ -166,8 +168,9 @@ class RVASVectorEnv(VectorEnv):
         for i, env in enumerate(self.envs):
             cmd, ctx = begun[i]
             obs, reward, terminated, _, info = env._end_step(truths[i], cmd, ctx, readings[i], est.row(i))
+            # as Gymnasium's TimeLimit: truncated at the limit, also when the episode terminated there
             truncated = self.max_episode_steps is not None and env.steps >= self.max_episode_steps
-            self._rewards[i], self._terminations[i], self._truncations[i] = reward, terminated, truncated and not terminated
+            self._rewards[i], self._terminations[i], self._truncations[i] = reward, terminated, truncated
             if terminated or truncated:
                 infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
                 obs, info = self._reset_one(i)
