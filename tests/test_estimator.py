@@ -10,7 +10,6 @@ from rvas_gym.estimation import Estimator, EstimatorConfig, MovingAverageDiffere
 from rvas_gym.estimation import forces, kinematics
 from rvas_gym.estimation.pipeline import read_csv, write_csv
 from rvas_gym.sensors import SensorReading, SensorSuite, default_config
-from rvas_gym.sim.terrain import TerrainSpec
 from rvas_gym.sim.world import World
 from rvas_gym.vehicle import GRAVITY, PROTOTYPE, RVAS
 

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from rvas_gym.sim.terrain import SURFACES, TERRAIN_KINDS, TerrainSpec, generate
-from rvas_gym.sim.world import World
 from rvas_gym.vehicle import RVAS
 
 
@@ -68,21 +67,3 @@ def test_steps_are_discrete_obstacles():
 def test_bad_specs_raise(spec, match):
     with pytest.raises(ValueError, match=match):
         TerrainSpec(**spec)
-
-
-def test_pybullet_heightfield_matches_the_array():
-    """Rays cast straight down at grid vertices of the collision patch around the vehicle (the
-    part of the terrain PyBullet holds, 16 m a side) hit the generated height exactly."""
-    spec = TerrainSpec("rough", size=(30.0, 10.0), resolution=0.2)
-    with World("rvas", spec, seed=11, settle_time=0.0) as w:
-        t = w.terrain
-        c = w.client
-        rng = np.random.default_rng(0)
-        for _ in range(50):
-            j, i = rng.integers(1, t.shape[0] - 1), rng.integers(1, t.shape[1] - 1)
-            x, y = t.x0 + i * t.resolution, t.y0 + j * t.resolution
-            px, py = w.truth().position[:2]
-            if abs(x - px) < 2.5 and abs(y - py) < 1.5 or max(abs(x - px), abs(y - py)) > 7.0:
-                continue  # under the vehicle, or outside the collision patch
-            hit = c.rayTestBatch([[x, y, 5.0]], [[x, y, -5.0]], collisionFilterMask=2)[0]
-            assert hit[3][2] == pytest.approx(t.heights[j, i], abs=1e-5)

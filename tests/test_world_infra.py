@@ -7,7 +7,7 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from conftest import SMALL_FLAT, run
+from conftest import SMALL_FLAT
 from rvas_gym.sim.terrain import TerrainSpec
 from rvas_gym.sim.world import World, _triangulated_heights
 from rvas_gym.vehicle import RVAS
@@ -260,7 +260,7 @@ def test_a_shared_client_world_is_its_own_world_in_every_slot(slot):
             client.disconnect()
 
 
-def test_batch_truth_is_each_worlds_own_truth_bit_for_bit():
+def test_the_truth_of_several_worlds_in_one_pass_is_each_worlds_alone_bit_for_bit():
     import dataclasses
 
     from rvas_gym.sim.world import batch_truth, new_client, step_shared

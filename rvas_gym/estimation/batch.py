@@ -75,30 +75,12 @@ _WIDTHS = {"encoder_counts": N_WHEELS, "motor_current": N_WHEELS, "accel": 3, "g
 
 
 @dataclass
-class BatchReading:
+class BatchReading(SensorReading):
     """One sensor sample of ``N`` vehicles: the :class:`~rvas_gym.sensors.SensorReading` fields with
-    a leading axis of length ``N`` (NaN where a sample is missing).
-
-    :ivar time: time stamps, shape ``(N,)``, s.
-    :ivar encoder_counts: wheel encoder counts, ``(N, 6)``.
-    :ivar motor_current: motor currents, A, ``(N, 6)``.
-    :ivar accel: accelerometer specific force in the body frame, m/s^2, ``(N, 3)``.
-    :ivar gyro: gyro rates about the body axes, rad/s, ``(N, 3)``.
-    :ivar arm_angle: arm angles, rad, ``(N, 6)``.
-    :ivar ground_speed: body velocity ``(v_x, v_y)``, m/s, ``(N, 2)``, NaN between its samples.
-    :ivar command: motor commands in force, ``(N, 6)``.
+    a leading axis of length ``N`` (NaN where a sample is missing): ``time`` ``(N,)``,
+    ``encoder_counts``, ``motor_current``, ``arm_angle`` and ``command`` ``(N, 6)``, ``accel`` and
+    ``gyro`` ``(N, 3)``, ``ground_speed`` ``(N, 2)``.
     """
-
-    time: np.ndarray
-    encoder_counts: np.ndarray
-    motor_current: np.ndarray
-    accel: np.ndarray
-    gyro: np.ndarray
-    arm_angle: np.ndarray
-    ground_speed: np.ndarray
-    command: np.ndarray
-
-    FIELDS = SensorReading.FIELDS
 
     def __post_init__(self) -> None:
         self.time = np.asarray(self.time, float).reshape(-1)
@@ -127,7 +109,7 @@ class BatchReading:
 
 
 @dataclass
-class BatchEstimate:
+class BatchEstimate(EstimatedState):
     """The estimates of ``N`` vehicles after one sample: every
     :class:`~rvas_gym.state.EstimatedState` field stacked over the vehicles (same names, units and
     signs): per-wheel fields ``(N, 6)``, ``rpy``, ``velocity``, ``acceleration`` and
@@ -136,29 +118,6 @@ class BatchEstimate:
     ``"imu"``: missing samples so far per vehicle). :meth:`row` gives one vehicle's
     :class:`EstimatedState`.
     """
-
-    time: np.ndarray
-    slip_ratio: np.ndarray
-    slip_angle: np.ndarray
-    longitudinal_force: np.ndarray
-    lateral_force: np.ndarray
-    vertical_force: np.ndarray
-    omega: np.ndarray
-    omega_dot: np.ndarray
-    wheel_angle: np.ndarray
-    wheel_rate: np.ndarray
-    wheel_velocity_x: np.ndarray
-    wheel_velocity_y: np.ndarray
-    arm_angle: np.ndarray
-    arm_rate: np.ndarray
-    motor_torque: np.ndarray
-    rpy: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
-    angular_velocity: np.ndarray
-    cornering_stiffness: np.ndarray
-    low_slip: np.ndarray
-    skipped: dict
 
     def __len__(self) -> int:
         return self.time.shape[0]

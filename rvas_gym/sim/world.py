@@ -551,51 +551,9 @@ class World:
 
     # ------------------------------------------------------------------ ground truth
     def truth(self) -> TruthState:
-        """Ground truth now (forces are those applied during the last physics step)."""
-        self._require_open()
-        c = self._client
-        pos, orn = c.getBasePositionAndOrientation(self.body)
-        lin, ang = c.getBaseVelocity(self.body)
-        rot = np.array(c.getMatrixFromQuaternion(orn)).reshape(3, 3)
-        states = c.getLinkStates(self.body, self.wheel_joints, computeLinkVelocity=1, computeForwardKinematics=1)
-        joints = c.getJointStates(self.body, self._joints)
-        # spin rate: each wheel's angular velocity along its axle, the chassis's y axis (arms and
-        # wheels turn about it, so every wheel link's y axis is the chassis's), as the kernel takes it
-        omega = np.array([st[7] for st in states]) @ rot[:, 1]
-        rec = np.frombuffer(self._S, dtype=np.float64).reshape(N_WHEELS, kernel.S_STRIDE)
-        omega_dot = (omega - rec[:, kernel.S_OMEGA]) / self.physics_dt
-        accel_world = (np.asarray(lin) - np.asarray(self._base_vel_prev)) / self.physics_dt
-        arm_q = np.array([joints[i][0] for i in range(N_WHEELS)])
-        wheel_rate = np.array([joints[6 + i][1] for i in range(N_WHEELS)])
-        u = np.asarray(self._command)
-        return TruthState(
-            slip_ratio=rec[:, kernel.S_SLIP].copy(),
-            slip_angle=np.arctan(rec[:, kernel.S_TAN_ALPHA]),
-            longitudinal_force=rec[:, kernel.S_FX].copy(),
-            lateral_force=rec[:, kernel.S_FY].copy(),
-            vertical_force=rec[:, kernel.S_FZ].copy(),
-            aligning_torque=rec[:, kernel.S_MZ].copy(),
-            rolling_resistance_torque=rec[:, kernel.S_MRR].copy(),
-            omega=omega,
-            omega_dot=omega_dot,
-            wheel_angle=np.array([joints[6 + i][0] for i in range(N_WHEELS)]),
-            wheel_rate=wheel_rate,
-            wheel_velocity_x=rec[:, kernel.S_VX].copy(),
-            wheel_velocity_y=rec[:, kernel.S_VY].copy(),
-            mu=rec[:, kernel.S_MU].copy(),
-            contact=rec[:, kernel.S_CONTACT] != 0.0,
-            arm_angle=self.params.theta_static + arm_q,
-            arm_rate=np.array([joints[i][1] for i in range(N_WHEELS)]),
-            motor_torque=rec[:, kernel.S_TORQUE].copy(),
-            motor_current=self._motor_current(u, rec[:, kernel.S_TORQUE], wheel_rate),
-            time=float(self.time),
-            position=np.array(pos),
-            orientation=np.array(orn),
-            rpy=np.array(c.getEulerFromQuaternion(orn)),
-            velocity=rot.T @ np.asarray(lin),
-            acceleration=rot.T @ accel_world,
-            angular_velocity=rot.T @ np.asarray(ang),
-        )
+        """Ground truth now (forces are those applied during the last physics step):
+        :func:`batch_truth` of this world alone."""
+        return batch_truth([self])[0]
 
     _RETUNABLE = ("m_s", "I_x", "I_y", "I_z", "motor", "tire", "k_s", "c_d", "drive_reaction", "notes", "name")
 
@@ -832,10 +790,10 @@ def step_shared(worlds: Sequence[World], commands, samples: int) -> list[list[Tr
 
 
 def batch_truth(worlds: Sequence[World]) -> list[TruthState]:
-    """:meth:`World.truth` of several worlds at once (what a shared client's owner takes after each
-    sample): the PyBullet reads per vehicle, the arithmetic once over all of them. Equal to each
-    world's own :meth:`World.truth` (the same operations on the same numbers, test-checked); the
-    records' arrays are views into shared batch arrays, which nothing writes to afterwards."""
+    """The ground truth of several worlds of one client at once (:meth:`World.truth` is this for
+    one world): the PyBullet reads per vehicle, the arithmetic once over all of them, each vehicle's
+    record equal to the one it gets alone (test-checked). Its arrays are views into shared batch
+    arrays, which nothing writes to afterwards."""
     n = len(worlds)
     if n == 0:
         return []
