@@ -132,11 +132,17 @@ class FrictionEstimator:
         self.mu = np.full(6, self.mu_nominal)
 
     def update(self, slip, f_x, f_y, f_z) -> np.ndarray:
+        """Advance one step with the wheels' slip ratio and tire forces; returns the estimate."""
+        self.mu = self.advance(self.mu, slip, f_x, f_y, f_z)
+        return self.mu.copy()
+
+    def advance(self, mu, slip, f_x, f_y, f_z) -> np.ndarray:
+        """The law of :meth:`update` as a function: the estimate after ``mu``, elementwise, so
+        that ``(N, 6)`` arrays advance ``N`` vehicles' estimates at once (a vector env's)."""
         util = np.hypot(f_x, f_y) / np.maximum(f_z, 1.0)
         slipping = np.abs(slip) > self.SLIP_THRESHOLD
-        self.mu = self.mu + (self.dt / self.tau) * (self.mu_nominal - self.mu)
-        self.mu = np.where(slipping, np.clip(util, 0.05, self.mu_nominal), self.mu)
-        return self.mu.copy()
+        mu = mu + (self.dt / self.tau) * (self.mu_nominal - mu)
+        return np.where(slipping, np.clip(util, 0.05, self.mu_nominal), mu)
 
 
 class FrictionCircleAllocator:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rvas_gym.state import TruthState
+from rvas_gym.state import TRUTH_FIELDS, BatchTruth, TruthState
 from rvas_gym.vehicle import GRAVITY, N_WHEELS, VehicleParams, get_vehicle
 
 
@@ -245,27 +245,78 @@ class SensorSuite:
         return self._queue.popleft()
 
 
+_WIDTHS = {"encoder_counts": N_WHEELS, "motor_current": N_WHEELS, "accel": 3, "gyro": 3,
+           "arm_angle": N_WHEELS, "ground_speed": 2, "command": N_WHEELS}
+
+
+@dataclass
+class BatchReading(SensorReading):
+    """One sensor sample of ``N`` vehicles: the :class:`~rvas_gym.sensors.SensorReading` fields with
+    a leading axis of length ``N`` (NaN where a sample is missing): ``time`` ``(N,)``,
+    ``encoder_counts``, ``motor_current``, ``arm_angle`` and ``command`` ``(N, 6)``, ``accel`` and
+    ``gyro`` ``(N, 3)``, ``ground_speed`` ``(N, 2)``.
+    """
+
+    def __post_init__(self) -> None:
+        self.time = np.asarray(self.time, float).reshape(-1)
+        n = self.time.shape[0]
+        for name, k in _WIDTHS.items():
+            a = np.asarray(getattr(self, name), float)
+            if a.shape != (n, k):
+                raise ValueError(f"BatchReading.{name} must have shape ({n}, {k}), got {a.shape}")
+            setattr(self, name, a)
+
+    def __len__(self) -> int:
+        return self.time.shape[0]
+
+    @classmethod
+    def stack(cls, readings) -> "BatchReading":
+        """Stack a sequence of ``N`` :class:`SensorReading` (vehicle ``i`` the ``i``-th) into one."""
+        readings = list(readings)
+        if not readings:
+            raise ValueError("BatchReading.stack needs at least one SensorReading")
+        return cls(np.array([float(r.time) for r in readings]),
+                   *(np.stack([np.asarray(getattr(r, f), float) for r in readings]) for f in SensorReading.FIELDS))
+
+    def row(self, i: int) -> SensorReading:
+        """Vehicle ``i``'s sample as a :class:`SensorReading` (copies)."""
+        return SensorReading(float(self.time[i]), *(getattr(self, f)[i].copy() for f in SensorReading.FIELDS))
+
+
 def _empty_like(r: SensorReading) -> SensorReading:
     """A reading with every measurement missing (before the latency queue has filled)."""
     return SensorReading(r.time, *(np.full_like(getattr(r, f), np.nan) for f in SensorReading.FIELDS))
 
 
-def sample_batch(suites: list[SensorSuite], truths: list[TruthState], commands) -> list[SensorReading]:
-    """:meth:`SensorSuite.sample` of several suites at once (a vector environment's vehicles): each
-    suite draws its noise from its own stream, in the order and amounts it would alone, and the
-    arithmetic runs once over all vehicles. Every reading equals the suite's own ``sample`` (test
+def sample_batch(suites: list[SensorSuite], truth, commands):
+    """:meth:`SensorSuite.sample` of several suites at once (a vector environment's vehicles),
+    as one :class:`~rvas_gym.estimation.batch.BatchReading` (row ``i`` is suite ``i``'s reading):
+    each suite draws its noise from its own stream, in the order and amounts it would alone, and
+    the arithmetic runs once over all vehicles. Every row equals the suite's own ``sample`` (test
     checked, bit for bit), and each suite's state (biases, sample count, clock) advances as if it
     had sampled alone. Suites must share one configuration; with latency the suites sample one by
-    one."""
+    one.
+
+    :param suites: ``N`` sensor suites.
+    :param truth: the vehicles' truth, a :class:`~rvas_gym.state.BatchTruth` or ``N``
+        :class:`~rvas_gym.state.TruthState`.
+    :param commands: ``(N, 6)`` normalised motor commands (or ``N`` of them, ``None`` for unknown).
+    """
     n = len(suites)
     if n == 0:
-        return []
+        raise ValueError("sample_batch needs at least one sensor suite")
+    rows = None if isinstance(truth, BatchTruth) else list(truth)
     c = suites[0].config
     if any(s.config != c for s in suites) or c.latency > 0:
-        return [s.sample(t, u) for s, t, u in zip(suites, truths, commands)]
+        rows = rows if rows is not None else [truth.row(i) for i in range(n)]
+        return BatchReading.stack([s.sample(t, u) for s, t, u in zip(suites, rows, commands)])
+    if rows is not None:
+        truth = BatchTruth(**{f: np.array([getattr(t, f) for t in rows]) for f in TRUTH_FIELDS})
+    if len(truth) != n:
+        raise ValueError(f"sample_batch got {n} suites and the truth of {len(truth)} vehicles")
     sc = c.noise_scale
     every = int(round(c.rate_hz / c.ground_speed_rate_hz))
-    time_ = np.array([t.time for t in truths], float)
+    time_ = np.asarray(truth.time, float)
     last = np.array([c.period if s._last_time is None else np.nan for s in suites])
     prev = np.array([np.nan if s._last_time is None else s._last_time for s in suites])
     dt = np.where(np.isnan(prev), last, np.maximum(time_ - np.nan_to_num(prev), 0.0))
@@ -285,37 +336,32 @@ def sample_batch(suites: list[SensorSuite], truths: list[TruthState], commands) 
         z[i, 12:24] = d[o:o + 12]
         if gs_due[i]:
             z[i, 24:26] = d[o + 12:o + 14]
-    wa = np.array([t.wheel_angle for t in truths])
-    counts = np.floor(wa / (2 * np.pi) * c.counts_per_rev)
-    cur = np.array([t.motor_current for t in truths]) + z[:, :6] * c.current_noise_a * sc
+    counts = np.floor(truth.wheel_angle / (2 * np.pi) * c.counts_per_rev)
+    cur = truth.motor_current + z[:, :6] * c.current_noise_a * sc
     if c.current_lsb_a > 0:
         cur = np.round(cur / c.current_lsb_a) * c.current_lsb_a
-    rot = np.array([s._matrix_from_quaternion(t.orientation) for s, t in zip(suites, truths)]).reshape(n, 3, 3)
+    rot = np.array([s._matrix_from_quaternion(q) for s, q in zip(suites, truth.orientation.tolist())]).reshape(n, 3, 3)
     g_body = (np.transpose(rot, (0, 2, 1)) @ np.array([0.0, 0.0, -GRAVITY])[None, :, None])[:, :, 0]
     ab = np.array([s.accel_bias for s in suites])
     gb = np.array([s.gyro_bias for s in suites])
     sq = np.sqrt(np.where(walk, dt, 0.0))[:, None]
     ab = np.where(walk[:, None], ab + z[:, 6:9] * (c.accel_bias_walk * sc * sq), ab)
     gb = np.where(walk[:, None], gb + z[:, 9:12] * (c.gyro_bias_walk * sc * sq), gb)
-    accel = np.array([t.acceleration for t in truths]) - g_body + ab + z[:, 12:15] * c.accel_noise * sc
-    gyro = np.array([t.angular_velocity for t in truths]) + gb + z[:, 15:18] * c.gyro_noise * sc
+    accel = truth.acceleration - g_body + ab + z[:, 12:15] * c.accel_noise * sc
+    gyro = truth.angular_velocity + gb + z[:, 15:18] * c.gyro_noise * sc
     lsb = 2 * np.pi / 2**c.arm_bits
-    arm = np.round((np.array([t.arm_angle for t in truths]) + z[:, 18:24] * c.arm_noise_rad * sc) / lsb) * lsb
-    vel = np.array([t.velocity[:2] for t in truths])
-    gs = np.where(gs_due[:, None], vel + z[:, 24:26] * c.ground_speed_noise * sc, np.nan)
-    out = []
-    for i, (s, t, u) in enumerate(zip(suites, truths, commands)):
+    arm = np.round((truth.arm_angle + z[:, 18:24] * c.arm_noise_rad * sc) / lsb) * lsb
+    gs = np.where(gs_due[:, None], truth.velocity[:, :2] + z[:, 24:26] * c.ground_speed_noise * sc, np.nan)
+    cmd = np.array([np.full(N_WHEELS, np.nan) if u is None else np.asarray(u, float) for u in commands], float)
+    out = BatchReading(time_.copy(), counts, cur, accel, gyro, arm, gs, cmd.reshape(n, N_WHEELS))
+    for i, s in enumerate(suites):
         s.accel_bias, s.gyro_bias = ab[i], gb[i]
-        s._last_time = t.time
+        s._last_time = float(time_[i])
         s._n += 1
-        r = SensorReading(time=float(t.time), encoder_counts=counts[i].astype(float), motor_current=cur[i],
-                          accel=accel[i], gyro=gyro[i], arm_angle=arm[i], ground_speed=gs[i],
-                          command=np.full(N_WHEELS, np.nan) if u is None else np.asarray(u, float).copy())
         if c.dropout > 0:
             for name in ("encoder_counts", "motor_current", "accel", "gyro", "arm_angle", "ground_speed"):
-                arr = getattr(r, name)
+                arr = getattr(out, name)[i]
                 lost = s.rng.random(arr.shape) < c.dropout
                 s.dropouts += int(np.count_nonzero(lost & ~np.isnan(arr)))
                 arr[lost] = np.nan
-        out.append(r)
     return out

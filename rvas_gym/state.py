@@ -102,6 +102,29 @@ class TruthState(VehicleState):
 
 
 @dataclass
+class BatchTruth(TruthState):
+    """The ground truth of ``N`` vehicles after the same physics step: every :class:`TruthState`
+    field with a leading axis of length ``N`` (per-wheel fields ``(N, 6)``, ``rpy``, ``velocity``,
+    ``acceleration``, ``angular_velocity`` and ``position`` ``(N, 3)``, ``orientation`` ``(N, 4)``,
+    ``time`` ``(N,)``). :meth:`row` is vehicle ``i``'s :class:`TruthState`. What a vector
+    environment's batched sensors, rewards and observations read, all at once."""
+
+    def __len__(self) -> int:
+        return self.time.shape[0]
+
+    def row(self, i: int) -> TruthState:
+        """Vehicle ``i``'s truth (views into the batch's arrays, which nothing writes afterwards;
+        ``time`` a Python ``float``)."""
+        kw = {name: getattr(self, name)[i] for name in TRUTH_FIELDS}
+        kw["time"] = float(self.time[i])
+        return TruthState(**kw)
+
+
+TRUTH_FIELDS = tuple(f.name for f in dataclasses.fields(TruthState))
+"""Names of :class:`TruthState`'s fields."""
+
+
+@dataclass
 class EstimatedState(VehicleState):
     """What the estimator (:class:`rvas_gym.estimation.Estimator`) makes of the sensors: every
     :class:`VehicleState` field (``velocity`` is ``(v_x, v_y, 0)``; ``acceleration`` the IMU's

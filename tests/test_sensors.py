@@ -100,8 +100,8 @@ def test_accelerometer_sees_gravity_in_the_body_frame_of_any_orientation(truths)
 
 @pytest.mark.parametrize("change", [{}, {"dropout": 0.1}, {"noise_scale": 0.0}])
 def test_batched_sampling_is_each_suites_own_bit_for_bit(change):
-    """sample_batch (the vector env's) gives each suite the reading its own sample would, and
-    leaves its noise stream and biases where sampling alone would."""
+    """sample_batch (the vector env's) gives each suite the reading its own sample would (row i of
+    its BatchReading), and leaves its noise stream and biases where sampling alone would."""
     from rvas_gym.sensors import sample_batch
 
     cfg = default_config(**change)
@@ -112,7 +112,9 @@ def test_batched_sampling_is_each_suites_own_bit_for_bit(change):
     for k in range(0, 60, 3):
         trs = truths[k:k + 3]
         cmds = [np.full(6, 0.1 * i) for i in range(3)]
-        for a, b in zip([s.sample(t, u) for s, t, u in zip(alone, trs, cmds)], sample_batch(batch, trs, cmds)):
+        batched = sample_batch(batch, trs, cmds)
+        for i, a in enumerate([s.sample(t, u) for s, t, u in zip(alone, trs, cmds)]):
+            b = batched.row(i)
             for f in ("time",) + a.FIELDS:
                 np.testing.assert_array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)), err_msg=f)
     for a, b in zip(alone, batch):

@@ -189,3 +189,84 @@ def test_bad_seeds_and_splits_are_refused_with_what_is_wrong():
         make_sb3_vec_env("RVAS-v0", num_envs=40, num_processes=2)
     with pytest.raises(ValueError, match="num_processes must be an integer >= 1"):
         make_sb3_vec_env("RVAS-v0", num_envs=4, num_processes=0)
+
+
+# ---------------------------------------------------------------------- the batched laws
+def _random_batch_truth(rng, n):
+    """A BatchTruth of n vehicles with every field drawn at random (extremes included: exact zeros,
+    huge values), the shapes of TruthState's fields with a leading axis."""
+    from rvas_gym.state import TRUTH_FIELDS, BatchTruth
+
+    width = {"time": (), "rpy": (3,), "velocity": (3,), "acceleration": (3,), "angular_velocity": (3,),
+             "position": (3,), "orientation": (4,)}
+    kw = {}
+    for f in TRUTH_FIELDS:
+        a = rng.normal(0.0, 3.0, (n,) + width.get(f, (6,)))
+        a[rng.random(a.shape) < 0.1] = 0.0
+        a[rng.random(a.shape) < 0.05] *= 1e6
+        kw[f] = a
+    kw["contact"] = kw["contact"] > 0
+    return BatchTruth(**kw)
+
+
+def test_batched_reward_is_each_vehicles_reward_alone():
+    """compute_rewards over N vehicles (built-in terms once over the batch, a user's term per
+    vehicle) gives every vehicle the reward and terms compute_reward gives it alone, with and
+    without the non-negative clip, on every termination cause. Equal to rounding: NumPy's
+    vectorised exp may differ from its scalar one in the last bit (1e-16 relative)."""
+    from rvas_gym.envs import tasks
+    from rvas_gym.vehicle import RVAS
+
+    rng = np.random.default_rng(3)
+    n = 24
+    extra = {"lean": lambda s: -abs(float(s.truth.rpy[0]))}
+    terms = tasks.reward_terms(extra)
+    weights = tasks.reward_weights({"lean": 0.7}, extra)
+    for only_positive in (True, False):
+        truth = _random_batch_truth(rng, n)
+        by = np.array([None, "rollover", "off_terrain"] * (n // 3), dtype=object)
+        inputs = tasks.RewardInputs(truth, rng.normal(0, 2, (n, 2)), rng.uniform(-1, 1, (n, 6)),
+                                    rng.uniform(-1, 1, (n, 6)), RVAS, 0.5, by)
+        rewards, parts = tasks.compute_rewards(inputs, weights, terms, only_positive)
+        assert rewards.shape == (n,) and set(parts) == set(terms)
+        for i in range(n):
+            r, p = tasks.compute_reward(inputs.row(i), weights, terms, only_positive)
+            assert rewards[i] == pytest.approx(r, rel=1e-14, abs=1e-300)
+            for k in terms:
+                assert parts[k][i] == pytest.approx(p[k], rel=1e-14, abs=1e-300), k
+        assert (parts["rollover"] == np.where(by == "rollover", -weights["rollover"], 0.0)).all()
+
+
+def test_batched_state_observation_is_each_vehicles_observation_alone():
+    """StateObservation.build over (N, ...) inputs returns the rows it builds for each vehicle alone,
+    bit for bit (the same elementwise arithmetic), NaN and huge inputs included (clipped at 10)."""
+    from rvas_gym.envs.observations import GroundTruthObservation
+    from rvas_gym.vehicle import RVAS
+
+    rng = np.random.default_rng(4)
+    n = 10
+    truth = _random_batch_truth(rng, n)
+    truth.slip_ratio[0, 0] = np.nan
+    ob = GroundTruthObservation(RVAS)
+    cmd, prev = rng.normal(0, 1, (n, 2)), rng.uniform(-1, 1, (n, 6))
+    rows = ob.build(truth, cmd, prev, truth.mu)
+    assert rows.shape == (n, ob.size) and rows.dtype == np.float32 and np.isfinite(rows).all()
+    for i in range(n):
+        np.testing.assert_array_equal(rows[i], ob.build(truth.row(i), cmd[i], prev[i], truth.mu[i]))
+
+
+def test_batched_friction_estimate_is_each_vehicles_alone():
+    from rvas_gym.control import FrictionEstimator
+
+    rng = np.random.default_rng(5)
+    n = 7
+    alone = [FrictionEstimator(0.02) for _ in range(n)]
+    law = FrictionEstimator(0.02)
+    mu = np.array([f.mu for f in alone])
+    for _ in range(30):
+        slip, fx, fy = rng.normal(0, 0.2, (3, n, 6))
+        fz = rng.uniform(-10.0, 800.0, (n, 6))
+        mu = law.advance(mu, slip, fx * 500, fy * 300, fz)
+        for i, f in enumerate(alone):
+            f.update(slip[i], fx[i] * 500, fy[i] * 300, fz[i])
+            np.testing.assert_array_equal(mu[i], f.mu)

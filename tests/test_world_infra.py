@@ -242,7 +242,8 @@ def test_a_shared_client_world_is_its_own_world_in_every_slot(slot):
             ours.restore(own.snapshot())
             other.restore(own.snapshot())
             for _ in range(50):
-                (a,), (b,) = step_shared([ours, other], [[0.6] * 6, [-0.6] * 6], 1)
+                (bt,) = step_shared([ours, other], [[0.6] * 6, [-0.6] * 6], 1)
+                a, b = bt.row(0), bt.row(1)
                 ref = own.step([0.6] * 6)
             np.testing.assert_allclose(a.position, ref.position, rtol=0, atol=1e-12)
             assert b.position[0] < ref.position[0] - 1.0  # the other went its own way, through ours
@@ -252,7 +253,7 @@ def test_a_shared_client_world_is_its_own_world_in_every_slot(slot):
             client.resetBasePositionAndOrientation(ours.body, [x, y, z + 0.4], client.getQuaternionFromEuler([math.pi, 0, 0]))
             client.resetBaseVelocity(ours.body, [0, 0, 0], [0, 0, 0])
             for _ in range(50):
-                (a,), _ = step_shared([ours, other], [[0.0] * 6, [0.0] * 6], 1)
+                a = step_shared([ours, other], [[0.0] * 6, [0.0] * 6], 1)[-1].row(0)
             ground = float(_triangulated_heights(ours.terrain, a.position[0], a.position[1]))
             assert a.position[2] > ground  # resting on its chassis, not fallen through the patch
             ours.close(), other.close()
@@ -282,3 +283,20 @@ def test_the_truth_of_several_worlds_in_one_pass_is_each_worlds_alone_bit_for_bi
                 w.close()
         finally:
             client.disconnect()
+
+
+def test_the_c_substep_loop_makes_the_python_loops_calls():
+    """World.step with the C kernel runs its substeps in C (_kernel.substeps); a twin world stepped
+    by the Python loop (apply_substep, then stepSimulation) with the same kernel follows it bit for
+    bit: the same PyBullet calls with the same arguments."""
+    from rvas_gym.sim import world as world_mod
+
+    pytest.importorskip("rvas_gym.sim._kernel", reason="the C kernel is not built")
+    with World("rvas", ROUGH, seed=3, kernel="c") as a, World("rvas", ROUGH, seed=3, kernel="c") as b:
+        b.kernel = "python-loop"  # any name but "c": _substep_runner then loops in Python
+        u = np.array([0.7, 0.2, -0.3, 0.9, 0.5, -0.1])
+        for k in range(40):
+            ta, tb = a.step(u * math.cos(0.1 * k)), b.step(u * math.cos(0.1 * k))
+            for f in ("position", "orientation", "slip_ratio", "vertical_force", "wheel_rate", "arm_angle"):
+                np.testing.assert_array_equal(getattr(ta, f), getattr(tb, f), err_msg=f)
+        assert world_mod._substep_runner([a]).__name__ == "<lambda>" and world_mod._substep_runner([b]).__name__ == "run"

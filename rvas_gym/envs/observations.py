@@ -117,6 +117,11 @@ class ObservationType:
 
     name = "observation"
     layout: list = []
+    batched = False
+    """Whether :meth:`observe` also takes sources whose records carry a leading axis of ``N``
+    vehicles (a :class:`~rvas_gym.state.BatchTruth`, a batched estimate, ``(N, k)`` arrays) and
+    returns ``(N, size)`` rows equal to what it gives each vehicle alone; a vector environment
+    then builds all its observations in one call, otherwise one per vehicle."""
 
     def __init__(self, params: VehicleParams, control_dt: float = 0.02, sensor_config=None):
         self.params = params
@@ -145,23 +150,25 @@ class StateObservation(ObservationType):
     :class:`~rvas_gym.state.VehicleState`'s fields. Subclasses choose the record."""
 
     layout = STATE_LAYOUT
+    batched = True
 
     def __init__(self, params: VehicleParams, control_dt: float = 0.02, sensor_config=None):
         super().__init__(params, control_dt, sensor_config)
         self.div = _divisors(params, STATE_SLICES, STATE_SIZE)
 
     def build(self, state, command, previous_action, friction) -> np.ndarray:
-        """The scaled, clipped vector of ``state`` (any :class:`~rvas_gym.state.VehicleState`)."""
-        v = np.empty(STATE_SIZE)
+        """The scaled, clipped vector of ``state`` (any :class:`~rvas_gym.state.VehicleState`), or
+        ``(N, size)`` rows of a batch of ``N`` (every input with a leading axis)."""
+        v = np.empty(np.shape(state.omega)[:-1] + (STATE_SIZE,))
         for name in ("omega", "omega_dot", "slip_ratio", "slip_angle", "longitudinal_force", "lateral_force",
                      "vertical_force"):
-            v[STATE_SLICES[name]] = getattr(state, name)
-        v[STATE_SLICES["velocity"]] = state.velocity[:2]
-        v[STATE_SLICES["angular_velocity"]] = state.angular_velocity
-        v[STATE_SLICES["attitude"]] = state.rpy[:2]
-        v[STATE_SLICES["friction_estimate"]] = friction
-        v[STATE_SLICES["command"]] = command
-        v[STATE_SLICES["previous_action"]] = previous_action
+            v[..., STATE_SLICES[name]] = getattr(state, name)
+        v[..., STATE_SLICES["velocity"]] = state.velocity[..., :2]
+        v[..., STATE_SLICES["angular_velocity"]] = state.angular_velocity
+        v[..., STATE_SLICES["attitude"]] = state.rpy[..., :2]
+        v[..., STATE_SLICES["friction_estimate"]] = friction
+        v[..., STATE_SLICES["command"]] = command
+        v[..., STATE_SLICES["previous_action"]] = previous_action
         return np.clip(np.nan_to_num(v / self.div), -OBS_CLIP, OBS_CLIP).astype(np.float32)
 
 

@@ -101,6 +101,12 @@ class RewardInputs:
     :param params: the nominal vehicle (for its scales).
     :param speed_sigma: width of the speed-tracking kernel, m/s.
     :param terminated_by: ``"rollover"``, ``"off_terrain"`` or ``None``.
+
+    A vector environment evaluates the built-in terms once for all its vehicles: then ``truth`` is
+    a :class:`~rvas_gym.state.BatchTruth`, ``command`` ``(N, 2)``, the actions ``(N, 6)`` and
+    ``terminated_by`` an object array of ``N`` (:meth:`row` is vehicle ``i``'s inputs). Every
+    built-in term is written over the last axis, so that it gives the same number per vehicle
+    either way (a test holds them equal); a term of ``reward_terms`` is called per vehicle.
     """
 
     truth: TruthState
@@ -111,53 +117,60 @@ class RewardInputs:
     speed_sigma: float
     terminated_by: str | None = None
 
+    def row(self, i: int) -> "RewardInputs":
+        """Vehicle ``i``'s inputs, from a batch (see the class docstring)."""
+        return RewardInputs(self.truth.row(i), tuple(np.asarray(self.command)[i].tolist()), self.action[i],
+                            self.previous_action[i], self.params, self.speed_sigma, self.terminated_by[i])
+
 
 SPEED_SIGMA, YAW_SIGMA = 0.5, 0.3  # m/s (times the vehicle's scale), rad/s
 
 
-def drive_power(motor_torque, wheel_rate) -> float:
+def drive_power(motor_torque, wheel_rate):
     """Electrical drive power drawn by the six motors, W: the positive part of each motor's
     mechanical power ``T_i omega_i`` (joint rate relative to the arm: the motor's own shaft speed),
-    summed; regeneration is not credited. The energy reward and the evaluation's energy metrics
-    both integrate this."""
-    return float(np.sum(np.maximum(np.asarray(motor_torque) * np.asarray(wheel_rate), 0.0)))
+    summed over the last axis (a ``float`` for one vehicle's ``(6,)``, an ``(N,)`` array for
+    ``(N, 6)``); regeneration is not credited. The energy reward and the evaluation's energy
+    metrics both integrate this."""
+    p = np.sum(np.maximum(np.asarray(motor_torque) * np.asarray(wheel_rate), 0.0), axis=-1)
+    return float(p) if p.ndim == 0 else p
 
 
 def reward_speed(s: RewardInputs) -> float:
     """Speed tracking, in (0, 1]: ``exp(-((v_x - v_cmd) / sigma)^2)``, ``sigma`` 0.5 m/s times the
     vehicle's scale (:attr:`RewardInputs.speed_sigma`)."""
-    return float(np.exp(-((s.truth.velocity[0] - s.command[0]) / s.speed_sigma) ** 2))
+    return np.exp(-((s.truth.velocity[..., 0] - np.asarray(s.command)[..., 0]) / s.speed_sigma) ** 2)
 
 
 def reward_yaw_rate(s: RewardInputs) -> float:
     """Yaw-rate tracking, in (0, 1]: ``exp(-((r - r_cmd) / 0.3)^2)``."""
-    return float(np.exp(-((s.truth.angular_velocity[2] - s.command[1]) / YAW_SIGMA) ** 2))
+    return np.exp(-((s.truth.angular_velocity[..., 2] - np.asarray(s.command)[..., 1]) / YAW_SIGMA) ** 2)
 
 
 def reward_slip(s: RewardInputs) -> float:
     """Slip penalty, <= 0: minus the mean squared slip ratio (eq. 2) of the six wheels."""
-    return -float(np.mean(np.square(s.truth.slip_ratio)))
+    return -np.mean(np.square(s.truth.slip_ratio), axis=-1)
 
 
 def reward_energy(s: RewardInputs) -> float:
     """Energy penalty, in [-1, 0]: :func:`drive_power` over the six motors' peak power
     (:attr:`VehicleParams.peak_drive_power`)."""
-    return -min(drive_power(s.truth.motor_torque, s.truth.wheel_rate) / s.params.peak_drive_power, 1.0)
+    return -np.minimum(drive_power(s.truth.motor_torque, s.truth.wheel_rate) / s.params.peak_drive_power, 1.0)
 
 
 def reward_action_rate(s: RewardInputs) -> float:
     """Action-rate penalty, <= 0: minus the mean squared change of the action."""
-    return -float(np.mean(np.square(np.asarray(s.action) - np.asarray(s.previous_action))))
+    return -np.mean(np.square(np.asarray(s.action) - np.asarray(s.previous_action)), axis=-1)
 
 
 def reward_rollover(s: RewardInputs) -> float:
     """-1 on the step the vehicle rolls over, else 0 (a termination term)."""
-    return -1.0 if s.terminated_by == "rollover" else 0.0
+    return np.where(np.asarray(s.terminated_by, dtype=object) == "rollover", -1.0, 0.0)
 
 
 def reward_off_terrain(s: RewardInputs) -> float:
     """-1 on the step the vehicle leaves the terrain, else 0 (a termination term)."""
-    return -1.0 if s.terminated_by == "off_terrain" else 0.0
+    return np.where(np.asarray(s.terminated_by, dtype=object) == "off_terrain", -1.0, 0.0)
 
 
 REWARD_TERMS = {
@@ -233,6 +246,31 @@ def compute_reward(inputs: RewardInputs, weights: dict[str, float], terms: dict,
     return float(running + ending), out
 
 
-def rolled_over(rpy, limit: float = 1.0) -> bool:
-    """Roll or pitch beyond ``limit`` rad."""
-    return bool(abs(rpy[0]) > limit or abs(rpy[1]) > limit)
+def compute_rewards(inputs: RewardInputs, weights: dict[str, float], terms: dict,
+                    only_positive: bool = True) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """:func:`compute_reward` for ``N`` vehicles at once (``inputs`` batched, see
+    :class:`RewardInputs`): ``((N,) rewards, {name: (N,) weight * term})``. Built-in terms run once
+    over the batch, a user's term once per vehicle; each vehicle's numbers are those
+    :func:`compute_reward` gives it alone."""
+    n = len(inputs.truth)
+    out = {}
+    for name, fn in terms.items():
+        w = weights[name]
+        if w == 0.0:
+            out[name] = np.zeros(n)
+        elif REWARD_TERMS.get(name) is fn:
+            out[name] = w * np.asarray(fn(inputs), dtype=float).reshape(n)
+        else:
+            out[name] = w * np.array([float(fn(inputs.row(i))) for i in range(n)])
+    running = sum((v for k, v in out.items() if k not in TERMINATION_TERMS), np.zeros(n))
+    ending = sum((v for k, v in out.items() if k in TERMINATION_TERMS), np.zeros(n))
+    if only_positive:
+        running = np.maximum(running, 0.0)
+    return running + ending, out
+
+
+def rolled_over(rpy, limit: float = 1.0):
+    """Roll or pitch beyond ``limit`` rad (over the last axis: a ``bool`` for one vehicle's
+    ``(3,)``, an ``(N,)`` array for ``(N, 3)``)."""
+    r = np.any(np.abs(np.asarray(rpy)[..., :2]) > limit, axis=-1)
+    return bool(r) if r.ndim == 0 else r

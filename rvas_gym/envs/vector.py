@@ -11,12 +11,16 @@ collision-filter bits (``slot`` 0-15), so the vehicles pass through each other a
 the same place, on the coordinates their single-env twins use; their tires read their own terrain
 maps. Bullet solves each vehicle as an island of its own, so sub-environment ``i`` follows the
 trajectory of ``gym.make(id)`` reset with the same seed to rounding (3e-15 m after 4 s, 3e-14 m
-after 6 s when measured; the test bounds it over 200 steps). What is batched over the vehicles: the physics step, the truth
-(:func:`~rvas_gym.sim.world.batch_truth`), the sensors (:func:`~rvas_gym.sensors.sample_batch`,
-each vehicle's noise stream its own) and the estimator
-(:class:`~rvas_gym.estimation.batch.BatchEstimator`), each equal to its single-vehicle form
-(bit for bit, or to rounding for the estimator); rewards and observations are still computed per
-vehicle. A reset settles the vehicle in a world of its own (the *settler*, one
+after 6 s when measured; the test bounds it over 200 steps). What is batched over the vehicles: the physics step (one C loop
+over every vehicle's substep calls, :func:`~rvas_gym.sim.world.step_shared`), the truth
+(:class:`~rvas_gym.state.BatchTruth`), the sensors (:func:`~rvas_gym.sensors.sample_batch`, each
+vehicle's noise stream its own), the estimator (:class:`~rvas_gym.estimation.batch.BatchEstimator`),
+the friction estimate, the termination checks, the reward's built-in terms
+(:func:`~rvas_gym.envs.tasks.compute_rewards`; a user's term runs per vehicle), the observation
+(for an observation type with ``batched = True``: the estimated and ground-truth ones; the raw
+sensors' keeps per-vehicle state and runs per vehicle) and ``info``. Each equals its
+single-vehicle form bit for bit, or to rounding (the estimator; NumPy's vectorised ``exp`` in the
+tracking terms). A reset settles the vehicle in a world of its own (the *settler*, one
 per vector env) and hands the settled state to the shared client: the other vehicles do not move
 meanwhile.
 
@@ -43,6 +47,8 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
+from rvas_gym.envs import observations as obs_mod
+from rvas_gym.envs import tasks as task_mod
 from rvas_gym.envs.rvas_env import RVASEnv
 from rvas_gym.estimation.batch import BatchEstimator, BatchReading
 from rvas_gym.sensors import sample_batch
@@ -107,6 +113,8 @@ class RVASVectorEnv(VectorEnv):
         self._rewards = np.zeros(self.num_envs, dtype=np.float64)
         self._terminations = np.zeros(self.num_envs, dtype=np.bool_)
         self._truncations = np.zeros(self.num_envs, dtype=np.bool_)
+        # per-vehicle sensor records are built only for an observation type that reads them per vehicle
+        self._reading_rows = not (first._obs.batched and (not first.privileged or first._critic.batched))
         self._needs_reset = True
         self._closed = False
 
@@ -155,29 +163,111 @@ class RVASVectorEnv(VectorEnv):
             i = int(bad[0])
             raise ValueError(f"action of sub-environment {i} is not finite: {a[i].tolist()} (no sub-environment "
                              f"was stepped)")
-        begun = [env._begin_step(a[i]) for i, env in enumerate(self.envs)]
-        truths = step_shared(self.worlds, [cmd for cmd, _ in begun], self.samples_per_step)
-        suites = [env.sensors for env in self.envs]
+        envs, n = self.envs, self.num_envs
+        begun = [env._begin_step(a[i]) for i, env in enumerate(envs)]
         cmds = [cmd for cmd, _ in begun]
-        per_sample = []
-        for k in range(self.samples_per_step):
-            per_sample.append(sample_batch(suites, [t[k] for t in truths], cmds))
-            est = self._batch.update(BatchReading.stack(per_sample[-1]))
-        readings = [[row[i] for row in per_sample] for i in range(self.num_envs)]
-        infos: dict = {}
-        for i, env in enumerate(self.envs):
-            cmd, ctx = begun[i]
-            obs, reward, terminated, _, info = env._end_step(truths[i], cmd, ctx, readings[i], est.row(i))
-            # as Gymnasium's TimeLimit: truncated at the limit, also when the episode terminated there
-            truncated = self.max_episode_steps is not None and env.steps >= self.max_episode_steps
-            self._rewards[i], self._terminations[i], self._truncations[i] = reward, terminated, truncated
-            if terminated or truncated:
-                infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
-                obs, info = self._reset_one(i)
-            self._env_obs[i] = obs
-            infos = self._add_info(infos, info, i)
+        truths = step_shared(self.worlds, cmds, self.samples_per_step)
+        suites = [env.sensors for env in envs]
+        readings = []
+        for bt in truths:
+            readings.append(sample_batch(suites, bt, cmds))
+            est = self._batch.update(readings[-1])
+        truth = truths[-1]
+        obs, rewards, terminated, step_info = self._end_step(truth, readings, est, begun)
+        truncated = np.array([self.max_episode_steps is not None and e.steps >= self.max_episode_steps for e in envs])
+        done = terminated | truncated
+        self._rewards[:], self._terminations[:], self._truncations[:] = rewards, terminated, truncated
+        infos = self._vector_info(step_info, ~done)
+        if done.any():
+            infos["final_info"] = self._vector_info(step_info, done)
+            infos["_final_info"] = done.copy()
+            final_obs = np.full(n, None, dtype=object)
+            for i in np.nonzero(done)[0]:
+                final_obs[i] = obs[i] if not isinstance(obs, dict) else {k: v[i] for k, v in obs.items()}
+                self._env_obs[i], info = self._reset_one(int(i))
+                infos = self._add_info(infos, info, int(i))
+            infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
+        for i in np.nonzero(~done)[0]:
+            self._env_obs[i] = obs[i] if not isinstance(obs, dict) else {k: v[i] for k, v in obs.items()}
         self._obs = concatenate(self.single_observation_space, self._env_obs, self._obs)
         return self._copy_obs(), self._rewards.copy(), self._terminations.copy(), self._truncations.copy(), infos
+
+    def _end_step(self, truth, readings, est, begun):
+        """What :meth:`RVASEnv._end_step <rvas_gym.envs.RVASEnv._end_step>` does for one vehicle,
+        for all of them at once: the friction estimate, termination, reward (built-in terms over
+        the batch, a user's per vehicle) and observation (in one call for a batched observation
+        type, otherwise per vehicle), then each sub-environment's own record of the step. Returns
+        ``(obs, rewards, terminated, step_info)``, ``step_info`` a dict of ``(N, ...)`` arrays
+        (and, with ``info_level="full"``, the per-vehicle dicts under ``"_per_env"``)."""
+        envs, n, first = self.envs, self.num_envs, self.envs[0]
+        acts = np.array([ctx[0] for _, ctx in begun])
+        clipped = np.array([ctx[1] for _, ctx in begun], dtype=np.int64)
+        applied = np.array([(ctx[2], ctx[3]) for _, ctx in begun], dtype=float)
+        prev = np.array([e.prev_action for e in envs])
+        mu = first.friction.advance(np.array([e.friction.mu for e in envs]), est.slip_ratio, est.longitudinal_force,
+                                    est.lateral_force, est.vertical_force)
+        rolled = task_mod.rolled_over(truth.rpy)
+        xy = truth.position[:, :2].tolist()
+        off = np.array([not e.world.terrain.contains(x, y, margin=e.params.body_size[0]) for e, (x, y) in zip(envs, xy)])
+        terminated_by = np.full(n, None, dtype=object)
+        terminated_by[off] = "off_terrain"
+        terminated_by[rolled] = "rollover"
+        inputs = task_mod.RewardInputs(truth, applied, acts, prev, first.params, first.speed_sigma, terminated_by)
+        rewards, terms = task_mod.compute_rewards(inputs, first.reward_weights, first.reward_terms,
+                                                  first.only_positive_rewards)
+        truth_rows = [truth.row(i) for i in range(n)]
+        est_rows = est.rows()
+        reading_rows = [[r.row(i) for r in readings] for i in range(n)] if self._reading_rows else None
+        commands = np.empty((n, 2))
+        for i, e in enumerate(envs):
+            e.clipped_total += int(clipped[i])
+            e.friction.mu = mu[i]
+            e.steps += 1
+            e.prev_action = acts[i]
+            e._truth, e._est = truth_rows[i], est_rows[i]
+            if reading_rows is not None:
+                e._readings = tuple(reading_rows[i])
+                e._reading = e._readings[-1]
+            commands[i] = task_mod.command_at(e.schedule, e.steps * e.dt)
+            if terminated_by[i] is not None:
+                e._needs_reset = True
+        if first._obs.batched and (not first.privileged or first._critic.batched):
+            src = obs_mod.ObservationSources(truth, est, readings[-1], mu, commands, acts, tuple(readings))
+            pol = first._obs.observe(src)
+            obs = pol if not first.privileged else {"policy": pol, "critic": first._critic.observe(src)}
+        else:
+            per = [e._observation(commands[i]) for i, e in enumerate(envs)]
+            obs = np.stack(per) if not first.privileged else {k: np.stack([o[k] for o in per]) for k in per[0]}
+        info = {f"reward_{k}": v for k, v in terms.items()}
+        info["drive_power"] = task_mod.drive_power(truth.motor_torque, truth.wheel_rate)
+        info["command"] = commands
+        info["clipped_actions"] = clipped
+        info["step"] = np.array([e.steps for e in envs], dtype=np.int64)
+        info["command_applied"] = applied
+        info["terminated_by"] = terminated_by
+        if first.info_level == "full":
+            info["_per_env"] = [{"truth": e._truth.as_dict(), "estimate": e._est.as_dict()} for e in envs]
+        return obs, rewards, terminated_by != None, info  # noqa: E711 - elementwise on an object array
+
+    def _vector_info(self, step_info: dict, mask: np.ndarray) -> dict:
+        """Gymnasium's vector ``info`` of the rows in ``mask`` from :meth:`_end_step`'s arrays:
+        each key with its ``_key`` mask, a key no row has left out (as ``_add_info`` builds it)."""
+        out: dict = {}
+        if not mask.any():
+            return out
+        for k, v in step_info.items():
+            if k == "_per_env":
+                continue
+            if v.dtype == object:
+                arr = np.full(len(v), None, dtype=object)
+            else:
+                arr = np.zeros_like(v)
+            arr[mask] = v[mask]
+            out[k], out[f"_{k}"] = arr, mask.copy()
+        for i in np.nonzero(mask)[0]:
+            if "_per_env" in step_info:
+                out = self._add_info(out, step_info["_per_env"][i], int(i))
+        return out
 
     def close_extras(self, **kwargs: Any) -> None:
         for env in self.envs:

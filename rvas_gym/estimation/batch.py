@@ -64,49 +64,11 @@ from rvas_gym.estimation import forces
 from rvas_gym.estimation.kalman import TaylorKalmanFilter
 from rvas_gym.estimation.pipeline import Estimator, EstimatorConfig
 from rvas_gym.models.tire import slip_angle, slip_ratio
-from rvas_gym.sensors import SensorConfig, SensorReading
+from rvas_gym.sensors import BatchReading, SensorConfig, SensorReading
 from rvas_gym.state import EstimatedState
 from rvas_gym.vehicle import GRAVITY, DCMotorParams, N_WHEELS, VehicleParams
 
 __all__ = ["BatchReading", "BatchEstimate", "BatchEstimator"]
-
-_WIDTHS = {"encoder_counts": N_WHEELS, "motor_current": N_WHEELS, "accel": 3, "gyro": 3,
-           "arm_angle": N_WHEELS, "ground_speed": 2, "command": N_WHEELS}
-
-
-@dataclass
-class BatchReading(SensorReading):
-    """One sensor sample of ``N`` vehicles: the :class:`~rvas_gym.sensors.SensorReading` fields with
-    a leading axis of length ``N`` (NaN where a sample is missing): ``time`` ``(N,)``,
-    ``encoder_counts``, ``motor_current``, ``arm_angle`` and ``command`` ``(N, 6)``, ``accel`` and
-    ``gyro`` ``(N, 3)``, ``ground_speed`` ``(N, 2)``.
-    """
-
-    def __post_init__(self) -> None:
-        self.time = np.asarray(self.time, float).reshape(-1)
-        n = self.time.shape[0]
-        for name, k in _WIDTHS.items():
-            a = np.asarray(getattr(self, name), float)
-            if a.shape != (n, k):
-                raise ValueError(f"BatchReading.{name} must have shape ({n}, {k}), got {a.shape}")
-            setattr(self, name, a)
-
-    def __len__(self) -> int:
-        return self.time.shape[0]
-
-    @classmethod
-    def stack(cls, readings) -> "BatchReading":
-        """Stack a sequence of ``N`` :class:`SensorReading` (vehicle ``i`` the ``i``-th) into one."""
-        readings = list(readings)
-        if not readings:
-            raise ValueError("BatchReading.stack needs at least one SensorReading")
-        return cls(np.array([float(r.time) for r in readings]),
-                   *(np.stack([np.asarray(getattr(r, f), float) for r in readings]) for f in SensorReading.FIELDS))
-
-    def row(self, i: int) -> SensorReading:
-        """Vehicle ``i``'s sample as a :class:`SensorReading` (copies)."""
-        return SensorReading(float(self.time[i]), *(getattr(self, f)[i].copy() for f in SensorReading.FIELDS))
-
 
 @dataclass
 class BatchEstimate(EstimatedState):
@@ -121,6 +83,18 @@ class BatchEstimate(EstimatedState):
 
     def __len__(self) -> int:
         return self.time.shape[0]
+
+    def rows(self) -> list[EstimatedState]:
+        """Every vehicle's :meth:`row` at once: each field copied once for the batch, the rows views
+        into the copies (cheaper than ``N`` calls of :meth:`row`, the same values)."""
+        n = len(self)
+        arrays = {f.name: np.array(getattr(self, f.name)) for f in dataclasses.fields(EstimatedState)
+                  if f.name not in ("time", "cornering_stiffness", "low_slip", "skipped")}
+        t, c, lo = self.time.tolist(), self.cornering_stiffness.tolist(), self.low_slip.tolist()
+        sk = {k: v.tolist() for k, v in self.skipped.items()}
+        return [EstimatedState(time=float(t[i]), cornering_stiffness=float(c[i]), low_slip=bool(lo[i]),
+                               skipped={k: int(v[i]) for k, v in sk.items()},
+                               **{k: v[i] for k, v in arrays.items()}) for i in range(n)]
 
     def row(self, i: int) -> EstimatedState:
         """Vehicle ``i``'s estimate as an :class:`EstimatedState` (copies; scalars as Python

@@ -491,10 +491,113 @@ done:
     return result;
 }
 
+/* One world's part of a substep: read its wheel and joint states, run contact_math, send the
+   forces and torques. `w` is the tuple World._substep_plan() builds:
+   (get_links, links_args, links_kw, get_joints, joints_args, joints_kw, kernel_tail,
+    apply_force, body, wheel_links, frame, cid_kw, apply_torque, torque_head, set_motors,
+    motors_args, motors_kw) */
+static int world_substep(PyObject *w) {
+    if (!PyTuple_Check(w) || PyTuple_GET_SIZE(w) != 17) {
+        PyErr_SetString(PyExc_TypeError, "substeps: a world's plan must be a 17-tuple");
+        return -1;
+    }
+    PyObject *get_links = PyTuple_GET_ITEM(w, 0), *links_args = PyTuple_GET_ITEM(w, 1), *links_kw = PyTuple_GET_ITEM(w, 2);
+    PyObject *get_joints = PyTuple_GET_ITEM(w, 3), *joints_args = PyTuple_GET_ITEM(w, 4), *joints_kw = PyTuple_GET_ITEM(w, 5);
+    PyObject *tail = PyTuple_GET_ITEM(w, 6), *apply_force = PyTuple_GET_ITEM(w, 7), *body = PyTuple_GET_ITEM(w, 8);
+    PyObject *wheel_links = PyTuple_GET_ITEM(w, 9), *frame = PyTuple_GET_ITEM(w, 10), *cid_kw = PyTuple_GET_ITEM(w, 11);
+    PyObject *apply_torque = PyTuple_GET_ITEM(w, 12), *torque_head = PyTuple_GET_ITEM(w, 13);
+    PyObject *set_motors = PyTuple_GET_ITEM(w, 14), *motors_args = PyTuple_GET_ITEM(w, 15), *motors_kw = PyTuple_GET_ITEM(w, 16);
+    if (!PyTuple_Check(tail) || PyTuple_GET_SIZE(tail) != 6 || !PyTuple_Check(wheel_links) ||
+        PyTuple_GET_SIZE(wheel_links) != 6 || !PyTuple_Check(torque_head) || PyTuple_GET_SIZE(torque_head) != 2 ||
+        !PyDict_Check(motors_kw)) {
+        PyErr_SetString(PyExc_TypeError, "substeps: malformed world plan");
+        return -1;
+    }
+    int rc = -1;
+    PyObject *states = NULL, *joints = NULL, *kargs = NULL, *res = NULL;
+    states = PyObject_Call(get_links, links_args, links_kw);
+    if (!states) goto out;
+    joints = PyObject_Call(get_joints, joints_args, joints_kw);
+    if (!joints) goto out;
+    kargs = PyTuple_Pack(8, states, joints, PyTuple_GET_ITEM(tail, 0), PyTuple_GET_ITEM(tail, 1), PyTuple_GET_ITEM(tail, 2),
+                         PyTuple_GET_ITEM(tail, 3), PyTuple_GET_ITEM(tail, 4), PyTuple_GET_ITEM(tail, 5));
+    if (!kargs) goto out;
+    res = contact_math(NULL, kargs);
+    if (!res) goto out;
+    PyObject *forces = PyTuple_GET_ITEM(res, 0), *applies = PyTuple_GET_ITEM(res, 1), *torque = PyTuple_GET_ITEM(res, 2);
+    Py_ssize_t n_applies = PyList_GET_SIZE(applies);
+    for (Py_ssize_t k = 0; k < n_applies; k++) {
+        PyObject *entry = PyList_GET_ITEM(applies, k);
+        long i = PyLong_AsLong(PyTuple_GET_ITEM(entry, 0));
+        if (i < 0 || i > 5) {
+            if (!PyErr_Occurred()) PyErr_SetString(PyExc_IndexError, "substeps: wheel index out of range");
+            goto out;
+        }
+        PyObject *a = PyTuple_Pack(5, body, PyTuple_GET_ITEM(wheel_links, i), PyTuple_GET_ITEM(entry, 1),
+                                   PyTuple_GET_ITEM(entry, 2), frame);
+        if (!a) goto out;
+        PyObject *r = PyObject_Call(apply_force, a, cid_kw);
+        Py_DECREF(a);
+        if (!r) goto out;
+        Py_DECREF(r);
+    }
+    {
+        PyObject *a = PyTuple_Pack(4, PyTuple_GET_ITEM(torque_head, 0), PyTuple_GET_ITEM(torque_head, 1), torque, frame);
+        if (!a) goto out;
+        PyObject *r = PyObject_Call(apply_torque, a, cid_kw);
+        Py_DECREF(a);
+        if (!r) goto out;
+        Py_DECREF(r);
+    }
+    if (PyDict_SetItemString(motors_kw, "forces", forces) < 0) goto out;
+    {
+        PyObject *r = PyObject_Call(set_motors, motors_args, motors_kw);
+        if (!r) goto out;
+        Py_DECREF(r);
+    }
+    rc = 0;
+out:
+    Py_XDECREF(states);
+    Py_XDECREF(joints);
+    Py_XDECREF(kargs);
+    Py_XDECREF(res);
+    return rc;
+}
+
+static PyObject *substeps(PyObject *self, PyObject *args) {
+    PyObject *plans, *step_fn, *step_kw;
+    long count;
+    if (!PyArg_ParseTuple(args, "O!OO!l", &PyTuple_Type, &plans, &step_fn, &PyDict_Type, &step_kw, &count)) return NULL;
+    PyObject *empty = PyTuple_New(0);
+    if (!empty) return NULL;
+    Py_ssize_t n = PyTuple_GET_SIZE(plans);
+    for (long k = 0; k < count; k++) {
+        for (Py_ssize_t j = 0; j < n; j++) {
+            if (world_substep(PyTuple_GET_ITEM(plans, j)) < 0) {
+                Py_DECREF(empty);
+                return NULL;
+            }
+        }
+        PyObject *r = PyObject_Call(step_fn, empty, step_kw);
+        if (!r) {
+            Py_DECREF(empty);
+            return NULL;
+        }
+        Py_DECREF(r);
+    }
+    Py_DECREF(empty);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"contact_math", contact_math, METH_VARARGS,
      "contact_math(states, joints, cmd, P, S, h_map, mu_map, rr_map) -> (joint_torques, applies, chassis_torque)\n\n"
      "C implementation of rvas_gym.sim.kernel.contact_math (bit-identical)."},
+    {"substeps", substeps, METH_VARARGS,
+     "substeps(plans, step_simulation, step_kwargs, count) -> None\n\n"
+     "count physics substeps of the worlds whose plans (World._substep_plan) are given: per substep each world's\n"
+     "World.apply_substep, then step_simulation(**step_kwargs) once; the same calls, with the same arguments, as\n"
+     "the Python loop makes."},
     {NULL, NULL, 0, NULL},
 };
 

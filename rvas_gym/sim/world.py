@@ -69,7 +69,7 @@ from rvas_gym.sim import kernel
 from rvas_gym.sim import terrain as terrain_mod
 from rvas_gym.models.motor import IdealMotor, make_motor
 from rvas_gym.sim.urdf import urdf_path
-from rvas_gym.state import TruthState
+from rvas_gym.state import BatchTruth, TruthState
 from rvas_gym.vehicle import GRAVITY, N_WHEELS, WHEEL_NAMES, VehicleParams, get_vehicle
 
 _QUARTER_TURN = (0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5))  # +90 degrees about z
@@ -517,11 +517,11 @@ class World:
         self._command = np.clip(u, -1.0, 1.0).tolist()
         per = self.n_substeps // samples
         out = []
+        run = _substep_runner([self])
         for _ in range(samples):
-            for _ in range(per - 1):
-                self._substep()
+            run(per - 1)
             self._base_vel_prev = self._client.getBaseVelocity(self.body)[0]
-            self._substep()
+            run(1)
             self.time += per * self.physics_dt
             out.append(self.truth())
         pos = out[-1].position
@@ -531,6 +531,19 @@ class World:
     def _substep(self) -> None:
         self.apply_substep()
         pb.stepSimulation(physicsClientId=self._cid)
+
+    def _substep_plan(self) -> tuple:
+        """What the C kernel's ``substeps`` needs to make :meth:`apply_substep`'s PyBullet calls
+        itself, with the same arguments (built per control step: it holds this step's command)."""
+        cid = self._cid
+        kw = {"physicsClientId": cid}
+        return (pb.getLinkStates, (self.body, self.wheel_joints),
+                {"computeLinkVelocity": 1, "computeForwardKinematics": 1, "physicsClientId": cid},
+                pb.getJointStates, (self.body, self._joints), kw,
+                (self._command, self._P, self._S, self._h_map, self._mu_map, self._rr_map),
+                pb.applyExternalForce, self.body, tuple(self.wheel_joints), _WORLD_FRAME, kw,
+                pb.applyExternalTorque, (self.body, -1),
+                pb.setJointMotorControlArray, (self.body, self._joints, _TORQUE_CONTROL), dict(kw))
 
     def apply_substep(self) -> None:
         """Everything of a physics substep but ``stepSimulation``: read the wheel and joint states,
@@ -735,13 +748,38 @@ def _triangulated_heights(t: terrain_mod.Terrain, x, y) -> np.ndarray:
     return np.where(lower, h00 + tx * (h10 - h00) + ty * (h11 - h10), h00 + ty * (h01 - h00) + tx * (h11 - h01))
 
 
-def step_shared(worlds: Sequence[World], commands, samples: int) -> list[list[TruthState]]:
+def _substep_runner(worlds: Sequence[World]):
+    """``run(k)``: ``k`` physics substeps of ``worlds`` (one client): each world's
+    :meth:`World.apply_substep`, then one ``stepSimulation``. With the C kernel the loop itself runs
+    in C (``_kernel.substeps``: the same PyBullet calls with the same arguments, no Python between
+    them); with the Python kernel, in Python."""
+    cid = worlds[0]._cid
+    if all(w.kernel == "c" for w in worlds):
+        from rvas_gym.sim import _kernel
+
+        plans = tuple(w._substep_plan() for w in worlds)
+        step, kw = pb.stepSimulation, {"physicsClientId": cid}
+        return lambda k: _kernel.substeps(plans, step, kw, k) if k > 0 else None
+
+    def run(k: int) -> None:
+        for _ in range(k):
+            for w in worlds:
+                w.apply_substep()
+            pb.stepSimulation(physicsClientId=cid)
+
+    return run
+
+
+def step_shared(worlds: Sequence[World], commands, samples: int) -> list[BatchTruth]:
     """Advance every world of one shared PyBullet client by a control step, together: each world's
     :meth:`World.apply_substep`, then one ``stepSimulation`` for all, per physics substep. The
     result for world ``i`` is what ``worlds[i].step_sampled(commands[i], samples)`` gives a world
     with a client of its own (vehicles in different slots never touch, and Bullet solves each
     vehicle's contacts and joints as its own island: the trajectories agree to rounding, 3e-15 m
     after 4 s in the test).
+
+    Returns one :class:`~rvas_gym.state.BatchTruth` per sample, oldest first (row ``i`` is world
+    ``i``'s truth at that instant).
 
     :param worlds: worlds built with the same ``client`` (and the same physics and control steps).
     :param commands: ``(len(worlds), 6)`` normalised motor commands; clipped to ``[-1, 1]``.
@@ -770,45 +808,53 @@ def step_shared(worlds: Sequence[World], commands, samples: int) -> list[list[Tr
         w._command = row.tolist()
     cid = first._cid
     per = n // samples
-    out: list[list[TruthState]] = [[] for _ in worlds]
+    out: list[BatchTruth] = []
+    run = _substep_runner(worlds)
     for _ in range(samples):
-        for k in range(per):
-            if k == per - 1:
-                for w in worlds:
-                    w._base_vel_prev = pb.getBaseVelocity(w.body, physicsClientId=cid)[0]
-            for w in worlds:
-                w.apply_substep()
-            pb.stepSimulation(physicsClientId=cid)
+        run(per - 1)
+        for w in worlds:
+            w._base_vel_prev = pb.getBaseVelocity(w.body, physicsClientId=cid)[0]
+        run(1)
         for w in worlds:
             w.time += per * w.physics_dt
-        for o, tr in zip(out, batch_truth(worlds)):
-            o.append(tr)
-    for w, o in zip(worlds, out):
-        pos = o[-1].position
-        w._follow(pos[0], pos[1])
+        out.append(batch_truth_arrays(worlds))
+    for w, (x, y) in zip(worlds, out[-1].position[:, :2].tolist()):
+        w._follow(x, y)
     return out
 
 
 def batch_truth(worlds: Sequence[World]) -> list[TruthState]:
     """The ground truth of several worlds of one client at once (:meth:`World.truth` is this for
-    one world): the PyBullet reads per vehicle, the arithmetic once over all of them, each vehicle's
-    record equal to the one it gets alone (test-checked). Its arrays are views into shared batch
-    arrays, which nothing writes to afterwards."""
+    one world): :func:`batch_truth_arrays`' rows, each vehicle's record equal to the one it gets
+    alone (test-checked)."""
+    if not worlds:
+        return []
+    bt = batch_truth_arrays(worlds)
+    return [bt.row(i) for i in range(len(worlds))]
+
+
+def batch_truth_arrays(worlds: Sequence[World]) -> BatchTruth:
+    """The ground truth of several worlds of one client as one :class:`~rvas_gym.state.BatchTruth`:
+    the PyBullet reads per vehicle, the arithmetic once over all of them. Nothing writes to its
+    arrays afterwards."""
     n = len(worlds)
     if n == 0:
-        return []
+        raise ValueError("batch_truth_arrays needs at least one world")
     cid = worlds[0]._cid
     pos, orn, lin, ang, rot, rpy, wvel, jq, jqd = ([] for _ in range(9))
+    getpos, getvel, getlinks, getjoints = (pb.getBasePositionAndOrientation, pb.getBaseVelocity, pb.getLinkStates,
+                                           pb.getJointStates)
+    matrix, euler = pb.getMatrixFromQuaternion, pb.getEulerFromQuaternion
     for w in worlds:
         w._require_open()
-        p, o = pb.getBasePositionAndOrientation(w.body, physicsClientId=cid)
-        v, a = pb.getBaseVelocity(w.body, physicsClientId=cid)
-        states = pb.getLinkStates(w.body, w.wheel_joints, computeLinkVelocity=1, computeForwardKinematics=1,
-                                  physicsClientId=cid)
-        joints = pb.getJointStates(w.body, w._joints, physicsClientId=cid)
+        body = w.body
+        p, o = getpos(body, physicsClientId=cid)
+        v, a = getvel(body, physicsClientId=cid)
+        states = getlinks(body, w.wheel_joints, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=cid)
+        joints = getjoints(body, w._joints, physicsClientId=cid)
         pos.append(p), orn.append(o), lin.append(v), ang.append(a)
-        rot.append(pb.getMatrixFromQuaternion(o, physicsClientId=cid))
-        rpy.append(pb.getEulerFromQuaternion(o, physicsClientId=cid))
+        rot.append(matrix(o, physicsClientId=cid))
+        rpy.append(euler(o, physicsClientId=cid))
         wvel.append([st[7] for st in states])
         jq.append([j[0] for j in joints])
         jqd.append([j[1] for j in joints])
@@ -824,28 +870,21 @@ def batch_truth(worlds: Sequence[World]) -> list[TruthState]:
     acc_b = (RT @ accel_world[:, :, None])[:, :, 0]
     ang_b = (RT @ np.array(ang)[:, :, None])[:, :, 0]
     q, qd = np.array(jq), np.array(jqd)
-    slip_angle = np.arctan(rec[:, :, kernel.S_TAN_ALPHA])
-    fields = {name: rec[:, :, idx].copy() for name, idx in (
-        ("slip_ratio", kernel.S_SLIP), ("longitudinal_force", kernel.S_FX), ("lateral_force", kernel.S_FY),
-        ("vertical_force", kernel.S_FZ), ("aligning_torque", kernel.S_MZ), ("rolling_resistance_torque", kernel.S_MRR),
-        ("wheel_velocity_x", kernel.S_VX), ("wheel_velocity_y", kernel.S_VY), ("mu", kernel.S_MU),
-        ("motor_torque", kernel.S_TORQUE))}
-    contact = rec[:, :, kernel.S_CONTACT] != 0.0
-    P, O, RPY = np.array(pos), np.array(orn), np.array(rpy)
-    out = []
+    wheel_rate = qd[:, 6:]
+    torque = rec[:, :, kernel.S_TORQUE].copy()
+    current = np.empty((n, N_WHEELS))
     for i, w in enumerate(worlds):
-        wheel_rate = qd[i, 6:]
-        torque = fields["motor_torque"][i]
-        out.append(TruthState(
-            slip_ratio=fields["slip_ratio"][i], slip_angle=slip_angle[i],
-            longitudinal_force=fields["longitudinal_force"][i], lateral_force=fields["lateral_force"][i],
-            vertical_force=fields["vertical_force"][i], aligning_torque=fields["aligning_torque"][i],
-            rolling_resistance_torque=fields["rolling_resistance_torque"][i], omega=omega[i], omega_dot=omega_dot[i],
-            wheel_angle=q[i, 6:], wheel_rate=wheel_rate, wheel_velocity_x=fields["wheel_velocity_x"][i],
-            wheel_velocity_y=fields["wheel_velocity_y"][i], mu=fields["mu"][i], contact=contact[i],
-            arm_angle=w.params.theta_static + q[i, :6], arm_rate=qd[i, :6], motor_torque=torque,
-            motor_current=w._motor_current(np.asarray(w._command), torque, wheel_rate),
-            time=float(w.time), position=P[i], orientation=O[i], rpy=RPY[i], velocity=vel_b[i],
-            acceleration=acc_b[i], angular_velocity=ang_b[i],
-        ))
-    return out
+        current[i] = w._motor_current(np.asarray(w._command), torque[i], wheel_rate[i])
+    theta = np.array([w.params.theta_static for w in worlds], dtype=float).reshape(n, -1)
+    return BatchTruth(
+        slip_ratio=rec[:, :, kernel.S_SLIP].copy(), slip_angle=np.arctan(rec[:, :, kernel.S_TAN_ALPHA]),
+        longitudinal_force=rec[:, :, kernel.S_FX].copy(), lateral_force=rec[:, :, kernel.S_FY].copy(),
+        vertical_force=rec[:, :, kernel.S_FZ].copy(), aligning_torque=rec[:, :, kernel.S_MZ].copy(),
+        rolling_resistance_torque=rec[:, :, kernel.S_MRR].copy(), omega=omega, omega_dot=omega_dot,
+        wheel_angle=q[:, 6:], wheel_rate=wheel_rate, wheel_velocity_x=rec[:, :, kernel.S_VX].copy(),
+        wheel_velocity_y=rec[:, :, kernel.S_VY].copy(), mu=rec[:, :, kernel.S_MU].copy(),
+        contact=rec[:, :, kernel.S_CONTACT] != 0.0, arm_angle=theta + q[:, :6], arm_rate=qd[:, :6],
+        motor_torque=torque, motor_current=current, time=np.array([float(w.time) for w in worlds]),
+        position=np.array(pos), orientation=np.array(orn), rpy=np.array(rpy), velocity=vel_b, acceleration=acc_b,
+        angular_velocity=ang_b,
+    )
