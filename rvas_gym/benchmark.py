@@ -46,6 +46,7 @@ absolute numbers across runs.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import time
@@ -314,7 +315,10 @@ def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", step
     """The vector env's time per environment step at N vehicles, against the bare PyBullet floor of
     the same steps (their recorded hot-loop calls replayed back to back), and the single env's, in
     one run, both with ``info_level="minimal"`` (what training uses). ``time_per_floor`` is what the
-    training-grade goal bounds (1.3 at N = 16)."""
+    training-grade goal bounds (1.3 at N = 16). Each repeat records a stretch of steps, replays its
+    calls for the floor, restores the vehicles to the stretch's start and times the same stretch
+    again (a replay moves the vehicles on, open loop, into states the timed run should not
+    inherit)."""
     import gymnasium as gym
 
     import rvas_gym  # noqa: F401
@@ -334,7 +338,9 @@ def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", step
 
         run(20)
         times, floors = [], []
+        world = env.unwrapped.world
         for _ in range(repeats):
+            snap = world.snapshot()
             rec = _Recorder()
             world_mod.pb = rec
             try:
@@ -342,6 +348,9 @@ def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", step
             finally:
                 world_mod.pb = pb
             floors.append(_replay(rec.calls) / steps)
+            world.restore(snap)  # the replay moved the vehicle on: time the same stretch again
+            del rec  # its recorded arguments would slow the collector's passes in the timed run
+            gc.collect()
             t0 = time.perf_counter()
             run(steps)
             times.append((time.perf_counter() - t0) / steps)
@@ -359,6 +368,7 @@ def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", step
                 venv.step(a)
             times, floors = [], []
             for _ in range(repeats):
+                snaps = [w.snapshot() for w in venv.worlds]
                 rec = _Recorder()
                 world_mod.pb = rec
                 try:
@@ -367,6 +377,10 @@ def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", step
                 finally:
                     world_mod.pb = pb
                 floors.append(_replay(rec.calls) / (steps * n))
+                for w, snap in zip(venv.worlds, snaps):
+                    w.restore(snap)
+                del rec
+                gc.collect()
                 t0 = time.perf_counter()
                 for _ in range(steps):
                     venv.step(a)
