@@ -1,0 +1,108 @@
+"""rvas-train: a training smoke test (save, reload, identical deterministic actions), resume, and
+the shipped hyperparameter files."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rvas_gym  # noqa: F401
+from rvas_gym import _IDS
+
+pytest.importorskip("stable_baselines3", reason="training needs stable-baselines3 (pip install 'rvas-gym[train]')")
+pytest.importorskip("yaml", reason="training reads YAML hyperparameters (pip install 'rvas-gym[train]')")
+
+from rvas_gym import training  # noqa: E402
+
+SMALL = {"kind": "rough", "size": (60.0, 16.0), "resolution": 0.2, "params": {"amplitude": 0.05}}
+TINY = """
+RVAS-v0:
+  n_envs: 2
+  n_timesteps: 256
+  policy: 'MlpPolicy'
+  n_steps: 32
+  batch_size: 32
+  n_epochs: 1
+  normalize: "{'norm_obs': True, 'norm_reward': True}"
+  policy_kwargs: "dict(net_arch=[16])"
+"""
+
+
+def _tiny(tmp_path, **kw):
+    hp = tmp_path / "ppo.yml"
+    hp.write_text(TINY)
+    args = dict(num_processes=1, eval_freq=128, eval_episodes=2, checkpoint_freq=128, hyperparams=hp,
+                progress=False, out=tmp_path / "run", terrain=SMALL, max_episode_steps=40)
+    args.update(kw)
+    return training.train("RVAS-v0", "ppo", **args)
+
+
+@pytest.mark.parametrize("algo", training.ALGOS)
+@pytest.mark.parametrize("env_id", list(_IDS))
+def test_the_shipped_hyperparameters_load_for_every_id(algo, env_id):
+    hp = training.load_hyperparams(algo, env_id)
+    n_envs, n_timesteps, norm, pk, kwargs, ignored = training._split(hp, 2 if algo == "ppo" else 1)
+    assert n_envs >= 1 and n_timesteps >= 10_000 and isinstance(pk, dict) and not ignored
+    assert kwargs["policy"] == "MlpPolicy"
+
+
+def test_a_trained_run_saves_what_evaluation_reloads(tmp_path):
+    """A few hundred PPO steps leave model, normaliser, configuration, learning curve, the best model
+    and checkpoints; the SB3 controller reloads model and normaliser and acts exactly as the model
+    does on the normalised observation, deterministically, twice over."""
+    import pickle
+
+    from stable_baselines3 import PPO
+
+    from rvas_gym.controllers.library import SB3PolicyController
+
+    out = _tiny(tmp_path)
+    for name in ("model.zip", "vecnormalize.pkl", "config.json", "learning_curve.json", "learning_curve.png",
+                 "best/model.zip", "best/vecnormalize.pkl"):
+        assert (out / name).is_file(), name
+    assert list((out / "checkpoints").glob("rl_model_*_steps.zip"))
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["timesteps_done"] == 256 and cfg["versions"]["stable_baselines3"] and cfg["env_kwargs"]["terrain"]
+    curve = json.loads((out / "learning_curve.json").read_text())
+    assert [c["timesteps"] for c in curve] == [128, 256] and all(len(c["returns"]) == 2 for c in curve)
+
+    env = gym.make("RVAS-v0", terrain=SMALL)
+    try:
+        obs, info = env.reset(seed=3)
+        a = SB3PolicyController.for_env(env, path=out / "model.zip")
+        b = SB3PolicyController.for_env(env, path=out / "model.zip")
+        model = PPO.load(out / "model.zip", device="cpu")
+        with open(out / "vecnormalize.pkl", "rb") as f:
+            stats = pickle.load(f)
+        for _ in range(5):
+            ua, ub = a.act(obs, info), b.act(obs, info)
+            ref, _ = model.predict(stats.normalize_obs(obs), deterministic=True)
+            np.testing.assert_array_equal(ua, ub)
+            np.testing.assert_array_equal(ua, ref)
+            obs, _, _, _, info = env.step(ua)
+    finally:
+        env.close()
+
+
+def test_resume_continues_the_step_counter_and_the_curve(tmp_path):
+    out = _tiny(tmp_path)
+    out2 = _tiny(tmp_path, resume=True, total_timesteps=512)
+    assert out2 == out
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["timesteps_done"] == 512
+    curve = json.loads((out / "learning_curve.json").read_text())
+    assert [c["timesteps"] for c in curve] == [128, 256, 384, 512]
+    assert all(b["wall_s"] > a["wall_s"] for a, b in zip(curve, curve[1:]))  # wall time goes on, too
+
+
+def test_bad_training_arguments_say_what_is_wrong(tmp_path):
+    with pytest.raises(ValueError, match="algo must be one of"):
+        training.train("RVAS-v0", "dqn", out=tmp_path / "x")
+    with pytest.raises(ValueError, match="seed must be an integer"):
+        training.train("RVAS-v0", seed=10, out=tmp_path / "x")
+    with pytest.raises(ValueError, match="unknown env id"):
+        training.train("RVAS-v9", out=tmp_path / "x")
+    with pytest.raises(ValueError, match="holds no config.json"):
+        training.train("RVAS-v0", out=tmp_path / "nothing", resume=True)
+    assert not (tmp_path / "x").exists()
