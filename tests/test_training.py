@@ -106,3 +106,29 @@ def test_bad_training_arguments_say_what_is_wrong(tmp_path):
     with pytest.raises(ValueError, match="holds no config.json"):
         training.train("RVAS-v0", out=tmp_path / "nothing", resume=True)
     assert not (tmp_path / "x").exists()
+
+
+def test_rl_zoo_trains_from_the_shipped_hyperparameters_and_its_policy_loads(tmp_path):
+    """`python -m rl_zoo3.train --conf-file agents/hyperparams/ppo.yml` trains on RVAS-v0 (one PPO
+    rollout of the file's 16 envs), and the SB3 controller loads what it saved, normaliser included
+    (the zoo's <stem>/vecnormalize.pkl)."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("rl_zoo3", reason="rl_zoo3 is a dev dependency (pip install 'rvas-gym[dev]')")
+    from rvas_gym.controllers.library import SB3PolicyController
+
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "RVAS-v0", "--gym-packages", "rvas_gym",
+           "--conf-file", str(training.HYPERPARAMS_DIR / "ppo.yml"), "-n", "2048", "--eval-freq", "-1",
+           "--log-folder", str(tmp_path / "logs"), "--seed", "0"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    run = tmp_path / "logs" / "ppo" / "RVAS-v0_1"
+    assert (run / "RVAS-v0.zip").is_file() and (run / "RVAS-v0" / "vecnormalize.pkl").is_file()
+    env = gym.make("RVAS-v0")
+    try:
+        obs, info = env.reset(seed=1)
+        ctrl = SB3PolicyController.for_env(env, path=run / "RVAS-v0.zip")
+        assert ctrl.normalizer is not None and ctrl.act(obs, info).shape == (6,)
+    finally:
+        env.close()
