@@ -49,6 +49,7 @@ import argparse
 import gc
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -505,29 +506,57 @@ def suite_rates(repeats: int = 1, substeps: int = 0, kernel: str = "auto", secon
     return out
 
 
-def suite_train(repeats: int = 1, substeps: int = 0, kernel: str = "auto", timesteps: int = 8192,
-                num_envs: int = 16, num_processes: int = 2) -> dict:
-    """SB3 PPO (MlpPolicy, SB3's defaults but ``n_steps`` fitted to the batch) on the vector env
-    through :func:`rvas_gym.envs.make_sb3_vec_env`: environment steps per second including the
-    policy updates, one torch thread in this process."""
+def suite_train(repeats: int = 1, substeps: int = 0, kernel: str = "auto", timesteps: int = 16384,
+                num_envs: int | None = None, num_processes: int = 2, env_id: str = "RVAS-v0") -> dict:
+    """SB3 PPO as ``rvas-train`` runs it (the hyperparameters of ``agents/hyperparams/ppo.yml``,
+    ``VecNormalize``, ``num_processes`` worker processes of the vector env, one torch thread in
+    this process): environment steps per second including the policy updates, and the shares of
+    the wall time spent collecting rollouts and updating."""
     import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+    from rvas_gym import training
     from rvas_gym.envs import make_sb3_vec_env
 
-    torch.set_num_threads(1)
-    venv = make_sb3_vec_env("RVAS-v0", num_envs=num_envs, num_processes=num_processes, kernel=kernel)
+    hp = training.load_hyperparams("ppo", env_id)
+    if num_envs is not None:
+        hp["n_envs"] = num_envs
+    n_envs, _, norm, policy_kwargs, algo_kwargs, _ = training._split(hp, num_processes)
+    torch.set_num_threads(max(1, (os.cpu_count() or 1) - num_processes))
+
+    class Split(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.rollout_s, self.t = 0.0, None
+
+        def _on_rollout_start(self) -> None:
+            self.t = time.perf_counter()
+
+        def _on_rollout_end(self) -> None:
+            self.rollout_s += time.perf_counter() - self.t
+
+        def _on_step(self) -> bool:
+            return True
+
+    venv = VecMonitor(make_sb3_vec_env(env_id, num_envs=n_envs, num_processes=num_processes, kernel=kernel))
+    if norm is not None:
+        venv = VecNormalize(venv, gamma=float(algo_kwargs.get("gamma", 0.99)), **norm)
     try:
-        n_steps = 128
-        model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=256, device="cpu", verbose=0)
-        model.learn(n_steps * num_envs)  # warm-up: one rollout and update
+        policy = algo_kwargs.pop("policy")
+        model = PPO(policy, venv, device="cpu", verbose=0, policy_kwargs=policy_kwargs or None, **algo_kwargs)
+        model.learn(model.n_steps * n_envs)  # warm-up: one rollout and update
+        split = Split()
         t0 = time.perf_counter()
-        model.learn(timesteps, reset_num_timesteps=False)
+        model.learn(timesteps, reset_num_timesteps=False, callback=split)
         wall = time.perf_counter() - t0
     finally:
         venv.close()
-    return {"algo": "PPO", "num_envs": num_envs, "num_processes": num_processes, "timesteps": timesteps,
-            "env_steps_per_s_with_updates": timesteps / wall, "wall_s": wall}
+    return {"algo": "PPO", "env_id": env_id, "num_envs": n_envs, "num_processes": num_processes,
+            "n_steps": model.n_steps, "batch_size": model.batch_size, "n_epochs": model.n_epochs,
+            "timesteps": timesteps, "env_steps_per_s_with_updates": timesteps / wall, "wall_s": wall,
+            "rollout_share": split.rollout_s / wall, "env_steps_per_s_rollouts_only": timesteps / split.rollout_s}
 
 
 SUITES = {"physics": suite_physics, "estimator": suite_estimator, "env": suite_env, "soak": suite_soak,

@@ -13,9 +13,10 @@ circle (the paper's ref. [9]):
   active bound this is the weighted minimum-norm solution in closed form; with one, a small
   bounded least-squares problem (:func:`scipy.optimize.lsq_linear`) that keeps the bounds and
   meets the two targets as closely as they allow.
-* Torques: ``T_i = R F_xi + J_w omega_dot_i`` (eq. 1) with the wheel acceleration the motion
-  asks for, ``omega_dot_des = (F_x,des / m) / R`` (not the measured one: adding a spinning wheel's
-  own acceleration would feed its spin).
+* Torques: ``T_i = R F_xi + J_w omega_dot_i`` (eq. 1) with the wheel acceleration the allocated
+  forces give the vehicle, ``omega_dot_des = (sum F_xi / m) / R`` (not the measured one: adding a
+  spinning wheel's own acceleration would feed its spin; nor the demand's, which on low friction
+  asks more than the tires carry).
 """
 
 from __future__ import annotations
@@ -34,9 +35,19 @@ def allocation_matrix(params: VehicleParams) -> np.ndarray:
     return np.stack([np.ones(6), -y])
 
 
+LATERAL_SHARE_MAX = 0.3
+"""The largest share of a wheel's friction circle its lateral force may claim in the allocation's
+bound: eq. (20)'s ``F_y = C_alpha alpha`` is linear in the slip angle and overstates the lateral
+force at the large slip angles of a skid-steer turn (where the force turns with the sliding
+velocity instead), and a bound of zero would leave the turn no wheel to drive it."""
+
+
 def force_bounds(params: VehicleParams, mu, f_z, f_y) -> np.ndarray:
-    """Per-wheel bound on ``|F_x|``: the friction circle's remainder and the motor's limit, N."""
-    circle = np.sqrt(np.maximum((np.asarray(mu) * np.maximum(f_z, 0.0)) ** 2 - np.asarray(f_y) ** 2, 0.0))
+    """Per-wheel bound on ``|F_x|``: the friction circle's remainder after the lateral force (at
+    most :data:`LATERAL_SHARE_MAX` of the circle's radius), and the motor's limit, N."""
+    cap = np.asarray(mu) * np.maximum(f_z, 0.0)
+    f_y = np.minimum(np.abs(np.asarray(f_y)), LATERAL_SHARE_MAX * cap)
+    circle = np.sqrt(np.maximum(cap**2 - f_y**2, 0.0))
     return np.minimum(circle, params.peak_torque / params.R)
 
 
@@ -70,10 +81,20 @@ class UpperLayer:
 
     Gains are set from the vehicle's mass and yaw inertia so that the closed loops have time
     constants of about ``tau_v`` and ``tau_r`` seconds.
+
+    The integrals stand for the disturbances the proportional terms do not see (a grade, rolling
+    resistance, a yaw moment of scrubbing tires), and are bounded by what those can be: the speed
+    integral's force at ``grade_max * m g`` (a 35% grade by default), the yaw integral's moment at
+    the drive's largest. They stop integrating while the output is saturated; the speed integral
+    also while the caller says the wheels could not deliver the force (``hold=True``: the
+    allocation hit its friction circles), so that a launch limited by friction does not wind it
+    up into an overshoot, and a stop after it does not brake the vehicle into reverse. (The yaw
+    integral goes on: in a skid-steer turn the scrubbing tires' resisting moment is the
+    disturbance it must build up against, with the circles bound or not.)
     """
 
     def __init__(self, params: VehicleParams, dt: float, tau_v: float = 0.5, tau_r: float = 0.3,
-                 ki_ratio: float = 0.5):
+                 ki_ratio: float = 0.5, grade_max: float = 0.35):
         self.params = params
         self.dt = dt
         m = params.m_total
@@ -84,21 +105,25 @@ class UpperLayer:
         self.kp_r, self.ki_r = i_z / tau_r, ki_ratio * i_z / tau_r**2
         self.f_max = 6 * params.peak_torque / params.R
         self.m_max = self.f_max * params.t_w
+        self.i_v_max = grade_max * m * 9.81 / self.ki_v
+        self.i_r_max = self.m_max / self.ki_r
         self.reset()
 
     def reset(self) -> None:
         self.i_v = 0.0
         self.i_r = 0.0
 
-    def __call__(self, v_cmd: float, r_cmd: float, v: float, r: float) -> tuple[float, float]:
+    def __call__(self, v_cmd: float, r_cmd: float, v: float, r: float, hold: bool = False) -> tuple[float, float]:
+        """``(F_x,des, M_z,des)`` for the commands and the (estimated) speed and yaw rate;
+        ``hold``: the last force could not be delivered, so the speed integral keeps still."""
         ev, er = v_cmd - v, r_cmd - r
         fx = self.kp_v * ev + self.ki_v * self.i_v
         mz = self.kp_r * er + self.ki_r * self.i_r
-        # integrate only while not saturated (anti-windup)
-        if abs(fx) < self.f_max:
-            self.i_v += ev * self.dt
-        if abs(mz) < self.m_max:
-            self.i_r += er * self.dt
+        # integrate only while not saturated (anti-windup), within the disturbances' bounds
+        if abs(fx) < self.f_max and not hold:
+            self.i_v = min(max(self.i_v + ev * self.dt, -self.i_v_max), self.i_v_max)
+        if abs(mz) < self.m_max and not hold:
+            self.i_r = min(max(self.i_r + er * self.dt, -self.i_r_max), self.i_r_max)
         return float(np.clip(fx, -self.f_max, self.f_max)), float(np.clip(mz, -self.m_max, self.m_max))
 
 
@@ -115,34 +140,46 @@ def command_from_torques(params: VehicleParams, torques) -> np.ndarray:
 class FrictionEstimator:
     """Online friction coefficient per wheel from the force utilisation of slipping wheels.
 
-    While a wheel slips (``|slip ratio| > 0.08``) its tire is at or near its friction limit, so the
-    utilisation ``|F_xy| / F_z`` is a lower bound on ``mu`` close to it; the estimate takes it and
-    otherwise relaxes toward the nominal value with time constant ``tau`` (5 s). The paper
-    estimates no friction coefficient; this is the package's addition, given to the policy in the
-    observation (``friction_estimate``).
+    While a wheel slips (``|slip ratio| > 0.08``) and rolls or slides (its speed, the larger of
+    ``|omega R|`` and ``|v_tx|``, above ``v_min`` 0.3 m/s: at standstill eq. 2's slip ratio is
+    noise over a regularised denominator, and a wheel carrying no force there says nothing of the
+    friction) its tire is at or near its friction limit, so the utilisation ``|F_xy| / F_z`` is a
+    lower bound on ``mu`` close to it; the estimate takes it and otherwise relaxes toward the
+    nominal value with time constant ``tau`` (5 s). The paper estimates no friction coefficient;
+    this is the package's addition, given to the policy in the observation
+    (``friction_estimate``).
     """
 
     SLIP_THRESHOLD = 0.08
 
-    def __init__(self, dt: float, mu_nominal: float = 0.8, tau: float = 5.0):
-        self.dt, self.mu_nominal, self.tau = float(dt), float(mu_nominal), float(tau)
+    def __init__(self, dt: float, mu_nominal: float = 0.8, tau: float = 5.0, v_min: float = 0.3):
+        self.dt, self.mu_nominal, self.tau, self.v_min = float(dt), float(mu_nominal), float(tau), float(v_min)
         self.reset()
 
     def reset(self) -> None:
         self.mu = np.full(6, self.mu_nominal)
 
-    def update(self, slip, f_x, f_y, f_z) -> np.ndarray:
-        """Advance one step with the wheels' slip ratio and tire forces; returns the estimate."""
-        self.mu = self.advance(self.mu, slip, f_x, f_y, f_z)
+    def update(self, slip, f_x, f_y, f_z, speed=None) -> np.ndarray:
+        """Advance one step with the wheels' slip ratio, tire forces and speed (``None``: taken
+        as moving); returns the estimate."""
+        self.mu = self.advance(self.mu, slip, f_x, f_y, f_z, speed)
         return self.mu.copy()
 
-    def advance(self, mu, slip, f_x, f_y, f_z) -> np.ndarray:
+    def advance(self, mu, slip, f_x, f_y, f_z, speed=None) -> np.ndarray:
         """The law of :meth:`update` as a function: the estimate after ``mu``, elementwise, so
         that ``(N, 6)`` arrays advance ``N`` vehicles' estimates at once (a vector env's)."""
         util = np.hypot(f_x, f_y) / np.maximum(f_z, 1.0)
         slipping = np.abs(slip) > self.SLIP_THRESHOLD
+        if speed is not None:
+            slipping &= np.asarray(speed) > self.v_min
         mu = mu + (self.dt / self.tau) * (self.mu_nominal - mu)
         return np.where(slipping, np.clip(util, 0.05, self.mu_nominal), mu)
+
+
+def wheel_speed(params: VehicleParams, omega, v_tx) -> np.ndarray:
+    """``max(|omega R|, |v_tx|)`` per wheel, m/s: how fast a wheel rolls or slides (the
+    friction estimate's test that its slip ratio means something)."""
+    return np.maximum(np.abs(np.asarray(omega)) * params.R, np.abs(np.asarray(v_tx)))
 
 
 class FrictionCircleAllocator:
@@ -154,7 +191,13 @@ class FrictionCircleAllocator:
         passed, this allocator's own :class:`FrictionEstimator`.
     """
 
-    def __init__(self, params: VehicleParams, dt: float, mu_nominal: float = 0.8, online_mu: bool = False):
+    TURN_RATE = 0.25
+    """Yaw-rate command (rad/s) above which the online friction estimate is set aside (a skid-steer
+    turn's slip is kinematic)."""
+
+    def __init__(self, params: VehicleParams, dt: float, mu_nominal: float = 0.8, online_mu: bool = False,
+                 mu_margin: float = 1.3):
+        self.mu_margin = float(mu_margin)
         self.params = params
         self.dt = dt
         self.mu_nominal = float(mu_nominal)
@@ -183,14 +226,21 @@ class FrictionCircleAllocator:
         :param mu: an online friction estimate per wheel (with ``online_mu``); ``None``: this
             allocator's own :class:`FrictionEstimator`.
         """
-        if not self.online_mu:
+        est = None
+        if self.online_mu:
+            est = self.friction.update(slip, f_x, f_y, f_z) if mu is None else np.asarray(mu, float)
+        if est is None or abs(r_cmd) > self.TURN_RATE:
+            # in a skid-steer turn the wheels must slide sideways: their slip is the turn's
+            # kinematics, not a lack of grip, and shrinking their circles would take the drive that
+            # frees them from the scrub (more longitudinal slip, less lateral resistance)
             mu_used = np.full(6, self.mu_nominal)
         else:
-            est = self.friction.update(slip, f_x, f_y, f_z) if mu is None else np.asarray(mu, float)
-            mu_used = np.minimum(est, self.mu_nominal)
-        fx_des, mz_des = self.upper(v_cmd, r_cmd, v, r)
+            mu_used = np.minimum(self.mu_margin * est, self.mu_nominal)
+        fx_des, mz_des = self.upper(v_cmd, r_cmd, v, r, hold=self.constrained)
         fx, self.constrained = allocate(self.params, fx_des, mz_des, mu_used, f_z, f_y)
-        omega_dot_des = fx_des / (self.params.m_total * self.params.R)
+        # the wheels' acceleration is the one the force they can carry gives the vehicle: adding the
+        # inertia torque of an unreachable demand would spin (or lock) them outside their circles
+        omega_dot_des = float(np.sum(fx)) / (self.params.m_total * self.params.R)
         return command_from_torques(self.params, torques_from_forces(self.params, fx, omega_dot_des))
 
 

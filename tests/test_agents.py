@@ -298,3 +298,44 @@ def test_sb3_missing_file_is_a_value_error_naming_it(make_env, tmp_path):
     (tmp_path / "p.zip").write_bytes(b"")
     with pytest.raises(ValueError, match=re.escape(str(tmp_path / "none.pkl"))):
         make_controller(f"sb3:{tmp_path / 'p.zip'}", make_env(), normalizer=tmp_path / "none.pkl")
+
+
+# --- the heuristic's parts -----------------------------------------------------------------------
+
+def test_friction_estimate_ignores_slip_at_standstill_and_reads_a_sliding_wheel():
+    """At standstill eq. 2's slip ratio is noise and a wheel carries no force: the estimate must not
+    take that for ice. A wheel sliding at 2 m/s while carrying 30% of its load reads mu = 0.3."""
+    from rvas_gym.control import FrictionEstimator, wheel_speed
+
+    f = FrictionEstimator(0.02)
+    rng = np.random.default_rng(0)
+    for _ in range(200):  # 4 s standing: noisy slip of +-0.5, no force
+        slip = rng.uniform(-0.5, 0.5, 6)
+        f.update(slip, np.zeros(6), np.zeros(6), np.full(6, 2500.0), wheel_speed(RVAS, np.zeros(6), np.zeros(6)))
+    np.testing.assert_array_equal(f.mu, np.full(6, 0.8))
+    est = f.update(np.full(6, 0.5), np.full(6, 750.0), np.zeros(6), np.full(6, 2500.0),
+                   wheel_speed(RVAS, np.full(6, 4.0 / RVAS.R), np.full(6, 2.0)))
+    np.testing.assert_allclose(est, 0.3)
+
+
+def test_the_speed_integral_is_bounded_by_the_steepest_grade_and_holds_when_told():
+    """The speed PI's integral stands for a grade's pull: it saturates at 35% of m g however long
+    the error lasts, and keeps still while the allocation cannot deliver (hold=True)."""
+    from rvas_gym.control import UpperLayer
+
+    up = UpperLayer(RVAS, 0.02)
+    for _ in range(5000):  # a small, lasting error: the output stays below saturation
+        fx, _ = up(0.1, 0.0, 0.0, 0.0)
+    assert abs(fx) < up.f_max
+    assert up.ki_v * up.i_v == pytest.approx(0.35 * RVAS.m_total * 9.81, rel=1e-12)
+    up.reset()
+    for _ in range(50):
+        up(0.1, 0.1, 0.0, 0.0, hold=True)
+    assert up.i_v == 0.0 and up.i_r == 0.0
+
+
+def test_load_agent_names_what_is_shipped_when_an_id_has_none():
+    from rvas_gym.controllers import agent_path
+
+    with pytest.raises(ValueError, match="no shipped sac agent for 'RVAS-v0'"):
+        agent_path("RVAS-v0", "sac")

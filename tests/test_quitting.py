@@ -71,13 +71,47 @@ def _episode(env_id, policy, seed=10_001, rollover_at=None):
         env.close()
 
 
+def _level_seed(env_id, first=10_001):
+    """The first seed from ``first`` on whose terrain is not a slope: there zero torque is not
+    standing still (the vehicle rolls back off the low edge, which is quitting, not a baseline);
+    the slope's own test is that a controller holds and climbs it (below)."""
+    env = gym.make(env_id)
+    try:
+        for seed in range(first, first + 50):
+            env.reset(seed=seed)
+            if env.unwrapped.world.terrain.spec.kind != "slope":
+                return seed
+    finally:
+        env.close()
+    raise AssertionError(f"no level terrain among 50 seeds of {env_id}")
+
+
 @pytest.mark.parametrize("env_id", list(_IDS))
 def test_driving_off_or_rolling_over_earns_less_than_standing_still_or_random_driving(env_id):
-    still, end_still = _episode(env_id, "still")
-    random, end_random = _episode(env_id, "random")
-    off, end_off = _episode(env_id, "reverse")  # full reverse torque from the start: off the -x edge
-    rolled, end_rolled = _episode(env_id, "still", rollover_at=50)
+    seed = _level_seed(env_id)
+    still, end_still = _episode(env_id, "still", seed)
+    random, end_random = _episode(env_id, "random", seed)
+    off, end_off = _episode(env_id, "reverse", seed)  # full reverse torque from the start: off the -x edge
+    rolled, end_rolled = _episode(env_id, "still", seed, rollover_at=50)
     assert end_still is None and end_random is None  # both ran the whole episode
     assert end_off == "off_terrain" and end_rolled == "rollover"
     assert off < min(still, random), (off, still, random)
     assert rolled < min(still, random), (rolled, still, random)
+
+
+def test_on_a_slope_the_heuristic_holds_and_climbs_where_zero_torque_rolls_off():
+    """A 10% grade (RVAS-Traction-v0, seed 10001): with the motors off the vehicle rolls back off
+    the low edge; the friction-circle heuristic holds it through the stops and completes the
+    episode, earning more than the roll-back."""
+    from rvas_gym.controllers import make_controller
+    from rvas_gym.evaluate import run_episode
+
+    env = gym.make("RVAS-Traction-v0")
+    try:
+        env.reset(seed=10_001)
+        assert env.unwrapped.world.terrain.spec.kind == "slope"
+        held = run_episode(env, make_controller("friction_circle", env), 10_001)
+    finally:
+        env.close()
+    rolled, end = _episode("RVAS-Traction-v0", "still", 10_001)
+    assert end == "off_terrain" and held["steps"] == 1000 and held["return"] > rolled

@@ -132,3 +132,17 @@ def test_rl_zoo_trains_from_the_shipped_hyperparameters_and_its_policy_loads(tmp
         assert ctrl.normalizer is not None and ctrl.act(obs, info).shape == (6,)
     finally:
         env.close()
+
+
+def test_the_controller_refuses_an_env_of_another_mode_than_the_policys_training(tmp_path):
+    """Estimated and ground-truth observations share a space: the run's config.json tells them apart."""
+    from rvas_gym.controllers.library import SB3PolicyController
+
+    out = _tiny(tmp_path, eval_freq=256, checkpoint_freq=256)
+    for kwargs, what in (({"obs_mode": "ground_truth"}, "obs_mode"), ({"action_mode": "residual"}, "action_mode")):
+        env = gym.make("RVAS-v0", terrain=SMALL, **kwargs)
+        try:
+            with pytest.raises(ValueError, match=f"trained with {what}="):
+                SB3PolicyController.for_env(env, path=out / "best" / "model.zip")
+        finally:
+            env.close()

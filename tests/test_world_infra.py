@@ -203,7 +203,9 @@ def test_memory_stays_flat_across_terrain_kinds():
         for seed in range(6, 30):
             env.reset(seed=seed)
             kinds.add(env.unwrapped.world.terrain.spec.kind)
-        assert kinds == {"offroad", "split_mu", "slope"}
+        from rvas_gym.envs.tasks import TASKS
+
+        assert kinds == {kind for kind, _ in TASKS["traction"].terrains}  # every kind the task draws
         assert rss_mb() - before < 30.0
     finally:
         env.close()

@@ -61,13 +61,15 @@ class Controller:
 class FrictionCircleController(Controller):
     """The friction-circle torque distribution (``rvas_gym.control.FrictionCircleAllocator``):
     PI speed and yaw-rate upper layer, workload-minimising allocation within each wheel's
-    friction circle using the estimated ``F_z`` and ``F_y``, and a nominal ``mu`` of 0.8 (the
-    default); with ``online_mu=True`` the observation's online friction estimate (capped at the
-    nominal value)."""
+    friction circle using the estimated ``F_z`` and ``F_y`` and the observation's online friction
+    estimate per wheel (``friction_estimate``, capped at ``mu_nominal`` 0.8): a wheel found
+    slipping has its circle shrunk to the force it could carry, and the drive moves to the wheels
+    that grip. ``online_mu=False`` assumes ``mu_nominal`` everywhere (the paper's ref. [9] as
+    published)."""
 
     name = "friction_circle"
 
-    def __init__(self, params, dt, oracle=False, mu_nominal: float = 0.8, online_mu: bool = False):
+    def __init__(self, params, dt, oracle=False, mu_nominal: float = 0.8, online_mu: bool = True):
         super().__init__(params, dt, oracle)
         self.allocator = FrictionCircleAllocator(params, dt, mu_nominal, online_mu)
 
@@ -282,9 +284,10 @@ class SB3PolicyController(Controller):
       the policy's in the same way;
     * the ``action_space``: shape and bounds.
 
-    Same shapes are all it can see: ``obs_mode="estimated"`` and ``"ground_truth"`` have the same
-    space, so a policy trained on one loads in the other (and ``action_mode`` does not change the
-    action space).
+    The spaces cannot tell ``obs_mode="estimated"`` from ``"ground_truth"``, nor ``action_mode``
+    ``"torque"`` from ``"residual"``: for a policy that ``rvas-train`` saved, the run's
+    ``config.json`` does (:meth:`check_modes`); for another, a policy trained on one loads in the
+    other.
 
     ``oracle=True`` is refused: a policy reads its observation, never ``info["truth"]`` (train it
     with ``obs_mode="ground_truth"`` instead). Without ``stable_baselines3`` it raises
@@ -329,7 +332,37 @@ class SB3PolicyController(Controller):
         u = env.unwrapped
         ctrl = cls(u.params, u.dt, **kwargs)
         ctrl.check_spaces(env.observation_space, env.action_space)
+        ctrl.check_modes(u)
         return ctrl
+
+    def training_config(self) -> dict | None:
+        """The ``config.json`` that ``rvas-train`` wrote beside the policy (in its folder, or the
+        run folder above ``best/``), or ``None``."""
+        import json
+
+        for folder in (self.path.parent, self.path.parent.parent):
+            p = folder / "config.json"
+            if p.is_file():
+                try:
+                    return json.loads(p.read_text())
+                except ValueError:
+                    return None
+        return None
+
+    def check_modes(self, env) -> None:
+        """``ValueError`` when the training run's ``config.json`` says the policy was trained with
+        another ``obs_mode``, ``action_mode`` or ``privileged`` than ``env`` has: what the spaces
+        cannot tell (estimated and ground-truth observations, torque and residual actions share
+        theirs). Without a ``config.json`` there is nothing to check."""
+        cfg = self.training_config()
+        if not cfg:
+            return
+        trained = cfg.get("env_kwargs", {})
+        for key, default in (("obs_mode", "estimated"), ("action_mode", "torque"), ("privileged", False)):
+            want, have = trained.get(key, default), getattr(env, key, default)
+            if want != have:
+                raise ValueError(f"{self.path} was trained with {key}={want!r}, the env has {key}={have!r} "
+                                 f"(make the env with {key}={want!r})")
 
     def check_spaces(self, observation_space, action_space) -> None:
         """``ValueError`` unless the policy was trained on these spaces (see the class docstring)."""
@@ -402,12 +435,38 @@ class SB3PolicyController(Controller):
 CONTROLLERS = {c.name: c for c in (FrictionCircleController, EqualTorqueController, SlipPIController)}
 
 
+AGENTS_DIR = Path(__file__).resolve().parent.parent.parent / "agents"
+"""The shipped agents: ``agents/<env id>/<algo>/model.zip`` with its ``vecnormalize.pkl`` and
+``config.json`` (a source checkout's folder; ``agents/README.md``)."""
+
+
+def agent_path(env_id: str, algo: str = "ppo") -> Path:
+    """Where the shipped ``algo`` agent of ``env_id`` lies; ``ValueError`` naming the agents there
+    are when there is none."""
+    p = AGENTS_DIR / env_id / algo.lower() / "model.zip"
+    if not p.is_file():
+        have = sorted(f"{q.parent.parent.name}/{q.parent.name}" for q in AGENTS_DIR.glob("*/*/model.zip"))
+        raise ValueError(f"no shipped {algo} agent for {env_id!r} (looked for {p}); shipped: {have or 'none'}")
+    return p
+
+
+def load_agent(env, algo: str = "ppo") -> SB3PolicyController:
+    """The shipped agent of ``env``'s id (``env.spec.id``) as a controller, with its normaliser,
+    checked against the env's spaces and modes (:class:`SB3PolicyController`)."""
+    spec = getattr(env, "spec", None) or getattr(env.unwrapped, "spec", None)
+    if spec is None:
+        raise ValueError("load_agent needs an env made with gym.make(id) (it picks the agent by env.spec.id)")
+    return SB3PolicyController.for_env(env, path=agent_path(spec.id, algo))
+
+
 def make_controller(name: str, env, **kwargs) -> Controller:
-    """A controller by name (``friction_circle``, ``equal_torque``, ``slip_pi``, or ``sb3:PATH``);
-    ``kwargs`` go to its constructor (for ``sb3:``: ``algo=``, ``normalizer=``, see
-    :class:`SB3PolicyController`)."""
+    """A controller by name (``friction_circle``, ``equal_torque``, ``slip_pi``, ``sb3:PATH``, or
+    ``agent`` / ``agent:ALGO`` for the shipped agent of the env's id); ``kwargs`` go to its
+    constructor (for ``sb3:``: ``algo=``, ``normalizer=``, see :class:`SB3PolicyController`)."""
     if name.startswith("sb3:"):
         return SB3PolicyController.for_env(env, path=name[4:], **kwargs)
+    if name == "agent" or name.startswith("agent:"):
+        return load_agent(env, name[6:] or "ppo")
     try:
         return CONTROLLERS[name].for_env(env, **kwargs)
     except KeyError:

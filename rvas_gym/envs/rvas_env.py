@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rvas_gym.control import FrictionCircleAllocator, FrictionEstimator
+from rvas_gym.control import FrictionCircleAllocator, FrictionEstimator, wheel_speed
 from rvas_gym.envs import observations as obs_mod
 from rvas_gym.envs import tasks as task_mod
 from rvas_gym.estimation import Estimator, EstimatorConfig
@@ -83,8 +83,20 @@ class RVASEnv(gym.Env):
     | id | task | terrain | episode |
     |---|---|---|---|
     | ``RVAS-v0`` | speed and yaw-rate commands, turns in place included | ``offroad`` (rough, mixed friction) | 1,000 steps (20 s) |
-    | ``RVAS-Traction-v0`` | straight-line speed commands | ``offroad``, ``split_mu`` or ``slope``, drawn per episode | 1,000 steps (20 s) |
-    | ``RVAS-SkidSteer-v0`` | aggressive yaw-rate commands at low speed | flat, mu 0.8 or 0.3, drawn per episode | 750 steps (15 s) |
+    | ``RVAS-Traction-v0`` | launches from standstill and holds, straight ahead | flat at mu 0.2-0.4, ``split_mu`` (0.8 / 0.1-0.3), ``slope`` (10-20% at mu 0.4-0.6) or ``offroad``, drawn per episode | 1,000 steps (20 s) |
+    | ``RVAS-SkidSteer-v0`` | yaw-rate commands of 0.6-1.5 rad/s at low speed, half in place | flat, mu 0.8, 0.5 or 0.3, drawn per episode | 750 steps (15 s) |
+
+    What each task stresses (``rvas_gym.envs.tasks.TASKS[name].stresses``):
+
+    * ``general``: speed and yaw-rate tracking on rough ground with mixed-friction patches
+      (pavement, gravel, mud, wet grass), turns in place included.
+    * ``traction``: launches from standstill to 60-100% of top speed every 4-7 s near the friction
+      limit (low, split, a grade, mud patches); the stops between them ask the vehicle to hold
+      still, on a slope against gravity. Equal torque spins the low-friction wheels; the
+      allocation that keeps each wheel inside its friction circle, and knows the friction, wins.
+    * ``skid_steer``: turns whose yaw moment needs most of the tires' friction: the front and rear
+      wheels scrub sideways, so their friction circles leave less for drive than the middle
+      wheels'; an allocation that puts the drive where the friction is turns faster with less slip.
 
     ## Action space
 
@@ -316,7 +328,7 @@ class RVASEnv(gym.Env):
                            client=_shared.get("client"), slot=_shared.get("slot", 0))
         self.sensors = SensorSuite(self.params, self.sensor_config, seed=0)
         self.estimator = Estimator(self.params, self.sensor_config, self.estimator_config)
-        self.heuristic = FrictionCircleAllocator(self.params, self.dt)
+        self.heuristic = FrictionCircleAllocator(self.params, self.dt, online_mu=True)
         self.friction = FrictionEstimator(self.dt)
         self._needs_reset = True
         self._closed = False
@@ -387,7 +399,7 @@ class RVASEnv(gym.Env):
         # randomised noise level is the truth's, like the randomised mass
         self.estimator = Estimator(self.params, self.sensor_config, self.estimator_config)
         self._obs.reset()
-        self.heuristic = FrictionCircleAllocator(self.params, self.dt)
+        self.heuristic = FrictionCircleAllocator(self.params, self.dt, online_mu=True)
         self.friction.reset()
         self.schedule = task_mod.command_schedule(self.task, np.random.default_rng(sub[2]), self.v_top)
         self.prev_action = np.zeros(6)
@@ -447,7 +459,8 @@ class RVASEnv(gym.Env):
                 est = self.estimator.update(reading)
         truth = truths[-1]
         self._truth, self._est, self._reading, self._readings = truth, est, readings[-1], tuple(readings)
-        self.friction.update(est.slip_ratio, est.longitudinal_force, est.lateral_force, est.vertical_force)
+        self.friction.update(est.slip_ratio, est.longitudinal_force, est.lateral_force, est.vertical_force,
+                             wheel_speed(self.params, est.omega, est.wheel_velocity_x))
         self.steps += 1
         rolled = task_mod.rolled_over(truth.rpy)
         off = not self.world.terrain.contains(truth.position[0], truth.position[1], margin=self.params.body_size[0])

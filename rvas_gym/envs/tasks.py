@@ -23,8 +23,12 @@ class Task:
     :param speed_range: range of commanded speeds as fractions of the top speed.
     :param yaw_range: range of commanded yaw rates, rad/s (symmetric about 0).
     :param turn_in_place: probability that a segment is a turn in place (speed 0).
-    :param terrains: terrain kinds drawn per episode.
-    :param friction: friction coefficients drawn per episode for flat terrains (``None``: the kind's).
+    :param terrains: the terrains drawn per episode, one of ``(kind, {parameter: choices})`` with
+        equal probability, each parameter then drawn from its choices.
+    :param stop_s: with a range, every moving segment follows a stop (speed and yaw rate 0) of
+        that many seconds, the episode starting with one: each segment is a launch from standstill
+        (a hill start on a slope), and each stop asks the vehicle to hold still.
+    :param stresses: what the task stresses, in words (``help(RVASEnv)`` lists it).
     """
 
     name: str
@@ -33,38 +37,55 @@ class Task:
     speed_range: tuple[float, float]
     yaw_range: tuple[float, float]
     turn_in_place: float
-    terrains: tuple[str, ...]
-    friction: tuple[float, ...] | None = None
+    terrains: tuple[tuple[str, dict], ...]
+    stop_s: tuple[float, float] | None = None
+    stresses: str = ""
 
 
 TASKS = {
-    "general": Task("general", 20.0, (3.0, 6.0), (0.1, 0.75), (0.0, 0.4), 0.2, ("offroad",)),
-    "traction": Task("traction", 20.0, (4.0, 8.0), (0.15, 0.9), (0.0, 0.0), 0.0, ("offroad", "split_mu", "slope")),
-    "skid_steer": Task("skid_steer", 15.0, (2.0, 4.0), (0.0, 0.15), (0.3, 1.2), 0.5, ("flat",), (0.8, 0.3)),
+    "general": Task(
+        "general", 20.0, (3.0, 6.0), (0.1, 0.75), (0.0, 0.4), 0.2, (("offroad", {}),),
+        stresses="speed and yaw-rate tracking on rough ground with mixed-friction patches (pavement, gravel, mud, "
+                 "wet grass), turns in place included"),
+    "traction": Task(
+        "traction", 20.0, (3.0, 5.0), (0.6, 1.0), (0.0, 0.0), 0.0,
+        (("flat", {"mu": (0.2, 0.3, 0.4)}),
+         ("split_mu", {"mu_left": (0.8,), "mu_right": (0.1, 0.2, 0.3)}),
+         ("slope", {"grade": (0.1, 0.15, 0.2), "mu": (0.4, 0.5, 0.6)}),
+         ("offroad", {})),
+        stop_s=(1.0, 2.5),
+        stresses="launches from standstill to 60-100% of top speed, every 4-7 s, near the friction limit: low "
+                 "friction (mu 0.2-0.4), split friction (0.8 left, 0.1-0.3 right), hill starts and holds on grades "
+                 "of 10-20% at mu 0.4-0.6, and rough ground with mud patches; the stops ask the vehicle to hold "
+                 "still (on a slope, against gravity)"),
+    "skid_steer": Task(
+        "skid_steer", 15.0, (2.0, 4.0), (0.0, 0.15), (0.3, 1.2), 0.5, (("flat", {"mu": (0.8, 0.5, 0.3)}),),
+        stresses="skid-steer turns, half of them in place, at yaw rates of 0.6-1.5 rad/s whose yaw moment needs "
+                 "most of the friction the tires have (the front and rear wheels scrub sideways, so their "
+                 "friction circles leave less for drive than the middle wheels'), on friction 0.3-0.8"),
 }
 
 
 def terrain_for(task: Task, rng: np.random.Generator, scale: float) -> TerrainSpec:
-    """The episode's terrain: a kind drawn from the task's, on a shared grid so that the PyBullet
-    heightfield can be refilled in place between episodes of the same kind."""
-    kind = task.terrains[int(rng.integers(len(task.terrains)))]
+    """The episode's terrain: a kind drawn from the task's, its parameters from their choices, on
+    a shared grid so that the PyBullet heightfield can be refilled in place between episodes of
+    the same kind."""
+    kind, choices = task.terrains[int(rng.integers(len(task.terrains)))]
     size = (210.0 * scale, 40.0 * scale)
     res = 0.2 * scale if kind in ("offroad", "rough") else 1.0 * scale
-    params = {}
-    if kind == "slope":
-        params = {"grade": float(rng.choice([0.08, 0.15]))}
-    if kind == "split_mu":
-        params = {"mu_left": 0.8, "mu_right": float(rng.choice([0.2, 0.3, 0.4]))}
-    if task.friction is not None and kind == "flat":
-        params = {"mu": float(rng.choice(task.friction))}
+    params = {k: float(rng.choice(v)) for k, v in sorted(choices.items())}
     return TerrainSpec(kind, size=size, resolution=res, params=params, scale=scale)
 
 
 def command_schedule(task: Task, rng: np.random.Generator, v_top: float, seconds: float | None = None):
-    """Piecewise-constant ``(time, speed, yaw_rate)`` segments covering the episode."""
+    """Piecewise-constant ``(time, speed, yaw_rate)`` segments covering the episode (with
+    ``task.stop_s``, each moving segment after a stop)."""
     total = task.episode_seconds if seconds is None else seconds
     t, out = 0.0, []
     while t < total + 1e-9:
+        if task.stop_s is not None:
+            out.append((t, 0.0, 0.0))
+            t += float(rng.uniform(*task.stop_s))
         dur = float(rng.uniform(*task.segment_s))
         if rng.random() < task.turn_in_place:
             v = 0.0

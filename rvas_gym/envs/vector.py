@@ -47,6 +47,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
+from rvas_gym.control import wheel_speed
 from rvas_gym.envs import observations as obs_mod
 from rvas_gym.envs import tasks as task_mod
 from rvas_gym.envs.rvas_env import RVASEnv
@@ -205,7 +206,8 @@ class RVASVectorEnv(VectorEnv):
         applied = np.array([(ctx[2], ctx[3]) for _, ctx in begun], dtype=float)
         prev = np.array([e.prev_action for e in envs])
         mu = first.friction.advance(np.array([e.friction.mu for e in envs]), est.slip_ratio, est.longitudinal_force,
-                                    est.lateral_force, est.vertical_force)
+                                    est.lateral_force, est.vertical_force,
+                                    wheel_speed(first.params, est.omega, est.wheel_velocity_x))
         rolled = task_mod.rolled_over(truth.rpy)
         xy = truth.position[:, :2].tolist()
         off = np.array([not e.world.terrain.contains(x, y, margin=e.params.body_size[0]) for e, (x, y) in zip(envs, xy)])
