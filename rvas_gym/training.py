@@ -290,7 +290,9 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
             raise ValueError(f"{k} must be a positive integer, got {v!r}")
     env_kwargs = {k: v for k, v in env_kwargs.items() if v is not None}
     out = Path(out) if out is not None else default_out(env_id, algo, seed, env_kwargs)
-    hp_source = str(hyperparams or HYPERPARAMS_DIR / f"{algo}.yml")
+    hp_source = Path(hyperparams or HYPERPARAMS_DIR / f"{algo}.yml").resolve()
+    root = HYPERPARAMS_DIR.parent.parent
+    hp_source = str(hp_source.relative_to(root) if hp_source.is_relative_to(root) else hp_source)
     hp = load_hyperparams(algo, env_id, hyperparams)
     config: dict[str, Any] = {"env_id": env_id, "algo": algo, "seed": seed, "env_kwargs": env_kwargs,
                               "hyperparams": hp, "hyperparams_file": hp_source, "num_processes": num_processes}

@@ -146,3 +146,28 @@ def test_the_controller_refuses_an_env_of_another_mode_than_the_policys_training
                 SB3PolicyController.for_env(env, path=out / "best" / "model.zip")
         finally:
             env.close()
+
+
+def test_the_shipped_traction_agent_loads_with_its_normaliser_and_keeps_its_return():
+    """agents/RVAS-Traction-v0/ppo (residual PPO, 200k steps, the best of its run's validation
+    evaluations) loads by env id with its normaliser and training modes, refuses a torque-mode
+    env, and on two fixed held-out 400-step episodes keeps a mean return above 90% of the 408.5
+    measured when it was shipped (the deterministic policy on fixed seeds repeats its return
+    exactly; the margin is for physics changes elsewhere in the package)."""
+    from rvas_gym.controllers import load_agent
+    from rvas_gym.evaluate import run_episode
+
+    env = gym.make("RVAS-Traction-v0", action_mode="residual")
+    try:
+        agent = load_agent(env)
+        assert agent.normalizer is not None and agent.algo == "PPO"
+        returns = [run_episode(env, agent, s, max_steps=400)["return"] for s in (10_000, 10_001)]
+    finally:
+        env.close()
+    assert np.mean(returns) > 0.9 * 408.5, returns
+    torque = gym.make("RVAS-Traction-v0")
+    try:
+        with pytest.raises(ValueError, match="trained with action_mode='residual'"):
+            load_agent(torque)
+    finally:
+        torque.close()
