@@ -22,7 +22,8 @@ What a run does:
   choosing the best model does not look at the test episodes); the best model is kept in
   ``best/`` with its normaliser. The curve (steps, wall seconds, mean return and its 95% CI) is
   written to ``learning_curve.json`` and plotted against steps and wall time in
-  ``learning_curve.png``.
+  ``learning_curve.png``, with the friction-circle heuristic's return on the same episodes as a
+  line (:func:`heuristic_level`, in ``config.json`` as ``reference``).
 * **Checkpoints** every ``--checkpoint-freq`` steps in ``checkpoints/`` (model with its optimizer
   state, the normaliser's statistics; SAC's replay buffer), so that ``--resume`` goes on from
   the last one with the step counter, optimizer and normaliser restored.
@@ -203,8 +204,27 @@ def plot_learning_curve(curve: list[dict], path: Path, title: str, reference: di
     plt.close(fig)
 
 
+def heuristic_level(env_id: str, episodes: int, **env_kwargs) -> float:
+    """The friction-circle heuristic's mean return on the validation episodes (seeds
+    ``VALIDATION_SEED_BASE + k``, ``k < episodes``) of ``env_id``: the level a training curve is
+    drawn against. It drives in torque mode on estimated observations, whatever modes the policy
+    trains in; the terrain and episode length are the run's."""
+    import gymnasium as gym
+
+    from rvas_gym.controllers import make_controller
+    from rvas_gym.evaluate import run_episode
+
+    kw = {k: v for k, v in env_kwargs.items() if k not in ("action_mode", "obs_mode", "privileged")}
+    env = gym.make(env_id, **kw)
+    try:
+        ctrl = make_controller("friction_circle", env)
+        return float(np.mean([run_episode(env, ctrl, VALIDATION_SEED_BASE + k)["return"] for k in range(episodes)]))
+    finally:
+        env.close()
+
+
 def _callbacks(out: Path, eval_env, eval_freq: int, eval_episodes: int, checkpoint_freq: int, num_envs: int,
-               algo: str, curve: list, wall_offset: float, title: str):
+               algo: str, curve: list, wall_offset: float, title: str, reference: dict):
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import VecNormalize, sync_envs_normalization
@@ -249,7 +269,7 @@ def _callbacks(out: Path, eval_env, eval_freq: int, eval_episodes: int, checkpoi
                     self.model.get_env().save(str(out / "best" / "vecnormalize.pkl"))
                 point["best"] = True
             (out / "learning_curve.json").write_text(json.dumps(curve, indent=1))
-            plot_learning_curve(curve, out / "learning_curve.png", title)
+            plot_learning_curve(curve, out / "learning_curve.png", title, reference)
 
     ckpt = CheckpointCallback(save_freq=max(checkpoint_freq // num_envs, 1), save_path=str(out / "checkpoints"),
                               name_prefix="rl_model", save_vecnormalize=True, save_replay_buffer=algo == "sac")
@@ -351,10 +371,12 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
                         policy_kwargs=policy_kwargs or None, **algo_kwargs)
             venv.seed(1000 * seed)  # SB3's set_random_seed seeds the env with `seed`: ours is 1000 seed + i
         config["versions"] = _versions()
+        saved_ref = saved.get("reference") if resume else None
+        config["reference"] = saved_ref or {"friction_circle": heuristic_level(env_id, eval_episodes, **env_kwargs)}
         (out / "config.json").write_text(json.dumps(config, indent=1, default=str))
         title = f"{algo.upper()} on {env_id}" + "".join(f", {k}={v}" for k, v in env_kwargs.items()) + f", seed {seed}"
         ev, ck = _callbacks(out, eval_env, eval_freq, eval_episodes, checkpoint_freq, n_envs, algo, curve,
-                            wall_offset, title)
+                            wall_offset, title, config["reference"])
         remaining = total - model.num_timesteps
         t0, start_steps = time.perf_counter(), model.num_timesteps
         if remaining > 0:

@@ -64,6 +64,8 @@ def test_a_trained_run_saves_what_evaluation_reloads(tmp_path):
     assert list((out / "checkpoints").glob("rl_model_*_steps.zip"))
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["timesteps_done"] == 256 and cfg["versions"]["stable_baselines3"] and cfg["env_kwargs"]["terrain"]
+    assert cfg["reference"]["friction_circle"] == pytest.approx(
+        training.heuristic_level("RVAS-v0", 2, terrain=SMALL, max_episode_steps=40), rel=1e-12)
     curve = json.loads((out / "learning_curve.json").read_text())
     assert [c["timesteps"] for c in curve] == [128, 256] and all(len(c["returns"]) == 2 for c in curve)
 
