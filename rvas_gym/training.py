@@ -139,7 +139,6 @@ def _split(hp: dict, num_processes: int) -> tuple[int, int, Any, dict, dict, dic
 
 def _versions() -> dict[str, str]:
     import gymnasium
-    import pybullet  # noqa: F401 - its version comes from the package metadata
     import stable_baselines3
     import torch
     from importlib.metadata import version
@@ -336,7 +335,7 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
 
     threads = max(1, (os.cpu_count() or 1) - (num_processes if num_processes > 1 else 0))
     torch.set_num_threads(threads)
-    print(f"rvas-train: {algo.upper()} on {env_id} {env_kwargs or ''}, {n_envs} envs in {num_processes} "
+    print(f"rvas-train: {algo.upper()} on {env_id}{' ' + str(env_kwargs) if env_kwargs else ''}, {n_envs} envs in {num_processes} "
           f"process(es), torch threads {threads} (cores {os.cpu_count()}), out {out}", flush=True)
 
     venv = VecMonitor(make_sb3_vec_env(env_id, num_envs=n_envs, num_processes=num_processes, **env_kwargs))

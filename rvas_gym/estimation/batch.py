@@ -64,7 +64,7 @@ from rvas_gym.estimation import forces
 from rvas_gym.estimation.kalman import TaylorKalmanFilter
 from rvas_gym.estimation.pipeline import Estimator, EstimatorConfig
 from rvas_gym.models.tire import slip_angle, slip_ratio
-from rvas_gym.sensors import BatchReading, SensorConfig, SensorReading
+from rvas_gym.sensors import BatchReading, SensorConfig
 from rvas_gym.state import EstimatedState
 from rvas_gym.vehicle import GRAVITY, DCMotorParams, N_WHEELS, VehicleParams
 
