@@ -85,12 +85,12 @@ class UpperLayer:
     The integrals stand for the disturbances the proportional terms do not see (a grade, rolling
     resistance, a yaw moment of scrubbing tires), and are bounded by what those can be: the speed
     integral's force at ``grade_max * m g`` (a 35% grade by default), the yaw integral's moment at
-    the drive's largest. They stop integrating while the output is saturated; the speed integral
-    also while the caller says the wheels could not deliver the force (``hold=True``: the
-    allocation hit its friction circles), so that a launch limited by friction does not wind it
-    up into an overshoot, and a stop after it does not brake the vehicle into reverse. (The yaw
-    integral goes on: in a skid-steer turn the scrubbing tires' resisting moment is the
-    disturbance it must build up against, with the circles bound or not.)
+    the drive's largest. They stop integrating while the output is saturated, and while the caller
+    says the wheels could not deliver it (``hold=True``: the allocation hit its friction
+    circles), so that a launch limited by friction does not wind them up into an overshoot, and a
+    stop after it does not brake the vehicle into reverse. (The allocator sets its friction
+    estimate aside in skid-steer turns, so its circles seldom bind there and the yaw integral
+    builds up against the scrubbing tires' moment.)
     """
 
     def __init__(self, params: VehicleParams, dt: float, tau_v: float = 0.5, tau_r: float = 0.3,
@@ -115,7 +115,7 @@ class UpperLayer:
 
     def __call__(self, v_cmd: float, r_cmd: float, v: float, r: float, hold: bool = False) -> tuple[float, float]:
         """``(F_x,des, M_z,des)`` for the commands and the (estimated) speed and yaw rate;
-        ``hold``: the last force could not be delivered, so the speed integral keeps still."""
+        ``hold``: the last output could not be delivered, so the integrals keep still."""
         ev, er = v_cmd - v, r_cmd - r
         fx = self.kp_v * ev + self.ki_v * self.i_v
         mz = self.kp_r * er + self.ki_r * self.i_r
