@@ -79,7 +79,7 @@ class _Recorder:
         calls = self.calls
 
         def recorded(*args, **kwargs):
-            calls.append((fn, args, kwargs))
+            calls.append((fn, args, dict(kwargs)))  # a snapshot: the C loop reuses its motors' kwargs dict
             return fn(*args, **kwargs)
 
         return recorded
@@ -90,8 +90,7 @@ def _record(world: World, n: int) -> list[tuple]:
     rec = _Recorder()
     world_mod.pb = rec
     try:
-        for _ in range(n):
-            world._substep()
+        world_mod._substep_runner([world])(n)
     finally:
         world_mod.pb = pb
     return rec.calls
@@ -106,9 +105,9 @@ def _replay(calls: list[tuple]) -> float:
 
 
 def _world_substeps(world: World, n: int) -> float:
+    run = world_mod._substep_runner([world])
     t0 = time.perf_counter()
-    for _ in range(n):
-        world._substep()
+    run(n)
     return time.perf_counter() - t0
 
 

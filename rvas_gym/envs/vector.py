@@ -114,8 +114,9 @@ class RVASVectorEnv(VectorEnv):
         self._rewards = np.zeros(self.num_envs, dtype=np.float64)
         self._terminations = np.zeros(self.num_envs, dtype=np.bool_)
         self._truncations = np.zeros(self.num_envs, dtype=np.bool_)
-        # per-vehicle sensor records are built only for an observation type that reads them per vehicle
-        self._reading_rows = not (first._obs.batched and (not first.privileged or first._critic.batched))
+        # one observation call for all vehicles where the type allows it; per-vehicle sensor records
+        # are built only for a type that observes per vehicle
+        self._batched_obs = first._obs.batched and (not first.privileged or first._critic.batched)
         self._needs_reset = True
         self._closed = False
 
@@ -219,7 +220,7 @@ class RVASVectorEnv(VectorEnv):
                                                   first.only_positive_rewards)
         truth_rows = [truth.row(i) for i in range(n)]
         est_rows = est.rows()
-        reading_rows = [[r.row(i) for r in readings] for i in range(n)] if self._reading_rows else None
+        reading_rows = [[r.row(i) for r in readings] for i in range(n)] if not self._batched_obs else None
         commands = np.empty((n, 2))
         for i, e in enumerate(envs):
             e.clipped_total += int(clipped[i])
@@ -233,7 +234,7 @@ class RVASVectorEnv(VectorEnv):
             commands[i] = task_mod.command_at(e.schedule, e.steps * e.dt)
             if terminated_by[i] is not None:
                 e._needs_reset = True
-        if first._obs.batched and (not first.privileged or first._critic.batched):
+        if self._batched_obs:
             src = obs_mod.ObservationSources(truth, est, readings[-1], mu, commands, acts, tuple(readings))
             pol = first._obs.observe(src)
             obs = pol if not first.privileged else {"policy": pol, "critic": first._critic.observe(src)}

@@ -67,7 +67,7 @@ class IdealMotor:
         """Torque and its damping ``b = -dT/domega >= 0`` (N m s/rad) for the physics substep.
 
         The simulator integrates the motor's speed dependence implicitly with ``b``
-        (:meth:`rvas_gym.sim.world.World._substep`), so the speed limits do not chatter.
+        (the physics substep, :mod:`rvas_gym.sim.world`), so the speed limits do not chatter.
         """
         p = self.params
         t = u * p.max_torque_nm

@@ -1,6 +1,6 @@
 """The PyBullet world: one client, one vehicle, one terrain, a fixed physics step.
 
-Per physics substep (:meth:`World._substep`, the hot loop of the whole package):
+Per physics substep (:func:`_substep_runner`, the hot loop of the whole package):
 
 1. one ``getLinkStates`` (six wheels, with velocities and forward kinematics: the wheels' state
    now, not as Bullet cached it before the last step's integration) and one ``getJointStates`` (twelve joints);
@@ -435,10 +435,11 @@ class World:
         self._command = [0.0] * N_WHEELS
         n = int(round(d / self.physics_dt))
         try:
-            for k in range(n):
-                if k == n - 1:
-                    self._base_vel_prev = c.getBaseVelocity(self.body)[0]
-                self._substep()
+            if n > 0:
+                run = _substep_runner([self])
+                run(n - 1)
+                self._base_vel_prev = c.getBaseVelocity(self.body)[0]
+                run(1)
         finally:
             if brake:
                 c.setJointMotorControlArray(self.body, wheels, pb.VELOCITY_CONTROL, forces=[0.0] * N_WHEELS)
@@ -527,10 +528,6 @@ class World:
         pos = out[-1].position
         self._follow(pos[0], pos[1])
         return out
-
-    def _substep(self) -> None:
-        self.apply_substep()
-        pb.stepSimulation(physicsClientId=self._cid)
 
     def _substep_plan(self) -> tuple:
         """What the C kernel's ``substeps`` needs to make :meth:`apply_substep`'s PyBullet calls
