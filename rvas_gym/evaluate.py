@@ -1,15 +1,25 @@
 """One evaluation harness for every controller: ``rvas-evaluate`` (or ``python -m rvas_gym.evaluate``).
 
-Runs each controller (``friction_circle``, ``equal_torque``, ``slip_pi``, or a saved policy as
-``sb3:PATH``) on the same seeded held-out suite: episodes ``k = 0..N-1`` of an environment id, reset
-with seed ``EVAL_SEED_BASE + k`` (training uses seeds below :data:`EVAL_SEED_BASE`, so the suites
-are disjoint). Writes a markdown table (mean and 95% confidence interval, Student's t, per metric)
-and PNG plots: the metrics per controller, and per-step traces of one episode (commanded against
-actual speed and yaw rate, slip per wheel, estimated against true ``F_z``).
+Runs each controller (``friction_circle``, ``equal_torque``, ``slip_pi``, a saved policy as
+``sb3:PATH``, or ``agent`` for the shipped agent of the env's id) on the same seeded held-out
+suite: episodes ``k = 0..N-1`` of an environment id, reset with seed ``EVAL_SEED_BASE + k``
+(training uses seeds below :data:`EVAL_SEED_BASE`, so the suites are disjoint). A trained policy
+drives an env built in the modes it was trained in (``obs_mode``, ``action_mode``, ``privileged``
+from its run's ``config.json``: :func:`rvas_gym.controllers.controller_modes`); the terrain, the
+commands and the sensor noise of episode ``k`` are the same for every controller. Writes a markdown
+table (mean and 95% confidence interval per metric) and PNG plots: the metrics per controller, and
+per-step traces of one episode (commanded against actual speed and yaw rate, slip per wheel,
+estimated against true ``F_z``).
+
+Confidence intervals are **bootstrap percentile intervals** (:func:`bootstrap_ci`, 2,000
+resamples of the episodes, seeded): they stay inside the range of the data, so a non-negative
+metric never gets a negative bound, and they do not assume normal errors over a handful of episodes.
 
 Metrics per episode: return; speed and yaw-rate tracking RMSE (ground truth against the command);
 mean ``|slip ratio|``; energy per metre (drive energy drawn, the integral of
-:func:`rvas_gym.envs.tasks.drive_power`, over the distance covered); roll-over.
+:func:`rvas_gym.envs.tasks.drive_power`, over the distance covered, at least 1 m); mean drive power
+(the same energy per second: the measure for turns in place and holds, where the distance is near
+zero and energy per metre says nothing); roll-over.
 """
 
 from __future__ import annotations
@@ -33,6 +43,7 @@ METRICS = [
     ("yaw_rmse", "yaw-rate RMSE (rad/s)", "{:.3f}"),
     ("mean_abs_slip", "mean abs slip", "{:.3f}"),
     ("energy_per_m", "energy per metre (J/m)", "{:.0f}"),
+    ("power", "mean drive power (W)", "{:.0f}"),
     ("rollover", "roll-overs", "{:.2f}"),
 ]
 
@@ -79,12 +90,41 @@ def run_episode(env, controller, seed: int, max_steps: int | None = None, record
         "yaw_rmse": float(np.sqrt(np.mean(np.square(er)))),
         "mean_abs_slip": float(np.mean(slip)),
         "energy_per_m": energy / max(distance, 1.0),
+        "power": energy / (k * dt),
         "rollover": float(rolled),
         "steps": k,
     }
     if record:
         out["trace"] = {key: np.asarray(v) for key, v in trace.items()}
     return out
+
+
+def bootstrap_ci(groups, n_boot: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    """Mean and its 95% bootstrap percentile interval ``(mean, low, high)``.
+
+    ``groups`` is one sequence of per-episode values, or a list of them (one per training seed of a
+    policy): then the mean is the mean over groups of each group's mean, and each resample draws
+    the groups with replacement and then the episodes within each drawn group (a two-level
+    bootstrap, so that the interval holds the spread between training seeds as well as between
+    episodes). The interval lies inside the data's range. One value: its interval is ``nan``."""
+    if len(groups) and np.ndim(groups[0]) == 0:
+        groups = [groups]
+    gs = [np.asarray(g, float) for g in groups if len(g)]
+    if not gs:
+        raise ValueError("bootstrap_ci needs at least one value")
+    mean = float(np.mean([g.mean() for g in gs]))
+    if sum(len(g) for g in gs) < 2:
+        return mean, float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    pick = rng.integers(0, len(gs), size=(n_boot, len(gs))) if len(gs) > 1 else np.zeros((n_boot, 1), int)
+    boot = np.zeros(n_boot)
+    for j, g in enumerate(gs):
+        # the mean of a resample of group j, for every bootstrap draw (used where group j is drawn)
+        m = g[rng.integers(0, len(g), size=(n_boot, len(gs), len(g)))].mean(axis=-1)
+        boot += np.where(pick == j, m, 0.0).sum(axis=1)
+    boot /= len(gs)
+    lo, hi = np.percentile(boot, [2.5, 97.5])
+    return mean, float(lo), float(hi)
 
 
 def summarise(values) -> tuple[float, float]:
@@ -96,31 +136,50 @@ def summarise(values) -> tuple[float, float]:
     return float(a.mean()), float(half)
 
 
-def evaluate(controllers: list[str], env_id: str = "RVAS-v0", episodes: int = 5, max_steps: int | None = None,
-             out: Path | None = None, env_kwargs: dict | None = None, progress: bool = True) -> dict:
-    """Evaluate controllers on the held-out suite; returns ``{name: {metric: [per episode]}}`` and,
-    with ``out``, writes ``out/evaluation.md`` and PNG plots."""
-    from rvas_gym.controllers import make_controller
+def evaluate_controller(name: str, env_id: str, episodes: int, max_steps: int | None = None,
+                        env_kwargs: dict | None = None, record_first: bool = False, progress=None,
+                        seed_base: int = EVAL_SEED_BASE) -> tuple[str, dict, dict | None]:
+    """Run controller ``name`` on episodes ``seed_base + k``, ``k < episodes``, of ``env_id`` built
+    with ``env_kwargs`` and the controller's own modes; returns its label (a short one for a
+    policy), ``{metric: [per episode]}`` and, with ``record_first``, the first episode's traces."""
+    from rvas_gym.controllers import controller_modes, make_controller
 
-    if episodes < 1:
-        raise ValueError("episodes must be >= 1")
-    env = gym.make(env_id, **(env_kwargs or {}))
-    results, traces = {}, {}
+    kwargs = {**(env_kwargs or {}), **controller_modes(name, env_id)}
+    env = gym.make(env_id, **kwargs)
     try:
-        bar = _bar(len(controllers) * episodes, progress)
-        for name in controllers:
-            ctrl = make_controller(name, env)
-            rows = []
-            for k in range(episodes):
-                r = run_episode(env, ctrl, EVAL_SEED_BASE + k, max_steps, record=(k == 0))
-                if k == 0:
-                    traces[name] = r.pop("trace")
-                rows.append(r)
-                bar()
-            results[name] = {m: [r[m] for r in rows] for m, _, _ in METRICS}
-        bar(close=True)
+        ctrl = make_controller(name, env)
+        label = ctrl.name if name.startswith(("sb3:", "agent")) else name
+        rows, trace = [], None
+        for k in range(episodes):
+            r = run_episode(env, ctrl, seed_base + k, max_steps, record=record_first and k == 0)
+            if "trace" in r:
+                trace = r.pop("trace")
+            rows.append(r)
+            if progress is not None:
+                progress()
     finally:
         env.close()
+    return label, {m: [r[m] for r in rows] for m, _, _ in METRICS}, trace
+
+
+def evaluate(controllers: list[str], env_id: str = "RVAS-v0", episodes: int = 5, max_steps: int | None = None,
+             out: Path | None = None, env_kwargs: dict | None = None, progress: bool = True) -> dict:
+    """Evaluate controllers on the held-out suite; returns ``{label: {metric: [per episode]}}`` and,
+    with ``out``, writes ``out/evaluation.md`` and PNG plots. A policy's label is short
+    (``sb3:<env id>/<algo>`` for a shipped agent, ``sb3:<run>/best`` for a run's best model)."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    results, traces = {}, {}
+    bar = _bar(len(controllers) * episodes, progress)
+    try:
+        for name in controllers:
+            label, res, trace = evaluate_controller(name, env_id, episodes, max_steps, env_kwargs,
+                                                    record_first=True, progress=bar)
+            if label in results:
+                label = name
+            results[label], traces[label] = res, trace
+    finally:
+        bar(close=True)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "evaluation.md").write_text(markdown_table(results, env_id, episodes, max_steps))
@@ -132,18 +191,23 @@ def markdown_table(results: dict, env_id: str, episodes: int, max_steps: int | N
     head = "| controller | " + " | ".join(label for _, label, _ in METRICS) + " |"
     lines = [
         f"Evaluation on `{env_id}`: {episodes} held-out episode(s) (seeds {EVAL_SEED_BASE}..{EVAL_SEED_BASE + episodes - 1})"
-        + (f", at most {max_steps} steps each" if max_steps else "") + "; mean +- 95% CI.",
+        + (f", at most {max_steps} steps each" if max_steps else "")
+        + "; mean [95% bootstrap interval].",
         "",
         head,
         "|" + "---|" * (len(METRICS) + 1),
     ]
     for name, res in results.items():
-        cells = []
-        for m, _, fmt in METRICS:
-            mean, half = summarise(res[m])
-            cells.append(fmt.format(mean) + ("" if not np.isfinite(half) else " +- " + fmt.format(half)))
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append(f"| {name} | " + " | ".join(format_ci(res[m], fmt) for m, _, fmt in METRICS) + " |")
     return "\n".join(lines) + "\n"
+
+
+def format_ci(values, fmt: str = "{:.3g}") -> str:
+    """``mean [low, high]`` of :func:`bootstrap_ci` (the mean alone for a single value)."""
+    mean, lo, hi = bootstrap_ci(values)
+    if not np.isfinite(lo):
+        return fmt.format(mean)
+    return f"{fmt.format(mean)} [{fmt.format(lo)}, {fmt.format(hi)}]"
 
 
 def _bar(total: int, enabled: bool):
@@ -171,16 +235,23 @@ def _plots(results: dict, traces: dict, out: Path) -> None:
     import matplotlib.pyplot as plt
 
     names = list(results)
-    fig, axes = plt.subplots(1, len(METRICS), figsize=(3.2 * len(METRICS), 3.2))
+    fig, axes = plt.subplots(1, len(METRICS), figsize=(3.2 * len(METRICS), 3.4))
     for ax, (m, label, _) in zip(axes, METRICS):
-        means, halves = zip(*(summarise(results[n][m]) for n in names))
-        ax.bar(range(len(names)), means, yerr=[h if np.isfinite(h) else 0 for h in halves], capsize=3)
+        cis = [bootstrap_ci(results[n][m]) for n in names]
+        means = np.array([c[0] for c in cis])
+        lo = np.array([c[1] if np.isfinite(c[1]) else c[0] for c in cis])
+        hi = np.array([c[2] if np.isfinite(c[2]) else c[0] for c in cis])
+        ax.bar(range(len(names)), means, yerr=[means - lo, hi - means], capsize=3)
         ax.set_xticks(range(len(names)))
         ax.set_xticklabels(names, rotation=30, ha="right", fontsize=7)
+        ax.set_ylabel(label, fontsize=8)
         ax.set_title(label, fontsize=9)
+    fig.suptitle("mean over the held-out episodes, 95% bootstrap interval", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "metrics.png", dpi=110)
     plt.close(fig)
+    from rvas_gym.vehicle import WHEEL_NAMES as wheels
+
     for name, tr in traces.items():
         fig, ax = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
         ax[0].plot(tr["t"], tr["v_cmd"], "k--", label="commanded")
@@ -189,9 +260,11 @@ def _plots(results: dict, traces: dict, out: Path) -> None:
         ax[1].plot(tr["t"], tr["r_cmd"], "k--", label="commanded")
         ax[1].plot(tr["t"], tr["r"], label="actual")
         ax[1].set_ylabel("yaw rate (rad/s)")
-        ax[2].plot(tr["t"], tr["slip"], lw=0.7)
+        for j in range(tr["slip"].shape[1]):
+            ax[2].plot(tr["t"], tr["slip"][:, j], lw=0.7, label=wheels[j] if j < len(wheels) else str(j))
         ax[2].set_ylabel("slip ratio per wheel")
         ax[2].set_ylim(-1, 1)
+        ax[2].legend(fontsize=7, ncol=6, loc="upper right")
         ax[3].plot(tr["t"], tr["fz_true"][:, 0], "k", lw=0.8, label="true F_z, FL")
         ax[3].plot(tr["t"], tr["fz_est"][:, 0], lw=0.8, label="estimated F_z, FL")
         ax[3].set_ylabel("F_z (N)")
@@ -207,7 +280,7 @@ def _plots(results: dict, traces: dict, out: Path) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Evaluate controllers side by side on a held-out suite.")
     ap.add_argument("--controllers", nargs="+", default=["friction_circle", "equal_torque", "slip_pi"],
-                    help="friction_circle, equal_torque, slip_pi, or sb3:PATH")
+                    help="friction_circle, equal_torque, slip_pi, sb3:PATH, or agent (the shipped agent of --env)")
     ap.add_argument("--env", default="RVAS-v0")
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--max-steps", type=int, default=None, help="cut episodes at this many steps")

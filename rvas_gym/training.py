@@ -5,6 +5,7 @@
     rvas-train --env RVAS-Traction-v0                       # PPO, the hyperparameters of agents/hyperparams/ppo.yml
     rvas-train --env RVAS-Traction-v0 --action-mode residual --seed 1 --total-timesteps 300000
     rvas-train --env RVAS-v0 --algo sac --num-processes 1
+    rvas-train --env RVAS-Traction-v0 --action-mode residual --privileged   # asymmetric critic
     rvas-train --out runs/mine --resume                     # go on from the run's last checkpoint
 
 What a run does:
@@ -13,6 +14,9 @@ What a run does:
   :class:`~rvas_gym.envs.RVASVectorEnv` vector envs, split over ``--num-processes`` worker
   processes (:func:`~rvas_gym.envs.make_sb3_vec_env`; default 2, one per core here), wrapped in
   ``VecMonitor`` and, with ``normalize`` in the hyperparameters, ``VecNormalize``.
+* **Privileged observations** (``--privileged``): the env observes ``Dict(policy, critic)`` and PPO
+  trains :class:`rvas_gym.policies.AsymmetricActorCriticPolicy`: the actor sees the ``policy`` entry
+  only, the value network the ground-truth ``critic`` vector too.
 * **Torch threads**: ``torch.set_num_threads(max(1, cores - num_processes))``, printed: with
   torch's default thread count beside two environment workers PPO ran 5x slower on a 2-core
   machine (127 s against 24.6 s for 6,144 steps).
@@ -365,6 +369,14 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
             print(f"rvas-train: resumed from {latest[0].name} at step {model.num_timesteps}", flush=True)
         else:
             policy = algo_kwargs.pop("policy")
+            if env_kwargs.get("privileged") and policy == "MlpPolicy":
+                if algo != "ppo":
+                    raise ValueError("privileged=True trains the asymmetric actor-critic, an on-policy PPO policy: "
+                                     "use --algo ppo")
+                from rvas_gym.policies import AsymmetricActorCriticPolicy
+
+                policy = AsymmetricActorCriticPolicy
+                config["policy_class"] = "rvas_gym.policies.AsymmetricActorCriticPolicy"
             venv.seed(1000 * seed)
             model = cls(policy, venv, seed=seed, device="cpu", verbose=verbose, tensorboard_log=str(out / "tb"),
                         policy_kwargs=policy_kwargs or None, **algo_kwargs)
@@ -414,6 +426,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--num-envs", type=int, help="sub-environments in all (default: the hyperparameters' n_envs)")
     ap.add_argument("--obs-mode", choices=("estimated", "ground_truth", "raw_sensors"))
     ap.add_argument("--action-mode", choices=("torque", "residual"))
+    ap.add_argument("--privileged", action="store_true",
+                    help="asymmetric actor-critic: the value network also sees the ground truth, the policy does not")
     ap.add_argument("--vehicle", help="vehicle preset (rvas, prototype)")
     ap.add_argument("--physics-hz", type=float, help="physics rate (default 500; 200 trains faster, see the rates benchmark)")
     ap.add_argument("--hyperparams", help="rl-zoo YAML file (default agents/hyperparams/<algo>.yml)")
@@ -427,7 +441,8 @@ def main(argv: list[str] | None = None) -> int:
               num_processes=args.num_processes, num_envs=args.num_envs, eval_freq=args.eval_freq,
               eval_episodes=args.eval_episodes, checkpoint_freq=args.checkpoint_freq, resume=args.resume,
               hyperparams=args.hyperparams, progress=not args.no_progress, obs_mode=args.obs_mode,
-              action_mode=args.action_mode, vehicle=args.vehicle, physics_hz=args.physics_hz)
+              action_mode=args.action_mode, vehicle=args.vehicle, physics_hz=args.physics_hz,
+              privileged=True if args.privileged else None)
     except ValueError as e:
         print(f"rvas-train: {e}", file=sys.stderr)
         return 2

@@ -2,6 +2,7 @@
 what they promise; their console commands are installed."""
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -9,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from conftest import SMALL_FLAT
 from rvas_gym import benchmark, demo
@@ -115,10 +118,42 @@ def test_evaluate_cli_writes_table_and_plots(tmp_path):
                        capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     table = (tmp_path / "evaluation.md").read_text()
-    assert "| friction_circle |" in table and "| equal_torque |" in table and "+-" in table
+    assert "| friction_circle |" in table and "| equal_torque |" in table and "95% bootstrap interval" in table
+    assert re.search(r"\| friction_circle \| -?[0-9.]+ \[-?[0-9.]+, -?[0-9.]+\] \|", table), table
     assert "speed RMSE" in r.stdout
     assert (tmp_path / "metrics.png").stat().st_size > 5000
     assert (tmp_path / "trace_friction_circle.png").stat().st_size > 5000
     bad = subprocess.run([sys.executable, "-m", "rvas_gym.evaluate", "--controllers", "nope", "--episodes", "1"],
                          capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert bad.returncode != 0 and "unknown controller" in bad.stderr
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.lists(st.floats(0.0, 1e6, allow_subnormal=True), min_size=1, max_size=8), min_size=1, max_size=4))
+def test_bootstrap_intervals_lie_inside_the_data_and_hold_the_mean_of_group_means(groups):
+    """The interval of a non-negative metric never goes below zero (nor outside the data's range),
+    and it holds the point estimate: the mean over groups of each group's mean."""
+    from rvas_gym.evaluate import bootstrap_ci
+
+    mean, lo, hi = bootstrap_ci(groups)
+    flat = [v for g in groups for v in g]
+    assert mean == pytest.approx(np.mean([np.mean(g) for g in groups]), rel=1e-12, abs=1e-300)
+    if len(flat) < 2:
+        assert np.isnan(lo) and np.isnan(hi)
+    else:
+        tol = 1e-9 * max(flat)
+        assert min(flat) - tol <= lo <= hi <= max(flat) + tol
+
+
+def test_evaluate_drives_a_trained_policy_in_the_modes_it_was_trained_in():
+    """The shipped traction agent was trained with action_mode='residual': rvas-evaluate builds its
+    env so (the default torque env would refuse it), the baselines keep the default env, and the
+    policy's row gets a short label."""
+    from rvas_gym.controllers import controller_modes
+    from rvas_gym.evaluate import evaluate
+
+    assert controller_modes("agent", "RVAS-Traction-v0")["action_mode"] == "residual"
+    assert controller_modes("friction_circle", "RVAS-Traction-v0") == {}
+    res = evaluate(["friction_circle", "agent"], "RVAS-Traction-v0", episodes=1, max_steps=20, progress=False)
+    assert list(res) == ["friction_circle", "sb3:RVAS-Traction-v0/ppo"]
+    assert all(np.isfinite(r["return"][0]) for r in res.values())

@@ -173,3 +173,32 @@ def test_the_shipped_traction_agent_loads_with_its_normaliser_and_keeps_its_retu
             load_agent(torque)
     finally:
         torque.close()
+
+
+def test_privileged_training_gives_an_asymmetric_critic_whose_actor_ignores_the_ground_truth(tmp_path):
+    """rvas-train with privileged=True trains AsymmetricActorCriticPolicy: the controller reloads it
+    (as PPO), the actor's action does not move when the ground-truth entry changes, the value does."""
+    import torch as th
+
+    from rvas_gym.controllers.library import SB3PolicyController
+    from rvas_gym.policies import AsymmetricActorCriticPolicy
+
+    out = _tiny(tmp_path, privileged=True)
+    assert json.loads((out / "config.json").read_text())["policy_class"].endswith("AsymmetricActorCriticPolicy")
+    env = gym.make("RVAS-v0", privileged=True, terrain=SMALL, max_episode_steps=40)
+    try:
+        ctrl = SB3PolicyController.for_env(env, path=out / "model.zip")
+        assert ctrl.algo == "PPO" and isinstance(ctrl.model.policy, AsymmetricActorCriticPolicy)
+        obs, info = env.reset(seed=3)
+        pol = ctrl.model.policy
+        o = {k: th.as_tensor(v[None]) for k, v in ctrl.normalize(obs).items()}
+        shifted = {**o, "critic": o["critic"] + 10.0}
+        with th.no_grad():
+            assert th.equal(pol.get_distribution(o).distribution.mean, pol.get_distribution(shifted).distribution.mean)
+            assert not th.equal(pol.predict_values(o), pol.predict_values(shifted))
+        a = ctrl.act(obs, info)
+        assert a.shape == (6,) and np.all(np.isfinite(a))
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="Dict observation"):
+        AsymmetricActorCriticPolicy(gym.spaces.Box(-1, 1, (3,)), gym.spaces.Box(-1, 1, (6,)), lambda _: 1e-3)

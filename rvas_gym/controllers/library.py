@@ -201,7 +201,7 @@ def _infer_algo(path: Path) -> str:
     if module == "stable_baselines3.td3.policies":
         # DDPG is TD3 without its tricks: one policy update per critic update and no target noise
         algo = "DDPG" if data.get("policy_delay") == 1 and data.get("target_noise_clip") == 0.0 else "TD3"
-    elif module == "stable_baselines3.common.policies":
+    elif module in ("stable_baselines3.common.policies", "rvas_gym.policies"):  # on-policy actor-critics
         algo = "PPO" if "clip_range" in data else ("TRPO" if "cg_max_steps" in data else "A2C")
     if algo is None:
         folder = {a.lower(): a for a in _SB3_ALGOS + _CONTRIB_ALGOS}.get(path.parent.name.lower())
@@ -457,6 +457,34 @@ def load_agent(env, algo: str = "ppo") -> SB3PolicyController:
     if spec is None:
         raise ValueError("load_agent needs an env made with gym.make(id) (it picks the agent by env.spec.id)")
     return SB3PolicyController.for_env(env, path=agent_path(spec.id, algo))
+
+
+MODE_KEYS = ("obs_mode", "action_mode", "privileged")
+"""The env options a trained policy is bound to (its spaces cannot tell them all apart)."""
+
+
+def controller_modes(name: str, env_id: str) -> dict:
+    """The env modes (``obs_mode``, ``action_mode``, ``privileged``) that controller ``name`` needs
+    on ``env_id``: those of its training run's ``config.json`` for ``sb3:PATH`` and ``agent[:ALGO]``,
+    none for a hand-written controller (which reads any observation). ``rvas-evaluate`` and
+    ``rvas-study`` build each controller's env with them."""
+    import json
+
+    if name.startswith("sb3:"):
+        path = SB3PolicyController._resolve(Path(name[4:]))
+    elif name == "agent" or name.startswith("agent:"):
+        path = agent_path(env_id, name[6:] or "ppo")
+    else:
+        return {}
+    for folder in (path.parent, path.parent.parent):
+        cfg = folder / "config.json"
+        if cfg.is_file():
+            try:
+                trained = json.loads(cfg.read_text()).get("env_kwargs", {})
+            except ValueError:
+                return {}
+            return {k: trained[k] for k in MODE_KEYS if k in trained}
+    return {}
 
 
 def make_controller(name: str, env, **kwargs) -> Controller:
