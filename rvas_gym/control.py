@@ -77,24 +77,32 @@ def allocate(params: VehicleParams, fx_des: float, mz_des: float, mu, f_z, f_y) 
 
 
 class UpperLayer:
-    """PI speed and yaw-rate controllers giving ``(F_x,des, M_z,des)``.
+    """PI speed and yaw-rate controllers giving ``(F_x,des, M_z,des)``, with the grade fed forward.
 
     Gains are set from the vehicle's mass and yaw inertia so that the closed loops have time
     constants of about ``tau_v`` and ``tau_r`` seconds.
 
-    The integrals stand for the disturbances the proportional terms do not see (a grade, rolling
-    resistance, a yaw moment of scrubbing tires), and are bounded by what those can be: the speed
-    integral's force at ``grade_max * m g`` (a 35% grade by default), the yaw integral's moment at
-    the drive's largest. They stop integrating while the output is saturated, and while the caller
-    says the wheels could not deliver it (``hold=True``: the allocation hit its friction
-    circles), so that a launch limited by friction does not wind them up into an overshoot, and a
-    stop after it does not brake the vehicle into reverse. (The allocator sets its friction
-    estimate aside in skid-steer turns, so its circles seldom bind there and the yaw integral
-    builds up against the scrubbing tires' moment.)
+    **Grade.** With the body's (estimated) pitch ``theta`` the force gravity pulls along the body's
+    ``x`` axis, ``m g sin(theta)`` (positive pitch is nose down), is fed forward with the opposite
+    sign: a vehicle commanded to stand on a slope holds from the first step instead of rolling back
+    while an integral learns the grade.
+
+    **Integrals.** They stand for the disturbances neither term sees (rolling resistance, an
+    error of the pitch estimate, the yaw moment of scrubbing tires), and are bounded by what those
+    can be: the speed integral's force at ``grade_max * m g`` (35% of the weight by default), the
+    yaw integral's moment at the drive's largest. They integrate only near the command (speed
+    error below ``band_v``, 0.5 m/s; yaw-rate error below ``band_r``, 0.5 rad/s): a large error is
+    a transient the proportional term answers, and integrating it (a stop from 4 m/s) would wind the
+    speed integral up into a braking force that, the vehicle stopped, drives it back in reverse.
+    They also stop while the output is saturated, and while the caller says the wheels could not
+    deliver it (``hold=True``: the allocation hit its friction circles), so that a launch limited by
+    friction does not wind them up into an overshoot. (The allocator sets its friction estimate
+    aside in skid-steer turns, so its circles seldom bind there and the yaw integral builds up
+    against the scrubbing tires' moment.)
     """
 
     def __init__(self, params: VehicleParams, dt: float, tau_v: float = 0.5, tau_r: float = 0.3,
-                 ki_ratio: float = 0.5, grade_max: float = 0.35):
+                 ki_ratio: float = 0.5, grade_max: float = 0.35, band_v: float = 0.5, band_r: float = 0.5):
         self.params = params
         self.dt = dt
         m = params.m_total
@@ -103,6 +111,8 @@ class UpperLayer:
         i_z = params.I_z + (params.m_w + params.m_arm) * float(np.sum(c[:, 0] ** 2 + c[:, 1] ** 2))
         self.kp_v, self.ki_v = m / tau_v, ki_ratio * m / tau_v**2
         self.kp_r, self.ki_r = i_z / tau_r, ki_ratio * i_z / tau_r**2
+        self.weight = m * 9.81
+        self.band_v, self.band_r = float(band_v), float(band_r)
         self.f_max = 6 * params.peak_torque / params.R
         self.m_max = self.f_max * params.t_w
         self.i_v_max = grade_max * m * 9.81 / self.ki_v
@@ -113,16 +123,19 @@ class UpperLayer:
         self.i_v = 0.0
         self.i_r = 0.0
 
-    def __call__(self, v_cmd: float, r_cmd: float, v: float, r: float, hold: bool = False) -> tuple[float, float]:
-        """``(F_x,des, M_z,des)`` for the commands and the (estimated) speed and yaw rate;
-        ``hold``: the last output could not be delivered, so the integrals keep still."""
+    def __call__(self, v_cmd: float, r_cmd: float, v: float, r: float, hold: bool = False,
+                 pitch: float = 0.0) -> tuple[float, float]:
+        """``(F_x,des, M_z,des)`` for the commands, the (estimated) speed and yaw rate, and the
+        body's pitch (rad, positive nose down; 0 where unknown); ``hold``: the last output could not
+        be delivered, so the integrals keep still."""
         ev, er = v_cmd - v, r_cmd - r
-        fx = self.kp_v * ev + self.ki_v * self.i_v
+        pitch = float(pitch) if math.isfinite(pitch) else 0.0
+        fx = -self.weight * math.sin(pitch) + self.kp_v * ev + self.ki_v * self.i_v
         mz = self.kp_r * er + self.ki_r * self.i_r
-        # integrate only while not saturated (anti-windup), within the disturbances' bounds
-        if abs(fx) < self.f_max and not hold:
+        # integrate only near the command and while not saturated (anti-windup), within the bounds
+        if abs(fx) < self.f_max and abs(ev) < self.band_v and not hold:
             self.i_v = min(max(self.i_v + ev * self.dt, -self.i_v_max), self.i_v_max)
-        if abs(mz) < self.m_max and not hold:
+        if abs(mz) < self.m_max and abs(er) < self.band_r and not hold:
             self.i_r = min(max(self.i_r + er * self.dt, -self.i_r_max), self.i_r_max)
         return float(np.clip(fx, -self.f_max, self.f_max)), float(np.clip(mz, -self.m_max, self.m_max))
 
@@ -182,6 +195,33 @@ def wheel_speed(params: VehicleParams, omega, v_tx) -> np.ndarray:
     return np.maximum(np.abs(np.asarray(omega)) * params.R, np.abs(np.asarray(v_tx)))
 
 
+class SlipLimiter:
+    """Per-wheel slip-ratio PI limiter: a wheel's command is cut in proportion to (and with the
+    integral of) its slip ratio's excess over ``slip_target`` (0.1), once the wheel or the vehicle
+    moves faster than ``min_speed`` (eq. 2's regularised denominator makes slip noise at
+    standstill); the integral bleeds off at half the target's rate while the wheel grips. The
+    traction-control loop of the slip-PI baseline, and the friction-circle heuristic's last stage
+    (what the allocation's friction estimate has not caught yet, the wheel's own slip does)."""
+
+    def __init__(self, dt: float, min_speed: float, slip_target: float = 0.1, kp: float = 4.0, ki: float = 20.0):
+        self.dt, self.min_speed = float(dt), float(min_speed)
+        self.slip_target, self.kp, self.ki = float(slip_target), float(kp), float(ki)
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = np.zeros(6)
+
+    def __call__(self, command, slip, wheel_speed, v: float) -> np.ndarray:
+        """The limited commands for ``command`` given the wheels' slip ratio, their rim speed
+        ``|omega R|`` (m/s) and the body speed ``v`` (m/s)."""
+        moving = np.maximum(np.abs(np.asarray(wheel_speed, float)), abs(v)) > self.min_speed
+        excess = np.where(moving, np.abs(np.asarray(slip, float)) - self.slip_target, -self.slip_target)
+        self.integral = np.clip(self.integral + np.where(excess > 0, excess, -0.5 * self.slip_target) * self.dt,
+                                0.0, 1.0)
+        cut = np.clip(self.kp * np.maximum(excess, 0.0) + self.ki * self.integral, 0.0, 1.0)
+        return np.asarray(command, float) * (1.0 - cut)
+
+
 class FrictionCircleAllocator:
     """Upper plus lower layer: ``(commands, velocities, loads, ...) -> normalised wheel commands``.
 
@@ -196,8 +236,9 @@ class FrictionCircleAllocator:
     turn's slip is kinematic)."""
 
     def __init__(self, params: VehicleParams, dt: float, mu_nominal: float = 0.8, online_mu: bool = False,
-                 mu_margin: float = 1.3):
+                 mu_margin: float = 1.3, slip_limit: bool = True):
         self.mu_margin = float(mu_margin)
+        self.slip_limiter = SlipLimiter(dt, 5 * params.tire.v_eps_m_s) if slip_limit else None
         self.params = params
         self.dt = dt
         self.mu_nominal = float(mu_nominal)
@@ -209,10 +250,12 @@ class FrictionCircleAllocator:
     def reset(self) -> None:
         self.upper.reset()
         self.friction.reset()
+        if self.slip_limiter is not None:
+            self.slip_limiter.reset()
         self.constrained = False
 
     def __call__(self, v_cmd: float, r_cmd: float, *, v: float, r: float, slip, f_x, f_y, f_z,
-                 mu=None) -> np.ndarray:
+                 mu=None, pitch: float = 0.0, omega=None) -> np.ndarray:
         """Normalised wheel commands in ``[-1, 1]`` (FL, FR, ML, MR, RL, RR).
 
         :param v_cmd: commanded body speed, m/s.
@@ -225,6 +268,10 @@ class FrictionCircleAllocator:
         :param f_z: vertical tire force per wheel (eq. 19), N: the circle's radius is ``mu F_z``.
         :param mu: an online friction estimate per wheel (with ``online_mu``); ``None``: this
             allocator's own :class:`FrictionEstimator`.
+        :param pitch: the body's (estimated) pitch, rad, positive nose down: the grade fed forward
+            (:class:`UpperLayer`).
+        :param omega: the wheels' (estimated) spin rates, rad/s, for the slip limiter's "moving"
+            test (``None``: the body speed alone decides).
         """
         est = None
         if self.online_mu:
@@ -236,12 +283,19 @@ class FrictionCircleAllocator:
             mu_used = np.full(6, self.mu_nominal)
         else:
             mu_used = np.minimum(self.mu_margin * est, self.mu_nominal)
-        fx_des, mz_des = self.upper(v_cmd, r_cmd, v, r, hold=self.constrained)
+        fx_des, mz_des = self.upper(v_cmd, r_cmd, v, r, hold=self.constrained, pitch=pitch)
         fx, self.constrained = allocate(self.params, fx_des, mz_des, mu_used, f_z, f_y)
         # the wheels' acceleration is the one the force they can carry gives the vehicle: adding the
         # inertia torque of an unreachable demand would spin (or lock) them outside their circles
         omega_dot_des = float(np.sum(fx)) / (self.params.m_total * self.params.R)
-        return command_from_torques(self.params, torques_from_forces(self.params, fx, omega_dot_des))
+        cmd = command_from_torques(self.params, torques_from_forces(self.params, fx, omega_dot_des))
+        if self.slip_limiter is not None:
+            rim = np.zeros(6) if omega is None else np.asarray(omega, float) * self.params.R
+            limited = self.slip_limiter(cmd, slip, rim, v)
+            # a cut wheel does not deliver its share: the upper layer's integrals hold
+            self.constrained = self.constrained or bool(np.any(np.abs(limited) < np.abs(cmd) - 1e-9))
+            cmd = limited
+        return cmd
 
 
 def equal_side_forces(params: VehicleParams, fx_des: float, mz_des: float) -> np.ndarray:

@@ -339,3 +339,51 @@ def test_load_agent_names_what_is_shipped_when_an_id_has_none():
 
     with pytest.raises(ValueError, match="no shipped sac agent for 'RVAS-v0'"):
         agent_path("RVAS-v0", "sac")
+
+
+def test_the_upper_layer_feeds_the_grade_forward_and_integrates_only_near_the_command():
+    """Standing on a pitch theta with nothing to correct, the force asked is the grade's pull,
+    -m g sin(theta) (positive pitch nose down), exactly; a large speed error (a stop from 4 m/s)
+    leaves the integral where it was, a small one moves it."""
+    from rvas_gym.control import UpperLayer
+
+    up = UpperLayer(RVAS, 0.02)
+    for theta in (-0.2, -0.1, 0.0, 0.05, 0.15):
+        up.reset()
+        fx, mz = up(0.0, 0.0, 0.0, 0.0, pitch=theta)
+        assert fx == pytest.approx(-RVAS.m_total * 9.81 * np.sin(theta), rel=1e-12, abs=1e-9) and mz == 0.0
+    up.reset()
+    for _ in range(100):
+        up(0.0, 0.0, 4.0, 0.0)  # braking: error -4 m/s, beyond the 0.5 m/s band
+    assert up.i_v == 0.0
+    up(0.0, 0.0, 0.2, 0.0)
+    assert up.i_v == pytest.approx(-0.2 * 0.02)
+    fx, _ = up(0.0, 0.0, 0.0, 0.0, pitch=float("nan"))  # an unknown pitch feeds nothing forward
+    assert np.isfinite(fx)
+
+
+@pytest.mark.parametrize("name", ["friction_circle", "equal_torque", "slip_pi"])
+def test_a_zero_speed_command_after_a_launch_holds_without_rolling_back(name):
+    """RVAS-Traction-v0, held-out seed 10001 (a 10% grade at mu 0.6; launches, each followed by a
+    stop): once the speed command drops to zero the vehicle never rolls back, its true speed stays
+    above -0.05 m/s through every stop (before the grade feed-forward and the integral's band it
+    reached -0.2 to -1.1 m/s)."""
+    env = gym.make("RVAS-Traction-v0")
+    try:
+        ctrl = make_controller(name, env)
+        obs, info = env.reset(seed=10_001)
+        assert env.unwrapped.world.terrain.spec.kind == "slope"
+        ctrl.reset()
+        stops, moved = [], False
+        for _ in range(1000):
+            obs, _, term, trunc, info = env.step(ctrl.act(obs, info))
+            v_cmd = info["command"][0]
+            moved = moved or v_cmd > 0
+            if v_cmd == 0.0 and moved:
+                stops.append(info["truth"]["velocity"][0])
+            if term or trunc:
+                break
+        assert len(stops) > 100, "the episode has stops after launches"
+        assert min(stops) > -0.05, f"{name} rolled back at {min(stops):.2f} m/s"
+    finally:
+        env.close()

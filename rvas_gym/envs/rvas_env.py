@@ -328,7 +328,7 @@ class RVASEnv(gym.Env):
                            client=_shared.get("client"), slot=_shared.get("slot", 0))
         self.sensors = SensorSuite(self.params, self.sensor_config, seed=0)
         self.estimator = Estimator(self.params, self.sensor_config, self.estimator_config)
-        self.heuristic = FrictionCircleAllocator(self.params, self.dt, online_mu=True)
+        self.heuristic = FrictionCircleAllocator(self.params, self.dt)
         self.friction = FrictionEstimator(self.dt)
         self._needs_reset = True
         self._closed = False
@@ -399,7 +399,7 @@ class RVASEnv(gym.Env):
         # randomised noise level is the truth's, like the randomised mass
         self.estimator = Estimator(self.params, self.sensor_config, self.estimator_config)
         self._obs.reset()
-        self.heuristic = FrictionCircleAllocator(self.params, self.dt, online_mu=True)
+        self.heuristic = FrictionCircleAllocator(self.params, self.dt)
         self.friction.reset()
         self.schedule = task_mod.command_schedule(self.task, np.random.default_rng(sub[2]), self.v_top)
         self.prev_action = np.zeros(6)
@@ -484,7 +484,7 @@ class RVASEnv(gym.Env):
         e = self._est
         return self.heuristic(v_cmd, r_cmd, v=e.velocity[0], r=e.angular_velocity[2], slip=e.slip_ratio,
                               f_x=e.longitudinal_force, f_y=e.lateral_force, f_z=e.vertical_force,
-                              mu=self.friction.mu)
+                              mu=self.friction.mu, pitch=e.rpy[1], omega=e.omega)
 
     def _observation(self, command):
         src = obs_mod.ObservationSources(self._truth, self._est, self._reading, self.friction.mu, command,
