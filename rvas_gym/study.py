@@ -99,7 +99,7 @@ def trial_name(config: str, seed: int) -> str:
     return f"ppo-{kw['obs_mode']}-{kw['action_mode']}{'-privileged' if kw.get('privileged') else ''}-s{seed}"
 
 
-def trial_specs(out: Path, tasks=TASKS, rows=(1, 2), seeds: int = 3, timesteps: int = 300_000,
+def trial_specs(out: Path, tasks=TASKS, rows=(1, 2), seeds: int = 3, timesteps: int = 200_000,
                 episodes: int = 10, robustness_episodes: int = 6, eval_freq: int = 30_000,
                 eval_episodes: int = 6, max_steps: int | None = None, num_processes: int = 2,
                 num_envs: int | None = None, hyperparams: str | None = None,
@@ -506,7 +506,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tasks", nargs="+", default=list(TASKS), help="environment ids (default both tasks)")
     ap.add_argument("--rows", nargs="+", type=int, default=[1, 2], help="study rows 1-5 (default 1 2)")
     ap.add_argument("--seeds", type=int, default=3, help="training seeds per configuration (default 3)")
-    ap.add_argument("--timesteps", type=int, default=300_000, help="environment steps per training run")
+    ap.add_argument("--timesteps", type=int, default=200_000, help="environment steps per training run")
     ap.add_argument("--episodes", type=int, default=10, help="test episodes per controller (default 10)")
     ap.add_argument("--robustness-episodes", type=int, default=6, help="test episodes per row-5 scenario")
     ap.add_argument("--max-steps", type=int, help="cut test episodes at this many steps")
