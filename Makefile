@@ -23,7 +23,7 @@ test: install
 	$(PY) -m pytest -q
 
 demo: install
-	$(PY) -m rvas_gym.evaluate --episodes 3 --max-steps 500 --out out/demo
+	$(PY) -m rvas_gym.evaluate --shipped --episodes 3 --max-steps 500 --out out/demo
 
 bench: install
 	$(PY) -m rvas_gym.benchmark

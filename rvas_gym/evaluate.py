@@ -277,6 +277,30 @@ def _plots(results: dict, traces: dict, out: Path) -> None:
         plt.close(fig)
 
 
+def shipped_agents() -> list[tuple[str, str]]:
+    """``(env id, algo)`` of every agent shipped in ``agents/`` (:data:`rvas_gym.controllers.library.AGENTS_DIR`)."""
+    from rvas_gym.controllers.library import AGENTS_DIR
+
+    return sorted((p.parent.parent.name, p.parent.name) for p in AGENTS_DIR.glob("RVAS-*/*/model.zip"))
+
+
+def evaluate_shipped(episodes: int = 3, max_steps: int | None = 500, out: Path | None = None,
+                     progress: bool = True) -> dict:
+    """Every shipped agent against the friction-circle heuristic, equal torque and slip PI on its
+    env's held-out suite (what ``make demo`` runs); returns ``{env id: results}`` and, with
+    ``out``, writes one folder of tables and plots per env id."""
+    agents = shipped_agents()
+    if not agents:
+        raise ValueError("no agent is shipped in agents/ (see agents/README.md)")
+    found = {}
+    for env_id, algo in agents:
+        names = [f"agent:{algo}", "friction_circle", "equal_torque", "slip_pi"]
+        found[env_id] = evaluate(names, env_id, episodes, max_steps, None if out is None else out / env_id,
+                                 progress=progress)
+        print(markdown_table(found[env_id], env_id, episodes, max_steps), flush=True)
+    return found
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Evaluate controllers side by side on a held-out suite.")
     ap.add_argument("--controllers", nargs="+", default=["friction_circle", "equal_torque", "slip_pi"],
@@ -285,7 +309,16 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--max-steps", type=int, default=None, help="cut episodes at this many steps")
     ap.add_argument("--out", type=Path, default=Path("out/evaluation"))
+    ap.add_argument("--shipped", action="store_true",
+                    help="every shipped agent (agents/) against the three controllers on its own env (make demo)")
     args = ap.parse_args(argv)
+    if args.shipped:
+        try:
+            evaluate_shipped(args.episodes, args.max_steps, args.out)
+        except ValueError as e:
+            ap.error(str(e))
+        print(f"wrote {args.out}/<env id>/evaluation.md and plots")
+        return 0
     try:
         res = evaluate(args.controllers, args.env, args.episodes, args.max_steps, args.out)
     except ValueError as e:

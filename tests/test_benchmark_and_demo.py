@@ -157,3 +157,18 @@ def test_evaluate_drives_a_trained_policy_in_the_modes_it_was_trained_in():
     res = evaluate(["friction_circle", "agent"], "RVAS-Traction-v0", episodes=1, max_steps=20, progress=False)
     assert list(res) == ["friction_circle", "sb3:RVAS-Traction-v0/ppo"]
     assert all(np.isfinite(r["return"][0]) for r in res.values())
+
+
+def test_make_demo_evaluates_every_shipped_agent_against_the_three_controllers(tmp_path):
+    """What `make demo` runs (`rvas-evaluate --shipped`), cut to one 10-step episode: every agent in
+    agents/ gets a row beside the heuristic and the two baselines, on its own env id."""
+    from rvas_gym.evaluate import evaluate_shipped, shipped_agents
+
+    agents = shipped_agents()
+    assert ("RVAS-Traction-v0", "ppo") in agents
+    res = evaluate_shipped(episodes=1, max_steps=10, out=tmp_path, progress=False)
+    assert sorted(res) == sorted({a[0] for a in agents})
+    for env_id, rows in res.items():
+        assert list(rows)[1:] == ["friction_circle", "equal_torque", "slip_pi"]
+        assert list(rows)[0].startswith(f"sb3:{env_id}/")
+        assert (tmp_path / env_id / "evaluation.md").is_file()
