@@ -6,6 +6,7 @@
     rvas-train --env RVAS-Traction-v0 --action-mode residual --seed 1 --total-timesteps 300000
     rvas-train --env RVAS-v0 --algo sac --num-processes 1
     rvas-train --env RVAS-Traction-v0 --action-mode residual --privileged   # asymmetric critic
+    rvas-train --env RVAS-Traction-v0 --action-mode residual --curriculum   # terrain curriculum
     rvas-train --out runs/mine --resume                     # go on from the run's last checkpoint
 
 What a run does:
@@ -17,6 +18,10 @@ What a run does:
 * **Privileged observations** (``--privileged``): the env observes ``Dict(policy, critic)`` and PPO
   trains :class:`rvas_gym.policies.AsymmetricActorCriticPolicy`: the actor sees the ``policy`` entry
   only, the value network the ground-truth ``critic`` vector too.
+* **Terrain curriculum** (``--curriculum``): training starts on eased terrain (friction toward 0.8,
+  grades and roughness scaled down: ``difficulty`` 0) and each time the policy's reward per step
+  over its last 32 episodes reaches the heuristic's on the full task, the difficulty rises by 0.1
+  (``curriculum.json`` keeps the level; the validation always runs the full task).
 * **Torch threads**: ``torch.set_num_threads(max(1, cores - num_processes))``, printed: with
   torch's default thread count beside two environment workers PPO ran 5x slower on a 2-core
   machine (127 s against 24.6 s for 6,144 steps).
@@ -279,10 +284,65 @@ def _callbacks(out: Path, eval_env, eval_freq: int, eval_episodes: int, checkpoi
     return HeldOutEval(), ckpt
 
 
+CURRICULUM_WINDOW = 32
+"""Episodes the terrain curriculum averages over before each decision."""
+
+
+def _curriculum_callback(out: Path, target_per_step: float, start: float, step: float, window: int | None = None):
+    """The terrain curriculum (legged_gym's, on this package's terrains): the training envs start at
+    difficulty ``start``; after each rollout, once ``window`` episodes have ended since the last
+    change and their mean reward per step reaches ``target_per_step`` (the friction-circle
+    heuristic's on the full task's validation episodes), the difficulty rises by ``step``, up to 1
+    (:func:`rvas_gym.envs.tasks.ease_terrain`). The held-out evaluation always runs the full task.
+    The level and its history are kept in ``curriculum.json`` (``--resume`` goes on from it)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    path = out / "curriculum.json"
+    window = CURRICULUM_WINDOW if window is None else int(window)
+
+    class TerrainCurriculum(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            saved = json.loads(path.read_text()) if path.is_file() else None
+            self.level = float(saved["level"]) if saved else float(start)
+            self.history = saved["history"] if saved else []
+            self.episodes = 0
+
+        def _apply(self) -> None:
+            self.training_env.env_method("set_difficulty", self.level)
+            path.write_text(json.dumps({"level": self.level, "target_per_step": target_per_step,
+                                        "step": step, "window": window, "history": self.history}, indent=1))
+
+        def _on_training_start(self) -> None:
+            if not self.history:
+                self.history.append({"timesteps": int(self.num_timesteps), "level": self.level})
+            self._apply()
+
+        def _on_step(self) -> bool:
+            self.episodes += sum("episode" in i for i in self.locals.get("infos", ()))
+            return True
+
+        def _on_rollout_end(self) -> None:
+            buf = list(self.model.ep_info_buffer or [])
+            if self.level < 1.0 and self.episodes >= window and len(buf) >= window:
+                recent = buf[-window:]
+                per_step = float(np.mean([e["r"] for e in recent]) / max(np.mean([e["l"] for e in recent]), 1.0))
+                if per_step >= target_per_step:
+                    self.level = min(1.0, round(self.level + step, 6))
+                    self.episodes = 0
+                    self.history.append({"timesteps": int(self.num_timesteps), "level": self.level,
+                                         "reward_per_step": per_step})
+                    self._apply()
+            self.logger.record("curriculum/difficulty", self.level)
+
+    return TerrainCurriculum()
+
+
 def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | None = None, seed: int = 0,
           out: str | Path | None = None, num_processes: int = 2, num_envs: int | None = None,
           eval_freq: int = 50_000, eval_episodes: int = 4, checkpoint_freq: int = 50_000, resume: bool = False,
           hyperparams: str | Path | None = None, progress: bool = True, verbose: int = 0,
+          curriculum: bool = False, curriculum_start: float = 0.0, curriculum_step: float = 0.1,
           **env_kwargs) -> Path:
     """Train ``algo`` on ``env_id`` (module docstring); returns the run's folder.
 
@@ -292,6 +352,9 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
         first resets (sub-environment ``i`` with ``1000 seed + i``).
     :param num_processes: environment worker processes (1: the vector env in this process).
     :param num_envs: sub-environments in all (default: the hyperparameters' ``n_envs``).
+    :param curriculum: a terrain curriculum (:func:`_curriculum_callback`): training starts at
+        difficulty ``curriculum_start`` and rises by ``curriculum_step`` each time the policy's
+        reward per step reaches the heuristic's on the full task.
     :param env_kwargs: ``obs_mode``, ``action_mode``, ``vehicle``, ``physics_hz``, ``privileged``
         (anything ``gym.make(env_id, ...)`` takes), the same for training and evaluation.
     """
@@ -317,17 +380,27 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
     root = HYPERPARAMS_DIR.parent.parent
     hp_source = str(hp_source.relative_to(root) if hp_source.is_relative_to(root) else hp_source)
     hp = load_hyperparams(algo, env_id, hyperparams)
+    if curriculum and not (0.0 <= curriculum_start <= 1.0 and 0.0 < curriculum_step <= 1.0):
+        raise ValueError(f"curriculum_start must be in [0, 1] and curriculum_step in (0, 1], got "
+                         f"{curriculum_start!r} and {curriculum_step!r}")
+    if curriculum and "difficulty" in env_kwargs:
+        raise ValueError("curriculum sets the training difficulty itself: do not pass difficulty=")
     config: dict[str, Any] = {"env_id": env_id, "algo": algo, "seed": seed, "env_kwargs": env_kwargs,
-                              "hyperparams": hp, "hyperparams_file": hp_source, "num_processes": num_processes}
+                              "hyperparams": hp, "hyperparams_file": hp_source, "num_processes": num_processes,
+                              "curriculum": ({"start": curriculum_start, "step": curriculum_step}
+                                             if curriculum else None)}
     if num_envs is not None:
         hp["n_envs"] = int(num_envs)
     if resume:
         saved = json.loads((out / "config.json").read_text()) if (out / "config.json").is_file() else None
         if saved is None:
             raise ValueError(f"--resume: {out} holds no config.json of an earlier run")
-        for k in ("env_id", "algo", "seed", "env_kwargs"):
-            if saved[k] != json.loads(json.dumps(config[k], default=str)):  # as config.json stores it
-                raise ValueError(f"--resume: the run in {out} has {k}={saved[k]!r}, not {config[k]!r}")
+        for k in ("env_id", "algo", "seed", "env_kwargs", "curriculum"):
+            was = saved.get(k)
+            if k == "curriculum" and was:
+                was = {kk: was[kk] for kk in ("start", "step")}
+            if was != json.loads(json.dumps(config[k], default=str)):  # as config.json stores it
+                raise ValueError(f"--resume: the run in {out} has {k}={was!r}, not {config[k]!r}")
         hp = saved["hyperparams"]
         config["hyperparams"] = hp
     n_envs, n_timesteps, norm, policy_kwargs, algo_kwargs, ignored = _split(hp, num_processes)
@@ -388,10 +461,17 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
         title = f"{algo.upper()} on {env_id}" + "".join(f", {k}={v}" for k, v in env_kwargs.items()) + f", seed {seed}"
         ev, ck = _callbacks(out, eval_env, eval_freq, eval_episodes, checkpoint_freq, n_envs, algo, curve,
                             wall_offset, title, config["reference"])
+        callbacks = [ev, ck]
+        if curriculum:
+            steps_per_episode = env_kwargs.get("max_episode_steps") or gym.spec(env_id).max_episode_steps
+            target = config["reference"]["friction_circle"] / float(steps_per_episode)
+            callbacks.append(_curriculum_callback(out, target, curriculum_start, curriculum_step))
+            config["curriculum"]["target_per_step"] = target
+            (out / "config.json").write_text(json.dumps(config, indent=1, default=str))
         remaining = total - model.num_timesteps
         t0, start_steps = time.perf_counter(), model.num_timesteps
         if remaining > 0:
-            model.learn(remaining, callback=[ev, ck], progress_bar=progress, reset_num_timesteps=latest is None,
+            model.learn(remaining, callback=callbacks, progress_bar=progress, reset_num_timesteps=latest is None,
                         tb_log_name="run")
         wall = time.perf_counter() - t0
         ev.evaluate() if not curve or curve[-1]["timesteps"] < model.num_timesteps else None
@@ -434,6 +514,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eval-freq", type=int, default=50_000, help="steps between held-out evaluations")
     ap.add_argument("--eval-episodes", type=int, default=4, help="held-out episodes per evaluation")
     ap.add_argument("--checkpoint-freq", type=int, default=50_000, help="steps between checkpoints")
+    ap.add_argument("--curriculum", action="store_true",
+                    help="terrain curriculum: start on easy terrain, harder as the policy reaches the heuristic")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     try:
@@ -442,7 +524,7 @@ def main(argv: list[str] | None = None) -> int:
               eval_episodes=args.eval_episodes, checkpoint_freq=args.checkpoint_freq, resume=args.resume,
               hyperparams=args.hyperparams, progress=not args.no_progress, obs_mode=args.obs_mode,
               action_mode=args.action_mode, vehicle=args.vehicle, physics_hz=args.physics_hz,
-              privileged=True if args.privileged else None)
+              privileged=True if args.privileged else None, curriculum=args.curriculum)
     except ValueError as e:
         print(f"rvas-train: {e}", file=sys.stderr)
         return 2

@@ -338,3 +338,36 @@ def test_minimal_info_leaves_out_the_state_dicts_and_nothing_else():
         full.close(), lean.close()
     with pytest.raises(ValueError, match="info_level"):
         gym.make("RVAS-v0", info_level="some")
+
+
+def test_terrain_difficulty_eases_friction_grade_and_roughness_and_leaves_the_full_task_unchanged():
+    """ease_terrain at 1 is the identity (the registered tasks' terrains are the same draw as
+    before); at 0 every friction is 0.8, a grade is level and off-road ground smooth and without
+    mud; in between it interpolates. Bad difficulties are refused."""
+    from rvas_gym.envs.tasks import EASY_MU, TASKS, ease_terrain, terrain_for
+
+    assert ease_terrain("split_mu", {"mu_left": 0.8, "mu_right": 0.1}, 1.0) == {"mu_left": 0.8, "mu_right": 0.1}
+    assert ease_terrain("split_mu", {"mu_left": 0.8, "mu_right": 0.1}, 0.0) == {"mu_left": EASY_MU, "mu_right": EASY_MU}
+    half = ease_terrain("slope", {"grade": 0.2, "mu": 0.4}, 0.5)
+    assert half["grade"] == pytest.approx(0.1) and half["mu"] == pytest.approx(0.6)
+    easy = ease_terrain("offroad", {}, 0.0)
+    assert easy["amplitude"] == 0.0 and easy["patch_fraction"] == 0.0
+    for seed in range(20):
+        a = terrain_for(TASKS["traction"], np.random.default_rng(seed), 1.0)
+        b = terrain_for(TASKS["traction"], np.random.default_rng(seed), 1.0, difficulty=1.0)
+        assert a == b
+        e = terrain_for(TASKS["traction"], np.random.default_rng(seed), 1.0, difficulty=0.0)
+        assert all(v == EASY_MU for k, v in e.params.items() if k.startswith("mu")) and e.params.get("grade", 0.0) == 0.0
+    env = gym.make("RVAS-Traction-v0", difficulty=0.0)
+    try:
+        for seed in range(3):
+            env.reset(seed=seed)
+            spec = env.unwrapped.world.terrain.spec
+            assert all(v == EASY_MU for k, v in spec.params.items() if k.startswith("mu")), spec
+        for bad in (-0.1, 1.5, "hard", True, float("nan")):
+            with pytest.raises(ValueError, match="difficulty"):
+                env.unwrapped.set_difficulty(bad)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="difficulty"):
+        gym.make("RVAS-Traction-v0", difficulty=2.0)

@@ -202,3 +202,20 @@ def test_privileged_training_gives_an_asymmetric_critic_whose_actor_ignores_the_
         env.close()
     with pytest.raises(ValueError, match="Dict observation"):
         AsymmetricActorCriticPolicy(gym.spaces.Box(-1, 1, (3,)), gym.spaces.Box(-1, 1, (6,)), lambda _: 1e-3)
+
+
+def test_the_terrain_curriculum_raises_the_difficulty_when_the_policy_reaches_its_target(tmp_path, monkeypatch):
+    """With the target at zero reward per step (reached by any policy: the running reward is never
+    negative) and a two-episode window, every rollout raises the level by its step: 0, 0.5, 1 and
+    no further; the run records it, and a resume with another curriculum is refused."""
+    monkeypatch.setattr(training, "heuristic_level", lambda *a, **k: 0.0)
+    monkeypatch.setattr(training, "CURRICULUM_WINDOW", 2)
+    out = _tiny(tmp_path, curriculum=True, curriculum_step=0.5)
+    cur = json.loads((out / "curriculum.json").read_text())
+    assert [h["level"] for h in cur["history"]] == [0.0, 0.5, 1.0] and cur["level"] == 1.0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["curriculum"] == {"start": 0.0, "step": 0.5, "target_per_step": 0.0}
+    with pytest.raises(ValueError, match="curriculum"):
+        _tiny(tmp_path, resume=True, total_timesteps=512, curriculum=False)
+    with pytest.raises(ValueError, match="curriculum_step"):
+        _tiny(tmp_path, out=tmp_path / "b", curriculum=True, curriculum_step=0.0)

@@ -270,3 +270,26 @@ def test_batched_friction_estimate_is_each_vehicles_alone():
         for i, f in enumerate(alone):
             f.update(slip[i], fx[i] * 500, fy[i] * 300, fz[i])
             np.testing.assert_array_equal(mu[i], f.mu)
+
+
+def test_subprocess_env_method_reaches_every_sub_environment_and_raises_their_errors():
+    """SubprocSB3VecEnv.env_method calls the method in the worker that holds each sub-environment
+    (index order kept); an exception there is raised in the parent, and the pipes stay in step (the
+    next call and a step still work)."""
+    from rvas_gym.envs import make_sb3_vec_env
+
+    v = make_sb3_vec_env("RVAS-Traction-v0", num_envs=2, num_processes=2, max_episode_steps=20)
+    try:
+        assert v.env_method("set_difficulty", 0.25) == [None, None]
+        assert v.env_method("__getattribute__", "difficulty") == [0.25, 0.25]
+        v.env_method("set_difficulty", 0.75, indices=[1])
+        assert v.env_method("__getattribute__", "difficulty") == [0.25, 0.75]
+        with pytest.raises(ValueError, match="difficulty"):
+            v.env_method("set_difficulty", 3.0)
+        assert v.env_method("__getattribute__", "difficulty") == [0.25, 0.75]
+        v.seed(0)
+        v.reset()
+        obs, rew, done, info = v.step(np.zeros((2, 6), np.float32))
+        assert obs.shape[0] == 2 and np.all(np.isfinite(rew))
+    finally:
+        v.close()

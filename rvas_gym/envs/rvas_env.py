@@ -40,6 +40,7 @@ _DEFAULTS: dict[str, Any] = {
     "only_positive_rewards": True,
     "info_level": "full",
     "kernel": "auto",
+    "difficulty": 1.0,
 }
 
 
@@ -210,6 +211,7 @@ class RVASEnv(gym.Env):
     | ``only_positive_rewards`` | ``True`` | clip the running reward at 0 (see Rewards) |
     | ``info_level`` | ``"full"`` | ``"minimal"`` leaves ``truth`` and ``estimate`` out of ``info`` (what training needs, cheaper) |
     | ``kernel`` | ``"auto"`` | the physics substep's arithmetic: ``"c"``, ``"python"`` or ``"auto"`` (C if built, else Python with a warning) |
+    | ``difficulty`` | 1.0 | terrain difficulty in [0, 1] (``rvas_gym.envs.tasks.ease_terrain``: friction toward 0.8, grades and roughness scaled down); ``set_difficulty(d)`` changes it from the next reset (a terrain curriculum) |
 
     Unknown arguments raise ``TypeError`` listing the valid ones; a bad value raises ``ValueError``
     saying what is wrong, before anything is built.
@@ -249,6 +251,7 @@ class RVASEnv(gym.Env):
         if cfg["task"] not in task_mod.TASKS:
             raise ValueError(f"unknown task {cfg['task']!r}; choose one of {sorted(task_mod.TASKS)}")
         self.task = task_mod.TASKS[cfg["task"]]
+        self.difficulty = self._check_difficulty(cfg["difficulty"])
         self.params: VehicleParams = get_vehicle(cfg["vehicle"])
         obs_cls = obs_mod.observation_type(cfg["obs_mode"])
         self.reward_terms = task_mod.reward_terms(cfg["reward_terms"])
@@ -375,6 +378,17 @@ class RVASEnv(gym.Env):
         self._noise_scale = self.sensor_noise * float(rng.uniform(*self.dr["sensor_noise"]))
         return friction
 
+    @staticmethod
+    def _check_difficulty(d) -> float:
+        if isinstance(d, bool) or not isinstance(d, (int, float, np.floating, np.integer)) or not 0.0 <= float(d) <= 1.0:
+            raise ValueError(f"difficulty must be a number in [0, 1], got {d!r}")
+        return float(d)
+
+    def set_difficulty(self, difficulty: float) -> None:
+        """The terrain difficulty of the episodes from the next reset on (``difficulty`` option);
+        a terrain passed as ``terrain=`` is used as given."""
+        self.difficulty = self._check_difficulty(difficulty)
+
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if self._closed:
@@ -383,7 +397,7 @@ class RVASEnv(gym.Env):
         rng = self.np_random
         sub = rng.integers(0, 2**31 - 1, size=4)
         terrain = self._fixed_terrain or task_mod.terrain_for(self.task, np.random.default_rng(sub[0]),
-                                                                self.params.terrain_scale)
+                                                                self.params.terrain_scale, self.difficulty)
         self._noise_scale = self.sensor_noise
         # the true (randomised) vehicle goes into the world before it settles on the new terrain;
         # a world on a shared client (a vector env's) is settled in the settler's own client and

@@ -140,6 +140,12 @@ def _worker(remote, env_id: str, num_envs: int, kwargs: dict, info_keys: tuple) 
             elif cmd == "reset":
                 obs, _ = venv.reset(seed=data)
                 remote.send(obs)
+            elif cmd == "env_method":
+                name, args, kwargs_, local = data
+                try:
+                    remote.send(("ok", [getattr(venv.envs[i], name)(*args, **kwargs_) for i in local]))
+                except Exception as e:  # noqa: BLE001 - raised again in the parent
+                    remote.send(("error", e))
             elif cmd == "close":
                 break
     except (EOFError, KeyboardInterrupt):
@@ -246,7 +252,25 @@ class SubprocSB3VecEnv(VecEnv):
         raise AttributeError("SubprocSB3VecEnv keeps its sub-environments in other processes")
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
-        raise AttributeError("SubprocSB3VecEnv keeps its sub-environments in other processes")
+        """Call ``method_name`` on the sub-environments ``indices`` (all by default) in their
+        worker processes; the results in index order (they must pickle). An exception the method
+        raises is raised here."""
+        self._require_open()
+        idx = list(self._get_indices(indices))
+        by_proc: dict[int, list[int]] = {}
+        for i in idx:
+            by_proc.setdefault(i // self.per, []).append(i % self.per)
+        for k, local in by_proc.items():
+            self.remotes[k].send(("env_method", (method_name, method_args, method_kwargs, local)))
+        replies = {k: self.remotes[k].recv() for k in by_proc}  # every reply read, so no pipe falls behind
+        out: dict[int, Any] = {}
+        for k, local in by_proc.items():
+            status, res = replies[k]
+            if status != "ok":
+                raise res
+            for j, r in zip(local, res):
+                out[k * self.per + j] = r
+        return [out[i] for i in idx]
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]

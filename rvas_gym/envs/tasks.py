@@ -66,14 +66,39 @@ TASKS = {
 }
 
 
-def terrain_for(task: Task, rng: np.random.Generator, scale: float) -> TerrainSpec:
-    """The episode's terrain: a kind drawn from the task's, its parameters from their choices, on
-    a shared grid so that the PyBullet heightfield can be refilled in place between episodes of
-    the same kind."""
+EASY_MU = 0.8
+"""The friction an easy terrain eases toward (the nominal tire-road value)."""
+
+
+def ease_terrain(kind: str, params: dict[str, float], difficulty: float) -> dict[str, float]:
+    """A terrain's parameters at ``difficulty`` in ``[0, 1]`` (1: as given; 0: the easiest): every
+    friction coefficient moves toward :data:`EASY_MU` (``mu_eff = 0.8 + d (mu - 0.8)``, so a split
+    loses its contrast), a grade scales by ``d``, and off-road ground's roughness and mud-patch share
+    scale by ``d``. A terrain curriculum (``rvas-train --curriculum``) raises ``d`` as the policy
+    succeeds."""
+    d = float(difficulty)
+    if d >= 1.0:
+        return dict(params)
+    out = {}
+    for k, v in params.items():
+        out[k] = EASY_MU + d * (v - EASY_MU) if k.startswith("mu") else (d * v if k == "grade" else v)
+    if kind == "offroad":
+        from rvas_gym.sim.terrain import default_params
+
+        base = default_params("offroad")
+        out.setdefault("amplitude", d * base["amplitude"])
+        out.setdefault("patch_fraction", d * base["patch_fraction"])
+    return out
+
+
+def terrain_for(task: Task, rng: np.random.Generator, scale: float, difficulty: float = 1.0) -> TerrainSpec:
+    """The episode's terrain: a kind drawn from the task's, its parameters from their choices
+    (eased by :func:`ease_terrain` below ``difficulty`` 1), on a shared grid so that the PyBullet
+    heightfield can be refilled in place between episodes of the same kind."""
     kind, choices = task.terrains[int(rng.integers(len(task.terrains)))]
     size = (210.0 * scale, 40.0 * scale)
     res = 0.2 * scale if kind in ("offroad", "rough") else 1.0 * scale
-    params = {k: float(rng.choice(v)) for k, v in sorted(choices.items())}
+    params = ease_terrain(kind, {k: float(rng.choice(v)) for k, v in sorted(choices.items())}, difficulty)
     return TerrainSpec(kind, size=size, resolution=res, params=params, scale=scale)
 
 

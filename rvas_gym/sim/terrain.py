@@ -76,6 +76,13 @@ _DEFAULT_PARAMS: dict[str, dict[str, float]] = {
 }
 
 
+def default_params(kind: str) -> dict[str, float]:
+    """The parameters a terrain ``kind`` takes, with their defaults."""
+    if kind not in _DEFAULT_PARAMS:
+        raise ValueError(f"unknown terrain kind {kind!r}; choose one of {sorted(_DEFAULT_PARAMS)}")
+    return dict(_DEFAULT_PARAMS[kind])
+
+
 @dataclass(frozen=True)
 class TerrainSpec:
     """What terrain to build. Unset fields take the kind's defaults (module docstring).
