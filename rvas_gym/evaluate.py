@@ -138,17 +138,26 @@ def summarise(values) -> tuple[float, float]:
 
 def evaluate_controller(name: str, env_id: str, episodes: int, max_steps: int | None = None,
                         env_kwargs: dict | None = None, record_first: bool = False, progress=None,
-                        seed_base: int = EVAL_SEED_BASE) -> tuple[str, dict, dict | None]:
+                        seed_base: int = EVAL_SEED_BASE, video: Path | None = None) -> tuple[str, dict, dict | None]:
     """Run controller ``name`` on episodes ``seed_base + k``, ``k < episodes``, of ``env_id`` built
     with ``env_kwargs`` and the controller's own modes; returns its label (a short one for a
-    policy), ``{metric: [per episode]}`` and, with ``record_first``, the first episode's traces."""
+    policy), ``{metric: [per episode]}`` and, with ``record_first``, the first episode's traces.
+    ``video``: a folder where Gymnasium's ``RecordVideo`` writes the first episode as
+    ``<label>-episode-0.mp4`` (``render_mode="rgb_array"``)."""
     from rvas_gym.controllers import controller_modes, make_controller
 
     kwargs = {**(env_kwargs or {}), **controller_modes(name, env_id)}
+    if video is not None:
+        kwargs["render_mode"] = "rgb_array"
     env = gym.make(env_id, **kwargs)
     try:
         ctrl = make_controller(name, env)
         label = ctrl.name if name.startswith(("sb3:", "agent")) else name
+        if video is not None:
+            from gymnasium.wrappers import RecordVideo
+
+            env = RecordVideo(env, str(video), episode_trigger=lambda k: k == 0, name_prefix=_file_label(label),
+                              disable_logger=True)
         rows, trace = [], None
         for k in range(episodes):
             r = run_episode(env, ctrl, seed_base + k, max_steps, record=record_first and k == 0)
@@ -162,11 +171,17 @@ def evaluate_controller(name: str, env_id: str, episodes: int, max_steps: int | 
     return label, {m: [r[m] for r in rows] for m, _, _ in METRICS}, trace
 
 
+def _file_label(label: str) -> str:
+    return label.replace(":", "_").replace("/", "_")
+
+
 def evaluate(controllers: list[str], env_id: str = "RVAS-v0", episodes: int = 5, max_steps: int | None = None,
-             out: Path | None = None, env_kwargs: dict | None = None, progress: bool = True) -> dict:
+             out: Path | None = None, env_kwargs: dict | None = None, progress: bool = True,
+             video: Path | None = None) -> dict:
     """Evaluate controllers on the held-out suite; returns ``{label: {metric: [per episode]}}`` and,
     with ``out``, writes ``out/evaluation.md`` and PNG plots. A policy's label is short
-    (``sb3:<env id>/<algo>`` for a shipped agent, ``sb3:<run>/best`` for a run's best model)."""
+    (``sb3:<env id>/<algo>`` for a shipped agent, ``sb3:<run>/best`` for a run's best model).
+    ``video``: one MP4 of each controller's first episode in that folder (:func:`evaluate_controller`)."""
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     results, traces = {}, {}
@@ -174,7 +189,7 @@ def evaluate(controllers: list[str], env_id: str = "RVAS-v0", episodes: int = 5,
     try:
         for name in controllers:
             label, res, trace = evaluate_controller(name, env_id, episodes, max_steps, env_kwargs,
-                                                    record_first=True, progress=bar)
+                                                    record_first=True, progress=bar, video=video)
             if label in results:
                 label = name
             results[label], traces[label] = res, trace
@@ -273,7 +288,7 @@ def _plots(results: dict, traces: dict, out: Path) -> None:
             a.legend(fontsize=7)
         ax[0].set_title(f"{name}: episode seed {EVAL_SEED_BASE}")
         fig.tight_layout()
-        fig.savefig(out / f"trace_{name.replace(':', '_').replace('/', '_')}.png", dpi=100)
+        fig.savefig(out / f"trace_{_file_label(name)}.png", dpi=100)
         plt.close(fig)
 
 
@@ -309,6 +324,7 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--max-steps", type=int, default=None, help="cut episodes at this many steps")
     ap.add_argument("--out", type=Path, default=Path("out/evaluation"))
+    ap.add_argument("--video", type=Path, help="write each controller's first episode as an MP4 into this folder")
     ap.add_argument("--shipped", action="store_true",
                     help="every shipped agent (agents/) against the three controllers on its own env (make demo)")
     args = ap.parse_args(argv)
@@ -320,7 +336,7 @@ def main(argv=None) -> int:
         print(f"wrote {args.out}/<env id>/evaluation.md and plots")
         return 0
     try:
-        res = evaluate(args.controllers, args.env, args.episodes, args.max_steps, args.out)
+        res = evaluate(args.controllers, args.env, args.episodes, args.max_steps, args.out, video=args.video)
     except ValueError as e:
         ap.error(str(e))
     print(markdown_table(res, args.env, args.episodes, args.max_steps))

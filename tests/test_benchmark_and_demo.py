@@ -172,3 +172,19 @@ def test_make_demo_evaluates_every_shipped_agent_against_the_three_controllers(t
         assert list(rows)[1:] == ["friction_circle", "equal_torque", "slip_pi"]
         assert list(rows)[0].startswith(f"sb3:{env_id}/")
         assert (tmp_path / env_id / "evaluation.md").is_file()
+
+
+def test_evaluate_writes_one_video_per_controller(tmp_path):
+    """--video: Gymnasium's RecordVideo writes each controller's first episode as an MP4 at the
+    env's size, a frame per step (12 steps: 12 frames, or 13 with the reset's)."""
+    pytest.importorskip("moviepy", reason="videos need moviepy (pip install 'rvas-gym[train]')")
+    from rvas_gym.evaluate import evaluate
+
+    evaluate(["friction_circle", "equal_torque"], "RVAS-v0", episodes=1, max_steps=12, progress=False, video=tmp_path)
+    files = sorted(p.name for p in tmp_path.glob("*.mp4"))
+    assert files == ["equal_torque-episode-0.mp4", "friction_circle-episode-0.mp4"]
+    from moviepy import VideoFileClip
+
+    with VideoFileClip(str(tmp_path / files[1])) as clip:
+        assert clip.size == [480, 360]
+        assert clip.fps == 50 and sum(1 for _ in clip.iter_frames()) in (12, 13)

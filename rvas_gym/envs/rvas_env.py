@@ -204,7 +204,7 @@ class RVASEnv(gym.Env):
     | ``control_hz`` | 50 | control rate (``env.unwrapped.dt = 1 / control_hz``) |
     | ``physics_hz`` | 500 | physics rate; must be a multiple of ``control_hz``; 200 halves the physics time for training at an error far below the estimator's (``rvas-benchmark --suite rates``) |
     | ``sensor_hz`` | 100 | sensor and estimator rate; must divide ``physics_hz`` and be a multiple of ``control_hz`` |
-    | ``render_mode`` | ``None`` | ``"human"`` (PyBullet GUI) or ``"rgb_array"`` (``render_size`` frames, headless); ``metadata["render_fps"]`` is ``control_hz`` |
+    | ``render_mode`` | ``None`` | ``"human"`` (PyBullet GUI) or ``"rgb_array"`` (``render_size`` frames, headless: PyBullet's EGL renderer where its plugin loads, else the TinyRenderer; ``env.unwrapped.world.renderer`` says which); ``metadata["render_fps"]`` is ``control_hz`` |
     | ``render_size`` | ``(480, 360)`` | width and height of ``rgb_array`` frames, pixels |
     | ``reward_weights`` | ``None`` | ``{term: weight}`` overriding ``REWARD_WEIGHTS`` (see Rewards) |
     | ``reward_terms`` | ``None`` | ``{name: fn}`` extra reward terms (see Rewards) |
@@ -328,7 +328,8 @@ class RVASEnv(gym.Env):
         self._settler = _shared.get("settler")
         self.world = World(self.params, terrain, seed=0, physics_dt=1.0 / phys, control_dt=1.0 / ctrl,
                            gui=self.render_mode == "human", settle_time=0.5, kernel=cfg["kernel"],
-                           client=_shared.get("client"), slot=_shared.get("slot", 0))
+                           client=_shared.get("client"), slot=_shared.get("slot", 0),
+                           renderer="auto" if self.render_mode == "rgb_array" and not _shared else "tiny")
         self.sensors = SensorSuite(self.params, self.sensor_config, seed=0)
         self.estimator = Estimator(self.params, self.sensor_config, self.estimator_config)
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)

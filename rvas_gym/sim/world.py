@@ -208,7 +208,13 @@ class World:
         collision_patch: float | None = None,
         client: bullet_client.BulletClient | None = None,
         slot: int = 0,
+        renderer: str = "tiny",
     ):
+        if renderer not in ("tiny", "egl", "auto"):
+            raise ValueError(f"renderer must be 'tiny', 'egl' or 'auto', got {renderer!r}")
+        self._renderer_asked = renderer
+        self.renderer = "tiny"
+        self._egl_plugin = None
         self.params = get_vehicle(vehicle)
         self.n_substeps = _check_dt(physics_dt, control_dt)
         self.physics_dt = float(physics_dt)
@@ -271,6 +277,8 @@ class World:
         self._cid = c._client
         if self.gui:
             c.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0)
+        if self._owns_client and not self.gui and self._renderer_asked != "tiny":
+            self._load_egl()  # before any body: the plugin renders only what is created after it
         self._build_patch()
         start = [0.0, 0.0, 1.0]
         self.body = c.loadURDF(
@@ -649,7 +657,9 @@ class World:
                yaw_deg: float = 35.0, pitch_deg: float = -25.0) -> np.ndarray:
         """An RGB frame (``height x width x 3``, uint8) from a camera following the chassis.
 
-        Uses PyBullet's CPU renderer, so it works headless (DIRECT mode).
+        Headless (DIRECT mode): with the world's ``renderer="egl"`` (or ``"auto"`` where the plugin
+        loads) PyBullet's EGL OpenGL renderer, else its CPU TinyRenderer; no segmentation mask is
+        computed (a third of the TinyRenderer's time).
         """
         self._require_open()
         if not (isinstance(width, int) and isinstance(height, int) and 16 <= width <= 4096 and 16 <= height <= 4096):
@@ -660,9 +670,34 @@ class World:
         dist = distance if distance is not None else 3.2 * self.params.body_size[0]
         view = c.computeViewMatrixFromYawPitchRoll(pos, dist, yaw + yaw_deg, pitch_deg, 0.0, 2)
         proj = c.computeProjectionMatrixFOV(50.0, width / height, 0.01 * dist, 100.0 * dist)
-        _, _, rgba, _, _ = c.getCameraImage(width, height, view, proj, renderer=pb.ER_TINY_RENDERER,
-                                            shadow=1, lightDirection=[0.4, -0.3, 1.0])
+        which = pb.ER_BULLET_HARDWARE_OPENGL if self.renderer == "egl" else pb.ER_TINY_RENDERER
+        _, _, rgba, _, _ = c.getCameraImage(width, height, view, proj, renderer=which, shadow=1,
+                                            lightDirection=[0.4, -0.3, 1.0], flags=pb.ER_NO_SEGMENTATION_MASK)
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
+
+    def _load_egl(self) -> None:
+        """PyBullet's EGL renderer plugin (OpenGL without a display: a GPU's, or Mesa's llvmpipe on
+        the CPU); ``renderer="auto"`` falls back to the TinyRenderer where it does not load."""
+        import pkgutil
+
+        loader = pkgutil.get_loader("eglRenderer")
+        pid = -1
+        if loader is not None:
+            # the plugin prints its OpenGL version to the process's stdout: keep that out of the user's
+            fd = os.dup(1)
+            try:
+                with open(os.devnull, "w") as null:
+                    os.dup2(null.fileno(), 1)
+                    pid = self._client.loadPlugin(loader.get_filename(), "_eglRendererPlugin")
+            finally:
+                os.dup2(fd, 1)
+                os.close(fd)
+        if pid < 0:
+            if self._renderer_asked == "egl":
+                raise ValueError("renderer='egl': PyBullet's EGL plugin did not load here (use 'tiny' or 'auto')")
+            return
+        self._egl_plugin = pid
+        self.renderer = "egl"
 
     def _motor_current(self, command, torque, wheel_rate) -> np.ndarray:
         """The current a sensor reads: the DC motor's on-time current, or the ideal motor's
@@ -696,6 +731,9 @@ class World:
         """Disconnect the PyBullet client (idempotent); a shared client stays connected."""
         if self._client is not None and self._owns_client:
             try:
+                if self._egl_plugin is not None:
+                    self._client.unloadPlugin(self._egl_plugin)
+                    self._egl_plugin = None
                 self._client.disconnect()
             except pb.error:
                 pass
