@@ -434,11 +434,24 @@ def _plot_metrics(task_name: str, rows, path: Path) -> None:
     plt.close(fig)
 
 
+NOTES_BEGIN, NOTES_END = "<!-- reading: kept when the report is rewritten -->", "<!-- /reading -->"
+
+
+def _kept_notes(report: Path) -> str:
+    """The hand-written reading of the results between the report's markers, kept across rewrites."""
+    if not report.is_file():
+        return ""
+    text = report.read_text()
+    i, j = text.find(NOTES_BEGIN), text.find(NOTES_END)
+    return text[i + len(NOTES_BEGIN):j].strip() if 0 <= i < j else ""
+
+
 def write_report(out: Path, report: Path) -> Path:
     """Write the study's report (markdown, plots in ``<report's folder>/results/``) from the trial
     folders under ``out``: every table holds what has finished; nothing is filled in."""
     found = _load(Path(out))
     report = Path(report)
+    notes = _kept_notes(report)
     figs = report.parent / "results"
     figs.mkdir(parents=True, exist_ok=True)
     lines = ["# Results: PPO on estimated states against the friction-circle heuristic", "",
@@ -449,7 +462,8 @@ def write_report(out: Path, report: Path) -> Path:
              "processes; each policy is its run's best validation checkpoint.", "",
              "Intervals are 95% bootstrap percentile intervals: over the episodes for a controller, and over "
              "training seeds then episodes (two-level) for a policy, so they hold the spread between training "
-             "seeds. 'Improvement' is the relative drop of a lower-is-better metric against the heuristic.", ""]
+             "seeds. 'Improvement' is the relative drop of a lower-is-better metric against the heuristic.", "",
+             NOTES_BEGIN, notes or "(No reading of the results yet.)", NOTES_END, ""]
     if not found:
         lines.append("No trial has finished yet.")
     for task_name, task in found.items():

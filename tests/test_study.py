@@ -89,6 +89,9 @@ def test_the_grid_runs_headline_rows_seed_major_and_refuses_bad_arguments(tmp_pa
         study.trial_specs(tmp_path, seeds=0)
 
 
-def test_the_report_of_an_empty_study_says_so(tmp_path):
-    text = study.write_report(tmp_path / "none", tmp_path / "results.md").read_text()
+def test_the_report_of_an_empty_study_says_so_and_keeps_its_reading_across_rewrites(tmp_path):
+    report = tmp_path / "results.md"
+    text = study.write_report(tmp_path / "none", report).read_text()
     assert "No trial has finished yet." in text
+    report.write_text(text.replace("(No reading of the results yet.)", "The policy ties the heuristic."))
+    assert "The policy ties the heuristic." in study.write_report(tmp_path / "none", report).read_text()
