@@ -173,6 +173,8 @@ def test_the_shipped_traction_agent_loads_with_its_normaliser_and_keeps_its_retu
             load_agent(torque)
     finally:
         torque.close()
+    by_id = load_agent("RVAS-Traction-v0")  # one call, by id: the modes to make its env in come with it
+    assert by_id.env_kwargs == {"action_mode": "residual"} and by_id.normalizer is not None
 
 
 def test_privileged_training_gives_an_asymmetric_critic_whose_actor_ignores_the_ground_truth(tmp_path):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +10,7 @@ import numpy as np
 from rvas_gym.control import (FrictionCircleAllocator, SlipLimiter, UpperLayer, command_from_torques, equal_side_forces,
                               torques_from_forces)  # noqa: F401
 from rvas_gym.envs.observations import decode
-from rvas_gym.vehicle import VehicleParams
+from rvas_gym.vehicle import VehicleParams, get_vehicle
 
 
 class Controller:
@@ -178,7 +179,6 @@ def _algo_class(name: str):
 
 def _saved_data(path: Path) -> dict:
     """The ``data`` JSON of an SB3 ``.zip`` (hyperparameters, ``policy_class``, spaces)."""
-    import json
     import zipfile
 
     try:
@@ -336,7 +336,6 @@ class SB3PolicyController(Controller):
     def training_config(self) -> dict | None:
         """The ``config.json`` that ``rvas-train`` wrote beside the policy (in its folder, or the
         run folder above ``best/``), or ``None``."""
-        import json
 
         for folder in (self.path.parent, self.path.parent.parent):
             p = folder / "config.json"
@@ -346,6 +345,13 @@ class SB3PolicyController(Controller):
                 except ValueError:
                     return None
         return None
+
+    @property
+    def env_kwargs(self) -> dict:
+        """The env modes this policy was trained in (``obs_mode``, ``action_mode``, ``privileged``,
+        from its run's ``config.json``): ``gym.make(id, **policy.env_kwargs)`` makes its env."""
+        trained = (self.training_config() or {}).get("env_kwargs", {})
+        return {k: trained[k] for k in MODE_KEYS if k in trained}
 
     def check_modes(self, env) -> None:
         """``ValueError`` when the training run's ``config.json`` says the policy was trained with
@@ -449,11 +455,24 @@ def agent_path(env_id: str, algo: str = "ppo") -> Path:
 
 
 def load_agent(env, algo: str = "ppo") -> SB3PolicyController:
-    """The shipped agent of ``env``'s id (``env.spec.id``) as a controller, with its normaliser,
-    checked against the env's spaces and modes (:class:`SB3PolicyController`)."""
+    """The shipped ``algo`` agent as a controller, with its normaliser.
+
+    ``env`` is an env made with ``gym.make(id, ...)``: the agent of its id, checked against its
+    spaces and modes (:class:`SB3PolicyController`). Or an env id: the agent alone, whose
+    :attr:`SB3PolicyController.env_kwargs` are the modes to make its env in::
+
+        agent = load_agent("RVAS-Traction-v0")
+        env = gym.make("RVAS-Traction-v0", **agent.env_kwargs)
+    """
+    if isinstance(env, str):
+        path = agent_path(env, algo)
+        cfg = json.loads((path.parent / "config.json").read_text()) if (path.parent / "config.json").is_file() else {}
+        kw = cfg.get("env_kwargs", {})
+        params = get_vehicle(kw.get("vehicle", "rvas"))
+        return SB3PolicyController(params, 1.0 / float(kw.get("control_hz", 50.0)), path=path)
     spec = getattr(env, "spec", None) or getattr(env.unwrapped, "spec", None)
     if spec is None:
-        raise ValueError("load_agent needs an env made with gym.make(id) (it picks the agent by env.spec.id)")
+        raise ValueError("load_agent needs an env made with gym.make(id), or an env id (it picks the agent by the id)")
     return SB3PolicyController.for_env(env, path=agent_path(spec.id, algo))
 
 
@@ -466,7 +485,6 @@ def controller_modes(name: str, env_id: str) -> dict:
     on ``env_id``: those of its training run's ``config.json`` for ``sb3:PATH`` and ``agent[:ALGO]``,
     none for a hand-written controller (which reads any observation). ``rvas-evaluate`` and
     ``rvas-study`` build each controller's env with them."""
-    import json
 
     if name.startswith("sb3:"):
         path = SB3PolicyController._resolve(Path(name[4:]))
