@@ -292,6 +292,27 @@ def _plots(results: dict, traces: dict, out: Path) -> None:
         plt.close(fig)
 
 
+def side_by_side(videos: list[Path], out: Path, seconds: float | None = None) -> Path:
+    """One MP4 of ``videos`` (``--video``'s files) next to each other, left to right, cut to the
+    shortest (or to ``seconds``): the same episode driven by each controller, for a person to look
+    at. Needs ``moviepy``."""
+    from moviepy import VideoFileClip, clips_array
+
+    clips = [VideoFileClip(str(v)) for v in videos]
+    try:
+        length = min(c.duration for c in clips)
+        if seconds is not None:
+            length = min(length, float(seconds))
+        grid = clips_array([[c.subclipped(0, length) for c in clips]])
+        out.parent.mkdir(parents=True, exist_ok=True)
+        grid.write_videofile(str(out), fps=clips[0].fps, codec="libx264", audio=False, logger=None,
+                             ffmpeg_params=["-crf", "30", "-pix_fmt", "yuv420p"])
+    finally:
+        for c in clips:
+            c.close()
+    return out
+
+
 def shipped_agents() -> list[tuple[str, str]]:
     """``(env id, algo)`` of every agent shipped in ``agents/`` (:data:`rvas_gym.controllers.library.AGENTS_DIR`)."""
     from rvas_gym.controllers.library import AGENTS_DIR

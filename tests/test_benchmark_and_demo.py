@@ -188,3 +188,8 @@ def test_evaluate_writes_one_video_per_controller(tmp_path):
     with VideoFileClip(str(tmp_path / files[1])) as clip:
         assert clip.size == [480, 360]
         assert clip.fps == 50 and sum(1 for _ in clip.iter_frames()) in (12, 13)
+    from rvas_gym.evaluate import side_by_side
+
+    both = side_by_side([tmp_path / f for f in files], tmp_path / "both.mp4")
+    with VideoFileClip(str(both)) as clip:
+        assert clip.size == [960, 360]
