@@ -343,6 +343,12 @@ def _goals(task: dict) -> list[str]:
                    else "intervals overlap")
         lines.append(f"- **{LABELS[c]}** ({len(entries)} seed(s)): return {m:.1f} [{lo:.1f}, {hi:.1f}] against the "
                      f"heuristic's {fm:.1f} [{flo:.1f}, {fhi:.1f}]: {verdict}.")
+        # the same episodes for both: the per-episode difference is the sharper test
+        n = len(fcm["return"])
+        diffs = [list(np.asarray(gi[:n]) - np.asarray(fcm["return"][:len(gi)])) for gi in g]
+        dm, dlo, dhi = bootstrap_ci(diffs)
+        lines.append(f"  Paired by episode (policy minus heuristic on the same seeds): {dm:+.1f} [{dlo:+.1f}, {dhi:+.1f}]"
+                     f"{' (zero outside the interval)' if dlo > 0 or dhi < 0 else ' (zero inside the interval)'}.")
         parts = []
         for metric in better_is_lower:
             pm = bootstrap_ci(_groups(entries, "nominal", metric))[0]
