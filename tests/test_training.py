@@ -150,31 +150,43 @@ def test_the_controller_refuses_an_env_of_another_mode_than_the_policys_training
             env.close()
 
 
-def test_the_shipped_traction_agent_loads_with_its_normaliser_and_keeps_its_return():
-    """agents/RVAS-Traction-v0/ppo (residual PPO, 200k steps, the best of its run's validation
-    evaluations) loads by env id with its normaliser and training modes, refuses a torque-mode
-    env, and on two fixed held-out 400-step episodes keeps a mean return above 90% of the 408.5
-    measured when it was shipped (the deterministic policy on fixed seeds repeats its return
-    exactly; the margin is for physics changes elsewhere in the package)."""
+SHIPPED_RETURNS = {"RVAS-Traction-v0": 423.5}
+"""Each shipped agent's mean return on two fixed held-out 400-step episodes (seeds 10,000 and
+10,001), measured when it was shipped."""
+
+
+@pytest.mark.parametrize("env_id", sorted(SHIPPED_RETURNS))
+def test_a_shipped_agent_loads_with_its_normaliser_and_keeps_its_return(env_id):
+    """agents/<id>/ppo loads by env id with its normaliser and training modes (in one call), refuses
+    an env of another action mode, and on two fixed held-out 400-step episodes keeps a mean return
+    above 90% of the one measured when it was shipped (the deterministic policy on fixed seeds
+    repeats its return exactly; the margin is for physics changes elsewhere in the package)."""
     from rvas_gym.controllers import load_agent
     from rvas_gym.evaluate import run_episode
 
-    env = gym.make("RVAS-Traction-v0", action_mode="residual")
+    by_id = load_agent(env_id)
+    assert by_id.normalizer is not None and by_id.algo == "PPO"
+    modes = by_id.env_kwargs
+    env = gym.make(env_id, **modes)
     try:
         agent = load_agent(env)
-        assert agent.normalizer is not None and agent.algo == "PPO"
         returns = [run_episode(env, agent, s, max_steps=400)["return"] for s in (10_000, 10_001)]
     finally:
         env.close()
-    assert np.mean(returns) > 0.9 * 408.5, returns
-    torque = gym.make("RVAS-Traction-v0")
+    assert np.mean(returns) > 0.9 * SHIPPED_RETURNS[env_id], returns
+    other = "torque" if modes.get("action_mode") == "residual" else "residual"
+    wrong = gym.make(env_id, **{**modes, "action_mode": other})
     try:
-        with pytest.raises(ValueError, match="trained with action_mode='residual'"):
-            load_agent(torque)
+        with pytest.raises(ValueError, match="trained with action_mode="):
+            load_agent(wrong)
     finally:
-        torque.close()
-    by_id = load_agent("RVAS-Traction-v0")  # one call, by id: the modes to make its env in come with it
-    assert by_id.env_kwargs == {"action_mode": "residual"} and by_id.normalizer is not None
+        wrong.close()
+
+
+def test_every_shipped_agent_has_its_regression_threshold():
+    from rvas_gym.evaluate import shipped_agents
+
+    assert sorted(e for e, _ in shipped_agents()) == sorted(SHIPPED_RETURNS)
 
 
 def test_privileged_training_gives_an_asymmetric_critic_whose_actor_ignores_the_ground_truth(tmp_path):
