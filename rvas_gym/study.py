@@ -281,7 +281,9 @@ def run_study(specs: list[dict], out: Path, address: str | None = None, cpus_per
 def _load(out: Path) -> dict:
     """``{task: {"baselines": {name: result}, "policies": {config: [ (seed, config.json, curve, test) ]}}}``."""
     found: dict = {}
-    for task_dir in sorted(p for p in out.iterdir() if p.is_dir() and p.name.startswith("RVAS-")) if out.is_dir() else []:
+    dirs = [p for p in out.iterdir() if p.is_dir() and p.name.startswith("RVAS-")] if out.is_dir() else []
+    order = {t: i for i, t in enumerate(TASKS)}
+    for task_dir in sorted(dirs, key=lambda p: (order.get(p.name, len(order)), p.name)):
         task = found.setdefault(task_dir.name, {"baselines": {}, "policies": {}})
         for b in sorted((task_dir / "baselines").glob("*.json")):
             task["baselines"][b.stem] = json.loads(b.read_text())
@@ -506,7 +508,9 @@ def write_report(out: Path, report: Path) -> Path:
                     best = max(e["curve"], key=lambda p: p["mean_return"]) if e["curve"] else None
                     reach = _reach(e["curve"], ref) if ref is not None else None
                     sps = cfg.get("env_steps_per_s")
-                    cells = [LABELS[c], str(e["seed"]), f"{cfg.get('timesteps_done') or 0:,}",
+                    done = cfg.get("timesteps_done") or (e["curve"][-1]["timesteps"] if e["curve"] else 0)
+                    unfinished = done < int(cfg.get("total_timesteps") or 0)
+                    cells = [LABELS[c], str(e["seed"]), f"{done:,}" + (" (unfinished: resumes)" if unfinished else ""),
                              f"{sps:.0f}" if sps else "-",
                              f"{best['mean_return']:.1f} ({best['timesteps']:,})" if best else "-",
                              f"{ref:.1f}" if ref is not None else "-",
