@@ -399,10 +399,9 @@ def _plot_curves(task_name: str, task: dict, path: Path) -> bool:
             axes[1].plot(wall, ret, "o-", ms=2.5, lw=1, color=color, alpha=0.8)
             refs.extend((e["config"].get("reference") or {}).values())
     if refs:
-        for ax in axes:
-            ax.axhline(float(np.mean(refs)), color="k", ls="--", lw=1)
-        axes[0].annotate("friction-circle heuristic (validation episodes)", (0, float(np.mean(refs))),
-                         fontsize=7, va="bottom")
+        for k, ax in enumerate(axes):
+            ax.axhline(float(np.mean(refs)), color="k", ls="--", lw=1,
+                       label="friction-circle heuristic, same episodes" if k == 0 else None)
     axes[0].set_xlabel("environment steps")
     axes[1].set_xlabel("wall time (min)")
     axes[0].set_ylabel("mean validation return")
