@@ -169,7 +169,8 @@ def test_residual_action_is_added_to_the_heuristics_command_then_clipped():
         v_cmd, r_cmd = tasks.command_at(u.schedule, 0.0)
         e = u._est
         base = twin(v_cmd, r_cmd, v=e.velocity[0], r=e.angular_velocity[2], slip=e.slip_ratio,
-                    f_x=e.longitudinal_force, f_y=e.lateral_force, f_z=e.vertical_force, mu=u.friction.mu)
+                    f_x=e.longitudinal_force, f_y=e.lateral_force, f_z=e.vertical_force, mu=u.friction.mu,
+                    pitch=e.rpy[1], omega=e.omega)
         _, _, _, _, info = env.step(a)
         applied = info["truth"]["motor_torque"] / RVAS.peak_torque
         np.testing.assert_allclose(applied, np.clip(base + 0.3 * a.astype(float), -1, 1), atol=1e-12)
