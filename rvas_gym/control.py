@@ -96,9 +96,7 @@ class UpperLayer:
     speed integral up into a braking force that, the vehicle stopped, drives it back in reverse.
     They also stop while the output is saturated, and while the caller says the wheels could not
     deliver it (``hold=True``: the allocation hit its friction circles), so that a launch limited by
-    friction does not wind them up into an overshoot. (The allocator sets its friction estimate
-    aside in skid-steer turns, so its circles seldom bind there and the yaw integral builds up
-    against the scrubbing tires' moment.)
+    friction does not wind them up into an overshoot.
     """
 
     def __init__(self, params: VehicleParams, dt: float, tau_v: float = 0.5, tau_r: float = 0.3,

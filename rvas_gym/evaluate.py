@@ -30,7 +30,6 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-from scipy import stats
 
 import rvas_gym  # noqa: F401  (registers the ids)
 
@@ -125,15 +124,6 @@ def bootstrap_ci(groups, n_boot: int = 2000, seed: int = 0) -> tuple[float, floa
     boot /= len(gs)
     lo, hi = np.percentile(boot, [2.5, 97.5])
     return mean, float(lo), float(hi)
-
-
-def summarise(values) -> tuple[float, float]:
-    """Mean and the half-width of its 95% confidence interval (Student's t)."""
-    a = np.asarray(values, float)
-    if len(a) < 2:
-        return float(a.mean()), float("nan")
-    half = stats.t.ppf(0.975, len(a) - 1) * a.std(ddof=1) / np.sqrt(len(a))
-    return float(a.mean()), float(half)
 
 
 def evaluate_controller(name: str, env_id: str, episodes: int, max_steps: int | None = None,

@@ -16,3 +16,18 @@ def run(world, command, seconds):
     n = int(round(seconds / world.control_dt))
     u = np.asarray(command, dtype=float)
     return [world.step(u) for _ in range(n)]
+
+SMALL_ROUGH = {"kind": "rough", "size": (60.0, 16.0), "resolution": 0.2, "params": {"amplitude": 0.05}}
+"""A small rough terrain for training smoke tests."""
+TINY_PPO = """
+RVAS-v0:
+  n_envs: 2
+  n_timesteps: 256
+  policy: 'MlpPolicy'
+  n_steps: 32
+  batch_size: 32
+  n_epochs: 1
+  normalize: "{'norm_obs': True, 'norm_reward': True}"
+  policy_kwargs: "dict(net_arch=[16])"
+"""
+"""rl-zoo hyperparameters of a PPO run of a few hundred steps."""

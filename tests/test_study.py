@@ -2,7 +2,6 @@
 and a second run resumes (nothing finished is redone)."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,18 +12,8 @@ pytest.importorskip("ray.tune", reason="the study runs on Ray Tune (pip install 
 from rvas_gym import study  # noqa: E402
 from rvas_gym.evaluate import EVAL_SEED_BASE  # noqa: E402
 
-SMALL = {"kind": "rough", "size": (60.0, 16.0), "resolution": 0.2, "params": {"amplitude": 0.05}}
-TINY = """
-RVAS-v0:
-  n_envs: 2
-  n_timesteps: 256
-  policy: 'MlpPolicy'
-  n_steps: 32
-  batch_size: 32
-  n_epochs: 1
-  normalize: "{'norm_obs': True, 'norm_reward': True}"
-  policy_kwargs: "dict(net_arch=[16])"
-"""
+from conftest import SMALL_ROUGH as SMALL  # noqa: E402
+from conftest import TINY_PPO as TINY  # noqa: E402
 
 
 def _specs(tmp_path):

@@ -15,18 +15,8 @@ pytest.importorskip("yaml", reason="training reads YAML hyperparameters (pip ins
 
 from rvas_gym import training  # noqa: E402
 
-SMALL = {"kind": "rough", "size": (60.0, 16.0), "resolution": 0.2, "params": {"amplitude": 0.05}}
-TINY = """
-RVAS-v0:
-  n_envs: 2
-  n_timesteps: 256
-  policy: 'MlpPolicy'
-  n_steps: 32
-  batch_size: 32
-  n_epochs: 1
-  normalize: "{'norm_obs': True, 'norm_reward': True}"
-  policy_kwargs: "dict(net_arch=[16])"
-"""
+from conftest import SMALL_ROUGH as SMALL  # noqa: E402
+from conftest import TINY_PPO as TINY  # noqa: E402
 
 
 def _tiny(tmp_path, **kw):
