@@ -9,6 +9,11 @@ Suites:
     innovations squared inside the chi-square 95% band); the lag of the Kalman and moving-average
     wheel speeds behind the truth; and the estimator's cost against the physics of the same steps.
 
+``faults``
+    The body-velocity estimate under ground-speed faults, with the estimator's defenses on and off:
+    the sensor absent (driving 20 s, standing 15 s), one 100 m/s and one 1e6 m/s sample, and the
+    samples the innovation gate rejects on fault-free drives.
+
 ``env``
     Steps per second of ``RVAS-v0`` at default settings (estimator in the loop) and the real-time
     factor, with the physics floor of the same steps from the same run.
@@ -165,18 +170,18 @@ def suite_physics(repeats: int = 5, substeps: int = 2000, seed: int = 0, kernel:
     }
 
 
-def _estimator_drive(world: World, seconds: float, seed: int = 0):
-    """Drive the RVAS in ``world`` with a varying torque and a weave; yield (truth, reading, physics
-    seconds per sample) at 100 Hz."""
+def _estimator_drive(world: World, seconds: float, seed: int = 0, sensors=None, stand: bool = False):
+    """Drive the RVAS in ``world`` with a varying torque and a weave (``stand``: no torque at all);
+    yield (truth, reading, physics seconds per sample) at 100 Hz."""
     from rvas_gym.sensors import SensorSuite, default_config
 
-    suite = SensorSuite("rvas", default_config(), seed=seed)
+    suite = SensorSuite("rvas", sensors or default_config(), seed=seed)
     for k in range(int(round(seconds / world.control_dt))):
         t = k * world.control_dt
         # torque varying between about 0 and 40% of peak (the speed stays below the top speed),
         # then braking
         base = 0.2 + 0.2 * np.sin(0.6 * t) if t < 0.7 * seconds else -0.15
-        u = np.clip(base + np.array([-1, 1] * 3) * 0.08 * np.sin(0.4 * t), -1, 1)
+        u = np.zeros(6) if stand else np.clip(base + np.array([-1, 1] * 3) * 0.08 * np.sin(0.4 * t), -1, 1)
         t0 = time.perf_counter()
         truths = world.step_sampled(u, 2)
         physics_s = time.perf_counter() - t0
@@ -241,6 +246,63 @@ def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
         out[terrain] = res
     out["estimator_us_per_sample"] = est_time / n_samples * 1e6
     out["estimator_share_of_physics"] = est_time / phys_time
+    return out
+
+
+def _fault_run(terrain: str, seconds: float, kernel: str, config=None, absent: bool = False,
+               stand: bool = False, outlier: float | None = None, at: float = 5.0):
+    """One drive (or ``stand``-still) with a ground-speed fault: the sensor ``absent``, or one
+    ``outlier`` sample (m/s, on ``v_x``) at the first ground-speed sample after ``at`` seconds.
+    Returns ``(times, v_x errors, estimator)``."""
+    from rvas_gym.estimation import Estimator
+    from rvas_gym.sensors import default_config
+
+    sensors = default_config("rvas", has_ground_speed=not absent)
+    est = Estimator("rvas", sensors, config)
+    ts, errs, injected = [], [], False
+    with World("rvas", terrain, seed=0, kernel=kernel) as world:
+        for tr, reading, _ in _estimator_drive(world, seconds, sensors=sensors, stand=stand):
+            if outlier is not None and not injected and tr.time >= at and np.isfinite(reading.ground_speed[0]):
+                reading.ground_speed[0] = outlier
+                injected = True
+            e = est.update(reading)
+            ts.append(tr.time)
+            errs.append(e.velocity[0] - tr.velocity[0])
+    return np.array(ts), np.array(errs), est
+
+
+def suite_faults(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seconds: float = 20.0) -> dict:
+    """The body-velocity estimate under ground-speed faults, with the estimator's defenses on
+    (innovation gate, wheel odometry) and off (``ground_speed_gate=inf``, ``odometry=False``):
+    the sensor absent while driving (the ``v_x`` error at 5 s and at the end) and standing still
+    15 s; one 100 m/s and one 1e6 m/s sample at 5 s (the error at that sample and 1 s later); and
+    the samples the gate rejects on fault-free drives on each terrain (it should reject none)."""
+    from rvas_gym.estimation import EstimatorConfig
+
+    off = EstimatorConfig(ground_speed_gate=float("inf"), odometry=False)
+
+    def at(ts, errs, t):
+        return float(errs[min(np.searchsorted(ts, t - 1e-9), len(ts) - 1)])
+
+    out: dict = {"kernel": kernel}
+    for label, cfg in (("defended", None), ("undefended", off)):
+        res = {}
+        ts, e, _ = _fault_run("flat", seconds, kernel, cfg, absent=True)
+        res["absent_drive_vx_error_5s"] = at(ts, e, 5.0)
+        res["absent_drive_vx_error_end"] = float(e[-1])
+        res["absent_drive_vx_error_max_abs"] = float(np.max(np.abs(e)))
+        ts, e, _ = _fault_run("flat", 15.0, kernel, cfg, absent=True, stand=True)
+        res["absent_standing_vx_error_15s"] = float(e[-1])
+        for name, value in (("outlier_100", 100.0), ("outlier_1e6", 1e6)):
+            ts, e, _ = _fault_run("flat", 7.0, kernel, cfg, outlier=value)
+            k = int(np.argmax(np.abs(e)))
+            res[f"{name}_vx_error_max"] = float(e[k])
+            res[f"{name}_vx_error_1s_later"] = at(ts, e, ts[k] + 1.0)
+        out[label] = res
+    for terrain in ("flat", "rough", "offroad"):
+        _, e, est = _fault_run(terrain, seconds, kernel)
+        out[f"nominal_{terrain}_rejected"] = int(est.body_velocity.rejected)
+        out[f"nominal_{terrain}_vx_rmse"] = float(np.sqrt(np.mean(e[100:] ** 2)))
     return out
 
 
@@ -558,7 +620,7 @@ def suite_train(repeats: int = 1, substeps: int = 0, kernel: str = "auto", times
             "rollout_share": split.rollout_s / wall, "env_steps_per_s_rollouts_only": timesteps / split.rollout_s}
 
 
-SUITES = {"physics": suite_physics, "estimator": suite_estimator, "env": suite_env, "soak": suite_soak,
+SUITES = {"physics": suite_physics, "estimator": suite_estimator, "faults": suite_faults, "env": suite_env, "soak": suite_soak,
           "vector": suite_vector, "resets": suite_resets, "reliability": suite_reliability, "rates": suite_rates,
           "train": suite_train}
 
@@ -575,7 +637,7 @@ def _print(res: dict, indent: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(
         "rvas-gym benchmark suites: physics (substep rate against the bare PyBullet floor), estimator "
-        "(accuracy against ground truth), env (RVAS-v0 steps per second), vector (the vector env against its "
+        "(accuracy against ground truth), faults (the body velocity under ground-speed faults), env (RVAS-v0 steps per second), vector (the vector env against its "
         "floor at N = 1, 4, 16), resets (reset share of an episode, memory over 1,000 resets) and soak (long "
         "runs), reliability (1,000 random episodes), rates (physics rate against accuracy), train (SB3 PPO "
         "steps per second on the vector env); the last five are not in the default run. Timings are medians on a shared machine: compare ratios within one run."))

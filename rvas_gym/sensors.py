@@ -54,6 +54,9 @@ class SensorConfig:
     :param arm_bits: arm-angle sensor resolution, bits per revolution.
     :param ground_speed_rate_hz: ground-speed sensor rate (must divide ``rate_hz``).
     :param ground_speed_noise: ground-speed white noise, m/s.
+    :param has_ground_speed: whether the vehicle carries the ground-speed sensor at all (``False``:
+        its reading is always NaN; the estimator then bounds its velocity drift by wheel odometry,
+        :class:`~rvas_gym.estimation.kinematics.BodyVelocityFilter`).
     :param dropout: probability that any one sample of any channel is missing.
     :param latency: delay of every reading, s.
     :param noise_scale: multiplies every noise, bias and bias walk.
@@ -73,11 +76,14 @@ class SensorConfig:
     arm_bits: int = 12
     ground_speed_rate_hz: float = 10.0
     ground_speed_noise: float = 0.05
+    has_ground_speed: bool = True
     dropout: float = 0.0
     latency: float = 0.0
     noise_scale: float = 1.0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.has_ground_speed, (bool, np.bool_)):
+            raise ValueError(f"SensorConfig.has_ground_speed must be True or False, got {self.has_ground_speed!r}")
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -219,6 +225,8 @@ class SensorSuite:
         every = int(round(c.rate_hz / c.ground_speed_rate_hz))
         if self._n % every == 0:
             gs = truth.velocity[:2] + rng.normal(0.0, 1.0, 2) * c.ground_speed_noise * s
+            if not c.has_ground_speed:  # drawn all the same: the other channels' noise stays as it was
+                gs = np.full(2, np.nan)
         else:
             gs = np.full(2, np.nan)
         self._n += 1
@@ -351,7 +359,8 @@ def sample_batch(suites: list[SensorSuite], truth, commands):
     gyro = truth.angular_velocity + gb + z[:, 15:18] * c.gyro_noise * sc
     lsb = 2 * np.pi / 2**c.arm_bits
     arm = np.round((truth.arm_angle + z[:, 18:24] * c.arm_noise_rad * sc) / lsb) * lsb
-    gs = np.where(gs_due[:, None], truth.velocity[:, :2] + z[:, 24:26] * c.ground_speed_noise * sc, np.nan)
+    gs = np.where((gs_due & c.has_ground_speed)[:, None],
+                  truth.velocity[:, :2] + z[:, 24:26] * c.ground_speed_noise * sc, np.nan)
     cmd = np.array([np.full(N_WHEELS, np.nan) if u is None else np.asarray(u, float) for u in commands], float)
     out = BatchReading(time_.copy(), counts, cur, accel, gyro, arm, gs, cmd.reshape(n, N_WHEELS))
     for i, s in enumerate(suites):

@@ -323,3 +323,26 @@ def test_copy_row_hands_over_a_warmed_up_estimator_state(rvas_readings):
         out = batch.update(BatchReading.stack(rvas_readings[k]), at_rest=rest[k])
         rec.add(out, [e.update(r, at_rest=bool(rest[k, i])) for i, (e, r) in enumerate(zip(singles, rvas_readings[k]))])
     rec.check("after copy_row(2, warm)")
+
+
+def test_ground_speed_faults_batch_equals_independent_estimators(rvas_readings):
+    """Vehicle 0 with a 100 m/s ground-speed sample, vehicle 1 with a 1e6 one, vehicle 2 with a
+    ground speed 2 m/s off from sample 150 on (rejected, then relocked), vehicle 4 with none at all
+    (wheel odometry throughout): the gate's rejections, the relocks and the odometry updates happen
+    in the batch exactly where they happen in the independent estimators, and every field agrees."""
+    readings = [[SensorReading(r.time, *(np.array(getattr(r, f)) for f in SensorReading.FIELDS)) for r in s]
+                for s in rvas_readings]
+    due = [k for k, s in enumerate(readings) if np.isfinite(s[0].ground_speed[0])]
+    readings[due[8]][0].ground_speed[0] = 100.0
+    readings[due[12]][1].ground_speed[1] = 1e6
+    for k in due[15:]:
+        readings[k][2].ground_speed[0] += 2.0
+    for s in readings:
+        s[4].ground_speed[:] = np.nan
+    batch, singles = _run_both(readings, "rvas", default_config())
+    for i, e in enumerate(singles):
+        bv = e.body_velocity
+        assert (batch.ground_speed_rejected[i], batch.ground_speed_relocks[i], batch.odometry_updates[i]) == \
+            (bv.rejected, bv.relocks, bv.odometry_updates), f"vehicle {i}"
+    assert singles[0].body_velocity.rejected == singles[1].body_velocity.rejected == 1
+    assert singles[2].body_velocity.relocks >= 1 and singles[4].body_velocity.odometry_updates > 300

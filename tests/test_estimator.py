@@ -174,3 +174,81 @@ def test_estimator_never_imports_pybullet():
     code = ("import sys, rvas_gym.estimation, rvas_gym.sensors, rvas_gym.state; "
             "sys.exit(1 if 'pybullet' in sys.modules or any(m.startswith('rvas_gym.sim') for m in sys.modules) else 0)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+# ------------------------------------------------------------------ ground-speed faults
+def _copy(readings):
+    return [SensorReading(r.time, *(np.array(getattr(r, f)) for f in SensorReading.FIELDS)) for r in readings]
+
+
+def _vx(readings, sensors=None, config=None):
+    est = Estimator("rvas", sensors or default_config(), config)
+    return np.array([est.update(r).velocity[0] for r in readings]), est
+
+
+UNDEFENDED = EstimatorConfig(ground_speed_gate=float("inf"), odometry=False)
+
+
+@pytest.mark.parametrize("outlier", [100.0, 1e6])
+def test_a_ground_speed_outlier_is_rejected_by_the_innovation_gate(flat_drive, outlier):
+    """One ground-speed sample of 100 m/s (or 1e6) at 3 s is rejected: the velocity estimate moves by
+    less than the sensor's own noise (0.05 m/s) anywhere in the drive, where without the gate it
+    jumps by more than a tenth of the outlier."""
+    clean, _ = _vx([r for _, r in flat_drive])
+    bad = _copy([r for _, r in flat_drive])
+    k = next(i for i, r in enumerate(bad) if r.time >= 3.0 and np.isfinite(r.ground_speed[0]))
+    bad[k].ground_speed[0] = outlier
+    gated, est = _vx(bad)
+    assert est.body_velocity.rejected == 1
+    assert np.max(np.abs(gated - clean)) < 0.05
+    ungated, _ = _vx(bad, config=UNDEFENDED)
+    assert np.max(np.abs(ungated - clean)) > 0.1 * outlier
+
+
+def test_the_gate_relocks_after_a_real_jump(flat_drive):
+    """A ground speed that is off by 2 m/s from 3 s on (the filter, not the sensor, would then be
+    wrong) is rejected ``ground_speed_relock`` (5) times, then accepted: 1 s later the estimate has
+    followed it to within 0.1 m/s."""
+    shifted = _copy([r for _, r in flat_drive])
+    for r in shifted:
+        if r.time >= 3.0:
+            r.ground_speed[0] += 2.0
+    clean, _ = _vx([r for _, r in flat_drive])
+    v, est = _vx(shifted)
+    assert est.body_velocity.rejected == 5
+    t = np.array([r.time for r in shifted])
+    k = int(np.searchsorted(t, 4.0))
+    assert abs(v[k] - clean[k] - 2.0) < 0.1
+
+
+def test_without_ground_speed_odometry_bounds_the_drift(flat_drive):
+    """With no ground-speed sensor the wheel odometry keeps the v_x error within its own deviation
+    model, 0.02 m/s + 0.2 |v| (the slip bound), after the first second of the drive; the accelerometer
+    alone (odometry off) drifts past 1 m/s in the same 6 s."""
+    sensors = default_config(has_ground_speed=False)
+    readings = _copy([r for _, r in flat_drive])
+    for r in readings:
+        r.ground_speed[:] = np.nan
+    truth = np.array([tr.velocity[0] for tr, _ in flat_drive])
+    late = np.array([tr.time for tr, _ in flat_drive]) > 1.0
+    v, est = _vx(readings, sensors)
+    assert est.body_velocity.odometry_updates == len(readings)
+    err = np.abs(v - truth)[late]
+    assert np.all(err < 0.02 + 0.2 * np.abs(truth[late])), f"worst {err.max():.3f} m/s"
+    assert np.sqrt(np.mean(err**2)) < 0.1
+    drift, _ = _vx(readings, sensors, UNDEFENDED)
+    assert np.max(np.abs(drift - truth)) > 1.0
+
+
+def test_without_ground_speed_a_standing_vehicle_stays_at_zero():
+    """15 s standing on flat ground with no ground-speed sensor: the wheels at rest make the odometry
+    a zero-velocity update (0.02 m/s deviation), so |v_x| stays below 0.05 m/s (2.5 sigma); the
+    accelerometer's bias integrated alone gives more than 0.1 m/s."""
+    sensors = default_config(has_ground_speed=False)
+    with World("rvas", SMALL_FLAT, seed=0, control_dt=0.02) as w:
+        suite = SensorSuite("rvas", sensors, seed=3)
+        readings = [suite.sample(tr, np.zeros(6)) for _ in range(750) for tr in w.step_sampled(np.zeros(6), 2)]
+    v, _ = _vx(readings, sensors)
+    assert np.max(np.abs(v[100:])) < 0.05
+    drift, _ = _vx(readings, sensors, UNDEFENDED)
+    assert abs(drift[-1]) > 0.1

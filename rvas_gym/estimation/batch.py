@@ -145,6 +145,8 @@ class BatchEstimator:
         h = self.h
         self._bv_F0 = np.array([[1.0, 0.0, -h, 0.0], [0.0, 1.0, 0.0, -h], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
         self._bv_Q = np.diag([bv.q_v, bv.q_v, bv.q_b, bv.q_b])  # the process noise added to P's diagonal
+        self._bv_gate, self._bv_relock, self._bv_stale = bv.gate_nis, bv.relock, bv.stale
+        self._bv_odo_slip, self._bv_odo_floor = bv.odometry_slip, bv.odometry_floor
         # cornering-stiffness RLS (CorneringStiffnessRLS)
         rls = t.rls
         self._rls_c0, self._rls_P0, self._rls_Pmax = rls.c, rls.P, rls.P_max
@@ -172,6 +174,11 @@ class BatchEstimator:
         self._bv_P = np.broadcast_to(self._bv_P0, (n, 4, 4)).copy()
         self._bv_F = np.broadcast_to(self._bv_F0, (n, 4, 4)).copy()  # the transition; its yaw terms set per sample
         self.body_velocity_skipped = np.zeros(n, int)
+        self.ground_speed_rejected = np.zeros(n, int)   # samples the innovation gate rejected
+        self.odometry_updates = np.zeros(n, int)        # samples corrected by wheel odometry instead
+        self.ground_speed_relocks = np.zeros(n, int)
+        self._bv_reject_run = np.zeros(n, int)
+        self._bv_since = np.zeros(n, int)               # samples since the last accepted ground speed
         self._gs_t = np.full(n, np.nan)                      # time of the last finite ground speed (NaN: none)
         self._gs_v = np.full((n, 2), np.nan)
         self._a_motion = np.zeros((n, 2))
@@ -212,6 +219,11 @@ class BatchEstimator:
         self._bv_x[sel] = 0.0
         self._bv_P[sel] = self._bv_P0
         self.body_velocity_skipped[sel] = 0
+        self.ground_speed_rejected[sel] = 0
+        self.odometry_updates[sel] = 0
+        self.ground_speed_relocks[sel] = 0
+        self._bv_reject_run[sel] = 0
+        self._bv_since[sel] = 0
         self._gs_t[sel] = np.nan
         self._gs_v[sel] = np.nan
         self._a_motion[sel] = 0.0
@@ -226,8 +238,9 @@ class BatchEstimator:
         self._fz_prev = np.where(sel[:, None], self._fz0, self._fz_prev)
         self.imu_skipped[sel] = 0
 
-    _ROW_STATE = ("_started", "_last_counts", "_rpy", "_bv_x", "_bv_P", "_bv_F", "body_velocity_skipped", "_gs_t",
-                  "_gs_v", "_a_motion", "_rls_c", "_rls_P", "low_slip", "rls_updates", "_buf", "_buf_count",
+    _ROW_STATE = ("_started", "_last_counts", "_rpy", "_bv_x", "_bv_P", "_bv_F", "body_velocity_skipped",
+                  "ground_speed_rejected", "odometry_updates", "ground_speed_relocks", "_bv_reject_run", "_bv_since",
+                  "_gs_t", "_gs_v", "_a_motion", "_rls_c", "_rls_P", "low_slip", "rls_updates", "_buf", "_buf_count",
                   "_torque_prev", "_fz_prev", "imu_skipped")
     """The per-vehicle state arrays (leading axis N) besides the two filters' channels."""
 
@@ -290,8 +303,10 @@ class BatchEstimator:
         wheel_angle, wheel_rate, wheel_acc = self._wheel_state(readings)
         arm, arm_rate, arm_acc = self._arm_state(readings)
         gyro, gyro_f, accel = self._imu(readings)
-        rpy = self._attitude(readings, gyro, gyro_f, accel, rest)
-        accel_f, a_body, v = self._body_velocity(readings, gyro_f, accel, rpy)
+        gs = self._gate_ground_speed(readings.ground_speed)
+        odo = self._odometry(gs, wheel_rate, gyro_f, arm, arm_rate)
+        rpy = self._attitude(readings, gs, odo, gyro, gyro_f, accel, rest)
+        accel_f, a_body, v = self._body_velocity(gs, odo, gyro_f, accel, rpy)
         omega, omega_dot, v_tx, v_ty = self._wheel_kinematics(wheel_rate, wheel_acc, gyro_f, arm, arm_rate, arm_acc, v)
         f_x = self._longitudinal_force(omega, omega_dot)
         torque = self._motor_torque(readings, wheel_rate)
@@ -373,13 +388,64 @@ class BatchEstimator:
         self.imu_skipped += ~ok
         return gyro, np.where(gfin, gyro, 0.0), accel
 
-    def _motion_acceleration(self, r: BatchReading, gyro_f):
+    def _gate_ground_speed(self, z):
+        """The ground-speed samples, ``(N, 2)``, with NaN where the innovation gate rejects one
+        (:meth:`~rvas_gym.estimation.kinematics.BodyVelocityFilter.gate`, batched)."""
+        fin = np.isfinite(z).all(axis=1)
+        if not fin.any():
+            self._bv_since += 1
+            return z
+        P, x = self._bv_P, self._bv_x
+        rq = self._bv_r + self._bv_qv
+        s00, s01, s11 = P[:, 0, 0] + rq, P[:, 0, 1], P[:, 1, 1] + rq
+        n0, n1 = z[:, 0] - x[:, 0], z[:, 1] - x[:, 1]
+        with np.errstate(invalid="ignore"):
+            nis = (s11 * n0 * n0 - 2 * s01 * n0 * n1 + s00 * n1 * n1) / (s00 * s11 - s01 * s01)
+            over = fin & (nis > self._bv_gate)
+        reject = over & (self._bv_reject_run < self._bv_relock)
+        accept = fin & ~reject
+        relock = over & ~reject
+        if relock.any():  # BodyVelocityFilter.gate: forget the velocity
+            P = P.copy()
+            P[relock, :2, :] = 0.0
+            P[relock, :, :2] = 0.0
+            P[relock, 0, 0] = P[relock, 1, 1] = 1.0
+            self._bv_P = P
+            self.ground_speed_relocks += relock
+        self._bv_reject_run = np.where(reject, self._bv_reject_run + 1, np.where(accept, 0, self._bv_reject_run))
+        self._bv_since = np.where(accept, 0, self._bv_since + 1)
+        if not reject.any():
+            return z
+        self.ground_speed_rejected += reject
+        return np.where(reject[:, None], np.nan, z)
+
+    def _odometry(self, z, wheel_rate, gyro_f, arm, arm_rate):
+        """``None``, or ``(mask, v_x, |R omega|)`` over the vehicles whose ground speed is stale
+        (:meth:`Estimator._odometry`, batched; the values are NaN outside the mask)."""
+        if not self.config.odometry:
+            return None
+        odo = (self._bv_since > self._bv_stale) & ~np.isfinite(z).all(axis=1)
+        if not odo.any():
+            return None
+        rolling = self.params.R * (wheel_rate + gyro_f[:, 1:2] + arm_rate)
+        oz = -self.params.l_arm * np.sin(arm)
+        piv = self._piv
+        rot_x = gyro_f[:, 1:2] * (piv[:, 2] + oz) - gyro_f[:, 2:3] * piv[:, 1] + arm_rate * oz
+        v = np.median(rolling - rot_x, axis=1)
+        odo &= np.isfinite(v)
+        if not odo.any():
+            return None
+        return odo, np.where(odo, v, np.nan), np.abs(np.median(np.abs(rolling), axis=1))
+
+    def _motion_acceleration(self, r: BatchReading, gs, odo, gyro_f):
         """The body's own acceleration, ``(N, 2)`` horizontal part (its vertical part is 0): the
         ground-speed differences low-passed with ``k = min(span / 0.3 s, 1)`` over the span since a
         vehicle's last finite ground-speed sample (none before its first, nor for a zero span),
         plus the rotating-frame terms of the previous body velocity
         (:meth:`Estimator._motion_acceleration`)."""
-        gs, t = r.ground_speed, r.time
+        t = r.time
+        if odo is not None:
+            gs = np.where(odo[0][:, None], np.stack([odo[1], np.zeros(self.n)], axis=1), gs)
         ok = np.isfinite(gs).all(axis=1)
         if ok.any():
             span = t - self._gs_t                  # NaN before a vehicle's first finite sample
@@ -396,14 +462,14 @@ class BatchEstimator:
         gz = gyro_f[:, 2]
         return self._a_motion[:, 0] + -gz * vy, self._a_motion[:, 1] + gz * vx
 
-    def _attitude(self, r: BatchReading, gyro, gyro_f, accel, rest) -> np.ndarray:
+    def _attitude(self, r: BatchReading, gs, odo, gyro, gyro_f, accel, rest) -> np.ndarray:
         """Roll, pitch and yaw, ``(N, 3)``, by :class:`~rvas_gym.estimation.kinematics.AttitudeFilter`'s
         complementary filter: the gyro's Euler rates (ZYX) integrated for the vehicles whose three
         gyro axes are finite; then, where the accelerometer minus the motion acceleration is finite
         and longer than g/2, a pull toward its tilt with ``k = h / (tau + h)``, ``tau`` 0.1 s for
         vehicles at rest and 5 s otherwise."""
         h = self.h
-        amx, amy = self._motion_acceleration(r, gyro_f)
+        amx, amy = self._motion_acceleration(r, gs, odo, gyro_f)
         ax, ay, az = accel[:, 0] - amx, accel[:, 1] - amy, accel[:, 2]  # the vertical motion term is 0
         rpy = self._rpy
         rr, p, y = rpy[:, 0], rpy[:, 1], rpy[:, 2]
@@ -433,12 +499,13 @@ class BatchEstimator:
         self._rpy = out
         return out.copy()
 
-    def _body_velocity(self, r: BatchReading, gyro_f, accel, rpy):
+    def _body_velocity(self, z, odo, gyro_f, accel, rpy):
         """The filled specific force (a missing axis read as ``(0, 0, g)``'s), the body acceleration
         (specific force plus gravity in the body frame) and the velocity ``(v_x, v_y, 0)``, ``(N, 3)``
         each, by :class:`~rvas_gym.estimation.kinematics.BodyVelocityFilter` batched over the
         vehicles (its 4 x 4 products as stacked matrix products): the eq. (3) ``v_x, v_y`` (also
-        eq. 22's)."""
+        eq. 22's), corrected by the gated ground speed ``z`` or, where that is stale, by the wheel
+        odometry."""
         h, n = self.h, self.n
         accel_f = accel if self._accel_ok.all() else np.where(np.isfinite(accel), accel, self._accel_fill)
         sin, cos = np.sin(rpy[:, :2]), np.cos(rpy[:, :2])
@@ -466,11 +533,19 @@ class BatchEstimator:
             x = np.where(ok[:, None], x_pred, x)
             P = np.where(ok[:, None, None], P_pred, P) + np.where(ok[:, None, None], self._bv_Q, 10 * self._bv_Q)
             self.body_velocity_skipped += ~ok
-        # update with the ground speed, H = [I 0] (the 2 x 2 inverse written out), Joseph form
-        z = r.ground_speed
+        # update with the ground speed, H = [I 0] (the 2 x 2 inverse written out), Joseph form; where
+        # it is stale, with the wheel odometry (BodyVelocityFilter)
         z_ok = np.isfinite(z).all(axis=1)
-        if z_ok.any():
+        if odo is not None:
+            mask, v_odo, rolling = odo
+            sd = self._bv_odo_floor + self._bv_odo_slip * rolling
+            z = np.where(mask[:, None], np.stack([v_odo, np.zeros(n)], axis=1), z)
+            rv = np.where(mask, sd * sd, self._bv_r)
+            self.odometry_updates += mask
+            z_ok = z_ok | mask
+        else:
             rv = self._bv_r
+        if z_ok.any():
             s00, s01, s11 = P[:, 0, 0] + rv, P[:, 0, 1], P[:, 1, 1] + rv
             det = s00 * s11 - s01 * s01
             S_inv = np.empty((n, 2, 2))
@@ -480,7 +555,7 @@ class BatchEstimator:
             x_up = x + (K @ (z - x[:, :2])[:, :, None])[:, :, 0]
             I_KH = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
             I_KH[:, :, :2] -= K
-            P_up = I_KH @ P @ I_KH.transpose(0, 2, 1) + rv * (K @ K.transpose(0, 2, 1))
+            P_up = I_KH @ P @ I_KH.transpose(0, 2, 1) + np.reshape(rv, (-1, 1, 1)) * (K @ K.transpose(0, 2, 1))
             if z_ok.all():
                 x, P = x_up, P_up
             else:

@@ -101,12 +101,30 @@ class AttitudeFilter:
 
 
 class BodyVelocityFilter:
-    """Body velocity ``(v_x, v_y)`` from the IMU, corrected by the ground-speed sensor.
+    """Body velocity ``(v_x, v_y)`` from the IMU, corrected by the ground-speed sensor, or by wheel
+    odometry while that sensor is silent.
 
     State ``[v_x, v_y, b_x, b_y]`` (velocity in the body frame and accelerometer biases). Predict with
     the acceleration ``a = f + g_body`` and the rotating-frame terms
     ``v_x' = a_x + psi_dot v_y``, ``v_y' = a_y - psi_dot v_x``; update with the ground-speed sample
-    whenever it is finite.
+    whenever it is finite and passes the innovation gate (:meth:`gate`).
+
+    **Outliers.** A ground-speed sample whose normalised innovation squared ``nu' S^-1 nu`` (``nu``
+    the sample minus the predicted velocity, ``S`` its covariance: the filter's own velocity
+    covariance plus the sensor's noise) exceeds ``gate`` (a chi-square quantile with 2 degrees of
+    freedom; 25 is exceeded by a consistent filter's samples with probability 4e-6) is rejected. After
+    ``relock`` rejections in a row the next sample is accepted whatever its innovation, and the
+    velocity's covariance reset to its initial one (so the estimate jumps to it): it is then the
+    filter, not the sensor, that is off (a real change the model missed).
+
+    **Without the ground speed** (the sensor absent, or no accepted sample for ``stale`` IMU
+    samples) the update is wheel odometry: each wheel says ``v_x = R omega_i - (omega_body x r_i)_x``
+    (its rolling speed, less what the body's rotation adds at the wheel), the median over the wheels
+    is the measurement, ``v_y = 0`` the lateral one, both with standard deviation
+    ``odometry_floor + odometry_slip |R omega|`` (``odometry_slip`` bounds the slip ratio the wheels
+    run at). Standing still (every wheel at rest) this is a zero-velocity update with
+    ``odometry_floor``'s deviation; driving, the velocity error stays within the slip bound instead of
+    growing with the integrated accelerometer bias.
 
     :param h: IMU sample period, s.
     :param accel_noise: accelerometer white noise, m/s^2 (per sample).
@@ -114,21 +132,82 @@ class BodyVelocityFilter:
     :param speed_noise: ground-speed sensor noise, m/s.
     :param model_accel: acceleration error of the model beyond the sensor's noise (tilt errors while
         accelerating, vibration), m/s^2 (1 sigma): it sets how much the ground speed is trusted.
+    :param gate: the innovation gate on the ground speed (``inf``: none).
+    :param relock: rejections in a row after which a sample is accepted.
+    :param stale: IMU samples without an accepted ground speed after which odometry takes over.
+    :param odometry_slip: the slip bound of the odometry's deviation.
+    :param odometry_floor: the odometry's deviation at standstill, m/s.
     """
 
     def __init__(self, h: float, accel_noise: float = 0.05, bias_walk: float = 0.002, speed_noise: float = 0.05,
-                 model_accel: float = 0.5):
+                 model_accel: float = 0.5, gate: float = 25.0, relock: int = 5, stale: int = 25,
+                 odometry_slip: float = 0.2, odometry_floor: float = 0.02):
         self.h = h
         # per-step velocity variance: white acceleration error over h
         self.q_v = (max(accel_noise, 1e-4) ** 2 + model_accel**2) * h * h
         self.q_b = max(bias_walk, 1e-6) ** 2 * h
         self.r = max(speed_noise, 1e-4) ** 2
+        self.gate_nis, self.relock, self.stale = float(gate), int(relock), int(stale)
+        self.odometry_slip, self.odometry_floor = float(odometry_slip), float(odometry_floor)
         self.x = np.zeros(4)
         self.P = np.diag([1.0, 1.0, 0.1, 0.1])
         self.skipped = 0
+        self.rejected = 0          # ground-speed samples the gate rejected
+        self.relocks = 0           # times it accepted a sample after ``relock`` rejections
+        self.odometry_updates = 0  # samples corrected by odometry instead
+        self._reject_run = 0
+        self._since = 0            # IMU samples since the last accepted ground speed
         self._F = np.array([[1.0, 0.0, -h, 0.0], [0.0, 1.0, 0.0, -h], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
 
-    def update(self, accel_body, yaw_rate, ground_speed) -> np.ndarray:
+    @property
+    def stale_now(self) -> bool:
+        """Whether the ground speed is stale (no accepted sample for more than ``stale`` samples):
+        odometry's turn."""
+        return self._since > self.stale
+
+    def gate(self, ground_speed) -> np.ndarray:
+        """The ground-speed sample if it passes the innovation gate (or is accepted to relock), else
+        NaN (counted in :attr:`rejected`); NaN in, NaN out. Call once per sample, before
+        :meth:`update`: the estimator's other parts then see only accepted samples."""
+        z = np.asarray(ground_speed, float)
+        if not (math.isfinite(z[0]) and math.isfinite(z[1])):
+            self._since += 1
+            return z
+        P, r = self.P, self.r + self.q_v
+        s00, s01, s11 = P[0, 0] + r, P[0, 1], P[1, 1] + r
+        n0, n1 = z[0] - self.x[0], z[1] - self.x[1]
+        nis = (s11 * n0 * n0 - 2 * s01 * n0 * n1 + s00 * n1 * n1) / (s00 * s11 - s01 * s01)
+        if nis > self.gate_nis:
+            if self._reject_run < self.relock:
+                self._reject_run += 1
+                self.rejected += 1
+                self._since += 1
+                return np.full(2, np.nan)
+            # relock: forget the velocity (its initial covariance, uncorrelated with the biases)
+            self.P[:2, :] = 0.0
+            self.P[:, :2] = 0.0
+            self.P[0, 0] = self.P[1, 1] = 1.0
+            self.relocks += 1
+        self._reject_run = 0
+        self._since = 0
+        return z
+
+    def _correct(self, z, r0: float, r1: float) -> None:
+        # H = [I 0], R = diag(r0, r1): S = P[:2, :2] + R, K = P[:, :2] S^-1 (2 x 2 inverse written out), Joseph form
+        P = self.P
+        s00, s01, s11 = P[0, 0] + r0, P[0, 1], P[1, 1] + r1
+        det = s00 * s11 - s01 * s01
+        S_inv = np.array([[s11, -s01], [-s01, s00]]) / det
+        K = P[:, :2] @ S_inv
+        self.x = self.x + K @ (z - self.x[:2])
+        I_KH = np.eye(4)
+        I_KH[:, :2] -= K
+        self.P = I_KH @ P @ I_KH.T + (r0 * (K @ K.T) if r0 == r1 else (K * np.array([r0, r1])) @ K.T)
+
+    def update(self, accel_body, yaw_rate, ground_speed, odometry=None) -> np.ndarray:
+        """One IMU sample: predict, then correct with the (gated) ground speed, or with the wheel
+        odometry ``odometry = (v_x, |R omega|)`` (the median wheel's body speed and rolling speed)
+        while the ground speed is stale; returns ``(v_x, v_y)``."""
         h = self.h
         a = np.asarray(accel_body, float)
         qv, qb = self.q_v, self.q_b
@@ -147,14 +226,9 @@ class BodyVelocityFilter:
         self.P[3, 3] += qb
         z = np.asarray(ground_speed, float)
         if np.isfinite(z[0]) and np.isfinite(z[1]):
-            # H = [I 0]: S = P[:2, :2] + r I, K = P[:, :2] S^-1 (2 x 2 inverse written out)
-            P = self.P
-            s00, s01, s11 = P[0, 0] + self.r, P[0, 1], P[1, 1] + self.r
-            det = s00 * s11 - s01 * s01
-            S_inv = np.array([[s11, -s01], [-s01, s00]]) / det
-            K = P[:, :2] @ S_inv
-            self.x = self.x + K @ (z - self.x[:2])
-            I_KH = np.eye(4)
-            I_KH[:, :2] -= K
-            self.P = I_KH @ P @ I_KH.T + self.r * (K @ K.T)
+            self._correct(z, self.r, self.r)
+        elif odometry is not None and self._since > self.stale:
+            sd = self.odometry_floor + self.odometry_slip * abs(odometry[1])
+            self._correct(np.array([odometry[0], 0.0]), sd * sd, sd * sd)
+            self.odometry_updates += 1
         return self.x[:2]

@@ -50,6 +50,17 @@ from rvas_gym.state import EstimatedState
 from rvas_gym.vehicle import DCMotorParams, N_WHEELS, VehicleParams, get_vehicle
 
 
+_ZERO3 = np.zeros(3)
+
+
+def ground_speed_stale(sensors: SensorConfig) -> int:
+    """IMU samples without an accepted ground speed after which the body-velocity filter turns to
+    wheel odometry: 2.5 of the ground-speed sensor's periods, or 0 when the vehicle carries none."""
+    if not sensors.has_ground_speed:
+        return 0
+    return int(math.ceil(2.5 * sensors.rate_hz / sensors.ground_speed_rate_hz))
+
+
 @dataclass(frozen=True)
 class EstimatorConfig:
     """Estimator settings.
@@ -70,6 +81,13 @@ class EstimatorConfig:
     :param rolling_resistance: nominal rolling-resistance coefficient added to eq. (16)'s torque
         balance (``T - f_rr R F_z - J_w omega_dot = R F_x``: the paper's eq. 1 has no such term; the
         simulator's tires do); 0 gives the paper's eq. (16) exactly.
+    :param ground_speed_gate: the innovation gate on the ground speed (a chi-square quantile, 2
+        degrees of freedom; ``inf`` turns gating off) and ``ground_speed_relock`` the rejections in a
+        row after which a sample is accepted (:class:`~rvas_gym.estimation.kinematics.BodyVelocityFilter`).
+    :param odometry: correct the body velocity by wheel odometry while the ground speed is absent or
+        stale (``False``: the accelerometer's integral alone, as before there was any).
+    :param odometry_slip: the slip bound of the wheel odometry that corrects the body velocity while
+        the ground speed is absent or stale (more than 2.5 of its periods without an accepted sample).
     """
 
     kalman_order: int = 4
@@ -82,6 +100,10 @@ class EstimatorConfig:
     rls_forgetting: float = 0.995
     arm_process_noise: float = 1.0e3
     rolling_resistance: float = 0.015
+    ground_speed_gate: float = 25.0
+    ground_speed_relock: int = 5
+    odometry: bool = True
+    odometry_slip: float = 0.2
 
     def __post_init__(self) -> None:
         if not (isinstance(self.kalman_order, int) and 2 <= self.kalman_order <= 12):
@@ -94,6 +116,12 @@ class EstimatorConfig:
             raise ValueError(f"vertical_method must be 'arm' or 'averaged', got {self.vertical_method!r}")
         if self.process_noise is not None and not (math.isfinite(self.process_noise) and self.process_noise > 0):
             raise ValueError(f"process_noise must be positive, got {self.process_noise!r}")
+        if not (self.ground_speed_gate > 0):  # NaN fails too
+            raise ValueError(f"ground_speed_gate must be positive (inf: no gate), got {self.ground_speed_gate!r}")
+        if not (isinstance(self.ground_speed_relock, int) and self.ground_speed_relock >= 0):
+            raise ValueError(f"ground_speed_relock must be an integer >= 0, got {self.ground_speed_relock!r}")
+        if not (math.isfinite(self.odometry_slip) and self.odometry_slip >= 0):
+            raise ValueError(f"odometry_slip must be a finite number >= 0, got {self.odometry_slip!r}")
         if not (0 < self.rls_forgetting <= 1):
             raise ValueError(f"rls_forgetting must lie in (0, 1], got {self.rls_forgetting!r}")
 
@@ -149,7 +177,9 @@ class Estimator:
         self.attitude = AttitudeFilter(self.h)
         self.body_velocity = BodyVelocityFilter(self.h, sc.accel_noise * sc.noise_scale,
                                                 sc.accel_bias_walk * sc.noise_scale,
-                                                max(sc.ground_speed_noise * sc.noise_scale, 1e-3))
+                                                max(sc.ground_speed_noise * sc.noise_scale, 1e-3),
+                                                gate=cfg.ground_speed_gate, relock=cfg.ground_speed_relock,
+                                                stale=ground_speed_stale(sc), odometry_slip=cfg.odometry_slip)
         c0 = cfg.cornering_stiffness0 if cfg.cornering_stiffness0 is not None else 0.5 * p.tire.cornering_stiffness_n_rad
         self.rls = forces.CorneringStiffnessRLS(c0, p.m_total, cfg.rls_forgetting)
         self.averaged_fz = forces.AveragedVerticalForce(p, cfg.vertical_window)
@@ -175,8 +205,10 @@ class Estimator:
         wheel_angle, wheel_rate, wheel_acc = self._wheel_state(reading)
         arm, arm_rate, arm_acc = self._arm_state(reading)
         gyro, gyro_f, accel = self._imu(reading)
-        rpy = self._attitude(reading, gyro, gyro_f, accel, at_rest)
-        accel_f, a_body, v = self._body_velocity(reading, gyro_f, accel, rpy)
+        gs = self.body_velocity.gate(reading.ground_speed)
+        odo = self._odometry(gs, wheel_rate, gyro_f, arm, arm_rate)
+        rpy = self._attitude(reading, gs, odo, gyro, gyro_f, accel, at_rest)
+        accel_f, a_body, v = self._body_velocity(gs, odo, gyro_f, accel, rpy)
         omega, omega_dot, v_tx, v_ty = self._wheel_kinematics(wheel_rate, wheel_acc, gyro_f, arm, arm_rate, arm_acc, v)
         f_x = self._longitudinal_force(omega, omega_dot)
         torque = self._motor_torque(reading, wheel_rate)
@@ -245,12 +277,28 @@ class Estimator:
             self.imu_skipped += 1
         return gyro, np.where(np.isfinite(gyro), gyro, 0.0), accel
 
-    def _motion_acceleration(self, reading: SensorReading, gyro_f) -> np.ndarray:
+    def _odometry(self, gs, wheel_rate, gyro_f, arm, arm_rate):
+        """The wheel odometry ``(v_x, |R omega|)`` while the ground speed is absent or stale (else
+        ``None``): the median over the wheels of each one's rolling speed ``R omega`` less the body
+        rotation's part of its centre velocity (eq. 3), and the median rolling speed (the scale of
+        the odometry's slip-bound deviation; :class:`BodyVelocityFilter`)."""
+        if not self.config.odometry or not self.body_velocity.stale_now:
+            return None
+        if math.isfinite(gs[0]) and math.isfinite(gs[1]):
+            return None
+        rolling = self.params.R * (wheel_rate + gyro_f[1] + arm_rate)
+        rot_x, _ = wheel_centre_velocity(self.params, _ZERO3, gyro_f, arm, arm_rate)
+        v = float(np.median(rolling - rot_x))
+        return (v, float(np.median(np.abs(rolling)))) if math.isfinite(v) else None
+
+    def _motion_acceleration(self, reading: SensorReading, gs, odo, gyro_f) -> np.ndarray:
         """The body's own acceleration in the body frame: low-passed differences of the ground-speed
-        samples plus the rotating-frame terms of the previous body velocity (not an equation of the
+        samples the gate accepted (``gs``; of the odometry's ``(v_x, 0)`` while the ground speed is
+        stale) plus the rotating-frame terms of the previous body velocity (not an equation of the
         paper, which takes roll and pitch as measured), so the attitude filter does not read
         acceleration as tilt."""
-        gs = np.asarray(reading.ground_speed, float)
+        if odo is not None:
+            gs = np.array([odo[0], 0.0])
         if np.all(np.isfinite(gs)):
             if self._gs_last is not None:
                 span = reading.time - self._gs_last[0]
@@ -262,21 +310,21 @@ class Estimator:
         v_prev = self.body_velocity.x[:2]
         return self._a_motion + np.array([-gyro_f[2] * v_prev[1], gyro_f[2] * v_prev[0], 0.0])
 
-    def _attitude(self, reading: SensorReading, gyro, gyro_f, accel, at_rest: bool) -> np.ndarray:
+    def _attitude(self, reading: SensorReading, gs, odo, gyro, gyro_f, accel, at_rest: bool) -> np.ndarray:
         """Roll, pitch and yaw by the complementary filter (the body angles whose rates enter eq. 3;
         the paper measures them), with the body's own acceleration taken out of the accelerometer's
         tilt (:meth:`_motion_acceleration`)."""
-        a_motion = self._motion_acceleration(reading, gyro_f)
+        a_motion = self._motion_acceleration(reading, gs, odo, gyro_f)
         return self.attitude.update(gyro, accel, a_motion, tau=0.1 if at_rest else None).copy()
 
-    def _body_velocity(self, reading: SensorReading, gyro_f, accel, rpy):
+    def _body_velocity(self, gs, odo, gyro_f, accel, rpy):
         """The body's acceleration (specific force plus gravity, a missing accelerometer read as
-        ``(0, 0, g)``) and its velocity ``(v_x, v_y, 0)`` from the IMU fused with the ground-speed
-        sensor: the ``v_x, v_y`` of eq. (3) and (22). Returns the filled specific force, the
-        acceleration and the velocity."""
+        ``(0, 0, g)``) and its velocity ``(v_x, v_y, 0)`` from the IMU fused with the gated
+        ground-speed sample ``gs``, or with the wheel odometry ``odo`` while that is stale: the ``v_x, v_y``
+        of eq. (3) and (22). Returns the filled specific force, the acceleration and the velocity."""
         accel_f = np.where(np.isfinite(accel), accel, np.array([0.0, 0.0, 9.81]))
         a_body = accel_f + gravity_in_body(rpy[0], rpy[1])
-        v_xy = self.body_velocity.update(a_body, gyro_f[2], reading.ground_speed)
+        v_xy = self.body_velocity.update(a_body, gyro_f[2], gs, odo)
         return accel_f, a_body, np.array([v_xy[0], v_xy[1], 0.0])
 
     def _wheel_kinematics(self, wheel_rate, wheel_acc, gyro_f, arm, arm_rate, arm_acc, v):
