@@ -275,7 +275,8 @@ def suite_faults(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seco
     """The body-velocity estimate under ground-speed faults, with the estimator's defenses on
     (innovation gate, wheel odometry) and off (``ground_speed_gate=inf``, ``odometry=False``):
     the sensor absent while driving (the ``v_x`` error at 5 s and at the end) and standing still
-    15 s; one 100 m/s and one 1e6 m/s sample at 5 s (the error at that sample and 1 s later); and
+    15 s; one 100 m/s and one 1e6 m/s sample at 5 s (how far it moves the estimate from the same
+    drive's without it, at most and 1 s later); and
     the samples the gate rejects on fault-free drives on each terrain (it should reject none)."""
     from rvas_gym.estimation import EstimatorConfig
 
@@ -293,11 +294,13 @@ def suite_faults(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seco
         res["absent_drive_vx_error_max_abs"] = float(np.max(np.abs(e)))
         ts, e, _ = _fault_run("flat", 15.0, kernel, cfg, absent=True, stand=True)
         res["absent_standing_vx_error_15s"] = float(e[-1])
+        _, clean, _ = _fault_run("flat", 7.0, kernel, cfg)
         for name, value in (("outlier_100", 100.0), ("outlier_1e6", 1e6)):
             ts, e, _ = _fault_run("flat", 7.0, kernel, cfg, outlier=value)
-            k = int(np.argmax(np.abs(e)))
-            res[f"{name}_vx_error_max"] = float(e[k])
-            res[f"{name}_vx_error_1s_later"] = at(ts, e, ts[k] + 1.0)
+            d = e - clean  # what the one sample did to the estimate
+            k = int(np.argmax(np.abs(d)))
+            res[f"{name}_vx_shift_max"] = float(d[k])
+            res[f"{name}_vx_shift_1s_later"] = at(ts, d, ts[k] + 1.0)
         out[label] = res
     for terrain in ("flat", "rough", "offroad"):
         _, e, est = _fault_run(terrain, seconds, kernel)
