@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import SMALL_FLAT
+from conftest import SMALL_FLAT, SMALL_ROUGH
 from rvas_gym import benchmark, demo
 from rvas_gym.sim.world import World
 
@@ -64,6 +64,21 @@ def test_render_gives_an_rgb_frame_of_the_vehicle():
     # the orange chassis is in the picture
     orange = (img[..., 0] > 180) & (img[..., 1] > 90) & (img[..., 1] < 170) & (img[..., 2] < 60)
     assert orange.sum() > 100
+
+
+def test_render_draws_the_ground_as_a_mesh_that_follows_the_patch():
+    """Renders draw the terrain as a coarse visual mesh over the collision patch (the patch's own
+    heightfield is hidden): the ground's colour fills the lower half of the frame, and after the
+    vehicle is placed elsewhere the mesh is rebuilt around the new patch centre."""
+    with World("rvas", SMALL_ROUGH) as w:
+        img = w.render(160, 120)
+        ground = (np.abs(img[..., 0].astype(int) - img[..., 2]) > 10) & (img[..., 0] < 200)  # brownish, not sky
+        assert ground[60:].mean() > 0.5
+        first = w._visual_key[1]
+        assert first == w._patch_centre
+        w.place(w.terrain.x0 + 0.8 * (w.terrain.heights.shape[1] - 1) * w.terrain.resolution, w.terrain.y0 + 4.0)
+        w.render(160, 120)
+        assert w._visual_key[1] == w._patch_centre != first
 
 
 def test_reproduce_paper_writes_its_report(tmp_path):

@@ -46,7 +46,12 @@ around the chassis whenever the chassis has moved a quarter side from the patch'
 every :meth:`World.place`. Refilling it costs a few milliseconds, where building a 210 m x 40 m
 heightfield cost 0.8-1.5 s and refilling one 0.3 s, and PyBullet never frees a heightfield it built
 (``removeBody`` keeps its memory, ``removeCollisionShape`` refuses one in use): memory stays flat
-however often the terrain changes. Renders show the patch, not the whole course.
+however often the terrain changes.
+
+Renders (:meth:`World.render`, DIRECT mode) draw a visual mesh of the same square instead of the
+patch's own heightfield: the terrain's triangulated surface at ``render_resolution`` (0.4 m for the
+RVAS, twice the collision grid's cell), rebuilt with the patch. The software renderer's cost is
+the ground's triangles (the 81 x 81 heightfield: 12,800) as much as its pixels.
 """
 
 from __future__ import annotations
@@ -215,6 +220,8 @@ class World:
         self._renderer_asked = renderer
         self.renderer = "tiny"
         self._egl_plugin = None
+        self._visual_body = None   # the render's terrain mesh, and the patch centre it was built at
+        self._visual_key = None
         self.params = get_vehicle(vehicle)
         self.n_substeps = _check_dt(physics_dt, control_dt)
         self.physics_dt = float(physics_dt)
@@ -670,10 +677,44 @@ class World:
         dist = distance if distance is not None else 3.2 * self.params.body_size[0]
         view = c.computeViewMatrixFromYawPitchRoll(pos, dist, yaw + yaw_deg, pitch_deg, 0.0, 2)
         proj = c.computeProjectionMatrixFOV(50.0, width / height, 0.01 * dist, 100.0 * dist)
+        if not self.gui:
+            self._update_visual_terrain()
         which = pb.ER_BULLET_HARDWARE_OPENGL if self.renderer == "egl" else pb.ER_TINY_RENDERER
         _, _, rgba, _, _ = c.getCameraImage(width, height, view, proj, renderer=which, shadow=1,
                                             lightDirection=[0.4, -0.3, 1.0], flags=pb.ER_NO_SEGMENTATION_MASK)
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
+
+    render_resolution = 0.4
+    """Cell of the rendered terrain mesh, m (times the vehicle's ``terrain_scale``)."""
+
+    def _update_visual_terrain(self) -> None:
+        """(Re)build the render's terrain mesh over the collision patch's square when the patch has
+        moved or the terrain changed, and hide the patch's own heightfield from the renderer."""
+        key = (id(self.terrain), self._patch_centre)
+        if self._patch_centre is None or key == self._visual_key:
+            return
+        c = self._client
+        if self._visual_body is None:
+            c.changeVisualShape(self._terrain_body, -1, rgbaColor=[0, 0, 0, 0])  # alpha 0: not drawn
+        else:
+            c.removeBody(self._visual_body)
+        cx, cy = self._patch_centre
+        res = self.render_resolution * self.params.terrain_scale
+        half = int(math.ceil(0.5 * self.collision_patch / res))
+        k = np.arange(-half, half + 1) * res
+        x, y = np.meshgrid(cx + k, cy + k)
+        z = _triangulated_heights(self.terrain, x, y)
+        gy, gx = np.gradient(z, res)
+        normals = np.stack([-gx, -gy, np.ones_like(z)], -1)
+        normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+        n = len(k)
+        a = (np.arange(n - 1)[:, None] * n + np.arange(n - 1)[None, :]).ravel()  # each cell's (i, j) node
+        tris = np.stack([a, a + 1, a + n + 1, a, a + n + 1, a + n], 1).ravel()
+        shape = c.createVisualShape(pb.GEOM_MESH, vertices=np.stack([x, y, z], -1).reshape(-1, 3).tolist(),
+                                    indices=tris.tolist(), normals=normals.reshape(-1, 3).tolist(),
+                                    rgbaColor=[0.55, 0.5, 0.42, 1])
+        self._visual_body = c.createMultiBody(0, -1, shape)
+        self._visual_key = key
 
     def _load_egl(self) -> None:
         """PyBullet's EGL renderer plugin (OpenGL without a display: a GPU's, or Mesa's llvmpipe on
@@ -700,7 +741,7 @@ class World:
         self.renderer = "egl"
 
     def _motor_current(self, command, torque, wheel_rate) -> np.ndarray:
-        """The current a sensor reads: the DC motor's on-time current, or the ideal motor's
+        """The current a sensor reads: the DC motor's mean armature current, or the ideal motor's
         mechanical power (of the torque it applied) over its bus voltage."""
         if isinstance(self.motor, IdealMotor):
             return torque * wheel_rate / IdealMotor.bus_voltage_v
