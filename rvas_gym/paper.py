@@ -230,13 +230,13 @@ def section51(out: Path) -> tuple[str, dict]:
         for k in range(int(9.0 / 0.01)):
             t = k * 0.01
             tr = w.truth()
-            # forward at 30% PWM; then brake with a 5% reverse duty (its torque stays below the tires'
-            # grip, so the wheels keep rolling) until the vehicle stands, and hold for the rest of
-            # the 2 s; then reverse at 30% PWM
+            # forward at 30% PWM; then ramp the duty down to 0 over 0.5 s (the motor's mean current
+            # follows the mean voltage, so the wheels slow with the duty's free speed and keep
+            # rolling: no lock-up) and leave the bridge open until 5 s; then reverse at 30% PWM
             if t < 3.0:
                 u = 0.3
             elif t < 5.0:
-                u = -0.05 * float(np.sign(tr.velocity[0])) if abs(tr.velocity[0]) > 0.02 else 0.0
+                u = max(0.3 * (1.0 - (t - 3.0) / 0.5), 0.0)
             else:
                 u = -0.3
             tr = w.step(np.full(6, u))
@@ -282,7 +282,7 @@ def section51(out: Path) -> tuple[str, dict]:
     lines = [
         "## Section 5.1: encoder-based angle, speed and acceleration (Fig. 13)",
         "",
-        "The prototype on flat pavement drives forward at 30% PWM for 3 s, brakes (5% reverse PWM) and "
+        "The prototype on flat pavement drives forward at 30% PWM for 3 s, ramps the duty to 0 over 0.5 s and "
         "stands until 5 s, and reverses at 30% PWM. Wheel 1's Hall encoder (1,496 counts/rev, 100 Hz) feeds the Kalman "
         "filter (A_est of size 4, angle measurement) and the moving average (40 samples for speed, 50 for "
         "acceleration). Lags are the shifts that best align each estimate with the truth (least squares).",

@@ -20,23 +20,30 @@ def test_kt_curve_of_section_5_3():
     assert m.torque_constant(8.0) == pytest.approx(0.211)
 
 
-def test_dc_torque_is_eq_25():
-    """T = k_t(i) i pwm/255 with i the on-time armature current the sensor reads."""
+def test_dc_motor_mean_current_follows_the_mean_voltage():
+    """Continuous conduction: i = (u V - k_e omega) / R_a (the current the sensor reads) and
+    T = k_t(i) i (eq. 24), so the free speed is u V / k_e: at 30% PWM the motor runs free at 30%
+    of its full-duty speed, and faster than that it brakes."""
     m = DCMotor(PROTOTYPE.motor)
     p = PROTOTYPE.motor
     for pwm in (40, 128, 255):
+        u = pwm / 255
         for omega in (1.0, 10.0, 30.0):
-            u = pwm / 255
-            i = (p.supply_v - p.back_emf_v_s_rad * omega) / p.resistance_ohm
+            i = (u * p.supply_v - p.back_emf_v_s_rad * omega) / p.resistance_ohm
             assert m.current(u, omega) == pytest.approx(i)
-            assert m.torque(u, omega) == pytest.approx(float(m.torque_constant(i)) * i * u)
+            assert m.torque(u, omega) == pytest.approx(float(m.torque_constant(i)) * i)
             t, b = m.torque_damping_scalar(u, omega)
             assert t == pytest.approx(float(m.torque(u, omega)), rel=1e-12)
             # the damping is -dT/domega
             t2, _ = m.torque_damping_scalar(u, omega + 1e-6)
             assert b == pytest.approx(-(t2 - t) / 1e-6, rel=1e-4)
-    # stall at full duty: 5.6 A, k_t 0.211
+        w_free = u * p.supply_v / p.back_emf_v_s_rad
+        assert abs(m.torque(u, w_free)) < 1e-12
+        assert m.torque(u, 0.9 * w_free) > 0 > m.torque(u, 1.1 * w_free)
+    assert PROTOTYPE.top_speed == pytest.approx(p.supply_v / p.back_emf_v_s_rad)
+    # stall at full duty: 5.6 A, k_t 0.211; at 30% duty a third of that current
     assert m.torque(1.0, 0.0) == pytest.approx(0.211 * 5.6, rel=1e-9)
+    assert m.current(0.3, 0.0) == pytest.approx(0.3 * 5.6)
     # reverse direction is the mirror image; zero duty is an open bridge
     assert m.torque(-0.5, -10.0) == pytest.approx(-m.torque(0.5, 10.0))
     assert m.torque(0.0, 5.0) == 0.0 and m.current(0.0, 5.0) == 0.0
@@ -84,7 +91,7 @@ def test_vectorised_ideal_torque_matches_the_scalar_one():
                                    dataclasses.replace(PROTOTYPE.motor, back_emf_v_s_rad=0.375)],
                          ids=["prototype", "exact-zero-current"])
 def test_scalar_dc_torque_is_the_vectorised_law(motor):
-    """The physics substep's inline k_t(i) (``torque_damping_scalar``) gives eq. (25)'s torque with
+    """The physics substep's inline k_t(i) (``torque_damping_scalar``) gives the torque of eq. (24) with
     :func:`torque_constant`, over currents below ``i_rated``, on the ramp, beyond ``i_stall``,
     both signs (driving and braking, both bridge directions) and exactly zero.
 
@@ -97,9 +104,9 @@ def test_scalar_dc_torque_is_the_vectorised_law(motor):
     targets = np.concatenate([np.linspace(-9.0, 9.0, 361), [-motor.i_stall_a, -motor.i_rated_a, -1e-3, 0.0,
                                                              1e-3, motor.i_rated_a, motor.i_stall_a]])
     for u in (1.0, 0.6, 0.05, -0.05, -0.6, -1.0):
-        omega = (np.sign(u) * motor.supply_v - targets * motor.resistance_ohm) / motor.back_emf_v_s_rad
+        omega = (u * motor.supply_v - targets * motor.resistance_ohm) / motor.back_emf_v_s_rad
         i = m.current(u, omega)
-        law = torque_constant(motor, i) * i * abs(u)
+        law = torque_constant(motor, i) * i
         scalar = np.array([m.torque_damping_scalar(u, float(w))[0] for w in omega])
         a = np.abs(i)
         assert (a < motor.i_rated_a).any() and ((a > motor.i_rated_a) & (a < motor.i_stall_a)).any()
@@ -107,7 +114,8 @@ def test_scalar_dc_torque_is_the_vectorised_law(motor):
         if motor.back_emf_v_s_rad == 0.375:
             assert (i == 0.0).any()
         np.testing.assert_array_equal(m.torque(u, omega), law)
-        np.testing.assert_array_equal(forces.dc_motor_torque(i, u, motor), law)
+        np.testing.assert_array_equal(forces.dc_motor_torque(i, u, motor, "eq24"), law)
+        np.testing.assert_array_equal(forces.dc_motor_torque(i, u, motor), law * abs(u))  # eq. (25)
         below = a <= motor.i_rated_a
         np.testing.assert_array_equal(scalar[below], law[below])
         np.testing.assert_allclose(scalar, law, rtol=8 * np.finfo(float).eps, atol=0.0)

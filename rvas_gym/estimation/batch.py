@@ -595,7 +595,7 @@ class BatchEstimator:
         cmd = np.where(np.isfinite(r.command), r.command, 0.0)
         if self._dc:
             cur = np.where(np.isfinite(r.motor_current), r.motor_current, 0.0)
-            torque = forces.dc_motor_torque(cur, cmd, self.params.motor)
+            torque = forces.dc_motor_torque(cur, cmd, self.params.motor, self.config.dc_torque)
         else:
             torque = np.asarray(self.motor.torque(cmd, wheel_rate), float)
         self._torque_prev = torque

@@ -32,10 +32,18 @@ def rolling_resistance_nominal(fz, omega, params: VehicleParams, coefficient: fl
     return rolling_resistance_moment(fz, omega, params.R, coefficient, params.tire.omega_eps_rad_s)
 
 
-def dc_motor_torque(current, pwm_fraction, motor: DCMotorParams):
-    """Eq. (24)-(25): ``T = k_t(|i|) i pwm/255`` from the measured current and the PWM duty, with
-    the section 5.3 curve ``k_t(i)`` of :func:`rvas_gym.models.motor.torque_constant`."""
+DC_TORQUE_LAWS = ("eq25", "eq24")
+
+
+def dc_motor_torque(current, pwm_fraction, motor: DCMotorParams, law: str = "eq25"):
+    """The DC motor's torque from the measured current, with the section 5.3 curve ``k_t(i)`` of
+    :func:`rvas_gym.models.motor.torque_constant`: eq. (25), ``T = k_t(|i|) i pwm/255`` (``law="eq25"``,
+    the paper's), or eq. (24), ``T = k_t(|i|) i`` (``"eq24"``: right for a current sensor in series
+    with the armature, whose mean current already follows the duty, as the simulator's
+    :class:`~rvas_gym.models.motor.DCMotor`)."""
     i = np.asarray(current, float)
+    if law == "eq24":
+        return torque_constant(motor, i) * i
     return torque_constant(motor, i) * i * np.abs(np.asarray(pwm_fraction, float))
 
 

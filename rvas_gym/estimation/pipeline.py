@@ -84,6 +84,8 @@ class EstimatorConfig:
     :param ground_speed_gate: the innovation gate on the ground speed (a chi-square quantile, 2
         degrees of freedom; ``inf`` turns gating off) and ``ground_speed_relock`` the rejections in a
         row after which a sample is accepted (:class:`~rvas_gym.estimation.kinematics.BodyVelocityFilter`).
+    :param dc_torque: a DC motor's torque from its measured current: ``"eq25"`` (the paper's
+        ``k_t(i) i pwm/255``) or ``"eq24"`` (``k_t(i) i``; :func:`~rvas_gym.estimation.forces.dc_motor_torque`).
     :param odometry: correct the body velocity by wheel odometry while the ground speed is absent or
         stale (``False``: the accelerometer's integral alone, as before there was any).
     :param odometry_slip: the slip bound of the wheel odometry that corrects the body velocity while
@@ -103,6 +105,7 @@ class EstimatorConfig:
     ground_speed_gate: float = 25.0
     ground_speed_relock: int = 5
     odometry: bool = True
+    dc_torque: str = "eq25"
     odometry_slip: float = 0.2
 
     def __post_init__(self) -> None:
@@ -112,6 +115,8 @@ class EstimatorConfig:
             raise ValueError(f"measurement must be 'angle' or 'speed', got {self.measurement!r}")
         if self.measurement == "angle" and self.kalman_order < 3:
             raise ValueError("kalman_order must be >= 3 with angle measurements (angle, rate, acceleration)")
+        if self.dc_torque not in forces.DC_TORQUE_LAWS:
+            raise ValueError(f"dc_torque must be one of {forces.DC_TORQUE_LAWS}, got {self.dc_torque!r}")
         if self.vertical_method not in ("arm", "averaged"):
             raise ValueError(f"vertical_method must be 'arm' or 'averaged', got {self.vertical_method!r}")
         if self.process_noise is not None and not (math.isfinite(self.process_noise) and self.process_noise > 0):
@@ -350,7 +355,7 @@ class Estimator:
         cmd = np.where(np.isfinite(reading.command), reading.command, 0.0)
         if isinstance(p.motor, DCMotorParams):
             cur = np.where(np.isfinite(reading.motor_current), reading.motor_current, 0.0)
-            torque = forces.dc_motor_torque(cur, cmd, p.motor)
+            torque = forces.dc_motor_torque(cur, cmd, p.motor, self.config.dc_torque)
         else:
             torque = np.asarray(self.motor.torque(cmd, wheel_rate), float)
         self._torque_prev = torque

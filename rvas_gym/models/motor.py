@@ -4,7 +4,9 @@
   a peak torque, a power limit ``P / |omega|`` and a top speed.
 * :class:`DCMotor` (the :data:`~rvas_gym.vehicle.PROTOTYPE` preset, the CHR-GM25-370 gear motor):
   armature resistance, back-EMF, PWM duty and the current-dependent torque constant of the paper's
-  section 5.3 (:func:`torque_constant`), torque ``T = k_t(i) i pwm/255`` (eq. 24-25).
+  section 5.3 (:func:`torque_constant`); the armature's mean current follows the mean voltage
+  ``u V`` (continuous conduction), so the free speed scales with the duty, and ``T = k_t(i) i``
+  (eq. 24).
 
 Both take a *normalised* command ``u`` in ``[-1, 1]`` per wheel (for the DC motor ``u = pwm/255``
 with the sign choosing the H-bridge direction) and return the torque at the wheel and the current
@@ -97,16 +99,22 @@ class IdealMotor:
 class DCMotor:
     """Brushed DC gear motor under PWM, with the torque constant ``k_t(i)`` of section 5.3.
 
-    During the PWM on-time the armature sees the supply voltage (direction from the sign of the
-    command) and carries ``i = (sign(u) V - k_e omega) / R_a`` (inductance neglected: its time
-    constant is far below the physics step). During the off-time the bridge is open and no current
-    flows. The mean torque over a PWM period is eq. (25)::
+    The H-bridge switches the supply at the PWM frequency and the armature current freewheels
+    through the bridge in the off-time; with the armature's inductance filtering the switching
+    (continuous conduction), the current follows the *mean* voltage ``u V`` (``u = pwm/255``, its
+    sign the bridge's direction)::
 
-        T = k_t(|i|) i |u|,    |u| = pwm / 255
+        i = (u V - k_e omega) / R_a,    T = k_t(|i|) i   (eq. 24)
 
     with ``k_t(i) = kt_rated`` for ``|i| <= i_rated``, falling linearly to ``kt_stall`` at ``i_stall``
-    and held there beyond. The current sensor reads the on-time current ``i``, the quantity eq. (24)
-    and (25) use. With ``u = 0`` the bridge is open: no current, no torque.
+    and held there beyond. So the no-load speed is ``u V / k_e``: at 30% PWM the motor runs free at
+    30% of its full-duty speed, and a wheel turning faster than that is braked (the current
+    reverses). The current sensor, in series with the armature, reads ``i``. With ``u = 0`` the
+    bridge is open: no current, no torque.
+
+    The paper's eq. (25), ``T = k_t(i) i pwm/255``, is the estimator's torque law on the measured
+    current (:func:`rvas_gym.estimation.forces.dc_motor_torque`; the paper's remedy for "the average
+    voltage changes and the average current changes"); the simulator does not use it.
     """
 
     def __init__(self, params: DCMotorParams):
@@ -119,31 +127,30 @@ class DCMotor:
         return torque_constant(self.params, current)
 
     def current(self, command, omega):
-        """On-time armature current, A (what the current sensor reads)."""
+        """Mean armature current, A (what the current sensor reads)."""
         p = self.params
         u = np.clip(np.asarray(command, float), -1.0, 1.0)
-        i = (np.sign(u) * p.supply_v - p.back_emf_v_s_rad * np.asarray(omega, float)) / p.resistance_ohm
+        i = (u * p.supply_v - p.back_emf_v_s_rad * np.asarray(omega, float)) / p.resistance_ohm
         return np.where(u == 0.0, 0.0, i)
 
     def torque(self, command, omega):
-        """Mean torque at the wheel, N m (eq. 25)."""
-        u = np.clip(np.asarray(command, float), -1.0, 1.0)
-        i = self.current(u, omega)
-        return self.torque_constant(i) * i * np.abs(u)
+        """Mean torque at the wheel, N m (eq. 24 on the mean current)."""
+        i = self.current(command, omega)
+        return self.torque_constant(i) * i
 
     def torque_damping_scalar(self, u: float, omega: float) -> tuple[float, float]:
         """Torque and its damping ``b = -dT/domega >= 0`` (N m s/rad) for the physics substep.
 
-        The torque is eq. (25) with :func:`torque_constant`'s ``k_t(i)`` (eq. 24), written inline
-        for scalars because this runs in the physics hot loop (tests check it against the
-        vectorised law). ``b = |u| (k_t + k_t'(|i|) |i|) k_e / R_a``: the back-EMF brakes the wheel, and with the
+        The torque is :meth:`torque` with :func:`torque_constant`'s ``k_t(i)`` written inline for
+        scalars because this runs in the physics hot loop (tests check it against the vectorised
+        law). ``b = (k_t + k_t'(|i|) |i|) k_e / R_a``: the back-EMF brakes the wheel, and with the
         prototype's ``J_w`` (1.6e-5 kg m^2) that damping has a time constant of 0.3 ms, far below
         the physics step; the simulator integrates it implicitly.
         """
         if u == 0.0:
             return 0.0, 0.0
         p = self.params
-        i = (math.copysign(p.supply_v, u) - p.back_emf_v_s_rad * omega) / p.resistance_ohm
+        i = (u * p.supply_v - p.back_emf_v_s_rad * omega) / p.resistance_ohm
         a = abs(i)
         if a <= p.i_rated_a:
             kt, slope = p.kt_rated_nm_a, 0.0
@@ -152,9 +159,8 @@ class DCMotor:
         else:
             slope = -(p.kt_rated_nm_a - p.kt_stall_nm_a) / (p.i_stall_a - p.i_rated_a)
             kt = p.kt_rated_nm_a + slope * (a - p.i_rated_a)
-        du = abs(u)
-        b = du * (kt + slope * a) * p.back_emf_v_s_rad / p.resistance_ohm
-        return kt * i * du, (b if b > 0.0 else 0.0)
+        b = (kt + slope * a) * p.back_emf_v_s_rad / p.resistance_ohm
+        return kt * i, (b if b > 0.0 else 0.0)
 
 
 def make_motor(params: IdealMotorParams | DCMotorParams) -> IdealMotor | DCMotor:

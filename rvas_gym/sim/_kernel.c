@@ -71,7 +71,7 @@ static void dc_motor(const double *m, double u, double omega, double *torque, do
         *damping = 0.0;
         return;
     }
-    double i = (copysign(v, u) - ke * omega) / ra;
+    double i = (u * v - ke * omega) / ra;
     double a = i < 0 ? -i : i;
     double kt, slope;
     if (a <= ir) {
@@ -84,9 +84,8 @@ static void dc_motor(const double *m, double u, double omega, double *torque, do
         slope = -(ktr - kts) / (is - ir);
         kt = ktr + slope * (a - ir);
     }
-    double du = u < 0 ? -u : u;
-    double b = du * (kt + slope * a) * ke / ra;
-    *torque = kt * i * du;
+    double b = (kt + slope * a) * ke / ra;
+    *torque = kt * i;
     *damping = b > 0.0 ? b : 0.0;
 }
 
