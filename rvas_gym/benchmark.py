@@ -14,6 +14,10 @@ Suites:
     the sensor absent (driving 20 s, standing 15 s), one 100 m/s and one 1e6 m/s sample, and the
     samples the innovation gate rejects on fault-free drives.
 
+``cornering``
+    Part 6 in turns (flat, rough, offroad) with both cornering-stiffness methods: the stiffness's
+    error against the tire's, ``F_y``'s RMSE against its RMS, the slip-angle sum's noise.
+
 ``env``
     Steps per second of ``RVAS-v0`` at default settings (estimator in the loop) and the real-time
     factor, with the physics floor of the same steps from the same run.
@@ -306,6 +310,54 @@ def suite_faults(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seco
         _, e, est = _fault_run(terrain, seconds, kernel)
         out[f"nominal_{terrain}_rejected"] = int(est.body_velocity.rejected)
         out[f"nominal_{terrain}_vx_rmse"] = float(np.sqrt(np.mean(e[100:] ** 2)))
+    return out
+
+
+def suite_cornering(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seconds: float = 20.0) -> dict:
+    """Part 6 in turns: 20 s drives weaving with a left-right torque difference of +-30% (yaw rates
+    to about 0.15 rad/s) on flat, rough and offroad ground, for both ``cornering_method`` values:
+    the cornering stiffness's mean relative error against the tire's after 5 s, ``F_y``'s RMSE as a
+    share of its RMS, and the slip-angle sum's error std as a share of its own std."""
+    from rvas_gym.estimation import Estimator, EstimatorConfig
+    from rvas_gym.sensors import SensorSuite, default_config
+    from rvas_gym.vehicle import RVAS
+
+    c_tire = RVAS.tire.cornering_stiffness_n_rad
+    out: dict = {"kernel": kernel, "tire_cornering_stiffness": c_tire}
+    for terrain in ("flat", "rough", "offroad"):
+        ests = {m: Estimator("rvas", default_config(), EstimatorConfig(cornering_method=m))
+                for m in ("lateral", "yaw")}
+        suite = SensorSuite("rvas", default_config(), seed=0)
+        est_rows = {m: [] for m in ests}
+        truth = []
+        with World("rvas", terrain, seed=0, kernel=kernel) as w:
+            out["kernel"] = w.kernel
+            for k in range(int(round(seconds / w.control_dt))):
+                t = k * w.control_dt
+                u = np.clip(0.25 + 0.1 * np.sin(0.6 * t) + np.array([-1, 1] * 3) * 0.3 * np.sin(0.4 * t), -1, 1)
+                for tr in w.step_sampled(u, 2):
+                    r = suite.sample(tr, u)
+                    for m, e in ests.items():
+                        o = e.update(r)
+                        est_rows[m].append((o.cornering_stiffness, o.lateral_force, o.slip_angle.sum()))
+                    truth.append((tr.time, tr.lateral_force, tr.slip_angle.sum()))
+                if not w.on_terrain():
+                    break
+        late = np.array([t for t, _, _ in truth]) > 5.0
+        fy = np.array([f for _, f, _ in truth])[late]
+        sa = np.array([a for _, _, a in truth])[late]
+        res = {}
+        for m, rows in est_rows.items():
+            c = np.array([c for c, _, _ in rows])[late]
+            efy = np.array([f for _, f, _ in rows])[late]
+            esa = np.array([a for _, _, a in rows])[late]
+            res[m] = {"c_alpha_mean_abs_error": float(np.mean(np.abs(c / c_tire - 1))),
+                      "c_alpha_end": float(c[-1]),
+                      "lateral_force_rmse_over_rms": float(np.sqrt(np.mean((efy - fy) ** 2) / np.mean(fy**2))),
+                      "slip_angle_sum_noise_over_signal": float(np.std(esa - sa) / np.std(sa))}
+        res["lateral_force_rms_n"] = float(np.sqrt(np.mean(fy**2)))
+        res["slip_angle_sum_std"] = float(np.std(sa))
+        out[terrain] = res
     return out
 
 
@@ -623,7 +675,7 @@ def suite_train(repeats: int = 1, substeps: int = 0, kernel: str = "auto", times
             "rollout_share": split.rollout_s / wall, "env_steps_per_s_rollouts_only": timesteps / split.rollout_s}
 
 
-SUITES = {"physics": suite_physics, "estimator": suite_estimator, "faults": suite_faults, "env": suite_env, "soak": suite_soak,
+SUITES = {"physics": suite_physics, "estimator": suite_estimator, "faults": suite_faults, "cornering": suite_cornering, "env": suite_env, "soak": suite_soak,
           "vector": suite_vector, "resets": suite_resets, "reliability": suite_reliability, "rates": suite_rates,
           "train": suite_train}
 
@@ -640,7 +692,7 @@ def _print(res: dict, indent: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(
         "rvas-gym benchmark suites: physics (substep rate against the bare PyBullet floor), estimator "
-        "(accuracy against ground truth), faults (the body velocity under ground-speed faults), env (RVAS-v0 steps per second), vector (the vector env against its "
+        "(accuracy against ground truth), faults (the body velocity under ground-speed faults), cornering (part 6 in turns), env (RVAS-v0 steps per second), vector (the vector env against its "
         "floor at N = 1, 4, 16), resets (reset share of an episode, memory over 1,000 resets) and soak (long "
         "runs), reliability (1,000 random episodes), rates (physics rate against accuracy), train (SB3 PPO "
         "steps per second on the vector env); the last five are not in the default run. Timings are medians on a shared machine: compare ratios within one run."))

@@ -181,6 +181,7 @@ def test_rvas_batch_equals_independent_estimators(rvas_readings):
     {"kalman_order": 3},
     {"kalman_order": 10},
     {"rolling_resistance": 0.0, "rls_forgetting": 0.98},
+    {"cornering_method": "yaw"},
 ], ids=lambda c: ",".join(f"{k}={v}" for k, v in c.items()))
 def test_config_variants_batch_equals_independent_estimators(rvas_readings, changes):
     """Each EstimatorConfig variant (speed measurements, the eq. 17-18 averaged vertical force with its

@@ -252,3 +252,34 @@ def test_without_ground_speed_a_standing_vehicle_stays_at_zero():
     assert np.max(np.abs(v[100:])) < 0.05
     drift, _ = _vx(readings, sensors, UNDEFENDED)
     assert abs(drift[-1]) > 0.1
+
+
+# ------------------------------------------------------------------ cornering stiffness in turns
+def test_yaw_moment_method_learns_the_tires_cornering_stiffness_in_turns():
+    """Weaving on flat ground (left-right torque difference +-30%), ``cornering_method="yaw"`` (the
+    yaw-moment balance of skid steering) holds the cornering stiffness within 20% of the tire's
+    13,963 N/rad from 5 s on, where the paper's lateral balance (``"lateral"``), whose regressor
+    carries the lateral velocity's noise, sits below half of it; and its F_y errs less."""
+    ests = {m: Estimator("rvas", default_config(), EstimatorConfig(cornering_method=m)) for m in ("yaw", "lateral")}
+    suite = SensorSuite("rvas", default_config(), seed=0)
+    c, fy = {m: [] for m in ests}, {m: [] for m in ests}
+    fy_true = []
+    with World("rvas", SMALL_FLAT, seed=0, control_dt=0.02) as w:
+        w.place(5.0, 0.0)
+        for k in range(500):
+            t = k * 0.02
+            u = np.clip(0.25 + 0.1 * math.sin(0.6 * t) + np.array([-1, 1] * 3) * 0.3 * math.sin(0.4 * t), -1, 1)
+            for tr in w.step_sampled(u, 2):
+                r = suite.sample(tr, u)
+                for m, est in ests.items():
+                    e = est.update(r)
+                    if tr.time > 5.0:
+                        c[m].append(e.cornering_stiffness)
+                        fy[m].append(e.lateral_force)
+                if tr.time > 5.0:
+                    fy_true.append(tr.lateral_force)
+    c_tire = RVAS.tire.cornering_stiffness_n_rad
+    assert np.all(np.abs(np.array(c["yaw"]) / c_tire - 1) < 0.2)
+    assert np.median(c["lateral"]) < 0.5 * c_tire
+    rmse = {m: np.sqrt(np.mean((np.array(fy[m]) - fy_true) ** 2)) for m in ests}
+    assert rmse["yaw"] < rmse["lateral"]

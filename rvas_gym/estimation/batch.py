@@ -153,6 +153,7 @@ class BatchEstimator:
         self._rls_lo, self._rls_hi = rls.c_bounds
         self._rls_m, self._rls_lam, self._rls_min = rls.m, rls.lam, rls.min_excitation
         self._rls_aylim = rls.A_Y_LIMIT
+        self._rls_alim, self._rls_vmin, self._rls_min_yaw = rls.ALPHA_LIMIT, rls.V_MIN, rls.min_excitation_yaw
         # averaged vertical force (AveragedVerticalForce): eq. (18)'s static term, computed as there
         self._window = t.averaged_fz.window
         self._fz_static = t.averaged_fz.static
@@ -186,6 +187,8 @@ class BatchEstimator:
         self._rls_P = np.full(n, self._rls_P0)
         self.low_slip = np.ones(n, bool)
         self.rls_updates = np.zeros(n, int)
+        self._yaw_rate_prev = np.full(n, np.nan)
+        self._yaw_acc = np.zeros(n)
         self._buf = np.zeros((n, self._window, N_WHEELS))    # right-aligned: newest at the end, zeros before the oldest
         self._buf_count = np.zeros(n, int)
         self._torque_prev = np.zeros((n, N_WHEELS))
@@ -231,6 +234,8 @@ class BatchEstimator:
         self._rls_P[sel] = self._rls_P0
         self.low_slip[sel] = True
         self.rls_updates[sel] = 0
+        self._yaw_rate_prev[sel] = np.nan
+        self._yaw_acc[sel] = 0.0
         self._buf[sel] = 0.0
         self._buf_count[sel] = 0
         # fresh arrays: the previous estimate's motor_torque and vertical_force are these
@@ -240,7 +245,8 @@ class BatchEstimator:
 
     _ROW_STATE = ("_started", "_last_counts", "_rpy", "_bv_x", "_bv_P", "_bv_F", "body_velocity_skipped",
                   "ground_speed_rejected", "odometry_updates", "ground_speed_relocks", "_bv_reject_run", "_bv_since",
-                  "_gs_t", "_gs_v", "_a_motion", "_rls_c", "_rls_P", "low_slip", "rls_updates", "_buf", "_buf_count",
+                  "_gs_t", "_gs_v", "_a_motion", "_rls_c", "_rls_P", "low_slip", "rls_updates", "_yaw_rate_prev",
+                  "_yaw_acc", "_buf", "_buf_count",
                   "_torque_prev", "_fz_prev", "imu_skipped")
     """The per-vehicle state arrays (leading axis N) besides the two filters' channels."""
 
@@ -312,7 +318,7 @@ class BatchEstimator:
         torque = self._motor_torque(readings, wheel_rate)
         lam, alpha = self._slip(omega, v_tx, v_ty)
         f_z = self._vertical_force(arm, arm_rate, arm_acc, f_x, accel_f, torque)
-        c_alpha, f_y = self._lateral_force(a_body, alpha)
+        c_alpha, f_y, alpha = self._lateral_force(a_body, alpha, accel_f, f_x, gyro_f, arm, v, v_tx, v_ty)
         n = self.n
         return BatchEstimate(
             time=readings.time.copy(),
@@ -630,25 +636,47 @@ class BatchEstimator:
         self._fz_prev = f_z
         return f_z
 
-    def _lateral_force(self, a_body, alpha):
+    def _lateral_force(self, a_body, alpha, accel_f, f_x, gyro_f, arm, v, v_tx, v_ty):
         """Part 6, eq. (20)-(23): one RLS step of the cornering stiffness per vehicle
-        (:class:`~rvas_gym.estimation.forces.CorneringStiffnessRLS`) on ``m a_y = C_alpha sum alpha``,
-        applied where the sample is finite, in the low-slip regime (which also sets
-        :attr:`low_slip`) and excites the regression; then ``F_y = C_alpha alpha`` (eq. 20).
-        Returns ``C_alpha`` ``(N,)`` and ``F_y`` ``(N, 6)``."""
+        (:class:`~rvas_gym.estimation.forces.CorneringStiffnessRLS`), applied where the sample is
+        finite, in the low-slip regime (which also sets :attr:`low_slip`) and excites the regression;
+        then ``F_y = C_alpha alpha`` (eq. 20). ``cornering_method="lateral"``: on ``m a_y = C_alpha sum
+        alpha``; ``"yaw"``: on the yaw-moment balance, with the balancing lateral velocity's slip
+        angles (:meth:`Estimator._lateral_force`). Returns ``C_alpha`` ``(N,)``, ``F_y`` and the slip
+        angles ``(N, 6)``."""
         a_y = a_body[:, 1]
-        phi = np.sum(alpha, axis=1)
-        fin = np.isfinite(a_y) & np.isfinite(phi)
-        low = np.abs(a_y) < self._rls_aylim
+        if self.config.cornering_method == "lateral":
+            phi = np.sum(alpha, axis=1)
+            fin = np.isfinite(a_y) & np.isfinite(phi)
+            low = np.abs(a_y) < self._rls_aylim
+            excited = np.abs(phi) >= self._rls_min
+            y = self._rls_m * a_y
+        else:
+            p, r = self.params, gyro_f[:, 2]
+            prev = self._yaw_rate_prev
+            have = np.isfinite(prev)
+            self._yaw_acc = np.where(have, self._yaw_acc + 0.1 * ((r - np.where(have, prev, 0.0)) / self.h
+                                                                 - self._yaw_acc), self._yaw_acc)
+            self._yaw_rate_prev = r.copy()
+            x = self._piv[:, 0] + p.l_arm * np.cos(arm)
+            v_y = forces.balance_lateral_velocity(self._rls_c, p.m_total, accel_f[:, 1], v[:, 0], r,
+                                                  np.sum(x, axis=1))
+            alpha = slip_angle(v_tx, v_ty - v[:, 1:2] + v_y[:, None], p.tire.v_eps_m_s)
+            y = forces.yaw_moment_of_lateral_forces(p, f_x, self._yaw_acc, self._piv[:, 1])
+            phi = np.sum(x * alpha, axis=1)
+            fin = np.isfinite(a_y) & np.isfinite(phi) & np.isfinite(y)
+            low = np.abs(a_y) < self._rls_aylim
+            with np.errstate(invalid="ignore"):
+                excited = ((np.abs(phi) >= self._rls_min_yaw) & (np.abs(v[:, 0]) > self._rls_vmin)
+                           & (np.max(np.abs(alpha), axis=1) < self._rls_alim))
         if fin.all():
             self.low_slip = low
-            use = low & (np.abs(phi) >= self._rls_min)
+            use = low & excited
         else:
             self.low_slip = np.where(fin, low, self.low_slip)
-            use = fin & low & (np.abs(phi) >= self._rls_min)
+            use = fin & low & excited
         if use.any():
             c, P, lam = self._rls_c, self._rls_P, self._rls_lam
-            y = self._rls_m * a_y
             k = P * phi / (lam + phi * phi * P)
             c_new = np.minimum(np.maximum(c + k * (y - c * phi), self._rls_lo), self._rls_hi)
             P_new = np.minimum((P - k * phi * P) / lam, self._rls_Pmax)
@@ -656,4 +684,4 @@ class BatchEstimator:
             self._rls_P = np.where(use, P_new, P)
             self.rls_updates += use
         c_alpha = self._rls_c.copy()
-        return c_alpha, forces.lateral_force(c_alpha[:, None], alpha)
+        return c_alpha, forces.lateral_force(c_alpha[:, None], alpha), alpha

@@ -150,6 +150,8 @@ class CorneringStiffnessRLS:
     """
 
     A_Y_LIMIT = 3.0
+    ALPHA_LIMIT = 0.15
+    V_MIN = 0.5
 
     def __init__(self, c0: float, m_total: float, forgetting: float = 0.995, min_excitation: float = 0.02):
         if not (0 < forgetting <= 1) or not (c0 > 0) or not (m_total > 0):
@@ -163,6 +165,7 @@ class CorneringStiffnessRLS:
         self.low_slip = True
         self.updates = 0
         self.min_excitation = float(min_excitation)
+        self.min_excitation_yaw = 0.02
 
     def update(self, a_y: float, alphas) -> float:
         """One RLS step with the lateral acceleration ``a_y`` (m/s^2) and the six slip angles."""
@@ -172,12 +175,59 @@ class CorneringStiffnessRLS:
         self.low_slip = abs(a_y) < self.A_Y_LIMIT
         if not self.low_slip or abs(phi) < self.min_excitation:
             return self.c
-        y = self.m * a_y
+        return self.step(self.m * a_y, phi)
+
+    def update_yaw(self, a_y: float, moment: float, alphas, x, v_x: float) -> float:
+        """One RLS step on the yaw-moment balance of a skid-steered vehicle (:func:`yaw_regression`):
+        ``moment = sum_i x_i F_y,i`` (the yaw moment the lateral forces must supply) against
+        ``phi = sum_i x_i alpha_i``. Used where the sample is finite, in the low-slip regime
+        (``|a_y| < 3 m/s^2`` and every ``|alpha_i| < ALPHA_LIMIT``), at ``|v_x| > V_MIN`` and with
+        ``|phi| >= min_excitation_yaw`` (rad m)."""
+        phi = float(np.dot(x, alphas))
+        if not (np.isfinite(a_y) and np.isfinite(phi) and np.isfinite(moment)):
+            return self.c
+        self.low_slip = abs(a_y) < self.A_Y_LIMIT
+        if (not self.low_slip or abs(v_x) <= self.V_MIN or abs(phi) < self.min_excitation_yaw
+                or float(np.max(np.abs(alphas))) >= self.ALPHA_LIMIT):
+            return self.c
+        return self.step(moment, phi)
+
+    def step(self, y: float, phi: float) -> float:
+        """The RLS update of ``y = C_alpha phi``."""
         k = self.P * phi / (self.lam + phi * phi * self.P)
         self.c = min(max(self.c + k * (y - self.c * phi), self.c_bounds[0]), self.c_bounds[1])
         self.P = min((self.P - k * phi * self.P) / self.lam, self.P_max)
         self.updates += 1
         return self.c
+
+
+@functools.lru_cache(maxsize=16)
+def yaw_inertia(params: VehicleParams) -> float:
+    """The whole vehicle's yaw inertia about the body frame's origin at the static arm angles, kg m^2:
+    the sprung mass's ``I_z`` plus each arm's and wheel's own inertia and parallel-axis term."""
+    piv, th = params.pivot_positions, params.theta_static
+    wx = piv[:, 0] + params.l_arm * np.cos(th)
+    ax = piv[:, 0] + 0.5 * params.l_arm * np.cos(th)
+    ry2 = piv[:, 1] ** 2
+    return float(params.I_z + np.sum(params.I_arm_z + params.m_arm * (ax**2 + ry2))
+                 + np.sum(params.I_w_z + params.m_w * (wx**2 + ry2)))
+
+
+def yaw_moment_of_lateral_forces(params: VehicleParams, f_x, yaw_acc, wheel_y):
+    """``sum_i x_i F_y,i``: the yaw balance ``I_z psi_ddot = sum_i (x_i F_y,i - y_i F_x,i)`` solved for
+    the lateral forces' moment, ``I_z psi_ddot + sum_i y_i F_x,i`` (N m; :func:`yaw_inertia`). On a
+    skid-steered vehicle the longitudinal forces' left-right difference turns it and the lateral
+    forces resist: the moment they supply is known from the estimated ``F_x`` and the gyro alone."""
+    return yaw_inertia(params) * np.asarray(yaw_acc, float) + np.sum(np.asarray(wheel_y) * np.asarray(f_x), axis=-1)
+
+
+def balance_lateral_velocity(c_alpha, m_total: float, f_y, v_x, yaw_rate, sum_x, n_wheels: int = 6):
+    """The body's lateral velocity that makes the lateral forces balance the lateral specific force,
+    ``sum_i C_alpha alpha_i = m f_y`` with ``alpha_i = -(v_y + x_i psi_dot) / |v_x|`` (eq. 2, 3 and 20
+    at small angles): ``v_y = -(m f_y |v_x| / C_alpha + psi_dot sum_i x_i) / n``, m/s. ``f_y`` is the
+    accelerometer's own reading (the tires' and the ground's forces; gravity is not among them)."""
+    return -(m_total * np.asarray(f_y, float) * np.abs(v_x) / np.asarray(c_alpha, float)
+             + np.asarray(yaw_rate, float) * sum_x) / n_wheels
 
 
 def lateral_force(c_alpha, alpha):

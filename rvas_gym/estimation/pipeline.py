@@ -84,6 +84,13 @@ class EstimatorConfig:
     :param ground_speed_gate: the innovation gate on the ground speed (a chi-square quantile, 2
         degrees of freedom; ``inf`` turns gating off) and ``ground_speed_relock`` the rejections in a
         row after which a sample is accepted (:class:`~rvas_gym.estimation.kinematics.BodyVelocityFilter`).
+    :param cornering_method: how part 6 learns the cornering stiffness: ``"lateral"`` (eq. 22-23's
+        lateral balance ``m a_y = C_alpha sum alpha``, the paper's) or ``"yaw"`` (the skid-steer
+        yaw-moment balance ``I_z psi_ddot + sum y_i F_x,i = C_alpha sum x_i alpha_i``, whose
+        regressor does not carry the lateral velocity's noise; the slip angles then take the lateral
+        velocity that balances the accelerometer's lateral reading,
+        :func:`~rvas_gym.estimation.forces.balance_lateral_velocity`). Measured in
+        ``rvas-benchmark --suite cornering``.
     :param dc_torque: a DC motor's torque from its measured current: ``"eq25"`` (the paper's
         ``k_t(i) i pwm/255``) or ``"eq24"`` (``k_t(i) i``; :func:`~rvas_gym.estimation.forces.dc_motor_torque`).
     :param odometry: correct the body velocity by wheel odometry while the ground speed is absent or
@@ -106,6 +113,7 @@ class EstimatorConfig:
     ground_speed_relock: int = 5
     odometry: bool = True
     dc_torque: str = "eq25"
+    cornering_method: str = "lateral"
     odometry_slip: float = 0.2
 
     def __post_init__(self) -> None:
@@ -115,6 +123,8 @@ class EstimatorConfig:
             raise ValueError(f"measurement must be 'angle' or 'speed', got {self.measurement!r}")
         if self.measurement == "angle" and self.kalman_order < 3:
             raise ValueError("kalman_order must be >= 3 with angle measurements (angle, rate, acceleration)")
+        if self.cornering_method not in ("lateral", "yaw"):
+            raise ValueError(f"cornering_method must be 'lateral' or 'yaw', got {self.cornering_method!r}")
         if self.dc_torque not in forces.DC_TORQUE_LAWS:
             raise ValueError(f"dc_torque must be one of {forces.DC_TORQUE_LAWS}, got {self.dc_torque!r}")
         if self.vertical_method not in ("arm", "averaged"):
@@ -188,6 +198,8 @@ class Estimator:
         c0 = cfg.cornering_stiffness0 if cfg.cornering_stiffness0 is not None else 0.5 * p.tire.cornering_stiffness_n_rad
         self.rls = forces.CorneringStiffnessRLS(c0, p.m_total, cfg.rls_forgetting)
         self.averaged_fz = forces.AveragedVerticalForce(p, cfg.vertical_window)
+        self._yaw_rate_prev = math.nan
+        self._yaw_acc = 0.0
         self._torque_prev = np.zeros(N_WHEELS)
         self._fz_prev = p.static_wheel_loads()
         self._gs_last = None
@@ -219,7 +231,7 @@ class Estimator:
         torque = self._motor_torque(reading, wheel_rate)
         lam, alpha = self._slip(omega, v_tx, v_ty)
         f_z = self._vertical_force(arm, arm_rate, arm_acc, f_x, accel_f, torque)
-        c_alpha, f_y = self._lateral_force(a_body, alpha)
+        c_alpha, f_y, alpha = self._lateral_force(a_body, alpha, accel_f, f_x, gyro_f, arm, v, v_tx, v_ty)
         return EstimatedState(
             time=float(reading.time),
             slip_ratio=lam,
@@ -377,11 +389,28 @@ class Estimator:
         self._fz_prev = f_z
         return f_z
 
-    def _lateral_force(self, a_body, alpha):
-        """Part 6, eq. (20)-(23): the cornering stiffness by RLS on the lateral acceleration and the
-        slip angles, then ``F_y = C_alpha alpha``."""
-        c_alpha = self.rls.update(a_body[1], alpha)
-        return c_alpha, forces.lateral_force(c_alpha, alpha)
+    def _lateral_force(self, a_body, alpha, accel_f, f_x, gyro_f, arm, v, v_tx, v_ty):
+        """Part 6, eq. (20)-(23): the cornering stiffness by recursive least squares, then
+        ``F_y = C_alpha alpha``; returns ``C_alpha``, ``F_y`` and the slip angles.
+
+        ``cornering_method="lateral"``: the RLS on the lateral acceleration and the slip angles of
+        part 4 (eq. 22). ``"yaw"``: the slip angles from the wheel-centre velocities with the body's
+        lateral velocity replaced by the one that balances the accelerometer's lateral reading
+        (previous ``C_alpha``), and the RLS on the yaw-moment balance, the yaw acceleration a
+        low-passed (0.1 s) difference of the gyro's yaw rate."""
+        if self.config.cornering_method == "lateral":
+            c_alpha = self.rls.update(a_body[1], alpha)
+            return c_alpha, forces.lateral_force(c_alpha, alpha), alpha
+        p, r = self.params, gyro_f[2]
+        if math.isfinite(self._yaw_rate_prev):
+            self._yaw_acc += 0.1 * ((r - self._yaw_rate_prev) / self.h - self._yaw_acc)
+        self._yaw_rate_prev = r
+        x = p.pivot_positions[:, 0] + p.l_arm * np.cos(arm)
+        v_y = forces.balance_lateral_velocity(self.rls.c, p.m_total, accel_f[1], v[0], r, float(np.sum(x)))
+        alpha = slip_angle(v_tx, v_ty - v[1] + v_y, p.tire.v_eps_m_s)
+        moment = forces.yaw_moment_of_lateral_forces(p, f_x, self._yaw_acc, p.pivot_positions[:, 1])
+        c_alpha = self.rls.update_yaw(a_body[1], float(moment), alpha, x, v[0])
+        return c_alpha, forces.lateral_force(c_alpha, alpha), alpha
 
 
 # ---------------------------------------------------------------------------------------------
