@@ -343,7 +343,7 @@ def suite_cornering(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
                     truth.append((tr.time, tr.lateral_force, tr.slip_angle.sum()))
                 if not w.on_terrain():
                     break
-        late = np.array([t for t, _, _ in truth]) > 5.0
+        late = np.array([t for t, _, _ in truth]) > min(5.0, 0.5 * seconds)  # after 5 s (half a short run)
         fy = np.array([f for _, f, _ in truth])[late]
         sa = np.array([a for _, _, a in truth])[late]
         res = {}

@@ -208,3 +208,23 @@ def test_evaluate_writes_one_video_per_controller(tmp_path):
     both = side_by_side([tmp_path / f for f in files], tmp_path / "both.mp4")
     with VideoFileClip(str(both)) as clip:
         assert clip.size == [960, 360]
+
+
+def test_cornering_suite_reports_both_methods():
+    res = benchmark.suite_cornering(seconds=3.0)
+    for terrain in ("flat", "rough", "offroad"):
+        for method in ("lateral", "yaw"):
+            r = res[terrain][method]
+            assert r["c_alpha_end"] > 0 and np.isfinite(r["lateral_force_rmse_over_rms"])
+
+
+def test_estimator_report_writes_a_plot_per_quantity(tmp_path):
+    from rvas_gym import estimator_report
+
+    d = estimator_report.drive(seconds=2.0)
+    res = estimator_report.figures(d)
+    paths = estimator_report.plot(d, res, tmp_path)
+    assert {p.stem for p in paths} == set(estimator_report.QUANTITIES)
+    assert all(p.stat().st_size > 10_000 for p in paths)
+    for name in ("default", "yaw"):
+        assert all(np.isfinite(s["rmse"]) and s["truth_rms"] > 0 for s in res[name].values())
