@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import SMALL_FLAT
-from rvas_gym.estimation import Estimator, EstimatorConfig, MovingAverageDifferentiator, estimate_offline
+from rvas_gym.estimation import Estimator, EstimatorConfig, MovingAverageDifferentiator, estimate_offline, make_estimator
 from rvas_gym.estimation import forces, kinematics
 from rvas_gym.estimation.pipeline import read_csv, write_csv
 from rvas_gym.sensors import SensorReading, SensorSuite, default_config
@@ -283,3 +283,51 @@ def test_yaw_moment_method_learns_the_tires_cornering_stiffness_in_turns():
     assert np.median(c["lateral"]) < 0.5 * c_tire
     rmse = {m: np.sqrt(np.mean((np.array(fy[m]) - fy_true) ** 2)) for m in ests}
     assert rmse["yaw"] < rmse["lateral"]
+
+
+# ------------------------------------------------------------------ the alternative: UKF
+def test_ukf_estimator_tracks_the_simulator_behind_the_same_interface(flat_drive):
+    """``EstimatorConfig(method="ukf")`` through ``make_estimator``: the unscented Kalman filter on
+    the body and wheel states gives an EstimatedState per sample, finite throughout, with the body
+    speed within the ground-speed sensor's noise (0.05 m/s RMSE, the paper estimator's own bound) and
+    F_x within the paper estimator's 2x; reset starts it over identically."""
+    from rvas_gym.estimation.ukf import UKFEstimator
+
+    est = make_estimator("rvas", default_config(), EstimatorConfig(method="ukf"))
+    assert isinstance(est, UKFEstimator) and isinstance(make_estimator("rvas"), Estimator)
+    paper = Estimator("rvas", default_config())
+    out = [(tr, est.update(r), paper.update(r)) for tr, r in flat_drive]
+    tail = out[100:]
+    for _, e, _ in out:
+        for f in ("slip_ratio", "slip_angle", "longitudinal_force", "lateral_force", "velocity", "omega"):
+            assert np.all(np.isfinite(getattr(e, f))), f
+    rmse = lambda f, k: np.sqrt(np.mean([(getattr(x[k], f) - getattr(x[0], f)) ** 2 for x in tail]))
+    v_err = np.sqrt(np.mean([(e.velocity[0] - tr.velocity[0]) ** 2 for tr, e, _ in tail]))
+    assert v_err < 0.05
+    assert rmse("longitudinal_force", 1) < 2 * rmse("longitudinal_force", 2)
+    first = est.update(flat_drive[0][1]).velocity
+    est.reset()
+    again = make_estimator("rvas", default_config(), EstimatorConfig(method="ukf"))
+    np.testing.assert_array_equal(est.update(flat_drive[0][1]).velocity, again.update(flat_drive[0][1]).velocity)
+    assert np.all(np.isfinite(first))
+
+
+def test_ukf_is_selectable_in_gym_make_and_refused_by_the_vector_env():
+    import gymnasium as gym
+
+    import rvas_gym  # noqa: F401
+
+    env = gym.make("RVAS-v0", estimator={"method": "ukf"}, terrain=SMALL_FLAT)
+    try:
+        obs, _ = env.reset(seed=0)
+        for _ in range(20):
+            obs, *_ = env.step(env.action_space.sample())
+        assert np.all(np.isfinite(obs))
+        assert type(env.unwrapped.estimator).__name__ == "UKFEstimator"
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="paper's estimator"):
+        gym.make_vec("RVAS-v0", num_envs=2, vectorization_mode="vector_entry_point", estimator={"method": "ukf"},
+                     terrain=SMALL_FLAT)
+    with pytest.raises(ValueError, match="method"):
+        EstimatorConfig(method="ekf")

@@ -13,7 +13,7 @@ from gymnasium import spaces
 from rvas_gym.control import FrictionCircleAllocator, FrictionEstimator, wheel_speed
 from rvas_gym.envs import observations as obs_mod
 from rvas_gym.envs import tasks as task_mod
-from rvas_gym.estimation import Estimator, EstimatorConfig
+from rvas_gym.estimation import EstimatorConfig, make_estimator
 from rvas_gym.sensors import SensorSuite, default_config
 from rvas_gym.sim.terrain import TerrainSpec, as_spec
 from rvas_gym.sim.world import World
@@ -199,7 +199,7 @@ class RVASEnv(gym.Env):
     | ``action_mode`` | ``"torque"`` | ``"torque"`` or ``"residual"`` |
     | ``residual_scale`` | 0.3 | size of the residual correction |
     | ``sensor_noise`` | 1.0 | scale of every sensor noise (0: ideal sensors) |
-    | ``estimator`` | ``None`` | ``EstimatorConfig`` fields as a dict (Kalman order, steady state, ...) |
+    | ``estimator`` | ``None`` | ``EstimatorConfig`` fields as a dict (Kalman order, steady state, ``cornering_method``, ``method="ukf"`` for the unscented Kalman filter on the body and wheel states; the vector env batches the paper's only) |
     | ``domain_randomization`` | ``False`` | ``True`` or a dict of ranges: ``mass`` (+-10%), ``mu`` (+-20%), ``motor`` (+-10%), ``sensor_noise`` (0.5-1.5); the estimator and the heuristic keep the nominal vehicle and sensors |
     | ``control_hz`` | 50 | control rate (``env.unwrapped.dt = 1 / control_hz``) |
     | ``physics_hz`` | 500 | physics rate; must be a multiple of ``control_hz``; 200 halves the physics time for training at an error far below the estimator's (``rvas-benchmark --suite rates``) |
@@ -331,7 +331,7 @@ class RVASEnv(gym.Env):
                            client=_shared.get("client"), slot=_shared.get("slot", 0),
                            renderer="auto" if self.render_mode == "rgb_array" and not _shared else "tiny")
         self.sensors = SensorSuite(self.params, self.sensor_config, seed=0)
-        self.estimator = Estimator(self.params, self.sensor_config, self.estimator_config)
+        self.estimator = make_estimator(self.params, self.sensor_config, self.estimator_config)
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
         self.friction = FrictionEstimator(self.dt)
         self._needs_reset = True
@@ -412,7 +412,7 @@ class RVASEnv(gym.Env):
         self.sensors = SensorSuite(self.world.params, cfg, seed=int(sub[1]))
         # the estimator is tuned to the nominal sensors, as it would be on a real vehicle: the
         # randomised noise level is the truth's, like the randomised mass
-        self.estimator = Estimator(self.params, self.sensor_config, self.estimator_config)
+        self.estimator = make_estimator(self.params, self.sensor_config, self.estimator_config)
         self._obs.reset()
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
         self.friction.reset()

@@ -80,6 +80,10 @@ class RVASVectorEnv(VectorEnv):
         if kwargs.get("render_mode") is not None:
             raise ValueError("RVASVectorEnv renders nothing (its vehicles share one scene): use gym.make(id, "
                              "render_mode=...) for pictures")
+        est = kwargs.get("estimator")
+        if isinstance(est, dict) and est.get("method", "paper") != "paper":
+            raise ValueError(f"the vector env batches the paper's estimator (BatchEstimator); estimator method "
+                             f"{est['method']!r} runs per vehicle with gym.make")
         self.num_envs = int(num_envs)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self._client = None

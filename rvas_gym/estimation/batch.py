@@ -123,6 +123,9 @@ class BatchEstimator:
         if isinstance(n, bool) or not (isinstance(n, (int, np.integer)) and n >= 1):
             raise ValueError(f"n must be a positive integer, got {n!r}")
         self.n = int(n)
+        if config is not None and getattr(config, "method", "paper") != "paper":
+            raise ValueError(f"BatchEstimator batches the paper's estimator; method={config.method!r} runs per "
+                             "vehicle (gym.make, not the vector env)")
         t = Estimator(vehicle, sensors, config)  # the template: parameters exactly as the single one derives them
         self.params, self.sensors, self.config, self.h, self.motor = t.params, t.sensors, t.config, t.h, t.motor
         self._dc = isinstance(self.params.motor, DCMotorParams)

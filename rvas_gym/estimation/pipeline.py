@@ -84,6 +84,9 @@ class EstimatorConfig:
     :param ground_speed_gate: the innovation gate on the ground speed (a chi-square quantile, 2
         degrees of freedom; ``inf`` turns gating off) and ``ground_speed_relock`` the rejections in a
         row after which a sample is accepted (:class:`~rvas_gym.estimation.kinematics.BodyVelocityFilter`).
+    :param method: ``"paper"`` (the six parts in turn, :class:`Estimator`) or ``"ukf"`` (an
+        unscented Kalman filter on the body and wheel states, :class:`~rvas_gym.estimation.ukf.UKFEstimator`);
+        :func:`make_estimator` builds the one this names.
     :param cornering_method: how part 6 learns the cornering stiffness: ``"lateral"`` (eq. 22-23's
         lateral balance ``m a_y = C_alpha sum alpha``, the paper's) or ``"yaw"`` (the skid-steer
         yaw-moment balance ``I_z psi_ddot + sum y_i F_x,i = C_alpha sum x_i alpha_i``, whose
@@ -114,6 +117,7 @@ class EstimatorConfig:
     odometry: bool = True
     dc_torque: str = "eq25"
     cornering_method: str = "lateral"
+    method: str = "paper"
     odometry_slip: float = 0.2
 
     def __post_init__(self) -> None:
@@ -123,6 +127,8 @@ class EstimatorConfig:
             raise ValueError(f"measurement must be 'angle' or 'speed', got {self.measurement!r}")
         if self.measurement == "angle" and self.kalman_order < 3:
             raise ValueError("kalman_order must be >= 3 with angle measurements (angle, rate, acceleration)")
+        if self.method not in ("paper", "ukf"):
+            raise ValueError(f"method must be 'paper' or 'ukf', got {self.method!r}")
         if self.cornering_method not in ("lateral", "yaw"):
             raise ValueError(f"cornering_method must be 'lateral' or 'yaw', got {self.cornering_method!r}")
         if self.dc_torque not in forces.DC_TORQUE_LAWS:
@@ -411,6 +417,20 @@ class Estimator:
         moment = forces.yaw_moment_of_lateral_forces(p, f_x, self._yaw_acc, p.pivot_positions[:, 1])
         c_alpha = self.rls.update_yaw(a_body[1], float(moment), alpha, x, v[0])
         return c_alpha, forces.lateral_force(c_alpha, alpha), alpha
+
+
+def make_estimator(vehicle: str | VehicleParams = "rvas", sensors: SensorConfig | None = None,
+                   config: EstimatorConfig | None = None):
+    """The estimator ``config.method`` names: :class:`Estimator` (``"paper"``, the default) or
+    :class:`~rvas_gym.estimation.ukf.UKFEstimator` (``"ukf"``); both take these arguments and give
+    :class:`~rvas_gym.state.EstimatedState` per sample."""
+    if config is not None and not isinstance(config, EstimatorConfig):
+        raise ValueError(f"config must be an EstimatorConfig, got {type(config).__name__}")
+    if config is not None and config.method == "ukf":
+        from rvas_gym.estimation.ukf import UKFEstimator
+
+        return UKFEstimator(vehicle, sensors, config)
+    return Estimator(vehicle, sensors, config)
 
 
 # ---------------------------------------------------------------------------------------------

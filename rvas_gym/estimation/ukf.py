@@ -1,0 +1,205 @@
+"""An alternative estimator: an unscented Kalman filter on the body and wheel states.
+
+The paper estimates each quantity in turn (wheel speed, then ``F_x`` by eq. 16, then slip from a
+separately fused body speed). The related work it cites estimates them *jointly* with a nonlinear
+filter on the vehicle's dynamics; :class:`UKFEstimator` is that alternative, behind the same
+interface as :class:`~rvas_gym.estimation.Estimator` (``update(reading, at_rest) ->
+EstimatedState``), selected with ``EstimatorConfig(method="ukf")`` (``gym.make(id,
+estimator={"method": "ukf"})``) through :func:`make_estimator`.
+
+State (14): the body velocity ``v_x, v_y`` (body frame), the six wheels' inertial spin rates
+``omega_i`` and their longitudinal tire forces ``F_x,i``. Per sensor sample ``h``:
+
+* predict, with the previous sample's wheel torques ``T_i`` (the motor map of the command, or eq.
+  24-25 on the measured current), the gyro's yaw rate ``r`` and the attitude's gravity ``g_b``::
+
+      v_x' = v_x + h (sum F_x,i / m + g_b,x + r v_y)
+      v_y' = v_y + h (sum F_y,i / m + g_b,y - r v_x)
+      omega_i' = omega_i + h (T_i - R F_x,i - M_rr,i) / J_w            (eq. 1)
+      F_x,i' = F_x,i + w_i                                                (a random walk)
+
+  with ``F_y,i = mu F_z,i tanh(C_alpha alpha_i / (mu F_z,i))`` (eq. 20, saturating at the nominal
+  friction ``mu`` = 0.8), ``alpha_i`` from eq. 2-3 with the state's velocity;
+* update with the encoders' speed (successive counts over ``h``, less the body's pitch rate and
+  the arm's rate: the joint rate), the accelerometer's horizontal specific force
+  (``sum F_x,i / m``, ``sum F_y,i / m``) and, when a sample is due, the ground speed.
+
+The sigma points are the spherical cubature set (``2n`` points at ``+-sqrt(n)`` columns of the
+covariance's Cholesky factor, equal weights: the unscented transform with ``alpha = 1, beta = 0,
+kappa = 0``), propagated through the model as one array operation. Arm angles and rates, attitude,
+the vertical force (eq. 19) and the motor torque come from the paper's parts
+(:class:`~rvas_gym.estimation.Estimator` runs alongside; its outputs fill the rest of the state).
+Slip ratio and slip angle follow from the filter's ``omega_i`` and velocity by eq. 2-3, ``F_x`` is
+the filter's, ``F_y`` the model's. Measured against the paper's estimator in ``rvas-benchmark
+--suite estimator`` (rows ``ukf``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from rvas_gym.estimation import forces
+from rvas_gym.estimation.kinematics import gravity_in_body, slip_angle, slip_ratio, wheel_centre_velocity
+from rvas_gym.state import EstimatedState
+from rvas_gym.vehicle import N_WHEELS
+
+MU_NOMINAL = 0.8
+"""The friction coefficient the model's lateral forces saturate at (the tasks' nominal ground)."""
+
+
+class UKFEstimator:
+    """Joint body- and wheel-state estimation by an unscented Kalman filter (module docstring).
+
+    :param vehicle: the vehicle model the estimator assumes (preset name or parameters).
+    :param sensors: the sensors' configuration.
+    :param config: :class:`~rvas_gym.estimation.EstimatorConfig` (``method="ukf"``); its other
+        fields configure the paper's parts that run alongside.
+    """
+
+    N = 2 + 2 * N_WHEELS
+    OMEGA_DOT = 100.0     # model error of the wheels' acceleration, rad/s^2 (1 sigma per sample)
+    FORCE_WALK = 1000.0   # random walk of each F_x, N per sqrt(s)
+    ACCEL_MODEL = 0.3     # the accelerometer's model error (bumps, tilt), m/s^2
+    """Noise settings, chosen on 20 s flat and rough drives (``rvas-benchmark --suite estimator``'s)
+    from OMEGA_DOT in {10, 30, 100, 300}, FORCE_WALK in {200, 500, 1000, 2000, 8000} and
+    ACCEL_MODEL in {0.3, 1}: the body speed's and F_x's errors were lowest here."""
+
+    def __init__(self, vehicle="rvas", sensors=None, config=None):
+        from rvas_gym.estimation.pipeline import Estimator, EstimatorConfig
+
+        config = config if config is not None else EstimatorConfig(method="ukf")
+        self.paper = Estimator(vehicle, sensors, dataclasses.replace(config, method="paper"))
+        self.params, self.sensors, self.h, self.motor = self.paper.params, self.paper.sensors, self.paper.h, self.paper.motor
+        self.config = config
+        p, sc = self.params, self.sensors
+        self._lsb = 2 * math.pi / sc.counts_per_rev
+        self._r_speed = 2 * self._lsb**2 / 12.0 / self.h**2 + 0.05**2   # successive counts over h, plus vibration
+        ns = sc.noise_scale
+        self._r_accel = (sc.accel_noise * ns) ** 2 + self.ACCEL_MODEL**2  # plus the rough ground's bumps
+        self._r_gs = max(sc.ground_speed_noise * ns, 1e-3) ** 2
+        h = self.h
+        self._Q = np.diag([(0.5 * h) ** 2] * 2 + [(self.OMEGA_DOT * h) ** 2] * N_WHEELS
+                          + [self.FORCE_WALK**2 * h] * N_WHEELS)
+        self._C = p.tire.cornering_stiffness_n_rad
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything (a new episode)."""
+        self.paper.reset()
+        self.x = np.zeros(self.N)
+        self.P = np.diag([1.0, 1.0] + [1.0] * N_WHEELS + [500.0**2] * N_WHEELS)
+        self._counts_prev = None
+        self._torque_prev = np.zeros(N_WHEELS)
+        self._fz_prev = self.params.static_wheel_loads()
+        self.updates = 0
+
+    # ------------------------------------------------------------------ the model, over sigma points
+    def _lateral(self, X, r, wheel_x, wheel_y, fz):
+        """Per sigma point (rows of ``X``): the wheels' slip angles and lateral forces."""
+        veps = self.params.tire.v_eps_m_s
+        v_tx = X[:, 0:1] - r * wheel_y[None, :]
+        v_ty = X[:, 1:2] + r * wheel_x[None, :]
+        alpha = slip_angle(v_tx, v_ty, veps)
+        cap = MU_NOMINAL * np.maximum(fz, 1.0)[None, :]
+        return alpha, cap * np.tanh(self._C * alpha / cap)
+
+    def _predict(self, X, torque, r, g_b, wheel_x, wheel_y, fz, m_rr):
+        p, h, m = self.params, self.h, self.params.m_total
+        _, f_y = self._lateral(X, r, wheel_x, wheel_y, fz)
+        F = X[:, 2 + N_WHEELS:]
+        out = X.copy()
+        out[:, 0] = X[:, 0] + h * (F.sum(axis=1) / m + g_b[0] + r * X[:, 1])
+        out[:, 1] = X[:, 1] + h * (f_y.sum(axis=1) / m + g_b[1] - r * X[:, 0])
+        out[:, 2:2 + N_WHEELS] = X[:, 2:2 + N_WHEELS] + h * (torque[None, :] - p.R * F - m_rr[None, :]) / p.J_w
+        return out
+
+    def _sigma(self, x, P):
+        n = len(x)
+        try:
+            L = np.linalg.cholesky(P)
+        except np.linalg.LinAlgError:
+            P = 0.5 * (P + P.T) + 1e-9 * np.eye(n)
+            L = np.linalg.cholesky(P + 1e-6 * np.diag(np.diag(P)))
+        d = math.sqrt(n) * L.T
+        return np.concatenate([x + d, x - d])
+
+    # ------------------------------------------------------------------ one sample
+    def update(self, reading, at_rest: bool = False) -> EstimatedState:
+        """Process one sensor sample (:meth:`Estimator.update`'s contract); returns the estimate."""
+        e = self.paper.update(reading, at_rest)
+        p = self.params
+        gyro = e.angular_velocity
+        r = float(gyro[2])
+        x_w = p.pivot_positions[:, 0] + p.l_arm * np.cos(e.arm_angle)
+        y_w = p.pivot_positions[:, 1]
+        g_b = gravity_in_body(e.rpy[0], e.rpy[1])
+        fz = self._fz_prev
+        m_rr = forces.rolling_resistance_nominal(fz, self.x[2:2 + N_WHEELS], p, self.config.rolling_resistance)
+        # predict
+        X = self._predict(self._sigma(self.x, self.P), self._torque_prev, r, g_b, x_w, y_w, fz, m_rr)
+        x = X.mean(axis=0)
+        D = X - x
+        P = D.T @ D / len(X) + self._Q
+        # measurements: encoder speeds (joint rates), accelerometer (x, y), ground speed
+        counts = np.asarray(reading.encoder_counts, float)
+        z, R, rows = [], [], []
+        if self._counts_prev is not None:
+            speed = (counts - self._counts_prev) * self._lsb / self.h
+            ok = np.isfinite(speed)
+            z.append(speed[ok])
+            R.extend([self._r_speed] * int(ok.sum()))
+            rows.append(("omega", ok))
+        self._counts_prev = np.where(np.isfinite(counts), counts, np.nan)
+        accel = np.asarray(reading.accel, float)
+        if np.all(np.isfinite(accel[:2])):
+            z.append(accel[:2])
+            R.extend([self._r_accel] * 2)
+            rows.append(("accel", None))
+        gs = np.asarray(reading.ground_speed, float)
+        if np.all(np.isfinite(gs)):
+            z.append(gs)
+            R.extend([self._r_gs] * 2)
+            rows.append(("gs", None))
+        if z:
+            X = self._sigma(x, P)
+            joint_offset = gyro[1] + e.arm_rate  # inertial spin = joint rate + pitch rate + arm rate
+            parts = []
+            for kind, ok in rows:
+                if kind == "omega":
+                    parts.append((X[:, 2:2 + N_WHEELS] - joint_offset[None, :])[:, ok])
+                elif kind == "accel":
+                    _, f_y = self._lateral(X, r, x_w, y_w, fz)
+                    parts.append(np.stack([X[:, 2 + N_WHEELS:].sum(axis=1), f_y.sum(axis=1)], 1) / p.m_total)
+                else:
+                    parts.append(X[:, 0:2])
+            Z = np.concatenate(parts, axis=1)
+            zbar = Z.mean(axis=0)
+            dz = Z - zbar
+            dx = X - X.mean(axis=0)
+            S = dz.T @ dz / len(X) + np.diag(R)
+            Pxz = dx.T @ dz / len(X)
+            K = np.linalg.solve(S, Pxz.T).T
+            x = x + K @ (np.concatenate(z) - zbar)
+            P = P - K @ S @ K.T
+        self.x, self.P = x, 0.5 * (P + P.T)
+        self.updates += 1
+        # outputs
+        v = np.array([x[0], x[1], 0.0])
+        omega = x[2:2 + N_WHEELS].copy()
+        f_x = x[2 + N_WHEELS:].copy()
+        v_tx, v_ty = wheel_centre_velocity(p, v, gyro, e.arm_angle, e.arm_rate)
+        veps = p.tire.v_eps_m_s
+        lam, alpha = slip_ratio(omega, p.R, v_tx, veps), slip_angle(v_tx, v_ty, veps)
+        cap = MU_NOMINAL * np.maximum(e.vertical_force, 1.0)
+        f_y = cap * np.tanh(self._C * alpha / cap)
+        self._torque_prev = e.motor_torque
+        self._fz_prev = e.vertical_force
+        m_rr = forces.rolling_resistance_nominal(e.vertical_force, omega, p, self.config.rolling_resistance)
+        omega_dot = (e.motor_torque - p.R * f_x - m_rr) / p.J_w
+        return dataclasses.replace(
+            e, slip_ratio=lam, slip_angle=alpha, longitudinal_force=f_x, lateral_force=f_y, omega=omega,
+            omega_dot=omega_dot, wheel_rate=omega - gyro[1] - e.arm_rate, wheel_velocity_x=v_tx,
+            wheel_velocity_y=v_ty, velocity=v, cornering_stiffness=float(self._C))
