@@ -182,6 +182,7 @@ def test_rvas_batch_equals_independent_estimators(rvas_readings):
     {"kalman_order": 10},
     {"rolling_resistance": 0.0, "rls_forgetting": 0.98},
     {"cornering_method": "yaw"},
+    {"adaptive_noise": True},
 ], ids=lambda c: ",".join(f"{k}={v}" for k, v in c.items()))
 def test_config_variants_batch_equals_independent_estimators(rvas_readings, changes):
     """Each EstimatorConfig variant (speed measurements, the eq. 17-18 averaged vertical force with its

@@ -163,3 +163,27 @@ def test_wrong_measurement_shape_raises():
     kf = TaylorKalmanFilter(3, 0.01, 1.0, 1e-3, channels=6)
     with pytest.raises(ValueError, match="shape"):
         kf.update(np.zeros(5))
+
+
+def test_adaptive_noise_raises_q_where_innovations_exceed_the_filters_prediction():
+    """Covariance matching: a speed signal whose acceleration jumps far more than the filter's q
+    allows drives that channel's noise_scale up (its NIS mean above 1), while a channel that follows
+    the model keeps it at or below 1; and the adapted channel then lags the jumps less."""
+    rng = np.random.default_rng(0)
+    h, n = 0.01, 600
+    t = np.arange(n) * h
+    calm = 2.0 * t
+    jumpy = np.cumsum(np.where((np.arange(n) // 50) % 2 == 0, 40.0, -40.0) * h)
+    y = np.stack([calm, jumpy], 1) + rng.normal(0, 0.01, (n, 2))
+    kfs = {a: TaylorKalmanFilter(3, h, 1.0, 0.01**2, channels=2, adaptive_tau=a) for a in (None, 0.3)}
+    err = {a: [] for a in kfs}
+    for k in range(n):
+        for a, kf in kfs.items():
+            err[a].append(kf.update(y[k])[:, 0] - np.stack([calm, jumpy], 1)[k])
+    ad = kfs[0.3]
+    assert ad.noise_scale[1] > 10 and ad.noise_scale[0] <= 1.0
+    late = slice(100, None)
+    rms = {a: np.sqrt(np.mean(np.square(np.array(e)[late, 1]))) for a, e in err.items()}
+    assert rms[0.3] < rms[None]
+    with pytest.raises(ValueError):
+        TaylorKalmanFilter(3, h, 1.0, 1.0, steady_state=True, adaptive_tau=0.3)

@@ -132,11 +132,13 @@ class BatchEstimator:
         cfg, p, m = self.config, self.params, self.n * N_WHEELS
         self._lsb = 2 * math.pi / self.sensors.counts_per_rev
         self.wheel_kf = TaylorKalmanFilter(cfg.kalman_order, self.h, t.wheel_kf.q, t.wheel_kf.r, channels=m,
-                                           steady_state=cfg.steady_state, p0=1e2)
+                                           steady_state=cfg.steady_state, p0=1e2,
+                                           adaptive_tau=t.wheel_kf.adaptive_tau)
         self._arm_x0 = t.arm_kf.x.copy()          # (6, 3): static angle, at rest
         self._arm_p0 = t.arm_kf.P[0].copy()       # 1e-2 I
         self.arm_kf = TaylorKalmanFilter(3, self.h, t.arm_kf.q, t.arm_kf.r, channels=m,
-                                         x0=np.tile(self._arm_x0, (self.n, 1)), p0=self._arm_p0)
+                                         x0=np.tile(self._arm_x0, (self.n, 1)), p0=self._arm_p0,
+                                         adaptive_tau=t.arm_kf.adaptive_tau)
         # attitude filter (AttitudeFilter)
         self._tau = float(t.attitude.tau)
         self._k_rest = self.h / (0.1 + self.h)        # AttitudeFilter's k = h / (tau + h) at rest ...
@@ -272,6 +274,10 @@ class BatchEstimator:
             kf.x, kf.P = x, P
             kf.skipped[rows] = skf.skipped[src_rows]
             kf.nis[rows] = skf.nis[src_rows]
+            for name in ("noise_scale", "nis_mean"):
+                a = getattr(kf, name).copy()
+                a[rows] = getattr(skf, name)[src_rows]
+                setattr(kf, name, a)
 
     @staticmethod
     def _reset_kf_rows(kf: TaylorKalmanFilter, rows: np.ndarray, x0, p0: np.ndarray) -> None:
@@ -284,6 +290,8 @@ class BatchEstimator:
         kf.x, kf.P = x, P
         kf.skipped[rows] = 0
         kf.nis[rows] = np.nan
+        kf.noise_scale = np.where(rows, 1.0, kf.noise_scale)
+        kf.nis_mean = np.where(rows, 1.0, kf.nis_mean)
 
     # ------------------------------------------------------------------ one sample
     def update(self, readings: BatchReading, at_rest: np.ndarray | bool = False) -> BatchEstimate:

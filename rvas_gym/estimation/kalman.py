@@ -88,13 +88,17 @@ class TaylorKalmanFilter:
     :param steady_state: use the constant Riccati gain instead of the time-varying one.
     :param x0: initial state, shape ``(channels, n)`` or ``(n,)`` (default zeros).
     :param p0: initial covariance, scalar (times identity) or ``(n, n)`` (default ``1e2 I``).
+    :param adaptive_tau: if set (s), the process noise adapts per channel by covariance matching:
+        ``Q`` is scaled by :attr:`noise_scale`, the running mean (time constant ``adaptive_tau``) of
+        the normalised innovation squared, held within ``adaptive_bounds`` (innovations larger than
+        the filter predicts raise ``Q``, smaller ones lower it). Not with ``steady_state``.
 
     After :meth:`update`, :attr:`x` holds the estimates: column 0 the measured quantity, column 1
     its rate, and so on.
     """
 
     def __init__(self, n: int, h: float, q: float, r: float, channels: int = 6, steady_state: bool = False,
-                 x0=None, p0=100.0):
+                 x0=None, p0=100.0, adaptive_tau: float | None = None, adaptive_bounds=(0.1, 100.0)):
         self.A = taylor_transition(n, h)
         self.A_T = np.ascontiguousarray(self.A.T)
         self.Q = white_noise_q(n, h, q)
@@ -107,6 +111,10 @@ class TaylorKalmanFilter:
         self.C[0, 0] = 1.0
         self.R = np.array([[r]])
         self.steady_state = bool(steady_state)
+        if adaptive_tau is not None and (self.steady_state or not (math.isfinite(adaptive_tau) and adaptive_tau > 0)):
+            raise ValueError(f"adaptive_tau must be a positive time without steady_state, got {adaptive_tau!r}")
+        self.adaptive_tau = None if adaptive_tau is None else float(adaptive_tau)
+        self.adaptive_bounds = (float(adaptive_bounds[0]), float(adaptive_bounds[1]))
         if self.steady_state:
             self.L_ss, self.P_ss = steady_state_gain(self.A, self.C, self.Q, self.R)
         self.reset(x0, p0)
@@ -126,10 +134,14 @@ class TaylorKalmanFilter:
             self.P[:] = self.P_ss
         self.skipped = np.zeros(m, dtype=int)
         self.nis = np.full(m, np.nan)
+        self.noise_scale = np.ones(m)   # Q's per-channel factor (adaptive_tau), 1 otherwise
+        self.nis_mean = np.ones(m)      # the running mean of the NIS it follows
 
     def predict(self) -> None:
         self.x = self.x @ self.A_T
-        if not self.steady_state:
+        if self.adaptive_tau is not None:
+            self.P = self.A @ self.P @ self.A_T + self.noise_scale[:, None, None] * self.Q
+        elif not self.steady_state:
             self.P = self.A @ self.P @ self.A_T + self.Q
 
     def update(self, y) -> np.ndarray:
@@ -170,6 +182,10 @@ class TaylorKalmanFilter:
             self.P = np.where(ok[:, None, None], P_new, P)
             self.nis = np.where(ok, nis, np.nan)
             self.x = self.x + np.where(ok[:, None], step, 0.0)
+        if self.adaptive_tau is not None:
+            k = self.h / self.adaptive_tau
+            self.nis_mean = self.nis_mean + k * (np.where(ok, nis, self.nis_mean) - self.nis_mean)
+            self.noise_scale = np.clip(self.nis_mean, *self.adaptive_bounds)
         return self.x
 
     @property

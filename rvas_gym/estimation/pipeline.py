@@ -51,6 +51,8 @@ from rvas_gym.vehicle import DCMotorParams, N_WHEELS, VehicleParams, get_vehicle
 
 
 _ZERO3 = np.zeros(3)
+ADAPTIVE_TAU = 0.3
+"""The wheel filter's adaptation time constant with ``EstimatorConfig(adaptive_noise=True)``, s."""
 
 
 def ground_speed_stale(sensors: SensorConfig) -> int:
@@ -84,6 +86,10 @@ class EstimatorConfig:
     :param ground_speed_gate: the innovation gate on the ground speed (a chi-square quantile, 2
         degrees of freedom; ``inf`` turns gating off) and ``ground_speed_relock`` the rejections in a
         row after which a sample is accepted (:class:`~rvas_gym.estimation.kinematics.BodyVelocityFilter`).
+    :param adaptive_noise: the wheel and arm filters' process noise adapts per wheel to its innovations
+        (covariance matching, :class:`~rvas_gym.estimation.kalman.TaylorKalmanFilter`'s
+        ``adaptive_tau`` = 0.3 s, ``Q`` scaled within 0.1-100): on rough ground the bumps' wheel
+        accelerations exceed the fixed ``q``. Not with ``steady_state``.
     :param method: ``"paper"`` (the six parts in turn, :class:`Estimator`) or ``"ukf"`` (an
         unscented Kalman filter on the body and wheel states, :class:`~rvas_gym.estimation.ukf.UKFEstimator`);
         :func:`make_estimator` builds the one this names.
@@ -118,6 +124,7 @@ class EstimatorConfig:
     dc_torque: str = "eq25"
     cornering_method: str = "lateral"
     method: str = "paper"
+    adaptive_noise: bool = False
     odometry_slip: float = 0.2
 
     def __post_init__(self) -> None:
@@ -127,6 +134,8 @@ class EstimatorConfig:
             raise ValueError(f"measurement must be 'angle' or 'speed', got {self.measurement!r}")
         if self.measurement == "angle" and self.kalman_order < 3:
             raise ValueError("kalman_order must be >= 3 with angle measurements (angle, rate, acceleration)")
+        if self.adaptive_noise and self.steady_state:
+            raise ValueError("adaptive_noise needs the time-varying gain (steady_state=False)")
         if self.method not in ("paper", "ukf"):
             raise ValueError(f"method must be 'paper' or 'ukf', got {self.method!r}")
         if self.cornering_method not in ("lateral", "yaw"):
@@ -189,12 +198,13 @@ class Estimator:
         else:
             r = 2 * lsb**2 / 12.0 / self.h**2  # a difference of two quantised angles over h
         self.wheel_kf = TaylorKalmanFilter(cfg.kalman_order, self.h, q, r, channels=N_WHEELS,
-                                           steady_state=cfg.steady_state, p0=1e2)
+                                           steady_state=cfg.steady_state, p0=1e2,
+                                           adaptive_tau=ADAPTIVE_TAU if cfg.adaptive_noise else None)
         arm_lsb = 2 * math.pi / 2**sc.arm_bits
         self.arm_kf = TaylorKalmanFilter(3, self.h, cfg.arm_process_noise,
                                          max(sc.arm_noise_rad * sc.noise_scale, 1e-6) ** 2 + arm_lsb**2 / 12.0,
                                          channels=N_WHEELS, x0=np.stack([p.theta_static, np.zeros(6), np.zeros(6)], 1),
-                                         p0=1e-2)
+                                         p0=1e-2, adaptive_tau=ADAPTIVE_TAU if cfg.adaptive_noise else None)
         self.attitude = AttitudeFilter(self.h)
         self.body_velocity = BodyVelocityFilter(self.h, sc.accel_noise * sc.noise_scale,
                                                 sc.accel_bias_walk * sc.noise_scale,
