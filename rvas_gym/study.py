@@ -22,6 +22,8 @@ estimator's output against the friction-circle heuristic, run as Ray Tune trials
 5. Robustness: every finished policy and the baselines evaluated again with the sensor noise doubled
    (``sensor_noise=2``) and with the vehicle 20% heavier on 20% less friction than the estimator
    and the heuristic assume (``domain_randomization`` fixed at mass x1.2, mu x0.8).
+6. ``residual-curriculum``: the row-1 policy trained with the terrain curriculum (``rvas-train
+   --curriculum``: eased terrain first, harder as the policy reaches the heuristic's reward).
 
 **Trials.** One Ray Tune trial per (task, configuration, training seed), plus one per (task,
 baseline controller); ``--seeds`` training seeds (0, 1, ...) per configuration. The grid is
@@ -31,7 +33,7 @@ two environment worker processes), so a 2-core machine runs one at a time and a 
 it has room for.
 
 **Artefacts** go to ``--out`` (default ``runs/study/<name>``), one folder per trial,
-``<task>/ppo-<obs>-<action>[-privileged]-s<seed>/`` as ``rvas-train`` writes it (model, normaliser,
+``<task>/ppo-<obs>-<action>[-privileged][-curriculum]-s<seed>/`` as ``rvas-train`` writes it (model, normaliser,
 ``config.json``, learning curve, checkpoints, TensorBoard logs), plus ``test.json``: the best
 model's metrics on the held-out test suite (``rvas-evaluate``'s seeds from
 :data:`~rvas_gym.evaluate.EVAL_SEED_BASE`, disjoint from the validation seeds that chose the best
@@ -76,10 +78,12 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "residual-ground-truth": {"obs_mode": "ground_truth", "action_mode": "residual"},
     "plain": {"obs_mode": "estimated", "action_mode": "torque"},
     "residual-asymmetric": {"obs_mode": "estimated", "action_mode": "residual", "privileged": True},
+    "residual-curriculum": {"obs_mode": "estimated", "action_mode": "residual", "curriculum": True},
 }
-"""Each policy configuration: the env options it trains and is evaluated in."""
+"""Each policy configuration: the env options it trains and is evaluated in (``curriculum``: the
+training's terrain curriculum, ``rvas-train --curriculum``)."""
 ROWS: dict[int, tuple[str, ...]] = {1: ("residual",), 2: ("residual-ground-truth",), 3: ("plain",),
-                                    4: ("residual-asymmetric",), 5: ()}
+                                    4: ("residual-asymmetric",), 5: (), 6: ("residual-curriculum",)}
 BASELINES = ("friction_circle", "equal_torque", "slip_pi")
 SCENARIOS: dict[str, dict[str, Any]] = {
     "nominal": {},
@@ -90,13 +94,16 @@ SCENARIOS: dict[str, dict[str, Any]] = {
 friction than the estimator and the heuristic assume."""
 LABELS = {"friction_circle": "friction-circle heuristic", "equal_torque": "equal torque", "slip_pi": "slip PI",
           "residual": "PPO residual, estimated obs", "residual-ground-truth": "PPO residual, ground-truth obs",
-          "plain": "PPO plain, estimated obs", "residual-asymmetric": "PPO residual, asymmetric critic"}
+          "plain": "PPO plain, estimated obs", "residual-asymmetric": "PPO residual, asymmetric critic",
+          "residual-curriculum": "PPO residual, terrain curriculum"}
 
 
 def trial_name(config: str, seed: int) -> str:
-    """The trial folder's name, as ``rvas-train``'s default (``ppo-<obs>-<action>[-privileged]-s<seed>``)."""
+    """The trial folder's name, as ``rvas-train``'s default (``ppo-<obs>-<action>[-privileged]-s<seed>``;
+    ``-curriculum`` before the seed for a curriculum's run)."""
     kw = CONFIGS[config]
-    return f"ppo-{kw['obs_mode']}-{kw['action_mode']}{'-privileged' if kw.get('privileged') else ''}-s{seed}"
+    return (f"ppo-{kw['obs_mode']}-{kw['action_mode']}{'-privileged' if kw.get('privileged') else ''}"
+            f"{'-curriculum' if kw.get('curriculum') else ''}-s{seed}")
 
 
 def trial_specs(out: Path, tasks=TASKS, rows=(1, 2), seeds: int = 3, timesteps: int = 200_000,
@@ -527,7 +534,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--name", default="headline", help="study name (default headline)")
     ap.add_argument("--out", type=Path, help="trial folders (default runs/study/<name>; shared storage on a cluster)")
     ap.add_argument("--tasks", nargs="+", default=list(TASKS), help="environment ids (default both tasks)")
-    ap.add_argument("--rows", nargs="+", type=int, default=[1, 2], help="study rows 1-5 (default 1 2)")
+    ap.add_argument("--rows", nargs="+", type=int, default=[1, 2], help="study rows 1-6 (default 1 2)")
     ap.add_argument("--seeds", type=int, default=3, help="training seeds per configuration (default 3)")
     ap.add_argument("--timesteps", type=int, default=200_000, help="environment steps per training run")
     ap.add_argument("--episodes", type=int, default=10, help="test episodes per controller (default 10)")

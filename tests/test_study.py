@@ -70,6 +70,9 @@ def test_the_grid_runs_headline_rows_seed_major_and_refuses_bad_arguments(tmp_pa
     assert sum(s["kind"] == "baseline" for s in specs) == len(study.TASKS) * len(study.BASELINES)
     assert all(s["scenarios"] == ["nominal"] for s in specs)
     assert all("mismatch" in s["scenarios"] for s in study.trial_specs(tmp_path, rows=(1, 5), seeds=1))
+    curriculum = [s for s in study.trial_specs(tmp_path, rows=(6,), seeds=1) if s["kind"] == "policy"]
+    assert [s["config"] for s in curriculum] == ["residual-curriculum"] * len(study.TASKS)
+    assert all(s["out"].endswith("ppo-estimated-residual-curriculum-s0") for s in curriculum)
     with pytest.raises(ValueError, match="row"):
         study.trial_specs(tmp_path, rows=(7,))
     with pytest.raises(ValueError, match="task"):
