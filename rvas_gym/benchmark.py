@@ -327,10 +327,11 @@ def suite_faults(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seco
 
 def suite_cornering(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seconds: float = 20.0) -> dict:
     """Part 6 in turns: 20 s drives weaving with a left-right torque difference of +-30% (yaw rates
-    to about 0.15 rad/s) on flat, rough and offroad ground, for both ``cornering_method`` values:
+    to about 0.15 rad/s) on flat, rough and offroad ground, for both ``cornering_method`` values
+    and the UKF (``method="ukf"``, whose stiffness is the tire's nominal one):
     the cornering stiffness's mean relative error against the tire's after 5 s, ``F_y``'s RMSE as a
     share of its RMS, and the slip-angle sum's error std as a share of its own std."""
-    from rvas_gym.estimation import Estimator, EstimatorConfig
+    from rvas_gym.estimation import Estimator, EstimatorConfig, make_estimator
     from rvas_gym.sensors import SensorSuite, default_config
     from rvas_gym.vehicle import RVAS
 
@@ -339,6 +340,7 @@ def suite_cornering(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
     for terrain in ("flat", "rough", "offroad"):
         ests = {m: Estimator("rvas", default_config(), EstimatorConfig(cornering_method=m))
                 for m in ("lateral", "yaw")}
+        ests["ukf"] = make_estimator("rvas", default_config(), EstimatorConfig(method="ukf"))
         suite = SensorSuite("rvas", default_config(), seed=0)
         est_rows = {m: [] for m in ests}
         truth = []

@@ -213,7 +213,7 @@ def test_evaluate_writes_one_video_per_controller(tmp_path):
 def test_cornering_suite_reports_both_methods():
     res = benchmark.suite_cornering(seconds=3.0)
     for terrain in ("flat", "rough", "offroad"):
-        for method in ("lateral", "yaw"):
+        for method in ("lateral", "yaw", "ukf"):
             r = res[terrain][method]
             assert r["c_alpha_end"] > 0 and np.isfinite(r["lateral_force_rmse_over_rms"])
 
