@@ -84,8 +84,11 @@ class SensorConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.has_ground_speed, (bool, np.bool_)):
             raise ValueError(f"SensorConfig.has_ground_speed must be True or False, got {self.has_ground_speed!r}")
+        object.__setattr__(self, "has_ground_speed", bool(self.has_ground_speed))
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            if f.name == "has_ground_speed":
+                continue
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"SensorConfig.{f.name} must be a finite number >= 0, got {v!r}")
         if self.rate_hz <= 0 or self.ground_speed_rate_hz <= 0:

@@ -235,7 +235,8 @@ def test_reset_mask_resets_only_the_masked_vehicles(rvas_readings):
     (standing 20 samples at rest, as after an env reset); estimates handed out before the reset
     keep their values. reset() with an index list does the same."""
     for cfg, mask in ((EstimatorConfig(), np.array([0, 0, 1, 0, 0], bool)),
-                      (EstimatorConfig(vertical_method="averaged", measurement="speed"), [2])):
+                      (EstimatorConfig(vertical_method="averaged", measurement="speed"), [2]),
+                      (EstimatorConfig(adaptive_noise=True, cornering_method="yaw"), [2])):
         batch = BatchEstimator(5, "rvas", default_config(), cfg)
         singles = [Estimator("rvas", default_config(), cfg) for _ in range(5)]
         scale = _scale(batch.params)
@@ -302,8 +303,13 @@ def test_bad_inputs_raise():
 def test_copy_row_hands_over_a_warmed_up_estimator_state(rvas_readings):
     """A vehicle's estimator warmed up in an estimator of its own (as a vector env's reset does) and
     copied into row 2 of a running batch: row 2 then follows the independent estimator of that
-    history, and the other rows carry on as before."""
-    cfg = EstimatorConfig()
+    history, and the other rows carry on as before (the paper's configuration, and with the
+    adaptive filters and the yaw-moment cornering stiffness, whose states must travel too)."""
+    for cfg in (EstimatorConfig(), EstimatorConfig(adaptive_noise=True, cornering_method="yaw")):
+        _check_copy_row(rvas_readings, cfg)
+
+
+def _check_copy_row(rvas_readings, cfg):
     batch = BatchEstimator(5, "rvas", default_config(), cfg)
     singles = [Estimator("rvas", default_config(), cfg) for _ in range(5)]
     scale = _scale(batch.params)

@@ -331,3 +331,30 @@ def test_ukf_is_selectable_in_gym_make_and_refused_by_the_vector_env():
                      terrain=SMALL_FLAT)
     with pytest.raises(ValueError, match="method"):
         EstimatorConfig(method="ekf")
+
+
+def test_a_missing_yaw_rate_holds_the_yaw_acceleration(flat_drive):
+    """cornering_method="yaw": a sample whose gyro is missing neither kicks the yaw acceleration
+    (a missing rate read as 0 would inject -r/h) nor steps the RLS."""
+    est = Estimator("rvas", default_config(), EstimatorConfig(cornering_method="yaw"))
+    readings = _copy([r for _, r in flat_drive])
+    for r in readings[:200]:
+        est.update(r)
+    acc, c, n = est._yaw_acc, est.rls.c, est.rls.updates
+    r = readings[200]
+    r.gyro[:] = np.nan
+    est.update(r)
+    assert est._yaw_acc == acc and est.rls.c == c and est.rls.updates == n
+
+
+def test_odometry_of_locked_wheels_does_not_pin_a_sliding_vehicle_to_zero():
+    """Wheels locked in a slide (odometry says 0 m/s) while the filter knows 5 m/s: the odometry's
+    deviation scales with the filter's own speed (0.02 + 0.2 * 5 m/s), so 0.1 s of braking at
+    3 m/s^2 leaves the estimate near the truth (4.7 m/s), not near zero."""
+    f = kinematics.BodyVelocityFilter(0.01, stale=0)
+    f.x[0], f.P[:] = 5.0, np.diag([1e-4, 1e-4, 1e-6, 1e-6])
+    f._since = 1
+    for _ in range(10):
+        v = f.update(np.array([-3.0, 0.0]), 0.0, np.full(2, np.nan), odometry=(0.0, 0.0))
+    assert f.odometry_updates == 10
+    assert abs(v[0] - 4.7) < 0.3

@@ -329,7 +329,7 @@ class BatchEstimator:
         torque = self._motor_torque(readings, wheel_rate)
         lam, alpha = self._slip(omega, v_tx, v_ty)
         f_z = self._vertical_force(arm, arm_rate, arm_acc, f_x, accel_f, torque)
-        c_alpha, f_y, alpha = self._lateral_force(a_body, alpha, accel_f, f_x, gyro_f, arm, v, v_tx, v_ty)
+        c_alpha, f_y, alpha = self._lateral_force(a_body, alpha, accel_f, f_x, gyro, gyro_f, arm, v, v_tx, v_ty)
         n = self.n
         return BatchEstimate(
             time=readings.time.copy(),
@@ -555,7 +555,7 @@ class BatchEstimator:
         z_ok = np.isfinite(z).all(axis=1)
         if odo is not None:
             mask, v_odo, rolling = odo
-            sd = self._bv_odo_floor + self._bv_odo_slip * rolling
+            sd = self._bv_odo_floor + self._bv_odo_slip * np.maximum(rolling, np.abs(x[:, 0]))
             z = np.where(mask[:, None], np.stack([v_odo, np.zeros(n)], axis=1), z)
             rv = np.where(mask, sd * sd, self._bv_r)
             self.odometry_updates += mask
@@ -647,7 +647,7 @@ class BatchEstimator:
         self._fz_prev = f_z
         return f_z
 
-    def _lateral_force(self, a_body, alpha, accel_f, f_x, gyro_f, arm, v, v_tx, v_ty):
+    def _lateral_force(self, a_body, alpha, accel_f, f_x, gyro, gyro_f, arm, v, v_tx, v_ty):
         """Part 6, eq. (20)-(23): one RLS step of the cornering stiffness per vehicle
         (:class:`~rvas_gym.estimation.forces.CorneringStiffnessRLS`), applied where the sample is
         finite, in the low-slip regime (which also sets :attr:`low_slip`) and excites the regression;
@@ -664,17 +664,20 @@ class BatchEstimator:
             y = self._rls_m * a_y
         else:
             p, r = self.params, gyro_f[:, 2]
+            gz = np.isfinite(gyro[:, 2])
             prev = self._yaw_rate_prev
-            have = np.isfinite(prev)
-            self._yaw_acc = np.where(have, self._yaw_acc + 0.1 * ((r - np.where(have, prev, 0.0)) / self.h
-                                                                 - self._yaw_acc), self._yaw_acc)
-            self._yaw_rate_prev = r.copy()
+            have = np.isfinite(prev) & gz
+            k_yaw = self.h / (0.1 + self.h)
+            self._yaw_acc = np.where(have, self._yaw_acc + k_yaw * ((r - np.where(have, prev, 0.0)) / self.h
+                                                                   - self._yaw_acc), self._yaw_acc)
+            self._yaw_rate_prev = np.where(gz, r, prev)
             x = self._piv[:, 0] + p.l_arm * np.cos(arm)
             v_y = forces.balance_lateral_velocity(self._rls_c, p.m_total, accel_f[:, 1], v[:, 0], r,
                                                   np.sum(x, axis=1))
             alpha = slip_angle(v_tx, v_ty - v[:, 1:2] + v_y[:, None], p.tire.v_eps_m_s)
             y = forces.yaw_moment_of_lateral_forces(p, f_x, self._yaw_acc, self._piv[:, 1])
             phi = np.sum(x * alpha, axis=1)
+            y = np.where(gz, y, np.nan)  # no yaw rate, no balance: the step is skipped, low_slip kept
             fin = np.isfinite(a_y) & np.isfinite(phi) & np.isfinite(y)
             low = np.abs(a_y) < self._rls_aylim
             with np.errstate(invalid="ignore"):

@@ -178,7 +178,8 @@ class CorneringStiffnessRLS:
         return self.step(self.m * a_y, phi)
 
     def update_yaw(self, a_y: float, moment: float, alphas, x, v_x: float) -> float:
-        """One RLS step on the yaw-moment balance of a skid-steered vehicle (:func:`yaw_regression`):
+        """One RLS step on the yaw-moment balance of a skid-steered vehicle
+        (:func:`yaw_moment_of_lateral_forces`):
         ``moment = sum_i x_i F_y,i`` (the yaw moment the lateral forces must supply) against
         ``phi = sum_i x_i alpha_i``. Used where the sample is finite, in the low-slip regime
         (``|a_y| < 3 m/s^2`` and every ``|alpha_i| < ALPHA_LIMIT``), at ``|v_x| > V_MIN`` and with

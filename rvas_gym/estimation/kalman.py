@@ -89,9 +89,11 @@ class TaylorKalmanFilter:
     :param x0: initial state, shape ``(channels, n)`` or ``(n,)`` (default zeros).
     :param p0: initial covariance, scalar (times identity) or ``(n, n)`` (default ``1e2 I``).
     :param adaptive_tau: if set (s), the process noise adapts per channel by covariance matching:
-        ``Q`` is scaled by :attr:`noise_scale`, the running mean (time constant ``adaptive_tau``) of
-        the normalised innovation squared, held within ``adaptive_bounds`` (innovations larger than
-        the filter predicts raise ``Q``, smaller ones lower it). Not with ``steady_state``.
+        ``Q`` is scaled by :attr:`noise_scale`, which integrates ``log`` of :attr:`nis_mean` (the
+        running mean, time constant ``adaptive_tau``, of the normalised innovation squared) at rate
+        ``1 / adaptive_tau``, held within ``adaptive_bounds``: innovations larger than the filter
+        predicts raise ``Q``, smaller ones lower it, until their NIS averages 1. Not with
+        ``steady_state``.
 
     After :meth:`update`, :attr:`x` holds the estimates: column 0 the measured quantity, column 1
     its rate, and so on.
@@ -185,7 +187,8 @@ class TaylorKalmanFilter:
         if self.adaptive_tau is not None:
             k = self.h / self.adaptive_tau
             self.nis_mean = self.nis_mean + k * (np.where(ok, nis, self.nis_mean) - self.nis_mean)
-            self.noise_scale = np.clip(self.nis_mean, *self.adaptive_bounds)
+            # integral action on log(scale): it settles where the innovations match, NIS mean 1
+            self.noise_scale = np.clip(self.noise_scale * self.nis_mean**k, *self.adaptive_bounds)
         return self.x
 
     @property

@@ -121,8 +121,9 @@ class BodyVelocityFilter:
     samples) the update is wheel odometry: each wheel says ``v_x = R omega_i - (omega_body x r_i)_x``
     (its rolling speed, less what the body's rotation adds at the wheel), the median over the wheels
     is the measurement, ``v_y = 0`` the lateral one, both with standard deviation
-    ``odometry_floor + odometry_slip |R omega|`` (``odometry_slip`` bounds the slip ratio the wheels
-    run at). Standing still (every wheel at rest) this is a zero-velocity update with
+    ``odometry_floor + odometry_slip max(|R omega|, |v_x|)`` (``odometry_slip`` bounds the slip ratio
+    the wheels run at; ``v_x`` the filter's own, so that wheels locked in a slide do not pin the
+    speed to zero). Standing still (every wheel at rest) this is a zero-velocity update with
     ``odometry_floor``'s deviation; driving, the velocity error stays within the slip bound instead of
     growing with the integrated accelerometer bias.
 
@@ -228,7 +229,7 @@ class BodyVelocityFilter:
         if np.isfinite(z[0]) and np.isfinite(z[1]):
             self._correct(z, self.r, self.r)
         elif odometry is not None and self._since > self.stale:
-            sd = self.odometry_floor + self.odometry_slip * abs(odometry[1])
+            sd = self.odometry_floor + self.odometry_slip * max(abs(odometry[1]), abs(self.x[0]))
             self._correct(np.array([odometry[0], 0.0]), sd * sd, sd * sd)
             self.odometry_updates += 1
         return self.x[:2]

@@ -148,7 +148,10 @@ class EstimatorConfig:
             raise ValueError(f"process_noise must be positive, got {self.process_noise!r}")
         if not (self.ground_speed_gate > 0):  # NaN fails too
             raise ValueError(f"ground_speed_gate must be positive (inf: no gate), got {self.ground_speed_gate!r}")
-        if not (isinstance(self.ground_speed_relock, int) and self.ground_speed_relock >= 0):
+        if not isinstance(self.odometry, bool) or not isinstance(self.adaptive_noise, bool):
+            raise ValueError("odometry and adaptive_noise must be True or False")
+        if not (isinstance(self.ground_speed_relock, int) and not isinstance(self.ground_speed_relock, bool)
+                and self.ground_speed_relock >= 0):
             raise ValueError(f"ground_speed_relock must be an integer >= 0, got {self.ground_speed_relock!r}")
         if not (math.isfinite(self.odometry_slip) and self.odometry_slip >= 0):
             raise ValueError(f"odometry_slip must be a finite number >= 0, got {self.odometry_slip!r}")
@@ -184,6 +187,9 @@ class Estimator:
         self.config = config if config is not None else EstimatorConfig()
         if not isinstance(self.config, EstimatorConfig):
             raise ValueError(f"config must be an EstimatorConfig, got {type(self.config).__name__}")
+        if self.config.method != "paper":
+            raise ValueError(f"Estimator is the paper's estimator; method={self.config.method!r} is built by "
+                             "make_estimator(vehicle, sensors, config)")
         self.h = self.sensors.period
         self.motor = make_motor(self.params.motor)
         self.reset()
@@ -216,6 +222,7 @@ class Estimator:
         self.averaged_fz = forces.AveragedVerticalForce(p, cfg.vertical_window)
         self._yaw_rate_prev = math.nan
         self._yaw_acc = 0.0
+        self._k_yaw = self.h / (0.1 + self.h)  # the yaw acceleration's low-pass, 0.1 s
         self._torque_prev = np.zeros(N_WHEELS)
         self._fz_prev = p.static_wheel_loads()
         self._gs_last = None
@@ -239,6 +246,7 @@ class Estimator:
         arm, arm_rate, arm_acc = self._arm_state(reading)
         gyro, gyro_f, accel = self._imu(reading)
         gs = self.body_velocity.gate(reading.ground_speed)
+        self.ground_speed_accepted = gs  # the sample the gate let through (NaN otherwise), for UKFEstimator
         odo = self._odometry(gs, wheel_rate, gyro_f, arm, arm_rate)
         rpy = self._attitude(reading, gs, odo, gyro, gyro_f, accel, at_rest)
         accel_f, a_body, v = self._body_velocity(gs, odo, gyro_f, accel, rpy)
@@ -247,7 +255,7 @@ class Estimator:
         torque = self._motor_torque(reading, wheel_rate)
         lam, alpha = self._slip(omega, v_tx, v_ty)
         f_z = self._vertical_force(arm, arm_rate, arm_acc, f_x, accel_f, torque)
-        c_alpha, f_y, alpha = self._lateral_force(a_body, alpha, accel_f, f_x, gyro_f, arm, v, v_tx, v_ty)
+        c_alpha, f_y, alpha = self._lateral_force(a_body, alpha, accel_f, f_x, gyro, gyro_f, arm, v, v_tx, v_ty)
         return EstimatedState(
             time=float(reading.time),
             slip_ratio=lam,
@@ -405,7 +413,7 @@ class Estimator:
         self._fz_prev = f_z
         return f_z
 
-    def _lateral_force(self, a_body, alpha, accel_f, f_x, gyro_f, arm, v, v_tx, v_ty):
+    def _lateral_force(self, a_body, alpha, accel_f, f_x, gyro, gyro_f, arm, v, v_tx, v_ty):
         """Part 6, eq. (20)-(23): the cornering stiffness by recursive least squares, then
         ``F_y = C_alpha alpha``; returns ``C_alpha``, ``F_y`` and the slip angles.
 
@@ -413,19 +421,23 @@ class Estimator:
         part 4 (eq. 22). ``"yaw"``: the slip angles from the wheel-centre velocities with the body's
         lateral velocity replaced by the one that balances the accelerometer's lateral reading
         (previous ``C_alpha``), and the RLS on the yaw-moment balance, the yaw acceleration a
-        low-passed (0.1 s) difference of the gyro's yaw rate."""
+        low-passed (0.1 s) difference of the gyro's yaw rate; a sample without the gyro's yaw rate
+        holds the yaw acceleration and skips the RLS step."""
         if self.config.cornering_method == "lateral":
             c_alpha = self.rls.update(a_body[1], alpha)
             return c_alpha, forces.lateral_force(c_alpha, alpha), alpha
         p, r = self.params, gyro_f[2]
-        if math.isfinite(self._yaw_rate_prev):
-            self._yaw_acc += 0.1 * ((r - self._yaw_rate_prev) / self.h - self._yaw_acc)
-        self._yaw_rate_prev = r
+        have = math.isfinite(gyro[2])
+        if have:
+            if math.isfinite(self._yaw_rate_prev):
+                self._yaw_acc += self._k_yaw * ((r - self._yaw_rate_prev) / self.h - self._yaw_acc)
+            self._yaw_rate_prev = r
         x = p.pivot_positions[:, 0] + p.l_arm * np.cos(arm)
         v_y = forces.balance_lateral_velocity(self.rls.c, p.m_total, accel_f[1], v[0], r, float(np.sum(x)))
         alpha = slip_angle(v_tx, v_ty - v[1] + v_y, p.tire.v_eps_m_s)
         moment = forces.yaw_moment_of_lateral_forces(p, f_x, self._yaw_acc, p.pivot_positions[:, 1])
-        c_alpha = self.rls.update_yaw(a_body[1], float(moment), alpha, x, v[0])
+        # without the yaw rate the balance is unknown: a NaN moment skips the step (low_slip kept)
+        c_alpha = self.rls.update_yaw(a_body[1], float(moment) if have else math.nan, alpha, x, v[0])
         return c_alpha, forces.lateral_force(c_alpha, alpha), alpha
 
 
@@ -480,7 +492,7 @@ def estimate_offline(samples: dict, vehicle: str | VehicleParams = "rvas", senso
         sensors = default_config(vehicle, rate_hz=float(1.0 / np.median(dt)))
     if np.any(np.abs(dt - sensors.period) > 0.01 * sensors.period):
         raise ValueError(f"time stamps must be evenly spaced at the sensor period {sensors.period} s")
-    est = Estimator(vehicle, sensors, config)
+    est = make_estimator(vehicle, sensors, config)
     rows = []
     for k in range(len(t)):
         reading = SensorReading(float(t[k]), *(arrays[name][k] for name in SensorReading.FIELDS))

@@ -113,16 +113,17 @@ class UKFEstimator:
         out = X.copy()
         out[:, 0] = X[:, 0] + h * (F.sum(axis=1) / m + g_b[0] + r * X[:, 1])
         out[:, 1] = X[:, 1] + h * (f_y.sum(axis=1) / m + g_b[1] - r * X[:, 0])
-        out[:, 2:2 + N_WHEELS] = X[:, 2:2 + N_WHEELS] + h * (torque[None, :] - p.R * F - m_rr[None, :]) / p.J_w
+        # eq. 1 with the rolling-resistance moment (negative: it opposes the spin), as eq. 16 has it
+        out[:, 2:2 + N_WHEELS] = X[:, 2:2 + N_WHEELS] + h * (torque[None, :] + m_rr[None, :] - p.R * F) / p.J_w
         return out
 
     def _sigma(self, x, P):
         n = len(x)
         try:
             L = np.linalg.cholesky(P)
-        except np.linalg.LinAlgError:
-            P = 0.5 * (P + P.T) + 1e-9 * np.eye(n)
-            L = np.linalg.cholesky(P + 1e-6 * np.diag(np.diag(P)))
+        except np.linalg.LinAlgError:  # lost definiteness to rounding: the nearest PSD matrix, floored
+            w, V = np.linalg.eigh(0.5 * (P + P.T))
+            L = V * np.sqrt(np.maximum(w, 1e-9 * max(float(w.max()), 1e-12)))
         d = math.sqrt(n) * L.T
         return np.concatenate([x + d, x - d])
 
@@ -158,7 +159,7 @@ class UKFEstimator:
             z.append(accel[:2])
             R.extend([self._r_accel] * 2)
             rows.append(("accel", None))
-        gs = np.asarray(reading.ground_speed, float)
+        gs = self.paper.ground_speed_accepted  # through the paper estimator's innovation gate
         if np.all(np.isfinite(gs)):
             z.append(gs)
             R.extend([self._r_gs] * 2)
@@ -195,10 +196,10 @@ class UKFEstimator:
         lam, alpha = slip_ratio(omega, p.R, v_tx, veps), slip_angle(v_tx, v_ty, veps)
         cap = MU_NOMINAL * np.maximum(e.vertical_force, 1.0)
         f_y = cap * np.tanh(self._C * alpha / cap)
-        self._torque_prev = e.motor_torque
-        self._fz_prev = e.vertical_force
+        self._torque_prev = e.motor_torque.copy()
+        self._fz_prev = e.vertical_force.copy()
         m_rr = forces.rolling_resistance_nominal(e.vertical_force, omega, p, self.config.rolling_resistance)
-        omega_dot = (e.motor_torque - p.R * f_x - m_rr) / p.J_w
+        omega_dot = (e.motor_torque + m_rr - p.R * f_x) / p.J_w
         return dataclasses.replace(
             e, slip_ratio=lam, slip_angle=alpha, longitudinal_force=f_x, lateral_force=f_y, omega=omega,
             omega_dot=omega_dot, wheel_rate=omega - gyro[1] - e.arm_rate, wheel_velocity_x=v_tx,
