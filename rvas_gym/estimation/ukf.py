@@ -61,10 +61,11 @@ class UKFEstimator:
 
     N = 2 + 2 * N_WHEELS
     OMEGA_DOT = 100.0     # model error of the wheels' acceleration, rad/s^2 (1 sigma per sample)
-    FORCE_WALK = 1000.0   # random walk of each F_x, N per sqrt(s)
+    FORCE_WALK = 0.42     # random walk of each F_x, in static wheel loads per sqrt(s) (RVAS: 1,000 N)
     ACCEL_MODEL = 0.3     # the accelerometer's model error (bumps, tilt), m/s^2
     """Noise settings, chosen on 20 s flat and rough drives (``rvas-benchmark --suite estimator``'s)
-    from OMEGA_DOT in {10, 30, 100, 300}, FORCE_WALK in {200, 500, 1000, 2000, 8000} and
+    from OMEGA_DOT in {10, 30, 100, 300}, FORCE_WALK in {200, 500, 1000, 2000, 8000} N (of the RVAS's
+    2,403 N mean static wheel load) and
     ACCEL_MODEL in {0.3, 1}: the body speed's and F_x's errors were lowest here."""
 
     def __init__(self, vehicle="rvas", sensors=None, config=None):
@@ -81,8 +82,9 @@ class UKFEstimator:
         self._r_accel = (sc.accel_noise * ns) ** 2 + self.ACCEL_MODEL**2  # plus the rough ground's bumps
         self._r_gs = max(sc.ground_speed_noise * ns, 1e-3) ** 2
         h = self.h
+        self._load = float(p.static_wheel_loads().mean())
         self._Q = np.diag([(0.5 * h) ** 2] * 2 + [(self.OMEGA_DOT * h) ** 2] * N_WHEELS
-                          + [self.FORCE_WALK**2 * h] * N_WHEELS)
+                          + [(self.FORCE_WALK * self._load) ** 2 * h] * N_WHEELS)
         self._C = p.tire.cornering_stiffness_n_rad
         self.reset()
 
@@ -90,7 +92,7 @@ class UKFEstimator:
         """Forget everything (a new episode)."""
         self.paper.reset()
         self.x = np.zeros(self.N)
-        self.P = np.diag([1.0, 1.0] + [1.0] * N_WHEELS + [500.0**2] * N_WHEELS)
+        self.P = np.diag([1.0, 1.0] + [1.0] * N_WHEELS + [(0.2 * self._load) ** 2] * N_WHEELS)
         self._counts_prev = None
         self._torque_prev = np.zeros(N_WHEELS)
         self._fz_prev = self.params.static_wheel_loads()
