@@ -11,6 +11,7 @@ in eq. (9), (18) and (19); the forms below are those equations rewritten in this
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 
@@ -147,13 +148,17 @@ class CorneringStiffnessRLS:
     :param c0: initial cornering stiffness, N/rad.
     :param forgetting: ``lambda`` in (0, 1].
     :param m_total: vehicle mass, kg.
+    :param length_scale: the vehicle's size against the RVAS (its ``terrain_scale``): the yaw
+        method's excitation threshold (0.02 rad m) scales with it and its speed floor (0.5 m/s) with
+        its square root.
     """
 
     A_Y_LIMIT = 3.0
     ALPHA_LIMIT = 0.15
     V_MIN = 0.5
 
-    def __init__(self, c0: float, m_total: float, forgetting: float = 0.995, min_excitation: float = 0.02):
+    def __init__(self, c0: float, m_total: float, forgetting: float = 0.995, min_excitation: float = 0.02,
+                 length_scale: float = 1.0):
         if not (0 < forgetting <= 1) or not (c0 > 0) or not (m_total > 0):
             raise ValueError("CorneringStiffnessRLS needs c0 > 0, m_total > 0 and forgetting in (0, 1]")
         self.c = float(c0)
@@ -165,7 +170,9 @@ class CorneringStiffnessRLS:
         self.low_slip = True
         self.updates = 0
         self.min_excitation = float(min_excitation)
-        self.min_excitation_yaw = 0.02
+        # the yaw method's thresholds in the vehicle's size (lengths with it, speeds with its root)
+        self.min_excitation_yaw = 0.02 * length_scale
+        self.V_MIN = self.V_MIN * math.sqrt(length_scale)
 
     def update(self, a_y: float, alphas) -> float:
         """One RLS step with the lateral acceleration ``a_y`` (m/s^2) and the six slip angles."""

@@ -218,7 +218,7 @@ class Estimator:
                                                 gate=cfg.ground_speed_gate, relock=cfg.ground_speed_relock,
                                                 stale=ground_speed_stale(sc), odometry_slip=cfg.odometry_slip)
         c0 = cfg.cornering_stiffness0 if cfg.cornering_stiffness0 is not None else 0.5 * p.tire.cornering_stiffness_n_rad
-        self.rls = forces.CorneringStiffnessRLS(c0, p.m_total, cfg.rls_forgetting)
+        self.rls = forces.CorneringStiffnessRLS(c0, p.m_total, cfg.rls_forgetting, length_scale=p.terrain_scale)
         self.averaged_fz = forces.AveragedVerticalForce(p, cfg.vertical_window)
         self._yaw_rate_prev = math.nan
         self._yaw_acc = 0.0
