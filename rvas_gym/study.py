@@ -4,7 +4,7 @@ estimator's output against the friction-circle heuristic, run as Ray Tune trials
 ::
 
     rvas-study                                   # rows 1-2 on both tasks, 3 seeds, locally
-    rvas-study --rows 1 2 3 4 5 --seeds 5        # the whole grid
+    rvas-study --rows 1 2 3 4 5 6 --seeds 5      # the whole grid
     rvas-study --address auto                    # on a running Ray cluster (ray start --head ...)
     rvas-study --report                          # only rewrite docs/results.md from what has finished
 
