@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from conftest import SMALL_FLAT
 from rvas_gym.estimation import Estimator, EstimatorConfig, MovingAverageDifferentiator, estimate_offline, make_estimator
@@ -358,3 +360,18 @@ def test_odometry_of_locked_wheels_does_not_pin_a_sliding_vehicle_to_zero():
         v = f.update(np.array([-3.0, 0.0]), 0.0, np.full(2, np.nan), odometry=(0.0, 0.0))
     assert f.odometry_updates == 10
     assert abs(v[0] - 4.7) < 0.3
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True), st.floats(allow_nan=True, allow_infinity=True)),
+                min_size=1, max_size=40))
+def test_any_ground_speed_sequence_leaves_the_velocity_finite_and_plausible(samples):
+    """Whatever the ground-speed sensor sends (NaN, infinities, 1e308, denormals, exact zeros), the
+    fused velocity stays finite and within the plausibility bound: samples beyond it are rejected
+    always, so a sensor stuck at garbage cannot be relocked onto."""
+    f = kinematics.BodyVelocityFilter(0.01, max_speed=30.0)
+    for z in samples:
+        for _ in range(10):  # the 10 Hz sensor between 100 Hz IMU samples
+            v = f.update(np.array([0.0, 0.0]), 0.0, f.gate(np.array(z, float)))
+            z = (math.nan, math.nan)
+            assert np.all(np.isfinite(v)) and np.all(np.abs(v) <= 30.0 * (1 + 1e-9))

@@ -151,6 +151,7 @@ class BatchEstimator:
         self._bv_F0 = np.array([[1.0, 0.0, -h, 0.0], [0.0, 1.0, 0.0, -h], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
         self._bv_Q = np.diag([bv.q_v, bv.q_v, bv.q_b, bv.q_b])  # the process noise added to P's diagonal
         self._bv_gate, self._bv_relock, self._bv_stale = bv.gate_nis, bv.relock, bv.stale
+        self._bv_vmax = bv.max_speed
         self._bv_odo_slip, self._bv_odo_floor = bv.odometry_slip, bv.odometry_floor
         # cornering-stiffness RLS (CorneringStiffnessRLS)
         rls = t.rls
@@ -412,6 +413,11 @@ class BatchEstimator:
         if not fin.any():
             self._bv_since += 1
             return z
+        wild = fin & (np.abs(z) > self._bv_vmax).any(axis=1)  # rejected always, never relocked on
+        if wild.any():
+            self.ground_speed_rejected += wild
+            z = np.where(wild[:, None], np.nan, z)
+            fin = fin & ~wild
         P, x = self._bv_P, self._bv_x
         rq = self._bv_r + self._bv_qv
         s00, s01, s11 = P[:, 0, 0] + rq, P[:, 0, 1], P[:, 1, 1] + rq

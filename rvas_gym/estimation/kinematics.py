@@ -138,17 +138,21 @@ class BodyVelocityFilter:
     :param stale: IMU samples without an accepted ground speed after which odometry takes over.
     :param odometry_slip: the slip bound of the odometry's deviation.
     :param odometry_floor: the odometry's deviation at standstill, m/s.
+    :param max_speed: ground speeds beyond it (either axis, m/s) are rejected always, relock or not
+        (the estimator passes three times the vehicle's top speed): a sensor stuck at garbage
+        cannot be relocked onto.
     """
 
     def __init__(self, h: float, accel_noise: float = 0.05, bias_walk: float = 0.002, speed_noise: float = 0.05,
                  model_accel: float = 0.5, gate: float = 25.0, relock: int = 5, stale: int = 25,
-                 odometry_slip: float = 0.2, odometry_floor: float = 0.02):
+                 odometry_slip: float = 0.2, odometry_floor: float = 0.02, max_speed: float = math.inf):
         self.h = h
         # per-step velocity variance: white acceleration error over h
         self.q_v = (max(accel_noise, 1e-4) ** 2 + model_accel**2) * h * h
         self.q_b = max(bias_walk, 1e-6) ** 2 * h
         self.r = max(speed_noise, 1e-4) ** 2
         self.gate_nis, self.relock, self.stale = float(gate), int(relock), int(stale)
+        self.max_speed = float(max_speed)
         self.odometry_slip, self.odometry_floor = float(odometry_slip), float(odometry_floor)
         self.x = np.zeros(4)
         self.P = np.diag([1.0, 1.0, 0.1, 0.1])
@@ -174,6 +178,10 @@ class BodyVelocityFilter:
         if not (math.isfinite(z[0]) and math.isfinite(z[1])):
             self._since += 1
             return z
+        if abs(z[0]) > self.max_speed or abs(z[1]) > self.max_speed:  # impossible: never relocked on
+            self.rejected += 1
+            self._since += 1
+            return np.full(2, np.nan)
         P, r = self.P, self.r + self.q_v
         s00, s01, s11 = P[0, 0] + r, P[0, 1], P[1, 1] + r
         n0, n1 = z[0] - self.x[0], z[1] - self.x[1]

@@ -84,8 +84,9 @@ class EstimatorConfig:
         balance (``T - f_rr R F_z - J_w omega_dot = R F_x``: the paper's eq. 1 has no such term; the
         simulator's tires do); 0 gives the paper's eq. (16) exactly.
     :param ground_speed_gate: the innovation gate on the ground speed (a chi-square quantile, 2
-        degrees of freedom; ``inf`` turns gating off) and ``ground_speed_relock`` the rejections in a
-        row after which a sample is accepted (:class:`~rvas_gym.estimation.kinematics.BodyVelocityFilter`).
+        degrees of freedom; ``inf`` turns gating off, the plausibility bound too) and
+        ``ground_speed_relock`` the rejections in a row after which a sample is accepted (never one
+        beyond three times the vehicle's top speed; :class:`~rvas_gym.estimation.kinematics.BodyVelocityFilter`).
     :param adaptive_noise: the wheel and arm filters' process noise adapts per wheel to its innovations
         (covariance matching, :class:`~rvas_gym.estimation.kalman.TaylorKalmanFilter`'s
         ``adaptive_tau`` = 0.3 s, ``Q`` scaled within 0.1-100): on rough ground the bumps' wheel
@@ -216,6 +217,9 @@ class Estimator:
                                                 sc.accel_bias_walk * sc.noise_scale,
                                                 max(sc.ground_speed_noise * sc.noise_scale, 1e-3),
                                                 gate=cfg.ground_speed_gate, relock=cfg.ground_speed_relock,
+                                                # the plausibility bound belongs to the gate: inf turns both off
+                                                max_speed=(3.0 * p.top_ground_speed
+                                                           if math.isfinite(cfg.ground_speed_gate) else math.inf),
                                                 stale=ground_speed_stale(sc), odometry_slip=cfg.odometry_slip)
         c0 = cfg.cornering_stiffness0 if cfg.cornering_stiffness0 is not None else 0.5 * p.tire.cornering_stiffness_n_rad
         self.rls = forces.CorneringStiffnessRLS(c0, p.m_total, cfg.rls_forgetting, length_scale=p.terrain_scale)
