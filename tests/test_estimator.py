@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import SMALL_FLAT
-from rvas_gym.estimation import Estimator, EstimatorConfig, MovingAverageDifferentiator, estimate_offline, make_estimator
+from rvas_gym.estimation import (Estimator, EstimatorConfig, MovingAverageDifferentiator, estimate_offline,
+                                 make_estimator)
 from rvas_gym.estimation import forces, kinematics
 from rvas_gym.estimation.pipeline import read_csv, write_csv
 from rvas_gym.sensors import SensorReading, SensorSuite, default_config
@@ -363,8 +364,8 @@ def test_odometry_of_locked_wheels_does_not_pin_a_sliding_vehicle_to_zero():
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True), st.floats(allow_nan=True, allow_infinity=True)),
-                min_size=1, max_size=40))
+@given(st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True),
+                          st.floats(allow_nan=True, allow_infinity=True)), min_size=1, max_size=40))
 def test_any_ground_speed_sequence_leaves_the_velocity_finite_and_plausible(samples):
     """Whatever the ground-speed sensor sends (NaN, infinities, 1e308, denormals, exact zeros), the
     fused velocity stays finite and within the plausibility bound: samples beyond it are rejected

@@ -73,7 +73,8 @@ class UKFEstimator:
 
         config = config if config is not None else EstimatorConfig(method="ukf")
         self.paper = Estimator(vehicle, sensors, dataclasses.replace(config, method="paper"))
-        self.params, self.sensors, self.h, self.motor = self.paper.params, self.paper.sensors, self.paper.h, self.paper.motor
+        paper = self.paper
+        self.params, self.sensors, self.h, self.motor = paper.params, paper.sensors, paper.h, paper.motor
         self.config = config
         p, sc = self.params, self.sensors
         self._lsb = 2 * math.pi / sc.counts_per_rev
