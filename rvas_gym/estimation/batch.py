@@ -428,7 +428,8 @@ class BatchEstimator:
         reject = over & (self._bv_reject_run < self._bv_relock)
         accept = fin & ~reject
         relock = over & ~reject
-        if relock.any():  # BodyVelocityFilter.gate: forget the velocity
+        if relock.any():  # BodyVelocityFilter.gate: forget the velocity (and the motion term's last sample)
+            self._gs_t = np.where(relock, np.nan, self._gs_t)
             P = P.copy()
             P[relock, :2, :] = 0.0
             P[relock, :, :2] = 0.0

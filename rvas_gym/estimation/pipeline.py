@@ -249,7 +249,10 @@ class Estimator:
         wheel_angle, wheel_rate, wheel_acc = self._wheel_state(reading)
         arm, arm_rate, arm_acc = self._arm_state(reading)
         gyro, gyro_f, accel = self._imu(reading)
+        relocks = self.body_velocity.relocks
         gs = self.body_velocity.gate(reading.ground_speed)
+        if self.body_velocity.relocks != relocks:
+            self._gs_last = None  # a relock's jump is not an acceleration: the motion term starts over
         self.ground_speed_accepted = gs  # the sample the gate let through (NaN otherwise), for UKFEstimator
         odo = self._odometry(gs, wheel_rate, gyro_f, arm, arm_rate)
         rpy = self._attitude(reading, gs, odo, gyro, gyro_f, accel, at_rest)
