@@ -66,19 +66,22 @@ def test_render_gives_an_rgb_frame_of_the_vehicle():
     assert orange.sum() > 100
 
 
-def test_render_draws_the_ground_as_a_mesh_that_follows_the_patch():
-    """Renders draw the terrain as a coarse visual mesh over the collision patch (the patch's own
-    heightfield is hidden): the ground's colour fills the lower half of the frame, and after the
-    vehicle is placed elsewhere the mesh is rebuilt around the new patch centre."""
+def test_render_draws_a_coarse_ground_that_follows_the_patch_without_new_shapes():
+    """Renders draw the terrain as a coarse heightfield over the collision patch (the patch's own is
+    hidden): the ground's colour fills the lower half of the frame, and after the vehicle is placed
+    elsewhere the same body is refilled around the new patch centre (no new body or shape: PyBullet
+    never frees one)."""
     with World("rvas", SMALL_ROUGH) as w:
         img = w.render(160, 120)
         ground = (np.abs(img[..., 0].astype(int) - img[..., 2]) > 10) & (img[..., 0] < 200)  # brownish, not sky
         assert ground[60:].mean() > 0.5
         first = w._visual_key[1]
+        body, bodies = w._visual_body, w.client.getNumBodies()
         assert first == w._patch_centre
         w.place(w.terrain.x0 + 0.8 * (w.terrain.heights.shape[1] - 1) * w.terrain.resolution, w.terrain.y0 + 4.0)
         w.render(160, 120)
         assert w._visual_key[1] == w._patch_centre != first
+        assert w._visual_body == body and w.client.getNumBodies() == bodies
 
 
 def test_reproduce_paper_writes_its_report(tmp_path):

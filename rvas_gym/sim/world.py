@@ -48,10 +48,11 @@ heightfield cost 0.8-1.5 s and refilling one 0.3 s, and PyBullet never frees a h
 (``removeBody`` keeps its memory, ``removeCollisionShape`` refuses one in use): memory stays flat
 however often the terrain changes.
 
-Renders (:meth:`World.render`, DIRECT mode) draw a visual mesh of the same square instead of the
+Renders (:meth:`World.render`, DIRECT mode) draw a coarser copy of the same square instead of the
 patch's own heightfield: the terrain's triangulated surface at ``render_resolution`` (0.4 m for the
-RVAS, twice the collision grid's cell), rebuilt with the patch. The software renderer's cost is
-the ground's triangles (the 81 x 81 heightfield: 12,800) as much as its pixels.
+RVAS, twice the collision grid's cell) in a heightfield that collides with nothing, refilled with
+the patch. The software renderer's cost is the ground's triangles (the 81 x 81 heightfield: 12,800)
+as much as its pixels.
 """
 
 from __future__ import annotations
@@ -688,32 +689,40 @@ class World:
     """Cell of the rendered terrain mesh, m (times the vehicle's ``terrain_scale``)."""
 
     def _update_visual_terrain(self) -> None:
-        """(Re)build the render's terrain mesh over the collision patch's square when the patch has
-        moved or the terrain changed, and hide the patch's own heightfield from the renderer."""
+        """Refill the render's coarse terrain over the collision patch's square when the patch has
+        moved or the terrain changed; built once, at the first render, with the patch's own
+        heightfield hidden from the renderer.
+
+        It is a heightfield shape on a body that collides with nothing (collision group and mask 0),
+        refilled in place like the patch (``replaceHeightfieldIndex``): PyBullet never frees a shape,
+        so a new mesh per refill would leak about a megabyte each time."""
         key = (id(self.terrain), self._patch_centre)
         if self._patch_centre is None or key == self._visual_key:
             return
         c = self._client
-        if self._visual_body is None:
-            c.changeVisualShape(self._terrain_body, -1, rgbaColor=[0, 0, 0, 0])  # alpha 0: not drawn
-        else:
-            c.removeBody(self._visual_body)
-        cx, cy = self._patch_centre
         res = self.render_resolution * self.params.terrain_scale
         half = int(math.ceil(0.5 * self.collision_patch / res))
-        k = np.arange(-half, half + 1) * res
-        x, y = np.meshgrid(cx + k, cy + k)
-        z = _triangulated_heights(self.terrain, x, y)
-        gy, gx = np.gradient(z, res)
-        normals = np.stack([-gx, -gy, np.ones_like(z)], -1)
-        normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
-        n = len(k)
-        a = (np.arange(n - 1)[:, None] * n + np.arange(n - 1)[None, :]).ravel()  # each cell's (i, j) node
-        tris = np.stack([a, a + 1, a + n + 1, a, a + n + 1, a + n], 1).ravel()
-        shape = c.createVisualShape(pb.GEOM_MESH, vertices=np.stack([x, y, z], -1).reshape(-1, 3).tolist(),
-                                    indices=tris.tolist(), normals=normals.reshape(-1, 3).tolist(),
-                                    rgbaColor=[0.55, 0.5, 0.42, 1])
-        self._visual_body = c.createMultiBody(0, -1, shape)
+        n = 2 * half + 1
+        cx, cy = self._patch_centre
+        k = (np.arange(n) - half) * res
+        heights = _triangulated_heights(self.terrain, cx + k[None, :], cy + k[:, None])
+        z_ref = float(heights[half, half])
+        b = self._patch_bound
+        data = np.rot90(np.clip(heights - z_ref, -b, b), 1).ravel().tolist()
+        if self._visual_body is None:
+            c.changeVisualShape(self._terrain_body, -1, rgbaColor=[0, 0, 0, 0])  # alpha 0: not drawn
+            self._visual_shape = c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0],
+                                                        numHeightfieldRows=n, numHeightfieldColumns=n,
+                                                        heightfieldData=data)
+            self._visual_body = c.createMultiBody(0, self._visual_shape)
+            c.setCollisionFilterGroupMask(self._visual_body, -1, 0, 0)
+            # plain colour: PyBullet's checker texture on heightfields costs the software renderer
+            # a sixth of a frame
+            c.changeVisualShape(self._visual_body, -1, rgbaColor=[0.55, 0.5, 0.42, 1], textureUniqueId=-1)
+        c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0], numHeightfieldRows=n,
+                               numHeightfieldColumns=n, heightfieldData=data,
+                               replaceHeightfieldIndex=self._visual_shape)
+        c.resetBasePositionAndOrientation(self._visual_body, [cx, cy, z_ref], _QUARTER_TURN)
         self._visual_key = key
 
     def _load_egl(self) -> None:
