@@ -19,8 +19,10 @@ $(STAMP): pyproject.toml setup.py rvas_gym/sim/_kernel.c rvas_gym/sim/_kernel_la
 	$(PIP) install --quiet -e ".[train,dev]"
 	touch $(STAMP)
 
+# the test files spread over the cores (pytest-xdist; a file's tests stay in one worker, so its
+# module fixtures are built once)
 test: install
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadfile
 
 demo: install
 	$(PY) -m rvas_gym.evaluate --shipped --episodes 3 --max-steps 500 --out out/demo
