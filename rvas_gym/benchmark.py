@@ -325,6 +325,13 @@ def suite_faults(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seco
     return out
 
 
+def weave_command(t: float) -> np.ndarray:
+    """The turning drive's command at ``t`` s: a torque between 15% and 35% of peak with a +-30%
+    left-right difference (period 16 s), yaw rates to about 0.15 rad/s (``suite_cornering``, the
+    estimator report)."""
+    return np.clip(0.25 + 0.1 * math.sin(0.6 * t) + np.array([-1, 1] * 3) * 0.3 * math.sin(0.4 * t), -1, 1)
+
+
 def suite_cornering(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seconds: float = 20.0) -> dict:
     """Part 6 in turns: 20 s drives weaving with a left-right torque difference of +-30% (yaw rates
     to about 0.15 rad/s) on flat, rough and offroad ground, for both ``cornering_method`` values
@@ -348,7 +355,7 @@ def suite_cornering(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
             out["kernel"] = w.kernel
             for k in range(int(round(seconds / w.control_dt))):
                 t = k * w.control_dt
-                u = np.clip(0.25 + 0.1 * np.sin(0.6 * t) + np.array([-1, 1] * 3) * 0.3 * np.sin(0.4 * t), -1, 1)
+                u = weave_command(t)
                 for tr in w.step_sampled(u, 2):
                     r = suite.sample(tr, u)
                     for m, e in ests.items():

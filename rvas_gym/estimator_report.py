@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +33,7 @@ QUANTITIES = {
 
 def drive(terrain: str = "rough", seconds: float = 20.0, seed: int = 0) -> dict:
     """Truth and the two estimators' outputs per sample of the drive (arrays keyed by quantity)."""
+    from rvas_gym.benchmark import weave_command
     from rvas_gym.estimation import Estimator, EstimatorConfig
     from rvas_gym.sensors import SensorSuite, default_config
     from rvas_gym.sim.world import World
@@ -47,7 +47,7 @@ def drive(terrain: str = "rough", seconds: float = 20.0, seed: int = 0) -> dict:
     with World("rvas", terrain, seed=seed) as w:
         for k in range(int(round(seconds / w.control_dt))):
             t = k * w.control_dt
-            u = np.clip(0.25 + 0.1 * math.sin(0.6 * t) + np.array([-1, 1] * 3) * 0.3 * math.sin(0.4 * t), -1, 1)
+            u = weave_command(t)
             for tr in w.step_sampled(u, 2):
                 r = suite.sample(tr, u)
                 rec["time"].append(tr.time)

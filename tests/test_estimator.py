@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from conftest import SMALL_FLAT
 from rvas_gym.estimation import (Estimator, EstimatorConfig, MovingAverageDifferentiator, estimate_offline,
                                  make_estimator)
+from rvas_gym.benchmark import weave_command
 from rvas_gym.estimation import forces, kinematics
 from rvas_gym.estimation.pipeline import read_csv, write_csv
 from rvas_gym.sensors import SensorReading, SensorSuite, default_config
@@ -271,7 +272,7 @@ def test_yaw_moment_method_learns_the_tires_cornering_stiffness_in_turns():
         w.place(5.0, 0.0)
         for k in range(500):
             t = k * 0.02
-            u = np.clip(0.25 + 0.1 * math.sin(0.6 * t) + np.array([-1, 1] * 3) * 0.3 * math.sin(0.4 * t), -1, 1)
+            u = weave_command(t)
             for tr in w.step_sampled(u, 2):
                 r = suite.sample(tr, u)
                 for m, est in ests.items():

@@ -106,8 +106,12 @@ class UKFEstimator:
         v_tx = X[:, 0:1] - r * wheel_y[None, :]
         v_ty = X[:, 1:2] + r * wheel_x[None, :]
         alpha = slip_angle(v_tx, v_ty, veps)
-        cap = MU_NOMINAL * np.maximum(fz, 1.0)[None, :]
-        return alpha, cap * np.tanh(self._C * alpha / cap)
+        return alpha, self._lateral_force(alpha, fz)
+
+    def _lateral_force(self, alpha, fz):
+        """Eq. (20) saturating at the nominal friction: ``mu F_z tanh(C_alpha alpha / (mu F_z))``."""
+        cap = MU_NOMINAL * np.maximum(fz, 1.0)
+        return cap * np.tanh(self._C * alpha / cap)
 
     def _predict(self, X, torque, r, g_b, wheel_x, wheel_y, fz, m_rr):
         p, h, m = self.params, self.h, self.params.m_total
@@ -197,8 +201,7 @@ class UKFEstimator:
         v_tx, v_ty = wheel_centre_velocity(p, v, gyro, e.arm_angle, e.arm_rate)
         veps = p.tire.v_eps_m_s
         lam, alpha = slip_ratio(omega, p.R, v_tx, veps), slip_angle(v_tx, v_ty, veps)
-        cap = MU_NOMINAL * np.maximum(e.vertical_force, 1.0)
-        f_y = cap * np.tanh(self._C * alpha / cap)
+        f_y = self._lateral_force(alpha, e.vertical_force)
         self._torque_prev = e.motor_torque.copy()
         self._fz_prev = e.vertical_force.copy()
         m_rr = forces.rolling_resistance_nominal(e.vertical_force, omega, p, self.config.rolling_resistance)
