@@ -230,8 +230,11 @@ class FrictionCircleAllocator:
     """
 
     TURN_RATE = 0.25
-    """Yaw-rate command (rad/s) above which the online friction estimate is set aside (a skid-steer
-    turn's slip is kinematic)."""
+    """Yaw-rate command (rad/s) above which the online friction estimate and the slip limiter are
+    set aside: a skid-steer turn's slip is kinematic, and the longitudinal slip frees the front and
+    rear wheels from their lateral scrub. With the limiter cutting at slip 0.1 in turns the heuristic
+    tracked the skid-steering task's yaw rate worse than equal torque (its yaw reward 155 against
+    220 over six test episodes); set aside, 222."""
 
     def __init__(self, params: VehicleParams, dt: float, mu_nominal: float = 0.8, online_mu: bool = False,
                  mu_margin: float = 1.3, slip_limit: bool = True):
@@ -287,7 +290,7 @@ class FrictionCircleAllocator:
         # inertia torque of an unreachable demand would spin (or lock) them outside their circles
         omega_dot_des = float(np.sum(fx)) / (self.params.m_total * self.params.R)
         cmd = command_from_torques(self.params, torques_from_forces(self.params, fx, omega_dot_des))
-        if self.slip_limiter is not None:
+        if self.slip_limiter is not None and abs(r_cmd) <= self.TURN_RATE:
             rim = np.zeros(6) if omega is None else np.asarray(omega, float) * self.params.R
             limited = self.slip_limiter(cmd, slip, rim, v)
             # a cut wheel does not deliver its share: the upper layer's integrals hold

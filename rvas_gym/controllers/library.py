@@ -63,7 +63,7 @@ class FrictionCircleController(Controller):
     """The friction-circle torque distribution (``rvas_gym.control.FrictionCircleAllocator``):
     PI speed and yaw-rate upper layer with the grade fed forward, workload-minimising allocation
     within each wheel's friction circle using the estimated ``F_z`` and ``F_y`` (at
-    ``mu_nominal`` 0.8), then a per-wheel slip limiter (``rvas_gym.control.SlipLimiter``, the
+    ``mu_nominal`` 0.8), then a per-wheel slip limiter outside turns (``rvas_gym.control.SlipLimiter``, the
     slip-PI baseline's loop) for what the nominal circles overstate.
 
     ``online_mu=True`` also shrinks each wheel's circle to the observation's online friction

@@ -164,6 +164,11 @@ class RVASEnv(gym.Env):
     - ``rollover``: ``-10`` on the step the vehicle rolls over;
     - ``off_terrain``: ``-10`` on the step the vehicle leaves the terrain.
 
+    ``RVAS-SkidSteer-v0`` weighs the turn: ``yaw_rate`` 2.0 and ``slip`` 1.0 (``Task.reward_weights``).
+    A skid-steer turn needs its wheels to slip, and with the defaults the slip a turn costs
+    outweighed the yaw rate it earned: the heuristic told to drive straight outscored the one that
+    turned (750 against 575 on six test episodes), and plain PPO learned to decline every turn.
+
     With ``only_positive_rewards=True`` (default) the reward is ``max(sum of the running terms,
     0)`` plus the two termination terms: a step never earns less than 0 and ending an episode
     never earns more than 0, so no policy can raise its return by quitting (without the clip, a
@@ -255,7 +260,7 @@ class RVASEnv(gym.Env):
         self.params: VehicleParams = get_vehicle(cfg["vehicle"])
         obs_cls = obs_mod.observation_type(cfg["obs_mode"])
         self.reward_terms = task_mod.reward_terms(cfg["reward_terms"])
-        self.reward_weights = task_mod.reward_weights(cfg["reward_weights"], cfg["reward_terms"])
+        self.reward_weights = task_mod.reward_weights(cfg["reward_weights"], cfg["reward_terms"], self.task)
         if not isinstance(cfg["only_positive_rewards"], (bool, np.bool_)):
             raise ValueError(f"only_positive_rewards must be True or False, got {cfg['only_positive_rewards']!r}")
         self.only_positive_rewards = bool(cfg["only_positive_rewards"])

@@ -29,6 +29,9 @@ class Task:
         that many seconds, the episode starting with one: each segment is a launch from standstill
         (a hill start on a slope), and each stop asks the vehicle to hold still.
     :param stresses: what the task stresses, in words (``help(RVASEnv)`` lists it).
+    :param reward_weights: the task's own weights, ``((term, weight), ...)``, replacing those of
+        :data:`REWARD_WEIGHTS` for its environments (a user's ``reward_weights`` still override
+        them): what the task's name asks for must pay more than declining it.
     """
 
     name: str
@@ -40,6 +43,7 @@ class Task:
     terrains: tuple[tuple[str, dict], ...]
     stop_s: tuple[float, float] | None = None
     stresses: str = ""
+    reward_weights: tuple[tuple[str, float], ...] = ()
 
 
 TASKS = {
@@ -62,7 +66,16 @@ TASKS = {
         "skid_steer", 15.0, (2.0, 4.0), (0.0, 0.15), (0.3, 1.2), 0.5, (("flat", {"mu": (0.8, 0.5, 0.3)}),),
         stresses="skid-steer turns, half of them in place, at yaw rates of 0.6-1.5 rad/s whose yaw moment needs "
                  "most of the friction the tires have (the front and rear wheels scrub sideways, so their "
-                 "friction circles leave less for drive than the middle wheels'), on friction 0.3-0.8"),
+                 "friction circles leave less for drive than the middle wheels'), on friction 0.3-0.8",
+        # The turn is the task: yaw-rate tracking weighs twice the speed's, and slip half of its
+        # default, since a skid-steer turn needs the wheels to slip (the yaw moment that overcomes
+        # the front and rear wheels' scrub comes from longitudinal slip). With the default weights
+        # (yaw 0.5, slip 2.0) a turn cost more in slip than it paid in yaw rate: on the six test
+        # episodes 10000-10005 the heuristic made 575, the same heuristic told to drive straight
+        # 750, and a plain PPO policy learned to decline every turn (735). With these weights:
+        # heuristic 1,414, equal torque 1,360, slip PI 1,297, driving straight 798, standing 638,
+        # that PPO policy 792 (``tests/test_tasks.py`` holds turning above declining).
+        reward_weights=(("yaw_rate", 2.0), ("slip", 1.0))),
 }
 
 
@@ -236,12 +249,14 @@ REWARD_WEIGHTS = {
 """Default weights (``gym.make(id, reward_weights={...})`` overrides some or all)."""
 
 
-def reward_weights(overrides=None, terms=None) -> dict[str, float]:
+def reward_weights(overrides=None, terms=None, task: Task | None = None) -> dict[str, float]:
     """The weights in force: :data:`REWARD_WEIGHTS` (and 1.0 for each extra term of ``terms``),
-    updated by ``overrides``; ``ValueError`` on an unknown name or a weight that is not a finite
-    number."""
+    updated by ``task``'s own :attr:`Task.reward_weights`, then by ``overrides``; ``ValueError`` on
+    an unknown name or a weight that is not a finite number."""
     names = dict(REWARD_TERMS, **(terms or {}))
     weights = {k: REWARD_WEIGHTS.get(k, 1.0) for k in names}
+    if task is not None:
+        weights.update(dict(task.reward_weights))
     if overrides is None:
         return weights
     if not isinstance(overrides, dict):
