@@ -21,6 +21,7 @@ Noise settings are fixed once (:data:`SCENARIO_NOISE`) and shared by every filte
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
@@ -36,6 +37,8 @@ from rvas_gym.estimation.metrics import lag_seconds
 from rvas_gym.estimation.kalman import TaylorKalmanFilter
 from rvas_gym.sensors import SensorSuite, default_config
 from rvas_gym.models.motor import DCMotor
+from rvas_gym.models.soil import SOILS
+from rvas_gym.sim.terrain import TerrainSpec
 from rvas_gym.sim.world import World
 from rvas_gym.vehicle import PROTOTYPE, RVAS
 
@@ -49,6 +52,16 @@ filters' process noise is a white noise of density 1 (in the units of the highes
 every matrix size."""
 
 PAPER_RISE = {3: 1.0, 4: 0.7, 5: 0.4, 10: 0.25}
+
+OFFROAD_SOIL = dataclasses.replace(SOILS["sandy_loam"], shear_modulus=0.0017)
+"""The soil of section 5.2's off-road course (the paper's Fig. 16: soft ground): Wong's sandy loam
+(Bekker ``n``, ``k_c``, ``k_phi``, cohesion and friction angle as measured), with its shear
+modulus ``K`` calibrated once, on seeds 100-102, so that the prototype's distance-based slip at 30%
+PWM comes near the paper's 14.19% (17.4% at ``K`` = 3 mm, 14.8% at 2 mm, 13.8% at 1.5 mm; with a
+``K`` of 2.5 cm, typical of loam under full-size wheels, the prototype bogs down at 75-83% slip).
+Used unchanged for all 20 runs. The pavement's share comes from the prototype tire's effective
+rolling radius (:attr:`~rvas_gym.vehicle.TireParams.rolling_radius_ratio`), calibrated on the
+paper's pavement distances."""
 
 
 def _log(msg: str) -> None:
@@ -300,7 +313,7 @@ def section51(out: Path) -> tuple[str, dict]:
     return "\n".join(lines), res
 
 
-def _slip_run(terrain: str, seed: int, seconds: float = 3.0):
+def _slip_run(terrain, seed: int, seconds: float = 3.0):
     sensors = default_config("prototype")
     with World("prototype", terrain, seed=seed, control_dt=0.02) as w:
         suite = SensorSuite("prototype", sensors, seed=seed)
@@ -323,7 +336,8 @@ def _slip_run(terrain: str, seed: int, seconds: float = 3.0):
 
 def section52(out: Path, runs: int = 20) -> tuple[str, dict]:
     res = {}
-    for terrain, label in (("flat", "pavement"), ("offroad", "off-road")):
+    courses = (("flat", "pavement"), (TerrainSpec("offroad", scale=PROTOTYPE.terrain_scale, soil=OFFROAD_SOIL), "off-road"))
+    for terrain, label in courses:
         _log(f"section 5.2: {runs} runs on {label}")
         est, dt, dw = [], [], []
         for s in range(runs):
@@ -335,6 +349,8 @@ def section52(out: Path, runs: int = 20) -> tuple[str, dict]:
         res[label] = {"estimated": float(np.mean(est)), "d_true": d_true, "d_wheel": d_wheel,
                       "distance_slip": (d_wheel - d_true) / d_wheel, "per_run": est,
                       "per_run_distance": [(w_ - t_) / w_ for w_, t_ in zip(dw, dt)]}
+        r = res[label]
+        r["correlation"] = float(np.corrcoef(r["per_run"], r["per_run_distance"])[0, 1])
     fig, ax = plt.subplots(figsize=(6.5, 4))
     for label, m in (("pavement", "o"), ("off-road", "s")):
         r = res[label]
@@ -352,19 +368,24 @@ def section52(out: Path, runs: int = 20) -> tuple[str, dict]:
     lines = [
         "## Section 5.2: slip ratio on pavement and off-road (Fig. 14-18)",
         "",
-        "The prototype drives 3 s at 30% PWM, 20 runs per surface (seeds 100-119; the off-road course is "
-        "the `offroad` terrain at the prototype's 0.1 scale). Estimated slip: the pipeline's slip ratio "
-        "(Kalman wheel speed against the fused body speed), averaged over wheels and time. Distance-based "
-        "slip: (wheel-odometry distance - true distance) / wheel-odometry distance. Both from 0.3 s on "
-        "(after the filter's start-up; the launch's wheelspin is in neither).",
+        "The prototype drives 3 s at 30% PWM, 20 runs per surface (seeds 100-119). Pavement: flat, rigid. "
+        "Off-road: the `offroad` terrain at the prototype's 0.1 scale on a soft soil (`paper.OFFROAD_SOIL`: "
+        "Wong's sandy loam under Bekker's sinkage law, its shear modulus calibrated once; "
+        "`rvas_gym.models.soil`). On both, the tire rolls on its effective radius, 0.919 R, calibrated once on "
+        "the paper's pavement distances. Estimated slip: the pipeline's slip ratio "
+        "(Kalman wheel speed against the fused body speed, on the nominal R), averaged over wheels and time. "
+        "Distance-based slip: (wheel-odometry distance - true distance) / wheel-odometry distance. Both from "
+        "0.3 s on (after the filter's start-up; the launch's wheelspin is in neither). r: the correlation "
+        "of the two across the 20 runs.",
         "",
-        "| surface | estimated slip | distance-based slip | true distance (mm) | odometry distance (mm) | paper: estimated | paper: distance-based |",
-        "|---|---|---|---|---|---|---|",
-        f"| pavement | {100 * p['estimated']:.2f}% | {100 * p['distance_slip']:.2f}% | {1000 * p['d_true']:.0f} | {1000 * p['d_wheel']:.0f} | 8.96% | 8.075% |",
-        f"| off-road | {100 * o['estimated']:.2f}% | {100 * o['distance_slip']:.2f}% | {1000 * o['d_true']:.0f} | {1000 * o['d_wheel']:.0f} | 17.28% | 14.19% |",
+        "| surface | estimated slip | distance-based slip | r across runs | true distance (mm) | odometry distance (mm) | paper: estimated | paper: distance-based |",
+        "|---|---|---|---|---|---|---|---|",
+        f"| pavement | {100 * p['estimated']:.2f}% | {100 * p['distance_slip']:.2f}% | {p['correlation']:.2f} | {1000 * p['d_true']:.0f} | {1000 * p['d_wheel']:.0f} | 8.96% | 8.075% |",
+        f"| off-road | {100 * o['estimated']:.2f}% | {100 * o['distance_slip']:.2f}% | {o['correlation']:.2f} | {1000 * o['d_true']:.0f} | {1000 * o['d_wheel']:.0f} | 17.28% | 14.19% |",
         "",
-        "Our figures come from our terrain and tire, so they differ from the paper's; the claim checked is "
-        "that the two methods agree.",
+        "Two numbers are calibrated (the rolling radius on the pavement's distance slip, the soil's shear "
+        "modulus on the off-road one); the estimated slip of each surface and the agreement across runs are "
+        "what is checked. The paper's distances (2,590 mm and 1,972 mm) come from longer drives than ours.",
         "",
         "![](fig15_18_slip.png)",
         "",

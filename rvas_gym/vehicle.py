@@ -73,6 +73,11 @@ class TireParams:
         slip is computed against ``v_eps`` instead of the vanishing wheel or ground speed.
     :param omega_eps_rad_s: wheel speed below which the rolling-resistance moment fades linearly to
         zero (so a wheel at rest feels no moment).
+    :param rolling_radius_ratio: the effective rolling radius over ``R``: a free-rolling wheel
+        advances ``R_e = ratio * R`` per radian (a loaded pneumatic tire's ``R_e`` lies between its
+        loaded and unloaded radii). The slip the tire feels is ``R_e omega - v_x``, while an
+        estimator that assumes ``R`` sees ``1 - ratio`` more (the paper's prototype on pavement:
+        8.1% by distance, section 5.2). Default 1.
     """
 
     slip_stiffness_n: float
@@ -82,6 +87,7 @@ class TireParams:
     contact_half_length_m: float
     v_eps_m_s: float
     omega_eps_rad_s: float
+    rolling_radius_ratio: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -232,6 +238,9 @@ class VehicleParams:
                 raise ValueError(f"TireParams.{name} must be a finite positive number, got {value!r}")
         if not (math.isfinite(self.tire.vertical_damping_n_s_m) and self.tire.vertical_damping_n_s_m >= 0):
             raise ValueError(f"TireParams.vertical_damping_n_s_m must be >= 0, got {self.tire.vertical_damping_n_s_m!r}")
+        if not (math.isfinite(self.tire.rolling_radius_ratio) and 0.5 <= self.tire.rolling_radius_ratio <= 1.0):
+            raise ValueError("TireParams.rolling_radius_ratio must lie in [0.5, 1] (R_e between half the radius "
+                             f"and the radius), got {self.tire.rolling_radius_ratio!r}")
         for f in dataclasses.fields(self.motor):
             value = getattr(self.motor, f.name)
             if not (math.isfinite(value) and value > 0):
@@ -470,6 +479,9 @@ PROTOTYPE = VehicleParams(
         contact_half_length_m=0.006,
         v_eps_m_s=0.03,
         omega_eps_rad_s=0.5,
+        # calibrated once on the paper's section 5.2: on pavement the prototype covered 2,590 mm
+        # while its Hall sensors counted 2,817.51 mm (8.075%), so R_e / R = 2590 / 2817.51
+        rolling_radius_ratio=2590.0 / 2817.51,
     ),
     motor=DCMotorParams(
         supply_v=12.0,

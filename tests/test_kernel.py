@@ -1,6 +1,7 @@
 """The substep kernel: the C implementation is the Python reference's arithmetic, bit for bit, on
 many randomised inputs; its layouts come from the Python definitions; nothing non-finite passes."""
 
+import dataclasses
 import math
 import shutil
 from array import array
@@ -9,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rvas_gym.models.soil import SOILS
 from rvas_gym.sim import kernel as pykernel
 from rvas_gym.sim.terrain import TerrainSpec
 from rvas_gym.sim.world import World
@@ -65,6 +67,9 @@ def _random_case(rng, params):
     cmd = [float(v) for v in rng.uniform(-1, 1, 6) * rng.choice([0.0, 1.0], 6)]
     P = pykernel.pack_params(params, 0.002)
     pykernel.set_grid(P, x0, y0, res, nx, ny)
+    if rng.random() < 0.5:  # half the cases on a soil, its shear modulus from a tire's patch to a full-size one's
+        soil = SOILS[str(rng.choice(sorted(SOILS)))]
+        pykernel.set_soil(P, dataclasses.replace(soil, shear_modulus=float(rng.uniform(0.001, 0.03))), params)
     h = array("d", heights.ravel())
     mu = array("d", rng.uniform(0.1, 1.0, nx * ny))
     rr = array("d", rng.uniform(0.0, 0.05, nx * ny))
@@ -78,7 +83,7 @@ def _random_case(rng, params):
 @pytest.mark.parametrize("params", [RVAS, PROTOTYPE, RVAS.replace(drive_reaction="arm")], ids=["rvas", "prototype", "arm"])
 def test_c_kernel_is_the_python_kernel_on_random_inputs(params):
     rng = np.random.default_rng(7)
-    contacts = 0
+    contacts = on_soil = 0
     for _ in range(400):
         states, joints, cmd, P, S, h, mu, rr = _random_case(rng, params)
         S_py, S_c = array("d", S), array("d", S)
@@ -86,16 +91,21 @@ def test_c_kernel_is_the_python_kernel_on_random_inputs(params):
         r_c = _c.contact_math(states, joints, cmd, P, S_c, h, mu, rr)
         assert r_py == r_c
         assert S_py.tolist() == S_c.tolist()
-        contacts += len(r_py[1])
+        wheels = len({entry[0] for entry in r_py[1]})
+        contacts += wheels
+        on_soil += len(r_py[1]) - wheels  # a wheel on a soil adds its compaction resistance's entry
     assert 300 < contacts < 2300  # both branches (in contact, airborne) were exercised
+    assert on_soil > 100  # and the soil's
 
 
 @needs_c
+@pytest.mark.parametrize("soil", [None, "sandy_loam"])
 @pytest.mark.parametrize("vehicle", ["rvas", "prototype"])
-def test_c_and_python_kernels_give_bit_identical_trajectories(vehicle):
+def test_c_and_python_kernels_give_bit_identical_trajectories(vehicle, soil):
     terrain = ROUGH if vehicle == "rvas" else ROUGH.replace(size=(4.0, 1.2), resolution=0.02,
                                                             params={"amplitude": 0.005, "wavelength": 0.8,
                                                                     "patch_scale": 1.2})
+    terrain = terrain.replace(soil=soil)
     runs = []
     for name in ("c", "python"):
         with World(vehicle, terrain, seed=2, kernel=name) as w:

@@ -280,6 +280,8 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
     double ks = P[P_KS], cd = P[P_CD];
     int dc = (int)P[P_MOTOR] == 1;
     const double *mp = P + P_MOTOR_PARAMS;
+    const double *soil = P + P_SOIL; /* rvas_gym.models.soil.soil_constants; soil[0] == 0: rigid ground */
+    double rroll = P[P_RROLL];
     double lim2 = R * R;
     double cmd[6];
     double ftab[12];
@@ -400,11 +402,31 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
         long cell = cj * gnx + ci;
         double mu = mu_map[cell];
         double mu_fz = mu * fz;
+        double c_s = csl, c_a = cal, f_c = 0.0;
+        if (soil[0] > 0.0) { /* kernel.on_soil */
+            double z0 = 0.0, r_c = 0.0, f_max = 0.0, c_soil = 0.0;
+            if (fz > 0.0) {
+                z0 = pow(soil[0] * fz, soil[1]);
+                double length = sqrt(2.0 * R * z0);
+                if (length < 2.0 * a_len) length = 2.0 * a_len;
+                f_max = soil[4] * length + fz * soil[5];
+                r_c = soil[2] * pow(z0, soil[3]);
+                c_soil = f_max * length * soil[6];
+            }
+            double sfade = v_x / veps;
+            sfade = sfade > 1.0 ? 1.0 : (sfade < -1.0 ? -1.0 : sfade);
+            if (!(mu_fz < f_max)) mu_fz = f_max;
+            if (c_soil > 0.0) {
+                c_s = csl * c_soil / (csl + c_soil);
+                c_a = cal * c_soil / (cal + c_soil);
+            }
+            f_c = r_c * sfade;
+        }
         double fade = omega / weps;
         fade = fade > 1.0 ? 1.0 : (fade < -1.0 ? -1.0 : fade);
         double e = rr_map[cell] * R * fade;
         double m_rr = -e * fz;
-        double r_omega = R * omega;
+        double r_omega = rroll * omega;
         double s_x = r_omega - v_x;
         double ar = r_omega > 0.0 ? r_omega : -r_omega;
         double av = v_x > 0.0 ? v_x : -v_x;
@@ -412,7 +434,7 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
         if (den_x < veps) den_x = veps;
         double den_y = av > veps ? av : veps;
         double k_x, k_y, trail;
-        brush_secant(s_x, v_y, den_x, den_y, mu_fz, csl, cal, a_len, &k_x, &k_y, &trail);
+        brush_secant(s_x, v_y, den_x, den_y, mu_fz, c_s, c_a, a_len, &k_x, &k_y, &trail);
         double a_x, a_y;
         if (Sw[S_CONTACT] != 0.0) {
             a_x = (v_x - Sw[S_VX]) * inv_dt - Sw[S_FX] * inv_mshare;
@@ -459,6 +481,20 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
             goto done;
         }
         Py_DECREF(entry);
+        if (f_c != 0.0) { /* the soil's compaction resistance, on the hub */
+            PyObject *sf = tuple3(-f_c * hx_, -f_c * hy_, -f_c * hz_);
+            PyObject *hub = tuple3(cx, cy, cz);
+            PyObject *si = PyLong_FromLong(i);
+            PyObject *se = (sf && hub && si) ? PyTuple_Pack(3, si, sf, hub) : NULL;
+            Py_XDECREF(sf);
+            Py_XDECREF(hub);
+            Py_XDECREF(si);
+            if (!se || PyList_Append(applies, se) < 0) {
+                Py_XDECREF(se);
+                goto done;
+            }
+            Py_DECREF(se);
+        }
         mz_x += mz * nx_;
         mz_y += mz * ny_;
         mz_z += mz * nz_;

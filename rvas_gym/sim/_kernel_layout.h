@@ -41,7 +41,9 @@
 #define P_PRELOAD 22
 #define P_MOTOR 28
 #define P_MOTOR_PARAMS 29
-#define P_SIZE 36
+#define P_RROLL 36
+#define P_SOIL 37
+#define P_SIZE 44
 
 #define MOTOR_IDEAL 0
 #define MOTOR_DC 1

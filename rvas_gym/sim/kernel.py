@@ -21,6 +21,7 @@ import math
 from array import array
 
 from rvas_gym.models.motor import DCMotor, IdealMotor
+from rvas_gym.models.soil import Soil, series_stiffness, soil_constants, wheel_on_soil
 from rvas_gym.models.tire import implicit_contact_force
 from rvas_gym.vehicle import DCMotorParams, IdealMotorParams, VehicleParams
 
@@ -34,7 +35,9 @@ S_STRIDE = 13
 P_PRELOAD = 22  # six values
 P_MOTOR = 28  # 0 ideal, 1 DC
 P_MOTOR_PARAMS = 29  # seven values
-P_SIZE = 36
+P_RROLL = 36  # the tire's effective rolling radius, m
+P_SOIL = 37  # seven values (rvas_gym.models.soil.soil_constants); all zero: rigid ground
+P_SIZE = 44
 
 MOTOR_IDEAL, MOTOR_DC = 0, 1
 
@@ -63,6 +66,7 @@ def pack_params(params: VehicleParams, physics_dt: float) -> array:
     m_share = p.m_total / 6.0
     P = array("d", [0.0] * P_SIZE)
     P[P_R] = p.R
+    P[P_RROLL] = p.R * tp.rolling_radius_ratio
     P[P_KT] = tp.vertical_stiffness_n_m
     P[P_CT] = tp.vertical_damping_n_s_m
     P[P_CS] = tp.slip_stiffness_n
@@ -93,6 +97,14 @@ def pack_params(params: VehicleParams, physics_dt: float) -> array:
     for i, v in enumerate(vals):
         P[P_MOTOR_PARAMS + i] = float(v)
     return P
+
+
+def set_soil(P: array, soil: Soil | None, params: VehicleParams) -> None:
+    """Store a terrain's soil (:mod:`rvas_gym.models.soil`) for the wheels of ``params`` in ``P``;
+    ``None``: rigid ground (the soil entries zero, the substep skips them)."""
+    vals = (0.0,) * 7 if soil is None else soil_constants(soil, params.wheel_width, params.R)
+    for i, v in enumerate(vals):
+        P[P_SOIL + i] = float(v)
 
 
 def set_grid(P: array, x0: float, y0: float, resolution: float, nx: int, ny: int) -> None:
@@ -222,7 +234,7 @@ def _cross(u, v) -> tuple[float, float, float]:
 
 def motor_for(P) -> IdealMotor | DCMotor:
     """The motor model described by ``P``'s motor entries (built once per parameter set)."""
-    key = tuple(P[P_MOTOR:P_SIZE])
+    key = tuple(P[P_MOTOR:P_MOTOR_PARAMS + 7])
     motor = _motor_cache.get(key)
     if motor is None:
         motor = _motor_cache[key] = _motor_from_params(P)
@@ -312,10 +324,12 @@ def rolling_resistance(P, f_rr: float, omega: float, fz: float) -> tuple[float, 
 
 
 def slip_state(P, omega: float, v_x: float) -> tuple[float, float, float]:
-    """``(s_x, den_x, den_y)``: the longitudinal slip velocity ``R omega - v_x`` and the slip
-    ratio's and slip angle's denominators ``max(|R omega|, |v_x|, v_eps)`` and ``max(|v_x|, v_eps)``."""
+    """``(s_x, den_x, den_y)``: the longitudinal slip velocity ``R_e omega - v_x`` and the slip
+    ratio's and slip angle's denominators ``max(|R_e omega|, |v_x|, v_eps)`` and ``max(|v_x|,
+    v_eps)``, ``R_e`` the tire's effective rolling radius (``TireParams.rolling_radius_ratio``
+    times ``R``: a free-rolling wheel advances ``R_e`` per radian)."""
     veps = P[P_VEPS]
-    r_omega = P[P_R] * omega
+    r_omega = P[P_RROLL] * omega
     s_x = r_omega - v_x
     ar = r_omega if r_omega > 0.0 else -r_omega
     av = v_x if v_x > 0.0 else -v_x
@@ -338,11 +352,12 @@ def hub_acceleration(P, S, o: int, v_x: float, v_y: float) -> tuple[float, float
     return a_x, a_y
 
 
-def tire_forces(P, s_x, v_y, torque, m_rr, den_x, den_y, mu_fz, hub_accel) -> tuple[float, float, float]:
-    """``(F_x, F_y, M_z)``: Fiala combined slip, semi-implicit over the substep
-    (:func:`rvas_gym.models.tire.implicit_contact_force`), and the aligning moment ``-trail F_y``."""
-    f_x, f_y, trail = implicit_contact_force(s_x, v_y, P[P_ROJ] * (torque + m_rr), den_x, den_y, mu_fz, P[P_CS],
-                                             P[P_CA], P[P_A], P[P_MEX], P[P_MEY], P[P_DT], hub_accel[0], hub_accel[1])
+def tire_forces(P, s_x, v_y, torque, m_rr, den_x, den_y, mu_fz, hub_accel, c_s, c_a) -> tuple[float, float, float]:
+    """``(F_x, F_y, M_z)``: Fiala combined slip on slip and cornering stiffnesses ``c_s``, ``c_a``,
+    semi-implicit over the substep (:func:`rvas_gym.models.tire.implicit_contact_force`), and the
+    aligning moment ``-trail F_y``."""
+    f_x, f_y, trail = implicit_contact_force(s_x, v_y, P[P_ROJ] * (torque + m_rr), den_x, den_y, mu_fz, c_s,
+                                             c_a, P[P_A], P[P_MEX], P[P_MEY], P[P_DT], hub_accel[0], hub_accel[1])
     return f_x, f_y, -trail * f_y
 
 
@@ -358,13 +373,25 @@ def airborne_wheel(P, S, o: int, i: int, torque: float, damping: float) -> float
     return torque
 
 
+def on_soil(P, fz: float, mu_fz: float, v_x: float) -> tuple[float, float, float, float]:
+    """A contact on the terrain's soil (:mod:`rvas_gym.models.soil`): ``(mu_fz, c_s, c_a, f_c)``,
+    the grip capped at the soil's strength, the tire's stiffnesses in series with the soil's, and
+    the compaction resistance's force against the travel (faded in over ``|v_x| <= v_eps``)."""
+    _, r_c, f_max, c_soil = wheel_on_soil([P[P_SOIL + k] for k in range(7)], fz, P[P_R], P[P_A])
+    fade = v_x / P[P_VEPS]
+    fade = 1.0 if fade > 1.0 else (-1.0 if fade < -1.0 else fade)
+    return (mu_fz if mu_fz < f_max else f_max, series_stiffness(P[P_CS], c_soil), series_stiffness(P[P_CA], c_soil),
+            r_c * fade)
+
+
 def wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping, closest, mu_map, rr_map):
     """A wheel touching the terrain, in stages: contact frame, normal force, surface at the contact
     point, rolling resistance, slip, tire forces, motor torque; its record at ``S[o:]`` updated.
 
-    :returns: ``(torque, apply, normal, m_z)``: the wheel joint's torque; ``(i, force, point)``,
-        the tire's force on the wheel and its point of action, world frame; the contact normal and
-        the aligning moment about it.
+    :returns: ``(torque, apply, normal, m_z, soil)``: the wheel joint's torque; ``(i, force,
+        point)``, the tire's force on the wheel and its point of action, world frame; the contact
+        normal and the aligning moment about it; on a soil, ``(i, force, hub)``, its compaction
+        resistance on the hub (else ``None``).
     """
     pen, normal, heading, lateral, (px, py, pz) = contact_frame(P, state[0], closest, axle)
     velocity = state[6]
@@ -376,7 +403,10 @@ def wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping, closest, m
     e, m_rr = rolling_resistance(P, rr_map[cell], omega, fz)
     s_x, den_x, den_y = slip_state(P, omega, v_x)
     hub_accel = hub_acceleration(P, S, o, v_x, v_y)
-    f_x, f_y, mz = tire_forces(P, s_x, v_y, torque, m_rr, den_x, den_y, mu * fz, hub_accel)
+    mu_fz, c_s, c_a, f_c = mu * fz, P[P_CS], P[P_CA], 0.0
+    if P[P_SOIL] > 0.0:
+        mu_fz, c_s, c_a, f_c = on_soil(P, fz, mu_fz, v_x)
+    f_x, f_y, mz = tire_forces(P, s_x, v_y, torque, m_rr, den_x, den_y, mu_fz, hub_accel, c_s, c_a)
     torque = implicit_motor_torque(P, torque, damping, torque + m_rr - P[P_R] * f_x)
     if not math.isfinite(f_x + f_y + fz + mz + torque + e + px + py + pz):
         raise FloatingPointError(f"contact_math: non-finite tire force or torque at wheel {i} "
@@ -389,7 +419,8 @@ def wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping, closest, m
     nx, ny, nz = normal
     force = (f_x * hx + f_y * lx + fz * nx, f_x * hy + f_y * ly + fz * ny, f_x * hz + f_y * lz + fz * nz)
     point = (px + e * hx, py + e * hy, pz + e * hz)
-    return torque, (i, force, point), normal, mz
+    soil = None if f_c == 0.0 else (i, (-f_c * hx, -f_c * hy, -f_c * hz), tuple(state[0]))
+    return torque, (i, force, point), normal, mz, soil
 
 
 def contact_math(states, joints, cmd, P, S, h_map, mu_map, rr_map):
@@ -430,10 +461,12 @@ def contact_math(states, joints, cmd, P, S, h_map, mu_map, rr_map):
         if closest[0] >= lim2:
             forces.append(airborne_wheel(P, S, o, i, torque, damping))
             continue
-        torque, apply, (nx, ny, nz), mz = wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping, closest,
-                                                           mu_map, rr_map)
+        torque, apply, (nx, ny, nz), mz, soil = wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping,
+                                                                 closest, mu_map, rr_map)
         forces.append(torque)
         applies.append(apply)
+        if soil is not None:
+            applies.append(soil)
         mz_x += mz * nx
         mz_y += mz * ny
         mz_z += mz * nz

@@ -42,6 +42,8 @@ from typing import Any, Callable
 import numpy as np
 from scipy import ndimage, sparse
 
+from rvas_gym.models.soil import Soil, as_soil
+
 SURFACES: dict[str, tuple[float, float]] = {
     "pavement": (0.8, 0.015),
     "gravel": (0.6, 0.03),
@@ -92,6 +94,10 @@ class TerrainSpec:
     :param resolution: heightfield cell size, m.
     :param params: kind-specific parameters (module docstring); unknown names raise ``ValueError``.
     :param scale: multiplies every length and height (and the default resolution).
+    :param soil: the ground under the whole terrain: ``None`` (rigid, the default), a name of
+        :data:`rvas_gym.models.soil.SOILS` (``"dry_sand"``, ``"sandy_loam"``, ...) or a
+        :class:`~rvas_gym.models.soil.Soil`: Bekker sinkage and compaction resistance and the soil's
+        shear in series with the tire (:mod:`rvas_gym.models.soil`).
     """
 
     kind: str = "flat"
@@ -99,8 +105,10 @@ class TerrainSpec:
     resolution: float | None = None
     params: dict[str, float] = field(default_factory=dict)
     scale: float = 1.0
+    soil: Any = None
 
     def __post_init__(self) -> None:
+        as_soil(self.soil)  # ValueError on an unknown soil
         if self.kind not in TERRAIN_KINDS:
             raise ValueError(f"unknown terrain {self.kind!r}; choose one of {sorted(TERRAIN_KINDS)}")
         unknown = set(self.params) - set(_DEFAULT_PARAMS[self.kind])
@@ -176,6 +184,11 @@ class Terrain:
     @property
     def shape(self) -> tuple[int, int]:
         return self.heights.shape
+
+    @property
+    def soil(self) -> Soil | None:
+        """The spec's soil as a :class:`~rvas_gym.models.soil.Soil` (``None``: rigid ground)."""
+        return as_soil(self.spec.soil)
 
     @property
     def x0(self) -> float:

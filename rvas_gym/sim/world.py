@@ -394,6 +394,7 @@ class World:
         self.terrain = t
         ny, nx = t.mu.shape
         kernel.set_grid(self._P, t.x0, t.y0, t.resolution, nx, ny)
+        kernel.set_soil(self._P, t.soil, self.params)
         self._h_map = _as_doubles(t.heights)
         self._mu_map = _as_doubles(t.mu)
         self._rr_map = _as_doubles(t.rolling_resistance)
@@ -599,6 +600,7 @@ class World:
         P = kernel.pack_params(params, self.physics_dt)
         t = self.terrain
         kernel.set_grid(P, t.x0, t.y0, t.resolution, t.mu.shape[1], t.mu.shape[0])
+        kernel.set_soil(P, t.soil, params)
         self._P = P
         self._client.changeDynamics(self.body, -1, mass=params.m_s,
                                     localInertiaDiagonal=[params.I_x, params.I_y, params.I_z])
@@ -630,6 +632,7 @@ class World:
         self.terrain = t
         ny, nx = t.mu.shape
         kernel.set_grid(self._P, t.x0, t.y0, t.resolution, nx, ny)
+        kernel.set_soil(self._P, t.soil, self.params)
         self._h_map, self._mu_map, self._rr_map = snap["maps"]
         c = self._client
         pos, orn = snap["pose"]

@@ -1,0 +1,132 @@
+"""Soft ground (``rvas_gym.models.soil``) against terramechanics' closed forms, and the simulator on
+it against the force balance; the tire's effective rolling radius against kinematics."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import integrate
+
+from rvas_gym.models.soil import SOILS, Soil, as_soil, series_stiffness, soil_constants, wheel_on_soil
+from rvas_gym.paper import OFFROAD_SOIL
+from rvas_gym.sim.terrain import TerrainSpec
+from rvas_gym.sim.world import World
+from rvas_gym.vehicle import PROTOTYPE, RVAS
+
+WHEELS = [(PROTOTYPE.wheel_width, PROTOTYPE.R, PROTOTYPE.tire.contact_half_length_m),
+          (RVAS.wheel_width, RVAS.R, RVAS.tire.contact_half_length_m)]
+
+
+def test_n_equal_one_matches_the_hand_derived_closed_form():
+    """n = 1: z_0 = (3 W / (2 b k sqrt(D)))^(2/3) and R_c = b k z_0^2 / 2, with k = k_c / b + k_phi."""
+    soil = Soil(n=1.0, k_c=20e3, k_phi=800e3, cohesion=2e3, friction_angle_deg=30.0, shear_modulus=0.02)
+    b, r, a = RVAS.wheel_width, RVAS.R, 0.0
+    w = 2000.0
+    k = 20e3 / b + 800e3
+    z0 = (3 * w / (2 * b * k * math.sqrt(2 * r))) ** (2 / 3)
+    got = wheel_on_soil(soil_constants(soil, b, r), w, r, a)
+    assert got[0] == pytest.approx(z0, rel=1e-12)
+    assert got[1] == pytest.approx(b * k * z0**2 / 2, rel=1e-12)
+    length = math.sqrt(2 * r * z0)
+    f_max = 2e3 * b * length + w * math.tan(math.radians(30.0))
+    assert got[2] == pytest.approx(f_max, rel=1e-12)
+    assert got[3] == pytest.approx(f_max * length / (2 * 0.02), rel=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(name=st.sampled_from(sorted(SOILS)), wheel=st.sampled_from(WHEELS), fz=st.floats(1e-3, 1e5))
+def test_sinkage_carries_the_load_and_resistance_is_the_pressure_integral(name, wheel, fz):
+    """Bekker's rigid wheel: the static sinkage z_0 carries the load, W = (3 - n) b k sqrt(D) z_0^(n+1/2) / 3
+    (the relation z_0 is solved from), and the compaction resistance is the work of sinking a plate of
+    width b per metre, R_c = b * integral_0^z_0 k z^n dz (by quadrature)."""
+    soil, (b, r, a) = SOILS[name], wheel
+    z0, r_c, f_max, c_soil = wheel_on_soil(soil_constants(soil, b, r), fz, r, a)
+    k, n = soil.modulus(b), soil.n
+    assert (3 - n) * b * k * math.sqrt(2 * r) * z0 ** (n + 0.5) / 3 == pytest.approx(fz, rel=1e-9)
+    work, _ = integrate.quad(lambda z: k * z**n, 0.0, z0, epsabs=0.0, epsrel=1e-11)
+    assert r_c == pytest.approx(b * work, rel=1e-8)
+    assert f_max >= fz * math.tan(math.radians(soil.friction_angle_deg)) and c_soil > 0.0
+
+
+@pytest.mark.parametrize("name", sorted(SOILS))
+def test_soil_stiffness_is_the_janosi_hanamoto_slope_at_zero_slip(name):
+    """C_soil = dF/ds at s = 0 of F(s) = F_max (1 - K / (s L) (1 - exp(-s L / K))), by a finite difference."""
+    soil, (b, r, a) = SOILS[name], WHEELS[1]
+    z0, _, f_max, c_soil = wheel_on_soil(soil_constants(soil, b, r), 1500.0, r, a)
+    length = max(2 * a, math.sqrt(2 * r * z0))
+    x = 1e-4 * length / soil.shear_modulus  # s L / K at s = 1e-4
+    thrust = f_max * (1 - (1 - math.exp(-x)) / x)
+    assert thrust / 1e-4 == pytest.approx(c_soil, rel=1e-3)
+
+
+def test_edge_loads_and_the_series_law():
+    c = soil_constants(SOILS["dry_sand"], PROTOTYPE.wheel_width, PROTOTYPE.R)
+    assert wheel_on_soil(c, 0.0, PROTOTYPE.R, 0.006) == (0.0, 0.0, 0.0, 0.0)
+    tiny = wheel_on_soil(c, 5e-324, PROTOTYPE.R, 0.006)
+    assert all(math.isfinite(v) and v >= 0.0 for v in tiny)
+    huge = wheel_on_soil(c, 1e12, PROTOTYPE.R, 0.006)
+    assert all(math.isfinite(v) and v > 0.0 for v in huge)
+    assert series_stiffness(50.0, 0.0) == 50.0  # no soil stiffness: the carcass alone
+    assert series_stiffness(50.0, 50.0) == 25.0
+    assert series_stiffness(50.0, 1e300) == pytest.approx(50.0)
+
+
+@pytest.mark.parametrize("bad", [dict(n=0.0), dict(n=3.0), dict(k_c=-1.0), dict(cohesion=-1.0),
+                                 dict(friction_angle_deg=90.0), dict(shear_modulus=0.0), dict(k_c=0.0, k_phi=0.0),
+                                 dict(n=float("nan"))])
+def test_out_of_range_soils_are_refused(bad):
+    with pytest.raises(ValueError, match="Soil"):
+        dataclasses.replace(SOILS["sandy_loam"], **bad)
+
+
+def test_unknown_soils_and_radius_ratios_are_refused():
+    with pytest.raises(ValueError, match="unknown soil 'moon'"):
+        TerrainSpec("flat", soil="moon")
+    with pytest.raises(ValueError, match="soil must be"):
+        as_soil(3.0)
+    for ratio in (0.4, 1.01, float("nan")):
+        with pytest.raises(ValueError, match="rolling_radius_ratio"):
+            PROTOTYPE.replace(tire=dataclasses.replace(PROTOTYPE.tire, rolling_radius_ratio=ratio))
+
+
+def _steady_drive(soil, seconds=2.5, average=0.5):
+    """The prototype at 30% PWM on flat ground: the last ``average`` s of tire forces, loads and speeds."""
+    rows = []
+    with World("prototype", TerrainSpec("flat", scale=0.1, soil=soil), seed=1, control_dt=0.02) as w:
+        for k in range(int(seconds / 0.02)):
+            tr = w.step(np.full(6, 0.3))
+            if tr.time > seconds - average:
+                rows.append(tr)
+    return rows
+
+
+def test_on_soil_the_tires_push_exactly_the_compaction_resistance():
+    """Driving steadily on level soil nothing but the soil resists the vehicle (rolling resistance is a
+    moment on the wheel): the six tires' longitudinal forces sum to the six wheels' Bekker compaction
+    resistance at their loads, averaged over the last 0.5 s of a 2.5 s drive, to 0.1% (by then the
+    drive is steady: they agree to 1e-12); on rigid ground they sum to below 0.5% of the weight."""
+    rows = _steady_drive(OFFROAD_SOIL)
+    c = soil_constants(OFFROAD_SOIL, PROTOTYPE.wheel_width, PROTOTYPE.R)
+    pushed = np.mean([tr.longitudinal_force.sum() for tr in rows])
+    resisted = np.mean([sum(wheel_on_soil(c, fz, PROTOTYPE.R, PROTOTYPE.tire.contact_half_length_m)[1]
+                            for fz in tr.vertical_force) for tr in rows])
+    assert np.mean([tr.velocity[0] for tr in rows]) > 0.2  # moving, not bogged down
+    assert pushed == pytest.approx(resisted, rel=1e-3)
+    assert resisted > 0.05 * PROTOTYPE.m_total * 9.81  # a resistance worth the name
+    rigid = _steady_drive(None)
+    assert abs(np.mean([tr.longitudinal_force.sum() for tr in rigid])) < 0.005 * PROTOTYPE.m_total * 9.81
+
+
+def test_a_free_rolling_tire_advances_its_effective_radius_per_radian():
+    """On rigid level ground at steady speed the tire barely slips (|slip| < 1e-3), so the body moves
+    ``R_e = 0.919 R`` per radian of wheel: v_x / (R omega) equals the prototype tire's ratio to 0.5%,
+    and the ratio an estimator assuming R reads as slip, 1 - v_x / (R omega), is the 8.1% the paper
+    measured by distance on pavement."""
+    rows = _steady_drive(None)
+    ratio = np.mean([tr.velocity[0] / (PROTOTYPE.R * tr.omega.mean()) for tr in rows])
+    assert ratio == pytest.approx(PROTOTYPE.tire.rolling_radius_ratio, rel=0.005)
+    assert max(np.abs(tr.slip_ratio).max() for tr in rows) < 1e-3
+    assert 1 - ratio == pytest.approx(0.08075, abs=0.005)
