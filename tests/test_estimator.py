@@ -316,6 +316,30 @@ def test_ukf_estimator_tracks_the_simulator_behind_the_same_interface(flat_drive
     assert np.all(np.isfinite(first))
 
 
+def test_ukf_without_ground_speed_leans_on_the_wheel_odometry(flat_drive):
+    """With no ground-speed sensor the UKF takes the paper estimator's wheel odometry as a v_x
+    measurement: after the first second its v_x error stays within the odometry's deviation model
+    (0.02 m/s + 0.2 |v|) with an RMS below 0.1 m/s, as the paper estimator's does; without it (the
+    odometry row withheld) nothing observes v_x and the error passes 0.5 m/s in the 6 s drive."""
+    from rvas_gym.estimation.ukf import UKFEstimator
+
+    sensors = default_config(has_ground_speed=False)
+    readings = _copy([r for _, r in flat_drive])
+    for r in readings:
+        r.ground_speed[:] = np.nan
+    truth = np.array([tr.velocity[0] for tr, _ in flat_drive])
+    late = np.array([tr.time for tr, _ in flat_drive]) > 1.0
+
+    def run(odometry):
+        est = UKFEstimator("rvas", sensors, EstimatorConfig(method="ukf", odometry=odometry))
+        return np.array([est.update(r).velocity[0] for r in readings])
+
+    err = np.abs(run(True) - truth)[late]
+    assert np.all(err < 0.02 + 0.2 * np.abs(truth[late])), f"worst {err.max():.3f} m/s"
+    assert np.sqrt(np.mean(err**2)) < 0.1
+    assert np.max(np.abs(run(False) - truth)) > 0.5
+
+
 def test_ukf_is_selectable_in_gym_make_and_refused_by_the_vector_env():
     import gymnasium as gym
 

@@ -160,6 +160,7 @@ class BodyVelocityFilter:
         self.rejected = 0          # ground-speed samples the gate rejected
         self.relocks = 0           # times it accepted a sample after ``relock`` rejections
         self.odometry_updates = 0  # samples corrected by odometry instead
+        self.odometry_applied = None  # (v_x, its deviation) of the last sample, when odometry corrected it
         self._reject_run = 0
         self._since = 0            # IMU samples since the last accepted ground speed
         self._F = np.array([[1.0, 0.0, -h, 0.0], [0.0, 1.0, 0.0, -h], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
@@ -234,10 +235,12 @@ class BodyVelocityFilter:
         self.P[2, 2] += qb
         self.P[3, 3] += qb
         z = np.asarray(ground_speed, float)
+        self.odometry_applied = None
         if np.isfinite(z[0]) and np.isfinite(z[1]):
             self._correct(z, self.r, self.r)
         elif odometry is not None and self._since > self.stale:
             sd = self.odometry_floor + self.odometry_slip * max(abs(odometry[1]), abs(self.x[0]))
             self._correct(np.array([odometry[0], 0.0]), sd * sd, sd * sd)
             self.odometry_updates += 1
+            self.odometry_applied = (float(odometry[0]), sd)  # for UKFEstimator
         return self.x[:2]

@@ -22,7 +22,9 @@ State (14): the body velocity ``v_x, v_y`` (body frame), the six wheels' inertia
   friction ``mu`` = 0.8), ``alpha_i`` from eq. 2-3 with the state's velocity;
 * update with the encoders' speed (successive counts over ``h``, less the body's pitch rate and
   the arm's rate: the joint rate), the accelerometer's horizontal specific force
-  (``sum F_x,i / m``, ``sum F_y,i / m``) and, when a sample is due, the ground speed.
+  (``sum F_x,i / m``, ``sum F_y,i / m``) and, when a sample is due, the ground speed; while the
+  ground speed is stale or absent, with the paper estimator's wheel odometry on ``v_x`` (its
+  median wheel speed, with its slip-bounded deviation; ``v_y`` stays the lateral forces' to say).
 
 The sigma points are the spherical cubature set (``2n`` points at ``+-sqrt(n)`` columns of the
 covariance's Cholesky factor, equal weights: the unscented transform with ``alpha = 1, beta = 0,
@@ -167,10 +169,15 @@ class UKFEstimator:
             R.extend([self._r_accel] * 2)
             rows.append(("accel", None))
         gs = self.paper.ground_speed_accepted  # through the paper estimator's innovation gate
+        odo = self.paper.body_velocity.odometry_applied
         if np.all(np.isfinite(gs)):
             z.append(gs)
             R.extend([self._r_gs] * 2)
             rows.append(("gs", None))
+        elif odo is not None:  # the ground speed stale or absent: the paper's wheel odometry, on v_x alone
+            z.append(np.array([odo[0]]))
+            R.append(odo[1] ** 2)
+            rows.append(("odo", None))
         if z:
             X = self._sigma(x, P)
             joint_offset = gyro[1] + e.arm_rate  # inertial spin = joint rate + pitch rate + arm rate
@@ -181,8 +188,10 @@ class UKFEstimator:
                 elif kind == "accel":
                     _, f_y = self._lateral(X, r, x_w, y_w, fz)
                     parts.append(np.stack([X[:, 2 + N_WHEELS:].sum(axis=1), f_y.sum(axis=1)], 1) / p.m_total)
-                else:
+                elif kind == "gs":
                     parts.append(X[:, 0:2])
+                else:
+                    parts.append(X[:, 0:1])
             Z = np.concatenate(parts, axis=1)
             zbar = Z.mean(axis=0)
             dz = Z - zbar
