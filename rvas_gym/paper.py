@@ -53,12 +53,13 @@ every matrix size."""
 
 PAPER_RISE = {3: 1.0, 4: 0.7, 5: 0.4, 10: 0.25}
 
-OFFROAD_SOIL = dataclasses.replace(SOILS["sandy_loam"], shear_modulus=0.0017)
+OFFROAD_SOIL = dataclasses.replace(SOILS["sandy_loam"], shear_modulus=0.0019)
 """The soil of section 5.2's off-road course (the paper's Fig. 16: soft ground): Wong's sandy loam
 (Bekker ``n``, ``k_c``, ``k_phi``, cohesion and friction angle as measured), with its shear
 modulus ``K`` calibrated once, on seeds 100-102, so that the prototype's distance-based slip at 30%
-PWM comes near the paper's 14.19% (17.4% at ``K`` = 3 mm, 14.8% at 2 mm, 13.8% at 1.5 mm; with a
-``K`` of 2.5 cm, typical of loam under full-size wheels, the prototype bogs down at 75-83% slip).
+PWM (:func:`_slip_run`'s) comes near the paper's 14.19%: 14.20% at ``K`` = 1.9 mm (17.26% at 3 mm,
+14.48% at 2 mm, 13.92% at 1.8 mm, 13.09% at 1.5 mm; with a ``K`` of 2.5 cm, typical of loam under
+full-size wheels, the prototype bogs down at 75-83% slip).
 Used unchanged for all 20 runs. The pavement's share comes from the prototype tire's effective
 rolling radius (:attr:`~rvas_gym.vehicle.TireParams.rolling_radius_ratio`), calibrated on the
 paper's pavement distances."""
@@ -334,6 +335,10 @@ def _slip_run(terrain, seed: int, seconds: float = 3.0):
     return float(np.mean(slips)), d_true, d_wheel
 
 
+def _r(value: float) -> str:
+    return "-" if not math.isfinite(value) else f"{value:.2f}"
+
+
 def section52(out: Path, runs: int = 20) -> tuple[str, dict]:
     res = {}
     courses = (("flat", "pavement"), (TerrainSpec("offroad", scale=PROTOTYPE.terrain_scale, soil=OFFROAD_SOIL), "off-road"))
@@ -350,7 +355,10 @@ def section52(out: Path, runs: int = 20) -> tuple[str, dict]:
                       "distance_slip": (d_wheel - d_true) / d_wheel, "per_run": est,
                       "per_run_distance": [(w_ - t_) / w_ for w_, t_ in zip(dw, dt)]}
         r = res[label]
-        r["correlation"] = float(np.corrcoef(r["per_run"], r["per_run_distance"])[0, 1])
+        # undefined where the distance-based slip is the same in every run (flat pavement: only the
+        # sensors' noise varies between runs)
+        spread = np.std(r["per_run_distance"]) > 1e-6
+        r["correlation"] = float(np.corrcoef(r["per_run"], r["per_run_distance"])[0, 1]) if spread else float("nan")
     fig, ax = plt.subplots(figsize=(6.5, 4))
     for label, m in (("pavement", "o"), ("off-road", "s")):
         r = res[label]
@@ -380,8 +388,8 @@ def section52(out: Path, runs: int = 20) -> tuple[str, dict]:
         "",
         "| surface | estimated slip | distance-based slip | r across runs | true distance (mm) | odometry distance (mm) | paper: estimated | paper: distance-based |",
         "|---|---|---|---|---|---|---|---|",
-        f"| pavement | {100 * p['estimated']:.2f}% | {100 * p['distance_slip']:.2f}% | {p['correlation']:.2f} | {1000 * p['d_true']:.0f} | {1000 * p['d_wheel']:.0f} | 8.96% | 8.075% |",
-        f"| off-road | {100 * o['estimated']:.2f}% | {100 * o['distance_slip']:.2f}% | {o['correlation']:.2f} | {1000 * o['d_true']:.0f} | {1000 * o['d_wheel']:.0f} | 17.28% | 14.19% |",
+        f"| pavement | {100 * p['estimated']:.2f}% | {100 * p['distance_slip']:.2f}% | {_r(p['correlation'])} | {1000 * p['d_true']:.0f} | {1000 * p['d_wheel']:.0f} | 8.96% | 8.075% |",
+        f"| off-road | {100 * o['estimated']:.2f}% | {100 * o['distance_slip']:.2f}% | {_r(o['correlation'])} | {1000 * o['d_true']:.0f} | {1000 * o['d_wheel']:.0f} | 17.28% | 14.19% |",
         "",
         "Two numbers are calibrated (the rolling radius on the pavement's distance slip, the soil's shear "
         "modulus on the off-road one); the estimated slip of each surface and the agreement across runs are "

@@ -85,7 +85,8 @@ class TruthState(VehicleState):
 
     :ivar aligning_torque: self-aligning torque ``T_self`` about the ground normal, N m, per wheel.
     :ivar rolling_resistance_torque: rolling-resistance moment about the spin axis, N m, per wheel.
-    :ivar mu: friction coefficient of the terrain under the wheel.
+    :ivar mu: friction coefficient of the terrain under the wheel (on a soft soil, the grip the tire
+        gets: ``min(mu, F_max / F_z)``, the soil's shear strength, :mod:`rvas_gym.models.soil`).
     :ivar contact: whether the tire touches the ground.
     :ivar motor_current: current the motor's current sensor reads, A.
     :ivar position: c.g. position in the world, m, shape (3,).

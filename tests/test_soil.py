@@ -130,3 +130,60 @@ def test_a_free_rolling_tire_advances_its_effective_radius_per_radian():
     assert ratio == pytest.approx(PROTOTYPE.tire.rolling_radius_ratio, rel=0.005)
     assert max(np.abs(tr.slip_ratio).max() for tr in rows) < 1e-3
     assert 1 - ratio == pytest.approx(0.08075, abs=0.005)
+
+
+@pytest.mark.parametrize("name", sorted(SOILS))
+def test_bekkers_closed_forms_are_the_rim_pressure_integrals(name):
+    """An independent check of the closed forms: a rigid wheel sunk by z_0 carries the rim's pressure
+    p = k z(theta)^n, z(theta) = R (cos(theta) - cos(theta_0)), on its front arc (0 <= theta <=
+    theta_0; the soil behind does not rebound): its vertical load is b R integral p cos(theta) and its
+    horizontal resistance b R integral p sin(theta). The resistance is then exactly the compaction work
+    (R sin(theta) d theta = -dz), to quadrature precision; the load is Bekker's chord approximation,
+    which for the full-size wheel at its static load on the four soils (z_0 / D from 0.07% to 10%)
+    the rim integral confirms to within 10% (measured 0.93-0.99 of it)."""
+    soil, (b, r, a) = SOILS[name], WHEELS[1]
+    fz = RVAS.static_wheel_loads().mean()
+    z0, r_c, _, _ = wheel_on_soil(soil_constants(soil, b, r), fz, r, a)
+    k, n, th0 = soil.modulus(b), soil.n, math.acos(1 - z0 / r)
+    p = lambda th: k * (r * (math.cos(th) - math.cos(th0))) ** n
+    load, _ = integrate.quad(lambda th: b * r * p(th) * math.cos(th), 0.0, th0, epsrel=1e-10)
+    drag, _ = integrate.quad(lambda th: b * r * p(th) * math.sin(th), 0.0, th0, epsrel=1e-10)
+    assert load == pytest.approx(fz, rel=0.10)
+    assert drag == pytest.approx(r_c, rel=1e-6)
+
+
+def test_the_resistance_opposes_travel_and_vanishes_at_rest():
+    """The hub force of a wheel on soil points against its heading velocity, with the same size driving
+    forward and backward, and is zero for a wheel at rest (the kernel's ``on_soil``); the grip is
+    capped at the soil's strength."""
+    from rvas_gym.sim import kernel
+
+    P = kernel.pack_params(RVAS, 0.002)
+    kernel.set_soil(P, SOILS["sandy_loam"], RVAS)
+    fz = RVAS.static_wheel_loads().mean()
+    forward, backward, rest = (kernel.on_soil(P, fz, 0.8 * fz, v) for v in (1.0, -1.0, 0.0))
+    assert forward[3] > 0.0 and backward[3] == -forward[3] and rest[3] == 0.0
+    _, _, f_max, c_soil = wheel_on_soil(soil_constants(SOILS["sandy_loam"], RVAS.wheel_width, RVAS.R), fz, RVAS.R,
+                                        RVAS.tire.contact_half_length_m)
+    assert forward[0] == min(0.8 * fz, f_max) and f_max < 0.8 * fz  # sandy loam holds less than mu 0.8
+    assert forward[1] == series_stiffness(RVAS.tire.slip_stiffness_n, c_soil) < RVAS.tire.slip_stiffness_n
+    assert forward[2] == series_stiffness(RVAS.tire.cornering_stiffness_n_rad, c_soil)
+
+
+def test_truth_reports_the_grip_the_soil_allows():
+    """On a soil weaker than the surface's friction, the truth's mu is the soil's F_max / F_z (what the
+    tire can get), not the terrain map's 0.8."""
+    rows = _steady_drive(OFFROAD_SOIL, seconds=1.0, average=0.2)
+    c = soil_constants(OFFROAD_SOIL, PROTOTYPE.wheel_width, PROTOTYPE.R)
+    for tr in rows:
+        cap = [wheel_on_soil(c, fz, PROTOTYPE.R, PROTOTYPE.tire.contact_half_length_m)[2] / fz for fz in tr.vertical_force]
+        np.testing.assert_allclose(tr.mu, np.minimum(0.8, cap), rtol=1e-12)
+    assert np.all(rows[-1].mu < 0.8)
+
+
+def test_soil_fields_accept_numpy_numbers_and_refuse_strings_with_a_value_error():
+    assert Soil(n=np.float32(1.0), k_c=0.0, k_phi=np.float64(1e6), cohesion=0, friction_angle_deg=30,
+                shear_modulus=0.01).n == 1.0
+    for bad in ("1", True):
+        with pytest.raises(ValueError, match="Soil.n"):
+            dataclasses.replace(SOILS["sandy_loam"], n=bad)

@@ -34,6 +34,11 @@ the vertical force (eq. 19) and the motor torque come from the paper's parts
 Slip ratio and slip angle follow from the filter's ``omega_i`` and velocity by eq. 2-3, ``F_x`` is
 the filter's, ``F_y`` the model's. Measured against the paper's estimator in ``rvas-benchmark
 --suite estimator`` (rows ``ukf``).
+
+Its model assumes rigid ground and the nominal radius ``R``: on a soft soil
+(:mod:`rvas_gym.models.soil`) the accelerometer row misses the compaction resistance, and a tire
+whose effective rolling radius is below ``R`` (the prototype's) reads as slip, as it does to the
+paper's estimator (which is the point of the paper's section 5.2).
 """
 
 from __future__ import annotations

@@ -27,13 +27,19 @@ rides on the heightfield); ``z_0`` only sets the contact length and the resistan
 
 :data:`SOILS` holds Wong's measured Bekker and Mohr-Coulomb values (his table of terrain values)
 for a few soils; their shear moduli ``K`` are assumed, typical of each class (about 2.5 cm for
-sand and loam, 1 cm for clay).
+sand and loam, 0.6 cm for clay at its densest).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
 @dataclass(frozen=True)
@@ -56,12 +62,13 @@ class Soil:
     shear_modulus: float
 
     def __post_init__(self) -> None:
-        checks = {"n": 0.0 < self.n < 3.0, "k_c": self.k_c >= 0.0, "k_phi": self.k_phi >= 0.0,
-                  "cohesion": self.cohesion >= 0.0, "friction_angle_deg": 0.0 <= self.friction_angle_deg < 90.0,
-                  "shear_modulus": self.shear_modulus > 0.0}
+        checks = {"n": lambda: 0.0 < self.n < 3.0, "k_c": lambda: self.k_c >= 0.0, "k_phi": lambda: self.k_phi >= 0.0,
+                  "cohesion": lambda: self.cohesion >= 0.0,
+                  "friction_angle_deg": lambda: 0.0 <= self.friction_angle_deg < 90.0,
+                  "shear_modulus": lambda: self.shear_modulus > 0.0}
         for name, ok in checks.items():
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and ok):
+            if not (_is_number(value) and math.isfinite(value) and ok()):
                 raise ValueError(f"Soil.{name}={value!r} is out of range (n in (0, 3), moduli and cohesion >= 0, "
                                  "friction angle in [0, 90) degrees, shear modulus > 0)")
         if self.k_c + self.k_phi <= 0.0:
@@ -79,11 +86,12 @@ SOILS: dict[str, Soil] = {
     "sandy_loam": Soil(n=0.7, k_c=5.27e3, k_phi=1515.04e3, cohesion=1.72e3, friction_angle_deg=29.0,
                        shear_modulus=0.025),
     "clayey_soil": Soil(n=0.5, k_c=13.19e3, k_phi=692.15e3, cohesion=4.14e3, friction_angle_deg=13.0,
-                        shear_modulus=0.01),
+                        shear_modulus=0.006),
     "heavy_clay": Soil(n=0.13, k_c=12.70e3, k_phi=1555.95e3, cohesion=68.95e3, friction_angle_deg=34.0,
-                       shear_modulus=0.01),
+                       shear_modulus=0.006),
 }
-"""Named soils (Wong's measurements); ``TerrainSpec(soil="dry_sand")`` or a :class:`Soil`."""
+"""Named soils (Wong's measurements: dry sand at 0% moisture, sandy loam at 15%, clayey soil at 38%,
+heavy clay at 25%); ``TerrainSpec(soil="dry_sand")`` or a :class:`Soil`."""
 
 
 def as_soil(soil) -> Soil | None:
@@ -112,14 +120,22 @@ def wheel_on_soil(constants, fz: float, radius: float, half_length: float) -> tu
     """``(z_0, R_c, F_max, C_soil)`` of a wheel of ``radius`` whose tire's patch has
     ``half_length``, carrying ``fz`` >= 0 (module docstring); all zero for an unloaded wheel."""
     q, z_exp, rc, n1, cb, tan_phi, inv_2k = constants
-    if fz <= 0.0:
+    if not fz > 0.0:  # written as the C kernel's test, so that NaN takes the same branch
         return 0.0, 0.0, 0.0, 0.0
-    z0 = (q * fz) ** z_exp
+    z0 = _pow(q * fz, z_exp)
     length = math.sqrt(2.0 * radius * z0)
     if length < 2.0 * half_length:
         length = 2.0 * half_length
     f_max = cb * length + fz * tan_phi
-    return z0, rc * z0 ** n1, f_max, f_max * length * inv_2k
+    return z0, rc * _pow(z0, n1), f_max, f_max * length * inv_2k
+
+
+def _pow(x: float, y: float) -> float:
+    """``x ** y`` for ``x >= 0``, ``inf`` where Python would raise ``OverflowError`` (as C's ``pow``)."""
+    try:
+        return x ** y
+    except OverflowError:
+        return math.inf
 
 
 def series_stiffness(c_tire: float, c_soil: float) -> float:

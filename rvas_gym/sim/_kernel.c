@@ -421,6 +421,7 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
                 c_a = cal * c_soil / (cal + c_soil);
             }
             f_c = r_c * sfade;
+            if (fz > 0.0) mu = mu_fz / fz;
         }
         double fade = omega / weps;
         fade = fade > 1.0 ? 1.0 : (fade < -1.0 ? -1.0 : fade);
@@ -452,7 +453,7 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
         }
         double mz = -trail * f_y;
         if (damping > 0.0) torque -= damping * dt * (torque + m_rr - R * f_x) / (j_w + damping * dt);
-        if (!isfinite(f_x + f_y + fz + mz + torque + e + px + py + pz)) {
+        if (!isfinite(f_x + f_y + fz + mz + torque + e + f_c + px + py + pz)) {
             PyErr_Format(PyExc_FloatingPointError, "contact_math: non-finite tire force or torque at wheel %d", i);
             goto done;
         }

@@ -406,9 +406,11 @@ def wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping, closest, m
     mu_fz, c_s, c_a, f_c = mu * fz, P[P_CS], P[P_CA], 0.0
     if P[P_SOIL] > 0.0:
         mu_fz, c_s, c_a, f_c = on_soil(P, fz, mu_fz, v_x)
+        if fz > 0.0:
+            mu = mu_fz / fz  # the grip the tire gets: the soil's strength may be below the surface's mu
     f_x, f_y, mz = tire_forces(P, s_x, v_y, torque, m_rr, den_x, den_y, mu_fz, hub_accel, c_s, c_a)
     torque = implicit_motor_torque(P, torque, damping, torque + m_rr - P[P_R] * f_x)
-    if not math.isfinite(f_x + f_y + fz + mz + torque + e + px + py + pz):
+    if not math.isfinite(f_x + f_y + fz + mz + torque + e + f_c + px + py + pz):
         raise FloatingPointError(f"contact_math: non-finite tire force or torque at wheel {i} "
                                  f"(F_x={f_x}, F_y={f_y}, F_z={fz}, M_z={mz}, T={torque})")
     S[o + S_FX], S[o + S_FY], S[o + S_FZ], S[o + S_MZ], S[o + S_MRR] = f_x, f_y, fz, mz, m_rr
