@@ -45,11 +45,18 @@ from rvas_gym.vehicle import PROTOTYPE, RVAS
 SCENARIO_NOISE = {
     "h": 0.01,  # sample period, s
     "speed_noise": 0.01,  # wheel-speed measurement noise, rad/s (1 sigma)
-    "q": 1.0,  # process-noise density on the model's highest derivative, the same for every size
+    "q": 1e-6,  # process-noise density on the model's highest derivative, the same for every size
 }
 """Noise of the section 4 scenarios: speed measured at 100 Hz with 0.01 rad/s of white noise; the
-filters' process noise is a white noise of density 1 (in the units of the highest derivative) for
-every matrix size."""
+filters' process noise is a white noise of density ``q`` = 1e-6 (in the units of the highest
+derivative) for every matrix size.
+
+Why 1e-6: a polynomial (Taylor) filter's bandwidth goes as ``(q / r)^(1 / (2 n))`` for ``n``
+states, so the ratio of process to measurement noise decides which way the rise time moves with the
+size. Above ``q / r`` = 1 (``r`` = 1e-4 here) a bigger filter is slower; below it, faster, which is
+the paper's trend. Of the densities swept (1 to 1e-8, the report's table), 1e-6 is the one whose
+size-3 rise time meets the paper's (1.05 s against 1.0 s); sizes 4, 5 and 10 then follow unfitted.
+Scenario 1's convergence (0.5-0.65 s, set by the initial covariance) is the same at 1 and at 1e-6."""
 
 PAPER_RISE = {3: 1.0, 4: 0.7, 5: 0.4, 10: 0.25}
 
@@ -204,7 +211,7 @@ def section4(out: Path) -> tuple[str, dict]:
     sweep_rows = []
     q_main = SCENARIO_NOISE["q"]
     try:
-        for q in (1e-4, 1e-2, 1.0, 1e2):
+        for q in (1e-8, 1e-6, 1e-4, 1e-2, 1.0, 1e2):
             SCENARIO_NOISE["q"] = q
             ts, _, *_ , es = wheel_scenario(sizes, seconds=12.0, step=step)
             cells = [rise_and_overshoot(ts, es[z][:, 0], step[0], step[1], 1.0, step[2]) for z in sizes]
