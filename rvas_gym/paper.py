@@ -55,7 +55,8 @@ Why 1e-6: a polynomial (Taylor) filter's bandwidth goes as ``(q / r)^(1 / (2 n))
 states, so the ratio of process to measurement noise decides which way the rise time moves with the
 size. Above ``q / r`` = 1 (``r`` = 1e-4 here) a bigger filter is slower; below it, faster, which is
 the paper's trend. Of the densities swept (1 to 1e-8, the report's table), 1e-6 is the one whose
-size-3 rise time meets the paper's (1.05 s against 1.0 s); sizes 4, 5 and 10 then follow unfitted.
+size-3 rise time meets the paper's (1.07 s against 1.0 s, steady-state gains); sizes 4, 5 and 10
+then follow unfitted (0.83, 0.65 and 0.28 s against 0.7, 0.4 and 0.25 s).
 Scenario 1's convergence (0.5-0.65 s, set by the initial covariance) is the same at 1 and at 1e-6."""
 
 PAPER_RISE = {3: 1.0, 4: 0.7, 5: 0.4, 10: 0.25}
@@ -77,8 +78,10 @@ def _log(msg: str) -> None:
 
 
 # ------------------------------------------------------------------------------------ section 4
-def wheel_scenario(sizes, seconds=12.0, step=None, seed=0):
-    """The paper's wheel (eq. 1): true speeds, and the eq. (16) force estimate for each size."""
+def wheel_scenario(sizes, seconds=12.0, step=None, seed=0, steady_state=False):
+    """The paper's wheel (eq. 1): true speeds, and the eq. (16) force estimate for each size
+    (``steady_state``: each filter on its steady-state gain instead of the time-varying one that
+    starts from the initial covariance)."""
     h, sigma, q = SCENARIO_NOISE["h"], SCENARIO_NOISE["speed_noise"], SCENARIO_NOISE["q"]
     n = int(round(seconds / h))
     t = np.arange(n) * h
@@ -94,7 +97,7 @@ def wheel_scenario(sizes, seconds=12.0, step=None, seed=0):
     y = omega + rng.normal(0, sigma, omega.shape)
     est = {}
     for size in sizes:
-        kf = TaylorKalmanFilter(size, h, q, sigma**2, channels=6, p0=1e2)
+        kf = TaylorKalmanFilter(size, h, q, sigma**2, channels=6, p0=1e2, steady_state=steady_state)
         # the wrong initial condition the paper mentions: the filter starts from rest with no
         # acceleration while the wheels already accelerate
         f_hat = np.zeros((n, 6))
@@ -176,7 +179,7 @@ def section4(out: Path) -> tuple[str, dict]:
     _log("section 4: scenarios 2-5")
     sizes = [3, 4, 5, 10]
     step = (6.0, 8.0, 10.0)
-    t, F, *_ , est = wheel_scenario(sizes, seconds=12.0, step=step)
+    t, F, *_ , est = wheel_scenario(sizes, seconds=12.0, step=step, steady_state=True)
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(t, F[:, 0], "k--", lw=1, label="true $F_{tx}$, wheel 1")
     rows = []
@@ -200,7 +203,9 @@ def section4(out: Path) -> tuple[str, dict]:
         "## Section 4, scenarios 2-5 (Fig. 11)",
         "",
         "A 10 N step in wheel 1's F_tx from 6 to 8 s, estimated by eq. (16) with A_est of each size; the "
-        "same noise settings for every size (above).",
+        "same noise settings for every size (above), each filter on its steady-state gain (the response "
+        "of the filter as designed: started from the initial covariance, the size-10 filter is still on "
+        "its start-up gain at 6 s, and rises in 0.13 s whatever q).",
         "",
         "| A_est size | rise time 10-90% (s) | paper's rise time (s) | overshoot | paper |",
         "|---|---|---|---|---|",
@@ -213,7 +218,7 @@ def section4(out: Path) -> tuple[str, dict]:
     try:
         for q in (1e-8, 1e-6, 1e-4, 1e-2, 1.0, 1e2):
             SCENARIO_NOISE["q"] = q
-            ts, _, *_ , es = wheel_scenario(sizes, seconds=12.0, step=step)
+            ts, _, *_ , es = wheel_scenario(sizes, seconds=12.0, step=step, steady_state=True)
             cells = [rise_and_overshoot(ts, es[z][:, 0], step[0], step[1], 1.0, step[2]) for z in sizes]
             sweep_rows.append(f"| {q:g} | " + " | ".join(f"{r:.2f} s / {100 * o:.0f}%" for r, o in cells) + " |")
     finally:

@@ -190,9 +190,9 @@ def test_adaptive_noise_raises_q_where_innovations_exceed_the_filters_prediction
 
 
 def test_at_the_stated_noise_a_bigger_taylor_filter_rises_faster_as_in_the_paper():
-    """Section 4's scenarios 2-5 at ``paper.SCENARIO_NOISE`` (q = 1e-6 for every size): the 10-90%
-    rise time of the F_x estimate after the 10 N step falls with the filter's size (3, 4, 5), the
-    paper's trend, and overshoot grows with it; at q = 1 (process noise above the measurement's) the
+    """Section 4's scenarios 2-5 at ``paper.SCENARIO_NOISE`` (q = 1e-6 for every size, steady-state
+    gains): the 10-90% rise time of the F_x estimate after the 10 N step falls with the filter's size
+    (3, 4, 5, 10), the paper's trend, and overshoot grows with it; at q = 1 (process noise above the measurement's) the
     rise time instead grows with the size: which way it goes is set by q / r, not by the model."""
     from rvas_gym import paper
 
@@ -200,13 +200,13 @@ def test_at_the_stated_noise_a_bigger_taylor_filter_rises_faster_as_in_the_paper
         old = paper.SCENARIO_NOISE["q"]
         paper.SCENARIO_NOISE["q"] = q
         try:
-            t, _, *_, est = paper.wheel_scenario([3, 4, 5], seconds=9.0, step=(6.0, 8.0, 10.0))
+            t, _, *_, est = paper.wheel_scenario([3, 4, 5, 10], seconds=9.0, step=(6.0, 8.0, 10.0), steady_state=True)
         finally:
             paper.SCENARIO_NOISE["q"] = old
-        return [paper.rise_and_overshoot(t, est[s][:, 0], 6.0, 8.0, 1.0, 10.0) for s in (3, 4, 5)]
+        return [paper.rise_and_overshoot(t, est[s][:, 0], 6.0, 8.0, 1.0, 10.0) for s in (3, 4, 5, 10)]
 
     stated = rises(paper.SCENARIO_NOISE["q"])
-    assert stated[0][0] > stated[1][0] > stated[2][0], stated
-    assert stated[0][1] < stated[1][1] < stated[2][1], stated
+    assert stated[0][0] > stated[1][0] > stated[2][0] > stated[3][0], stated
+    assert stated[0][1] < stated[1][1] < stated[2][1] < stated[3][1], stated
     loud = rises(1.0)
     assert loud[0][0] < loud[1][0] < loud[2][0], loud
