@@ -225,16 +225,22 @@ def test_the_gate_relocks_after_a_real_jump(flat_drive):
     assert abs(v[k] - clean[k] - 2.0) < 0.1
 
 
+def _without_ground_speed(drive):
+    """A vehicle without the ground-speed sensor on ``drive``: its sensors' configuration, the
+    readings with the ground speed blanked, the true v_x, and the mask of samples after 1 s."""
+    readings = _copy([r for _, r in drive])
+    for r in readings:
+        r.ground_speed[:] = np.nan
+    truth = np.array([tr.velocity[0] for tr, _ in drive])
+    late = np.array([tr.time for tr, _ in drive]) > 1.0
+    return default_config(has_ground_speed=False), readings, truth, late
+
+
 def test_without_ground_speed_odometry_bounds_the_drift(flat_drive):
     """With no ground-speed sensor the wheel odometry keeps the v_x error within its own deviation
     model, 0.02 m/s + 0.2 |v| (the slip bound), after the first second of the drive; the accelerometer
     alone (odometry off) drifts past 1 m/s in the same 6 s."""
-    sensors = default_config(has_ground_speed=False)
-    readings = _copy([r for _, r in flat_drive])
-    for r in readings:
-        r.ground_speed[:] = np.nan
-    truth = np.array([tr.velocity[0] for tr, _ in flat_drive])
-    late = np.array([tr.time for tr, _ in flat_drive]) > 1.0
+    sensors, readings, truth, late = _without_ground_speed(flat_drive)
     v, est = _vx(readings, sensors)
     assert est.body_velocity.odometry_updates == len(readings)
     err = np.abs(v - truth)[late]
@@ -323,12 +329,7 @@ def test_ukf_without_ground_speed_leans_on_the_wheel_odometry(flat_drive):
     odometry row withheld) nothing observes v_x and the error passes 0.5 m/s in the 6 s drive."""
     from rvas_gym.estimation.ukf import UKFEstimator
 
-    sensors = default_config(has_ground_speed=False)
-    readings = _copy([r for _, r in flat_drive])
-    for r in readings:
-        r.ground_speed[:] = np.nan
-    truth = np.array([tr.velocity[0] for tr, _ in flat_drive])
-    late = np.array([tr.time for tr, _ in flat_drive]) > 1.0
+    sensors, readings, truth, late = _without_ground_speed(flat_drive)
 
     def run(odometry):
         est = UKFEstimator("rvas", sensors, EstimatorConfig(method="ukf", odometry=odometry))

@@ -248,6 +248,20 @@ static PyObject *tuple3(double x, double y, double z) {
     return t;
 }
 
+/* Append ``(wheel, (fx, fy, fz), (px, py, pz))`` to ``applies``; -1 with an exception set on failure. */
+static int append_apply(PyObject *applies, long i, double fx, double fy, double fz, double px, double py, double pz) {
+    PyObject *f = tuple3(fx, fy, fz);
+    PyObject *pt = tuple3(px, py, pz);
+    PyObject *idx = PyLong_FromLong(i);
+    PyObject *entry = (f && pt && idx) ? PyTuple_Pack(3, idx, f, pt) : NULL;
+    Py_XDECREF(f);
+    Py_XDECREF(pt);
+    Py_XDECREF(idx);
+    int rc = (entry && PyList_Append(applies, entry) == 0) ? 0 : -1;
+    Py_XDECREF(entry);
+    return rc;
+}
+
 static PyObject *contact_math(PyObject *self, PyObject *args) {
     PyObject *states, *joints, *cmd_obj, *P_obj, *S_obj, *h_obj, *mu_obj, *rr_obj;
     if (!PyArg_ParseTuple(args, "OOOOOOOO", &states, &joints, &cmd_obj, &P_obj, &S_obj, &h_obj, &mu_obj, &rr_obj))
@@ -470,32 +484,11 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
         Sw[S_CONTACT] = 1.0;
         Sw[S_TORQUE] = torque;
         ftab[6 + i] = torque;
-        PyObject *f = tuple3(f_x * hx_ + f_y * lx + fz * nx_, f_x * hy_ + f_y * ly + fz * ny_, f_x * hz_ + f_y * lz + fz * nz_);
-        PyObject *pt = tuple3(px + e * hx_, py + e * hy_, pz + e * hz_);
-        PyObject *idx = PyLong_FromLong(i);
-        PyObject *entry = (f && pt && idx) ? PyTuple_Pack(3, idx, f, pt) : NULL;
-        Py_XDECREF(f);
-        Py_XDECREF(pt);
-        Py_XDECREF(idx);
-        if (!entry || PyList_Append(applies, entry) < 0) {
-            Py_XDECREF(entry);
+        if (append_apply(applies, i, f_x * hx_ + f_y * lx + fz * nx_, f_x * hy_ + f_y * ly + fz * ny_,
+                         f_x * hz_ + f_y * lz + fz * nz_, px + e * hx_, py + e * hy_, pz + e * hz_) < 0)
             goto done;
-        }
-        Py_DECREF(entry);
-        if (f_c != 0.0) { /* the soil's compaction resistance, on the hub */
-            PyObject *sf = tuple3(-f_c * hx_, -f_c * hy_, -f_c * hz_);
-            PyObject *hub = tuple3(cx, cy, cz);
-            PyObject *si = PyLong_FromLong(i);
-            PyObject *se = (sf && hub && si) ? PyTuple_Pack(3, si, sf, hub) : NULL;
-            Py_XDECREF(sf);
-            Py_XDECREF(hub);
-            Py_XDECREF(si);
-            if (!se || PyList_Append(applies, se) < 0) {
-                Py_XDECREF(se);
-                goto done;
-            }
-            Py_DECREF(se);
-        }
+        /* the soil's compaction resistance, on the hub */
+        if (f_c != 0.0 && append_apply(applies, i, -f_c * hx_, -f_c * hy_, -f_c * hz_, cx, cy, cz) < 0) goto done;
         mz_x += mz * nx_;
         mz_y += mz * ny_;
         mz_z += mz * nz_;
