@@ -85,7 +85,7 @@ class RVASEnv(gym.Env):
     |---|---|---|---|
     | ``RVAS-v0`` | speed and yaw-rate commands, turns in place included | ``offroad`` (rough, mixed friction) | 1,000 steps (20 s) |
     | ``RVAS-Traction-v0`` | launches from standstill and holds, straight ahead | flat at mu 0.2-0.4, ``split_mu`` (0.8 / 0.1-0.3), ``slope`` (10-20% at mu 0.4-0.6) or ``offroad``, drawn per episode | 1,000 steps (20 s) |
-    | ``RVAS-SkidSteer-v0`` | yaw-rate commands of 0.6-1.5 rad/s at low speed, half in place | flat, mu 0.8, 0.5 or 0.3, drawn per episode | 750 steps (15 s) |
+    | ``RVAS-SkidSteer-v0`` | yaw-rate commands of 0.3-1.2 rad/s at low speed, half in place | flat, mu 0.8, 0.5 or 0.3, drawn per episode | 750 steps (15 s) |
 
     What each task stresses (``rvas_gym.envs.tasks.TASKS[name].stresses``):
 

@@ -64,7 +64,7 @@ TASKS = {
                  "still (on a slope, against gravity)"),
     "skid_steer": Task(
         "skid_steer", 15.0, (2.0, 4.0), (0.0, 0.15), (0.3, 1.2), 0.5, (("flat", {"mu": (0.8, 0.5, 0.3)}),),
-        stresses="skid-steer turns, half of them in place, at yaw rates of 0.6-1.5 rad/s whose yaw moment needs "
+        stresses="skid-steer turns, half of them in place, at yaw rates of 0.3-1.2 rad/s whose yaw moment needs "
                  "most of the friction the tires have (the front and rear wheels scrub sideways, so their "
                  "friction circles leave less for drive than the middle wheels'), on friction 0.3-0.8",
         # The turn is the task: yaw-rate tracking weighs twice the speed's, and slip half of its
