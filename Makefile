@@ -8,7 +8,7 @@ PIP    := $(VENV)/bin/pip
 TORCH_SPEC ?= torch==2.13.0
 STAMP  := $(VENV)/.installed
 
-.PHONY: install test demo bench paper assets clean
+.PHONY: install test demo bench paper assets videos clean
 
 install: $(STAMP)
 
@@ -32,6 +32,10 @@ bench: install
 
 paper: install
 	$(PY) -m rvas_gym.paper --out out/paper
+
+# each shipped agent beside the heuristic on a held-out episode: docs/videos/<id>-agent-vs-heuristic.mp4
+videos: install
+	$(PY) -m rvas_gym.evaluate --shipped-videos docs/videos
 
 assets: install
 	$(PY) -m rvas_gym.sim.urdf

@@ -327,6 +327,29 @@ def evaluate_shipped(episodes: int = 3, max_steps: int | None = 500, out: Path |
     return found
 
 
+def shipped_videos(out: Path, max_steps: int = 400, env_ids: list[str] | None = None) -> list[Path]:
+    """For every shipped agent (or those of ``env_ids``), its env's first held-out episode driven by
+    the agent (left) and by the friction-circle heuristic (right), side by side in
+    ``out/<env id>-agent-vs-heuristic.mp4`` (``max_steps`` control steps, 50 per second of video;
+    ``make videos``). Videos are generated, not committed."""
+    import tempfile
+
+    out = Path(out)
+    made = []
+    agents = [(e, a) for e, a in shipped_agents() if env_ids is None or e in env_ids]
+    if not agents:
+        raise ValueError(f"no shipped agent for {env_ids} (shipped: {[e for e, _ in shipped_agents()]})")
+    for env_id, algo in agents:
+        with tempfile.TemporaryDirectory() as tmp:
+            clips = []
+            for name in (f"agent:{algo}", "friction_circle"):
+                folder = Path(tmp) / name.replace(":", "_")
+                evaluate_controller(name, env_id, 1, max_steps, video=folder)
+                clips.append(next(folder.glob("*.mp4")))
+            made.append(side_by_side(clips, out / f"{env_id}-agent-vs-heuristic.mp4"))
+    return made
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Evaluate controllers side by side on a held-out suite.")
     ap.add_argument("--controllers", nargs="+", default=["friction_circle", "equal_torque", "slip_pi"],
@@ -338,7 +361,14 @@ def main(argv=None) -> int:
     ap.add_argument("--video", type=Path, help="write each controller's first episode as an MP4 into this folder")
     ap.add_argument("--shipped", action="store_true",
                     help="every shipped agent (agents/) against the three controllers on its own env (make demo)")
+    ap.add_argument("--shipped-videos", type=Path, metavar="DIR",
+                    help="write each shipped agent and the heuristic side by side as DIR/<env id>-agent-vs-heuristic.mp4 "
+                         "(--max-steps long, default 400; make videos)")
     args = ap.parse_args(argv)
+    if args.shipped_videos is not None:
+        for path in shipped_videos(args.shipped_videos, args.max_steps or 400):
+            print(f"wrote {path}")
+        return 0
     if args.shipped:
         try:
             evaluate_shipped(args.episodes, args.max_steps, args.out)

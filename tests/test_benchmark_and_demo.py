@@ -213,6 +213,22 @@ def test_evaluate_writes_one_video_per_controller(tmp_path):
         assert clip.size == [960, 360]
 
 
+def test_shipped_videos_put_the_agent_beside_the_heuristic(tmp_path):
+    """``make videos`` (``--shipped-videos``): one side-by-side MP4 per shipped agent, twice the env's
+    width, named by its env id; an env id without a shipped agent is refused."""
+    pytest.importorskip("moviepy", reason="videos need moviepy (pip install 'rvas-gym[train]')")
+    from moviepy import VideoFileClip
+
+    from rvas_gym.evaluate import shipped_videos
+
+    (path,) = shipped_videos(tmp_path, max_steps=10, env_ids=["RVAS-Traction-v0"])
+    assert path == tmp_path / "RVAS-Traction-v0-agent-vs-heuristic.mp4"
+    with VideoFileClip(str(path)) as clip:
+        assert clip.size == [960, 360]
+    with pytest.raises(ValueError, match="no shipped agent"):
+        shipped_videos(tmp_path, max_steps=10, env_ids=["RVAS-Nope-v0"])
+
+
 def test_cornering_suite_reports_both_methods():
     res = benchmark.suite_cornering(seconds=3.0)
     for terrain in ("flat", "rough", "offroad"):
