@@ -78,11 +78,13 @@ def _log(msg: str) -> None:
 
 
 # ------------------------------------------------------------------------------------ section 4
-def wheel_scenario(sizes, seconds=12.0, step=None, seed=0, steady_state=False):
+def wheel_scenario(sizes, seconds=12.0, step=None, seed=0, steady_state=False, q=None):
     """The paper's wheel (eq. 1): true speeds, and the eq. (16) force estimate for each size
     (``steady_state``: each filter on its steady-state gain instead of the time-varying one that
-    starts from the initial covariance)."""
-    h, sigma, q = SCENARIO_NOISE["h"], SCENARIO_NOISE["speed_noise"], SCENARIO_NOISE["q"]
+    starts from the initial covariance; ``q``: the process-noise density, default
+    :data:`SCENARIO_NOISE`'s)."""
+    h, sigma = SCENARIO_NOISE["h"], SCENARIO_NOISE["speed_noise"]
+    q = SCENARIO_NOISE["q"] if q is None else q
     n = int(round(seconds / h))
     t = np.arange(n) * h
     T = np.array([1, 2, 3, 4, 5, 6.0])
@@ -214,15 +216,11 @@ def section4(out: Path) -> tuple[str, dict]:
     for size, rise, over in rows:
         lines.append(f"| {size} | {rise:.3f} | {PAPER_RISE[size]} | {100 * over:.1f}% | {paper_over[size]} |")
     sweep_rows = []
+    for q in (1e-8, 1e-6, 1e-4, 1e-2, 1.0, 1e2):
+        ts, _, *_ , es = wheel_scenario(sizes, seconds=12.0, step=step, steady_state=True, q=q)
+        cells = [rise_and_overshoot(ts, es[z][:, 0], step[0], step[1], 1.0, step[2]) for z in sizes]
+        sweep_rows.append(f"| {q:g} | " + " | ".join(f"{r:.2f} s / {100 * o:.0f}%" for r, o in cells) + " |")
     q_main = SCENARIO_NOISE["q"]
-    try:
-        for q in (1e-8, 1e-6, 1e-4, 1e-2, 1.0, 1e2):
-            SCENARIO_NOISE["q"] = q
-            ts, _, *_ , es = wheel_scenario(sizes, seconds=12.0, step=step, steady_state=True)
-            cells = [rise_and_overshoot(ts, es[z][:, 0], step[0], step[1], 1.0, step[2]) for z in sizes]
-            sweep_rows.append(f"| {q:g} | " + " | ".join(f"{r:.2f} s / {100 * o:.0f}%" for r, o in cells) + " |")
-    finally:
-        SCENARIO_NOISE["q"] = q_main
     lines += [
         "",
         f"Rise time falls with the size: **{'yes' if falling else 'no'}**; overshoot grows with the size: "
@@ -391,8 +389,8 @@ def section52(out: Path, runs: int = 20) -> tuple[str, dict]:
         "The prototype drives 3 s at 30% PWM, 20 runs per surface (seeds 100-119). Pavement: flat, rigid. "
         "Off-road: the `offroad` terrain at the prototype's 0.1 scale on a soft soil (`paper.OFFROAD_SOIL`: "
         "Wong's sandy loam under Bekker's sinkage law, its shear modulus calibrated once; "
-        "`rvas_gym.models.soil`). On both, the tire rolls on its effective radius, 0.919 R, calibrated once on "
-        "the paper's pavement distances. Estimated slip: the pipeline's slip ratio "
+        "`rvas_gym.models.soil`). On both, the tire rolls on its effective radius, "
+        f"{PROTOTYPE.tire.rolling_radius_ratio:.3f} R, calibrated once on the paper's pavement distances. Estimated slip: the pipeline's slip ratio "
         "(Kalman wheel speed against the fused body speed, on the nominal R), averaged over wheels and time. "
         "Distance-based slip: (wheel-odometry distance - true distance) / wheel-odometry distance. Both from "
         "0.3 s on (after the filter's start-up; the launch's wheelspin is in neither). r: the correlation "

@@ -197,12 +197,7 @@ def test_at_the_stated_noise_a_bigger_taylor_filter_rises_faster_as_in_the_paper
     from rvas_gym import paper
 
     def rises(q):
-        old = paper.SCENARIO_NOISE["q"]
-        paper.SCENARIO_NOISE["q"] = q
-        try:
-            t, _, *_, est = paper.wheel_scenario([3, 4, 5, 10], seconds=9.0, step=(6.0, 8.0, 10.0), steady_state=True)
-        finally:
-            paper.SCENARIO_NOISE["q"] = old
+        t, _, *_, est = paper.wheel_scenario([3, 4, 5, 10], seconds=9.0, step=(6.0, 8.0, 10.0), steady_state=True, q=q)
         return [paper.rise_and_overshoot(t, est[s][:, 0], 6.0, 8.0, 1.0, 10.0) for s in (3, 4, 5, 10)]
 
     stated = rises(paper.SCENARIO_NOISE["q"])

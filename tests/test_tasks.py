@@ -8,6 +8,7 @@ import pytest
 
 import rvas_gym  # noqa: F401
 from rvas_gym.controllers import make_controller
+from rvas_gym.controllers.library import FrictionCircleController
 from rvas_gym.envs import tasks
 from rvas_gym.evaluate import run_episode
 from rvas_gym.state import COMMON_FIELDS, TruthState
@@ -56,21 +57,13 @@ def test_task_weights_sit_between_the_defaults_and_a_users():
         env.close()
 
 
-class _Straight:
+class _Straight(FrictionCircleController):
     """The friction-circle heuristic told the yaw-rate command is 0: it declines every turn."""
 
-    def __init__(self, env):
-        self.inner = make_controller("friction_circle", env)
-
-    def reset(self):
-        self.inner.reset()
-
-    def act(self, obs, info):
-        s = self.inner._state(obs, info)
-        return self.inner.allocator(s["command"][0], 0.0, v=s["velocity"][0], r=s["angular_velocity"][2],
-                                    slip=s["slip_ratio"], f_x=s["longitudinal_force"], f_y=s["lateral_force"],
-                                    f_z=s["vertical_force"], mu=s["friction_estimate"], pitch=s["attitude"][1],
-                                    omega=s["omega"]).astype(np.float32)
+    def _state(self, obs, info):
+        s = super()._state(obs, info)
+        s["command"] = np.array([s["command"][0], 0.0])
+        return s
 
 
 def test_on_skid_steering_the_heuristic_outscores_itself_declining_the_turns():
@@ -80,7 +73,7 @@ def test_on_skid_steering_the_heuristic_outscores_itself_declining_the_turns():
     env = gym.make("RVAS-SkidSteer-v0")
     try:
         turned = run_episode(env, make_controller("friction_circle", env), 10_000)
-        declined = run_episode(env, _Straight(env), 10_000)
+        declined = run_episode(env, _Straight.for_env(env), 10_000)
     finally:
         env.close()
     assert turned["yaw_rmse"] < declined["yaw_rmse"], (turned, declined)

@@ -313,13 +313,16 @@ def surface_cell(P, point) -> int:
     return cj * gnx + ci
 
 
+def _ramp(x: float) -> float:
+    """``x`` clipped to ``[-1, 1]``: a fade-in over ``|speed| <= eps`` for ``x = speed / eps``."""
+    return 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
+
+
 def rolling_resistance(P, f_rr: float, omega: float, fz: float) -> tuple[float, float]:
     """Rolling resistance as ``F_z``'s point of action shifted forward by ``e = f_rr R fade(omega)``
     (``fade`` ramps over ``|omega| <= omega_eps``): ``(e, M_rr = -e F_z)``."""
     R = P[P_R]
-    fade = omega / P[P_WEPS]
-    fade = 1.0 if fade > 1.0 else (-1.0 if fade < -1.0 else fade)
-    e = f_rr * R * fade
+    e = f_rr * R * _ramp(omega / P[P_WEPS])
     return e, -e * fz
 
 
@@ -377,11 +380,9 @@ def on_soil(P, fz: float, mu_fz: float, v_x: float) -> tuple[float, float, float
     """A contact on the terrain's soil (:mod:`rvas_gym.models.soil`): ``(mu_fz, c_s, c_a, f_c)``,
     the grip capped at the soil's strength, the tire's stiffnesses in series with the soil's, and
     the compaction resistance's force against the travel (faded in over ``|v_x| <= v_eps``)."""
-    _, r_c, f_max, c_soil = wheel_on_soil([P[P_SOIL + k] for k in range(7)], fz, P[P_R], P[P_A])
-    fade = v_x / P[P_VEPS]
-    fade = 1.0 if fade > 1.0 else (-1.0 if fade < -1.0 else fade)
+    _, r_c, f_max, c_soil = wheel_on_soil(P[P_SOIL:P_SOIL + 7], fz, P[P_R], P[P_A])
     return (mu_fz if mu_fz < f_max else f_max, series_stiffness(P[P_CS], c_soil), series_stiffness(P[P_CA], c_soil),
-            r_c * fade)
+            r_c * _ramp(v_x / P[P_VEPS]))
 
 
 def wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping, closest, mu_map, rr_map):
