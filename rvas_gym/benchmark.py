@@ -34,6 +34,12 @@ Suites:
     regenerating the terrain at reset (new heights into the existing heightfield shape) against
     building the shape from scratch.
 
+``render``
+    Milliseconds per ``rgb_array`` frame (480 x 360) of each headless renderer that loads here
+    (PyBullet's EGL plugin, its TinyRenderer), the vehicle driving on rough ground, and in the same
+    run each renderer's floor: an empty scene at the same size (``ratio_to_floor``: 1 would mean
+    the scene costs nothing).
+
 ``soak`` (not in the default run: about 20 minutes)
     Every registered id, both vehicles, zero / constant / random commands for ``--soak-seconds``
     (600) of simulated time each: the count of non-finite values, the worst energy gain with the
@@ -696,9 +702,62 @@ def suite_train(repeats: int = 1, substeps: int = 0, kernel: str = "auto", times
             "rollout_share": split.rollout_s / wall, "env_steps_per_s_rollouts_only": timesteps / split.rollout_s}
 
 
+def _empty_scene_frame_s(renderer: str, width: int, height: int, frames: int) -> float | None:
+    """Seconds per frame of PyBullet's renderer drawing nothing (a fresh client, no body): the floor
+    every frame pays before the scene costs anything (the EGL plugin's fixed cost, the readback)."""
+    from pybullet_utils import bullet_client
+
+    c = bullet_client.BulletClient(connection_mode=pb.DIRECT)
+    try:
+        if renderer == "egl" and world_mod.load_egl_plugin(c) < 0:
+            return None
+        which = pb.ER_BULLET_HARDWARE_OPENGL if renderer == "egl" else pb.ER_TINY_RENDERER
+        view = c.computeViewMatrixFromYawPitchRoll([0, 0, 0], 4.0, 35.0, -25.0, 0.0, 2)
+        proj = c.computeProjectionMatrixFOV(50.0, width / height, 0.04, 400.0)
+        times = []
+        for _ in range(frames + 2):
+            t0 = time.perf_counter()
+            c.getCameraImage(width, height, view, proj, renderer=which, shadow=1, flags=pb.ER_NO_SEGMENTATION_MASK)
+            times.append(time.perf_counter() - t0)
+        return float(np.median(times[2:]))
+    finally:
+        c.disconnect()
+
+
+def suite_render(repeats: int = 1, substeps: int = 0, kernel: str = "auto", frames: int = 40,
+                 size: tuple[int, int] = (480, 360)) -> dict:
+    """Milliseconds per ``rgb_array`` frame at the environments' default ``render_size``, for each
+    headless renderer that loads here (EGL, the TinyRenderer): the vehicle driving on rough
+    terrain, a control step between frames, camera and coarse ground as ``RVASEnv.render`` draws
+    them. Beside each, in the same run, the renderer's floor (an empty scene at the same size) and
+    ``ratio_to_floor`` (floor over frame: 1 would mean the scene costs nothing)."""
+    width, height = size
+    terrain = TerrainSpec("rough", size=(200.0, 40.0), resolution=0.2, params={"amplitude": 0.05})
+    out: dict = {"size": f"{width}x{height}"}
+    for renderer in ("egl", "tiny"):
+        floor = _empty_scene_frame_s(renderer, width, height, frames)
+        if floor is None:
+            out[renderer] = "not available here (the EGL plugin did not load)"
+            continue
+        with World("rvas", terrain, seed=0, renderer=renderer, kernel=kernel) as w:
+            for _ in range(3):
+                w.step([20.0] * 6)
+                w.render(width, height)
+            times = []
+            for _ in range(frames):
+                w.step([20.0] * 6)
+                t0 = time.perf_counter()
+                w.render(width, height)
+                times.append(time.perf_counter() - t0)
+        frame = float(np.median(times))
+        out[renderer] = {"frame_ms": 1e3 * frame, "empty_scene_ms": 1e3 * floor, "ratio_to_floor": floor / frame,
+                         "frames_per_s": 1.0 / frame}
+    return out
+
+
 SUITES = {"physics": suite_physics, "estimator": suite_estimator, "faults": suite_faults, "cornering": suite_cornering, "env": suite_env, "soak": suite_soak,
           "vector": suite_vector, "resets": suite_resets, "reliability": suite_reliability, "rates": suite_rates,
-          "train": suite_train}
+          "train": suite_train, "render": suite_render}
 
 
 def _print(res: dict, indent: str) -> None:
@@ -713,7 +772,7 @@ def _print(res: dict, indent: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(
         "rvas-gym benchmark suites: physics (substep rate against the bare PyBullet floor), estimator "
-        "(accuracy against ground truth), faults (the body velocity under ground-speed faults), cornering (part 6 in turns), env (RVAS-v0 steps per second), vector (the vector env against its "
+        "(accuracy against ground truth), faults (the body velocity under ground-speed faults), cornering (part 6 in turns), env (RVAS-v0 steps per second), render (ms per rgb_array frame against the renderer's empty-scene floor), vector (the vector env against its "
         "floor at N = 1, 4, 16), resets (reset share of an episode, memory over 1,000 resets) and soak (long "
         "runs), reliability (1,000 random episodes), rates (physics rate against accuracy), train (SB3 PPO "
         "steps per second on the vector env); the last five are not in the default run. Timings are medians on a shared machine: compare ratios within one run."))

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pybullet as pb
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -84,6 +85,20 @@ def test_render_draws_a_coarse_ground_that_follows_the_patch_without_new_shapes(
         assert w._visual_body == body and w.client.getNumBodies() == bodies
 
 
+def test_headless_renders_have_no_collision_heightfield_to_draw():
+    """Headless, the renderers must not draw the collision patch's fine heightfield under the coarse
+    ground (hidden by alpha 0 it still cost EGL a full-screen pass): the patch body's only visual
+    is a buried 1 mm sphere, so moving that body away leaves the frame pixel for pixel the same."""
+    with World("rvas", SMALL_ROUGH) as w:
+        shapes = w.client.getVisualShapeData(w._terrain_body)
+        assert [s[2] for s in shapes] == [pb.GEOM_SPHERE] and shapes[0][3][0] == pytest.approx(1e-3)
+        before = w.render(160, 120)
+        pos, orn = w.client.getBasePositionAndOrientation(w._terrain_body)
+        w.client.resetBasePositionAndOrientation(w._terrain_body, [pos[0] + 1e3, pos[1], pos[2]], orn)
+        after = w.render(160, 120)
+    np.testing.assert_array_equal(before, after)
+
+
 def test_reproduce_paper_writes_its_report(tmp_path):
     r = subprocess.run([sys.executable, "-m", "rvas_gym.paper", "--out", str(tmp_path), "--runs", "1"],
                        capture_output=True, text=True, timeout=600, cwd=tmp_path)
@@ -115,6 +130,21 @@ def test_env_suite_reports_rates():
     assert res["steps_per_s"] > 0 and res["physics_floor_steps_per_s"] > 0
     assert res["control_dt"] == pytest.approx(0.02)  # defaults: 50 Hz control
     assert res["kernel"] in ("c", "python")
+
+
+def test_render_suite_times_each_renderer_against_its_empty_scene():
+    """The render suite reports, per renderer that loads, a frame time and its floor from the same
+    run, with the ratio between them; the TinyRenderer is built into PyBullet and always reports."""
+    res = benchmark.suite_render(frames=3, size=(64, 48))
+    assert res["size"] == "64x48"
+    for name in ("egl", "tiny"):
+        r = res[name]
+        if name == "egl" and isinstance(r, str):
+            assert "not available" in r
+            continue
+        assert 0 < r["empty_scene_ms"] and 0 < r["frame_ms"] < 10_000
+        assert r["ratio_to_floor"] == pytest.approx(r["empty_scene_ms"] / r["frame_ms"])
+        assert r["frames_per_s"] == pytest.approx(1e3 / r["frame_ms"])
 
 
 def test_env_suite_runs_and_reports_the_kernel_asked_for():

@@ -85,6 +85,25 @@ def _signed32(v: int) -> int:
     return v - (1 << 32) if v >= 1 << 31 else v
 
 
+def load_egl_plugin(client) -> int:
+    """Load PyBullet's EGL renderer plugin into ``client`` (a :class:`BulletClient`, or the
+    ``pybullet`` module bound to a client); its id, or -1 where it does not load. The plugin prints
+    its OpenGL version to the process's stdout: that is kept out of the user's."""
+    import pkgutil
+
+    loader = pkgutil.get_loader("eglRenderer")
+    if loader is None:
+        return -1
+    fd = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            return client.loadPlugin(loader.get_filename(), "_eglRendererPlugin")
+    finally:
+        os.dup2(fd, 1)
+        os.close(fd)
+
+
 def new_client(physics_dt: float, gui: bool = False) -> bullet_client.BulletClient:
     """A PyBullet client set up as every world needs it: gravity, a fixed step of ``physics_dt``
     with no substeps, deterministic pair ordering; PyBullet's connection banner silenced."""
@@ -329,10 +348,17 @@ class World:
         data[0], data[-1] = -self._patch_bound, self._patch_bound
         self._patch_shape = c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0],
                                                    numHeightfieldRows=n, numHeightfieldColumns=n, heightfieldData=data)
-        self._terrain_body = c.createMultiBody(0, self._patch_shape)
+        # Headless, the renderers draw the coarse ground of _update_visual_terrain instead: a body
+        # without a visual shape is drawn from its collision shape, and this heightfield, even
+        # with alpha 0, cost EGL a full-screen pass (about 11 ms of a 480x360 frame). A speck of a
+        # visual, buried under the patch, leaves nothing of it to draw.
+        speck = -1 if self.gui else c.createVisualShape(pb.GEOM_SPHERE, radius=1e-3, rgbaColor=[0, 0, 0, 0],
+                                                        visualFramePosition=[0.0, 0.0, -self._patch_bound])
+        self._terrain_body = c.createMultiBody(0, self._patch_shape, speck)
         c.changeDynamics(self._terrain_body, -1, lateralFriction=0.8, restitution=0.0)
         c.setCollisionFilterGroupMask(self._terrain_body, -1, self._terrain_group, self._vehicle_group)
-        c.changeVisualShape(self._terrain_body, -1, rgbaColor=[0.55, 0.5, 0.42, 1])
+        if self.gui:
+            c.changeVisualShape(self._terrain_body, -1, rgbaColor=[0.55, 0.5, 0.42, 1])
         self._patch_centre: tuple[float, float] | None = None
         self.patch_refills = 0
         self.patch_refill_s = 0.0
@@ -713,7 +739,6 @@ class World:
         b = self._patch_bound
         data = np.rot90(np.clip(heights - z_ref, -b, b), 1).ravel().tolist()
         if self._visual_body is None:
-            c.changeVisualShape(self._terrain_body, -1, rgbaColor=[0, 0, 0, 0])  # alpha 0: not drawn
             self._visual_shape = c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0],
                                                         numHeightfieldRows=n, numHeightfieldColumns=n,
                                                         heightfieldData=data)
@@ -731,20 +756,7 @@ class World:
     def _load_egl(self) -> None:
         """PyBullet's EGL renderer plugin (OpenGL without a display: a GPU's, or Mesa's llvmpipe on
         the CPU); ``renderer="auto"`` falls back to the TinyRenderer where it does not load."""
-        import pkgutil
-
-        loader = pkgutil.get_loader("eglRenderer")
-        pid = -1
-        if loader is not None:
-            # the plugin prints its OpenGL version to the process's stdout: keep that out of the user's
-            fd = os.dup(1)
-            try:
-                with open(os.devnull, "w") as null:
-                    os.dup2(null.fileno(), 1)
-                    pid = self._client.loadPlugin(loader.get_filename(), "_eglRendererPlugin")
-            finally:
-                os.dup2(fd, 1)
-                os.close(fd)
+        pid = load_egl_plugin(self._client)
         if pid < 0:
             if self._renderer_asked == "egl":
                 raise ValueError("renderer='egl': PyBullet's EGL plugin did not load here (use 'tiny' or 'auto')")
