@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 
 from conftest import SMALL_FLAT, SMALL_ROUGH
 from rvas_gym import benchmark, demo
+from rvas_gym.sim import world as world_mod
 from rvas_gym.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,21 +69,69 @@ def test_render_gives_an_rgb_frame_of_the_vehicle():
 
 
 def test_render_draws_a_coarse_ground_that_follows_the_patch_without_new_shapes():
-    """Renders draw the terrain as a coarse heightfield over the collision patch (the patch's own is
-    hidden): the ground's colour fills the lower half of the frame, and after the vehicle is placed
-    elsewhere the same body is refilled around the new patch centre (no new body or shape: PyBullet
-    never frees one)."""
+    """Renders draw the terrain as coarse heightfield tiles over the collision patch (the patch's own
+    is not drawn): the ground's colour fills the lower half of the frame, and after the vehicle is
+    placed elsewhere the same bodies are refilled around the new patch centre (no new body or
+    shape: PyBullet never frees one)."""
     with World("rvas", SMALL_ROUGH) as w:
         img = w.render(160, 120)
         ground = (np.abs(img[..., 0].astype(int) - img[..., 2]) > 10) & (img[..., 0] < 200)  # brownish, not sky
         assert ground[60:].mean() > 0.5
         first = w._visual_key[1]
-        body, bodies = w._visual_body, w.client.getNumBodies()
+        tiles, bodies = list(w._visual_bodies), w.client.getNumBodies()
         assert first == w._patch_centre
         w.place(w.terrain.x0 + 0.8 * (w.terrain.heights.shape[1] - 1) * w.terrain.resolution, w.terrain.y0 + 4.0)
         w.render(160, 120)
         assert w._visual_key[1] == w._patch_centre != first
-        assert w._visual_body == body and w.client.getNumBodies() == bodies
+        assert w._visual_bodies == tiles and w.client.getNumBodies() == bodies
+
+
+def _drawn_ground_error(w: World) -> tuple[float, float]:
+    """Largest gap between the rendered ground and the terrain's surface at the coarse mesh's
+    nodes, m, found by ray casts against the tiles (made hittable, the collision patch moved aside,
+    both put back), and the share of the patch's square the tiles cover."""
+    c = w.client
+    res = w.render_resolution * w.params.terrain_scale
+    cx, cy = w._patch_centre
+    half = 0.5 * w.collision_patch
+    g = np.arange(-half, half + 1e-9, res)
+    xs, ys = np.meshgrid(np.round((cx + g) / res) * res, np.round((cy + g) / res) * res)
+    xs, ys = xs.ravel(), ys.ravel()
+    inside = (np.abs(xs - cx) <= half - res) & (np.abs(ys - cy) <= half - res)
+    xs, ys = xs[inside] + 1e-6, ys[inside] + 1e-6  # off the tiles' shared edges, which a ray can slip through
+    tiles = [b for b, _ in w._visual_bodies]
+    pos, orn = c.getBasePositionAndOrientation(w._terrain_body)
+    c.resetBasePositionAndOrientation(w._terrain_body, [pos[0] + 1e4, pos[1], pos[2]], orn)
+    for b in tiles:
+        c.setCollisionFilterGroupMask(b, -1, -1, -1)
+    try:
+        hits = c.rayTestBatch([[x, y, 1e3] for x, y in zip(xs, ys)], [[x, y, -1e3] for x, y in zip(xs, ys)])
+    finally:
+        for b in tiles:
+            c.setCollisionFilterGroupMask(b, -1, 0, 0)
+        c.resetBasePositionAndOrientation(w._terrain_body, pos, orn)
+    hit = np.array([h[0] in tiles for h in hits])
+    z = np.array([h[3][2] for h in hits])
+    truth = world_mod._triangulated_heights(w.terrain, xs, ys)
+    return float(np.max(np.abs(z[hit] - truth[hit]))), float(hit.mean())
+
+
+@pytest.mark.parametrize("terrain", [SMALL_ROUGH, {"kind": "steps", "params": {"step_height": 0.2}},
+                                     {"kind": "slope", "params": {"grade": 0.3}}])
+def test_the_rendered_ground_lies_on_the_terrain_after_every_refill(terrain):
+    """The drawn ground meets the terrain at its mesh nodes, to float precision, over the whole patch
+    square, at the first fill and after refills elsewhere. Bullet draws a heightfield about the
+    middle of its first fill's height bounds: a ground filled once with the terrain's own heights
+    was drawn that middle off for the world's life (up to 4.4 cm on six of the traction task's test episodes)."""
+    with World("rvas", terrain, seed=3) as w:
+        t = w.terrain
+        span_x = (t.heights.shape[1] - 1) * t.resolution
+        for fx in (0.25, 0.5, 0.75):
+            w.place(t.x0 + fx * span_x, t.y0 + 0.5 * (t.heights.shape[0] - 1) * t.resolution)
+            w.render(32, 24)
+            err, covered = _drawn_ground_error(w)
+            assert covered == 1.0
+            assert err < 1e-4  # heights are stored as floats in Bullet's heightfield: float32 rounding
 
 
 def test_headless_renders_have_no_collision_heightfield_to_draw():

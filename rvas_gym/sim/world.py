@@ -240,8 +240,8 @@ class World:
         self._renderer_asked = renderer
         self.renderer = "tiny"
         self._egl_plugin = None
-        self._visual_body = None   # the render's terrain mesh, and the patch centre it was built at
-        self._visual_key = None
+        self._visual_bodies: list[tuple[int, int]] = []  # the render's ground tiles (body, shape) and the
+        self._visual_key = None  # patch centre they were filled at
         self.params = get_vehicle(vehicle)
         self.n_substeps = _check_dt(physics_dt, control_dt)
         self.physics_dt = float(physics_dt)
@@ -717,40 +717,60 @@ class World:
     render_resolution = 0.4
     """Cell of the rendered terrain mesh, m (times the vehicle's ``terrain_scale``)."""
 
-    def _update_visual_terrain(self) -> None:
-        """Refill the render's coarse terrain over the collision patch's square when the patch has
-        moved or the terrain changed; built once, at the first render, with the patch's own
-        heightfield hidden from the renderer.
+    render_tile = 4.0
+    """Side of one tile of the rendered ground, m (times the vehicle's ``terrain_scale``). EGL draws
+    PyBullet's two-by-two checker on every heightfield, so on tiles laid on a world-fixed grid the
+    ground shows a checker of half this side that stays put as the vehicle drives over it (the
+    TinyRenderer draws the ground in one plain colour)."""
 
-        It is a heightfield shape on a body that collides with nothing (collision group and mask 0),
-        refilled in place like the patch (``replaceHeightfieldIndex``): PyBullet never frees a shape,
-        so a new mesh per refill would leak about a megabyte each time."""
+    def _update_visual_terrain(self) -> None:
+        """Refill the render's coarse ground over the collision patch's square when the patch has
+        moved or the terrain changed; built once, at the first render, with the patch's own
+        heightfield kept out of the renderers (see :meth:`_build_patch`).
+
+        The ground is a square of :attr:`render_tile` tiles on a world-fixed grid, each a heightfield
+        shape on a body that collides with nothing (collision group and mask 0), refilled in place
+        like the patch (``replaceHeightfieldIndex``): PyBullet never frees a shape, so new meshes per
+        refill would leak about a megabyte each time. Bullet draws a heightfield about the middle of
+        the height bounds of its first fill; each tile's are pinned at +-half the patch's side at
+        creation, so every later fill is drawn at the terrain's own height (nodes exact)."""
         key = (id(self.terrain), self._patch_centre)
         if self._patch_centre is None or key == self._visual_key:
             return
         c = self._client
         res = self.render_resolution * self.params.terrain_scale
-        half = int(math.ceil(0.5 * self.collision_patch / res))
-        n = 2 * half + 1
+        cells = max(1, int(round(self.render_tile / self.render_resolution)))  # cells per tile side
+        tile = cells * res
+        per_side = int(math.ceil(self.collision_patch / tile)) + 1  # covers the patch at any offset
+        half = 0.5 * self.collision_patch
         cx, cy = self._patch_centre
-        k = (np.arange(n) - half) * res
-        heights = _triangulated_heights(self.terrain, cx + k[None, :], cy + k[:, None])
-        z_ref = float(heights[half, half])
+        x0 = math.floor((cx - half) / tile) * tile
+        y0 = math.floor((cy - half) / tile) * tile
+        k = np.arange(per_side * cells + 1) * res
+        heights = _triangulated_heights(self.terrain, x0 + k[None, :], y0 + k[:, None])
         b = self._patch_bound
-        data = np.rot90(np.clip(heights - z_ref, -b, b), 1).ravel().tolist()
-        if self._visual_body is None:
-            self._visual_shape = c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0],
-                                                        numHeightfieldRows=n, numHeightfieldColumns=n,
-                                                        heightfieldData=data)
-            self._visual_body = c.createMultiBody(0, self._visual_shape)
-            c.setCollisionFilterGroupMask(self._visual_body, -1, 0, 0)
-            # plain colour: PyBullet's checker texture on heightfields costs the software renderer
-            # a sixth of a frame
-            c.changeVisualShape(self._visual_body, -1, rgbaColor=[0.55, 0.5, 0.42, 1], textureUniqueId=-1)
-        c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0], numHeightfieldRows=n,
-                               numHeightfieldColumns=n, heightfieldData=data,
-                               replaceHeightfieldIndex=self._visual_shape)
-        c.resetBasePositionAndOrientation(self._visual_body, [cx, cy, z_ref], _QUARTER_TURN)
+        n = cells + 1
+        if not self._visual_bodies:
+            pinned = [0.0] * (n * n)
+            pinned[0], pinned[-1] = -b, b
+            for _ in range(per_side * per_side):
+                shape = c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0], numHeightfieldRows=n,
+                                               numHeightfieldColumns=n, heightfieldData=pinned)
+                body = c.createMultiBody(0, shape)
+                c.setCollisionFilterGroupMask(body, -1, 0, 0)
+                # plain colour: PyBullet's checker texture on heightfields costs the software
+                # renderer a sixth of a frame (EGL keeps its checker whatever is asked)
+                c.changeVisualShape(body, -1, rgbaColor=[0.55, 0.5, 0.42, 1], textureUniqueId=-1)
+                self._visual_bodies.append((body, shape))
+        for t, (body, shape) in enumerate(self._visual_bodies):
+            i, j = divmod(t, per_side)
+            h = heights[i * cells:(i + 1) * cells + 1, j * cells:(j + 1) * cells + 1]
+            z_ref = float(h[cells // 2, cells // 2])
+            # stored a quarter turn round and the body turned back, as the collision patch
+            data = np.rot90(np.clip(h - z_ref, -b, b), 1).ravel().tolist()
+            c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0], numHeightfieldRows=n,
+                                   numHeightfieldColumns=n, heightfieldData=data, replaceHeightfieldIndex=shape)
+            c.resetBasePositionAndOrientation(body, [x0 + (j + 0.5) * tile, y0 + (i + 0.5) * tile, z_ref], _QUARTER_TURN)
         self._visual_key = key
 
     def _load_egl(self) -> None:
