@@ -97,10 +97,20 @@ class UpperLayer:
     They also stop while the output is saturated, and while the caller says the wheels could not
     deliver it (``hold=True``: the allocation hit its friction circles), so that a launch limited by
     friction does not wind them up into an overshoot.
+
+    **Turns** (``turn_integral=True``; off by default). While the yaw-rate command exceeds
+    ``turn_rate`` (0.25 rad/s) the yaw integral sets the band aside, and holds only while the
+    caller says the yaw moment itself was not delivered (``hold_yaw``): the scrub of a skid-steer
+    turn lasts as long as the turn, it can hold the yaw rate further than the band from the command
+    against the proportional moment alone, and a turn's wheels sit at their friction circles by its
+    nature. By default a turn in place on low friction can stall at 0.15-0.3 rad/s of a 0.8-1.0
+    rad/s command for as long as it is commanded; ``scripts/yaw_integral_in_turns.py`` measures what
+    the option changes on each task.
     """
 
     def __init__(self, params: VehicleParams, dt: float, tau_v: float = 0.5, tau_r: float = 0.3,
-                 ki_ratio: float = 0.5, grade_max: float = 0.35, band_v: float = 0.5, band_r: float = 0.5):
+                 ki_ratio: float = 0.5, grade_max: float = 0.35, band_v: float = 0.5, band_r: float = 0.5,
+                 turn_integral: bool = False, turn_rate: float = 0.25):
         self.params = params
         self.dt = dt
         m = params.m_total
@@ -111,6 +121,7 @@ class UpperLayer:
         self.kp_r, self.ki_r = i_z / tau_r, ki_ratio * i_z / tau_r**2
         self.weight = m * 9.81
         self.band_v, self.band_r = float(band_v), float(band_r)
+        self.turn_integral, self.turn_rate = bool(turn_integral), float(turn_rate)
         self.f_max = 6 * params.peak_torque / params.R
         self.m_max = self.f_max * params.t_w
         self.i_v_max = grade_max * m * 9.81 / self.ki_v
@@ -122,10 +133,12 @@ class UpperLayer:
         self.i_r = 0.0
 
     def __call__(self, v_cmd: float, r_cmd: float, v: float, r: float, hold: bool = False,
-                 pitch: float = 0.0) -> tuple[float, float]:
+                 pitch: float = 0.0, hold_yaw: bool | None = None) -> tuple[float, float]:
         """``(F_x,des, M_z,des)`` for the commands, the (estimated) speed and yaw rate, and the
         body's pitch (rad, positive nose down; 0 where unknown); ``hold``: the last output could not
-        be delivered, so the integrals keep still."""
+        be delivered, so the integrals keep still; ``hold_yaw`` (``None``: as ``hold``): the last
+        yaw moment could not be delivered, which is what holds the yaw integral in a turn with
+        ``turn_integral``."""
         ev, er = v_cmd - v, r_cmd - r
         pitch = float(pitch) if math.isfinite(pitch) else 0.0
         fx = -self.weight * math.sin(pitch) + self.kp_v * ev + self.ki_v * self.i_v
@@ -133,7 +146,11 @@ class UpperLayer:
         # integrate only near the command and while not saturated (anti-windup), within the bounds
         if abs(fx) < self.f_max and abs(ev) < self.band_v and not hold:
             self.i_v = min(max(self.i_v + ev * self.dt, -self.i_v_max), self.i_v_max)
-        if abs(mz) < self.m_max and abs(er) < self.band_r and not hold:
+        if self.turn_integral and abs(r_cmd) > self.turn_rate:
+            grow_r = not (hold if hold_yaw is None else hold_yaw)
+        else:
+            grow_r = abs(er) < self.band_r and not hold
+        if abs(mz) < self.m_max and grow_r:
             self.i_r = min(max(self.i_r + er * self.dt, -self.i_r_max), self.i_r_max)
         return float(np.clip(fx, -self.f_max, self.f_max)), float(np.clip(mz, -self.m_max, self.m_max))
 
@@ -237,14 +254,15 @@ class FrictionCircleAllocator:
     220 over six test episodes); set aside, 222."""
 
     def __init__(self, params: VehicleParams, dt: float, mu_nominal: float = 0.8, online_mu: bool = False,
-                 mu_margin: float = 1.3, slip_limit: bool = True):
+                 mu_margin: float = 1.3, slip_limit: bool = True, turn_integral: bool = False):
         self.mu_margin = float(mu_margin)
         self.slip_limiter = SlipLimiter(dt, 5 * params.tire.v_eps_m_s) if slip_limit else None
         self.params = params
         self.dt = dt
         self.mu_nominal = float(mu_nominal)
         self.online_mu = bool(online_mu)
-        self.upper = UpperLayer(params, dt)
+        self.upper = UpperLayer(params, dt, turn_integral=turn_integral, turn_rate=self.TURN_RATE)
+        self._A = allocation_matrix(params)
         self.friction = FrictionEstimator(dt, mu_nominal)
         self.reset()
 
@@ -254,6 +272,7 @@ class FrictionCircleAllocator:
         if self.slip_limiter is not None:
             self.slip_limiter.reset()
         self.constrained = False
+        self.yaw_short = False
 
     def __call__(self, v_cmd: float, r_cmd: float, *, v: float, r: float, slip, f_x, f_y, f_z,
                  mu=None, pitch: float = 0.0, omega=None) -> np.ndarray:
@@ -284,8 +303,10 @@ class FrictionCircleAllocator:
             mu_used = np.full(6, self.mu_nominal)
         else:
             mu_used = np.minimum(self.mu_margin * est, self.mu_nominal)
-        fx_des, mz_des = self.upper(v_cmd, r_cmd, v, r, hold=self.constrained, pitch=pitch)
+        fx_des, mz_des = self.upper(v_cmd, r_cmd, v, r, hold=self.constrained, pitch=pitch, hold_yaw=self.yaw_short)
         fx, self.constrained = allocate(self.params, fx_des, mz_des, mu_used, f_z, f_y)
+        # the yaw moment the bounded allocation delivered fell short of the demand (5%)
+        self.yaw_short = self.constrained and abs(float(self._A[1] @ fx)) < 0.95 * abs(mz_des)
         # the wheels' acceleration is the one the force they can carry gives the vehicle: adding the
         # inertia torque of an unreachable demand would spin (or lock) them outside their circles
         omega_dot_des = float(np.sum(fx)) / (self.params.m_total * self.params.R)

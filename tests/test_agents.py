@@ -368,6 +368,46 @@ def test_the_upper_layer_feeds_the_grade_forward_and_integrates_only_near_the_co
     assert np.isfinite(fx)
 
 
+def _turn_against_scrub(up, r_cmd: float, scrub: float, seconds: float = 15.0, **kw) -> float:
+    """The yaw rate a vehicle of the upper layer's own yaw inertia reaches after ``seconds`` of a
+    turn command against a Coulomb scrub moment ``scrub`` (N m, opposing the rotation; holding the
+    vehicle still while the moment is smaller), each step's moment from ``up``."""
+    i_z = up.kp_r * 0.3  # kp_r = I_z / tau_r, tau_r = 0.3 s
+    r = 0.0
+    for _ in range(int(round(seconds / up.dt))):
+        _, mz = up(0.0, r_cmd, 0.0, r, **kw)
+        net = mz - scrub * np.sign(r) if r != 0.0 else (mz - scrub * np.sign(mz) if abs(mz) > scrub else 0.0)
+        r += net / i_z * up.dt
+    return r
+
+
+def test_the_turn_integral_overcomes_a_lasting_scrub_that_stalls_the_default():
+    """A turn in place against a scrub moment the proportional term alone balances 0.7 rad/s short
+    of a 0.9 rad/s command: the default yaw integral, which grows only within 0.5 rad/s of the
+    command, never grows, and the turn stalls at 0.2 rad/s; with ``turn_integral`` a PI loop's
+    integral cancels a constant disturbance, and the yaw rate reaches the command. Straight
+    driving (a command under 0.25 rad/s) keeps the band and the hold either way; in a turn the
+    option holds only on ``hold_yaw`` (the yaw moment undelivered)."""
+    from rvas_gym.control import UpperLayer
+
+    default, turning = UpperLayer(RVAS, 0.02), UpperLayer(RVAS, 0.02, turn_integral=True)
+    scrub = 0.7 * default.kp_r
+    assert scrub < default.m_max
+    assert _turn_against_scrub(default, 0.9, scrub) == pytest.approx(0.2, abs=1e-6)
+    assert default.i_r == 0.0
+    assert _turn_against_scrub(turning, 0.9, scrub) == pytest.approx(0.9, abs=1e-3)
+    for up in (default, turning):
+        up.reset()
+        up(0.0, 0.2, 0.0, -0.5)  # straight: an error beyond the band leaves the integral alone
+        up(0.0, 0.2, 0.0, 0.1, hold=True)  # and the hold holds it
+        assert up.i_r == 0.0
+    turning.reset()
+    turning(0.0, 0.9, 0.0, 0.0, hold=True, hold_yaw=False)
+    assert turning.i_r == pytest.approx(0.9 * 0.02)
+    turning(0.0, 0.9, 0.0, 0.0, hold=False, hold_yaw=True)
+    assert turning.i_r == pytest.approx(0.9 * 0.02)
+
+
 @pytest.mark.parametrize("name", ["friction_circle", "equal_torque", "slip_pi"])
 def test_a_zero_speed_command_after_a_launch_holds_without_rolling_back(name):
     """RVAS-Traction-v0, held-out seed 10001 (a 10% grade at mu 0.6; launches, each followed by a

@@ -74,9 +74,10 @@ class FrictionCircleController(Controller):
 
     name = "friction_circle"
 
-    def __init__(self, params, dt, oracle=False, mu_nominal: float = 0.8, online_mu: bool = False):
+    def __init__(self, params, dt, oracle=False, mu_nominal: float = 0.8, online_mu: bool = False,
+                 turn_integral: bool = False):
         super().__init__(params, dt, oracle)
-        self.allocator = FrictionCircleAllocator(params, dt, mu_nominal, online_mu)
+        self.allocator = FrictionCircleAllocator(params, dt, mu_nominal, online_mu, turn_integral=turn_integral)
 
     def reset(self) -> None:
         self.allocator.reset()
@@ -95,9 +96,9 @@ class EqualTorqueController(Controller):
 
     name = "equal_torque"
 
-    def __init__(self, params, dt, oracle=False):
+    def __init__(self, params, dt, oracle=False, turn_integral: bool = False):
         super().__init__(params, dt, oracle)
-        self.upper = UpperLayer(params, dt)
+        self.upper = UpperLayer(params, dt, turn_integral=turn_integral)
 
     def reset(self) -> None:
         self.upper.reset()
@@ -120,8 +121,9 @@ class SlipPIController(EqualTorqueController):
 
     name = "slip_pi"
 
-    def __init__(self, params, dt, oracle=False, slip_target: float = 0.1, kp: float = 4.0, ki: float = 20.0):
-        super().__init__(params, dt, oracle)
+    def __init__(self, params, dt, oracle=False, slip_target: float = 0.1, kp: float = 4.0, ki: float = 20.0,
+                 turn_integral: bool = False):
+        super().__init__(params, dt, oracle, turn_integral=turn_integral)
         self.limiter = SlipLimiter(dt, 5 * params.tire.v_eps_m_s, slip_target, kp, ki)
         self.reset()
 
