@@ -76,6 +76,11 @@ def allocate(params: VehicleParams, fx_des: float, mz_des: float, mu, f_z, f_y) 
     return np.clip(res.x, -bound, bound), True
 
 
+TURN_RATE = 0.25
+"""Yaw-rate command, rad/s, above which the controllers treat the vehicle as turning
+(:attr:`FrictionCircleAllocator.TURN_RATE`, and :class:`UpperLayer`'s ``turn_integral``)."""
+
+
 class UpperLayer:
     """PI speed and yaw-rate controllers giving ``(F_x,des, M_z,des)``, with the grade fed forward.
 
@@ -110,7 +115,7 @@ class UpperLayer:
 
     def __init__(self, params: VehicleParams, dt: float, tau_v: float = 0.5, tau_r: float = 0.3,
                  ki_ratio: float = 0.5, grade_max: float = 0.35, band_v: float = 0.5, band_r: float = 0.5,
-                 turn_integral: bool = False, turn_rate: float = 0.25):
+                 turn_integral: bool = False, turn_rate: float = TURN_RATE):
         self.params = params
         self.dt = dt
         m = params.m_total
@@ -246,7 +251,7 @@ class FrictionCircleAllocator:
         passed, this allocator's own :class:`FrictionEstimator`.
     """
 
-    TURN_RATE = 0.25
+    TURN_RATE = TURN_RATE
     """Yaw-rate command (rad/s) above which the online friction estimate and the slip limiter are
     set aside: a skid-steer turn's slip is kinematic, and the longitudinal slip frees the front and
     rear wheels from their lateral scrub. With the limiter cutting at slip 0.1 in turns the heuristic
@@ -262,7 +267,7 @@ class FrictionCircleAllocator:
         self.mu_nominal = float(mu_nominal)
         self.online_mu = bool(online_mu)
         self.upper = UpperLayer(params, dt, turn_integral=turn_integral, turn_rate=self.TURN_RATE)
-        self._A = allocation_matrix(params)
+        self._yaw_row = allocation_matrix(params)[1] if turn_integral else None
         self.friction = FrictionEstimator(dt, mu_nominal)
         self.reset()
 
@@ -305,8 +310,9 @@ class FrictionCircleAllocator:
             mu_used = np.minimum(self.mu_margin * est, self.mu_nominal)
         fx_des, mz_des = self.upper(v_cmd, r_cmd, v, r, hold=self.constrained, pitch=pitch, hold_yaw=self.yaw_short)
         fx, self.constrained = allocate(self.params, fx_des, mz_des, mu_used, f_z, f_y)
-        # the yaw moment the bounded allocation delivered fell short of the demand (5%)
-        self.yaw_short = self.constrained and abs(float(self._A[1] @ fx)) < 0.95 * abs(mz_des)
+        if self._yaw_row is not None:
+            # the yaw moment the bounded allocation delivered fell short of the demand (5%)
+            self.yaw_short = self.constrained and abs(float(self._yaw_row @ fx)) < 0.95 * abs(mz_des)
         # the wheels' acceleration is the one the force they can carry gives the vehicle: adding the
         # inertia torque of an unreachable demand would spin (or lock) them outside their circles
         omega_dot_des = float(np.sum(fx)) / (self.params.m_total * self.params.R)

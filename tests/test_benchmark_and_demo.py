@@ -131,7 +131,9 @@ def test_the_rendered_ground_lies_on_the_terrain_after_every_refill(terrain):
             w.render(32, 24)
             err, covered = _drawn_ground_error(w)
             assert covered == 1.0
-            assert err < 1e-4  # heights are stored as floats in Bullet's heightfield: float32 rounding
+            # float32 heights in Bullet's heightfield (1e-7 m here) and the rays' 1e-6 m nudge off the
+            # nodes along the coarse mesh's slope (at most 0.5, across a step): 5e-7 m at the worst
+            assert err < 2e-6
 
 
 def test_headless_renders_have_no_collision_heightfield_to_draw():

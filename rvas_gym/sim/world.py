@@ -104,6 +104,17 @@ def load_egl_plugin(client) -> int:
         os.close(fd)
 
 
+def _pinned_heightfield(c, res: float, n: int, bound: float) -> int:
+    """A new ``n x n`` heightfield shape of cell ``res``, flat but for two corners at ``-bound`` and
+    ``+bound``: Bullet keeps a shape's first height bounds for its life and centres it between them,
+    so every later fill in place (``replaceHeightfieldIndex``) within ``+-bound`` sits at its own
+    heights about the body's origin."""
+    data = [0.0] * (n * n)
+    data[0], data[-1] = -bound, bound
+    return c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0], numHeightfieldRows=n,
+                                  numHeightfieldColumns=n, heightfieldData=data)
+
+
 def new_client(physics_dt: float, gui: bool = False) -> bullet_client.BulletClient:
     """A PyBullet client set up as every world needs it: gravity, a fixed step of ``physics_dt``
     with no substeps, deterministic pair ordering; PyBullet's connection banner silenced."""
@@ -344,10 +355,7 @@ class World:
         self._patch_res = res
         self._patch_n = n
         self._patch_bound = 0.5 * self.collision_patch  # heights within +-half the side of the centre's
-        data = [0.0] * (n * n)
-        data[0], data[-1] = -self._patch_bound, self._patch_bound
-        self._patch_shape = c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0],
-                                                   numHeightfieldRows=n, numHeightfieldColumns=n, heightfieldData=data)
+        self._patch_shape = _pinned_heightfield(c, res, n, self._patch_bound)
         # Headless, the renderers draw the coarse ground of _update_visual_terrain instead: a body
         # without a visual shape is drawn from its collision shape, and this heightfield, even
         # with alpha 0, cost EGL a full-screen pass (about 11 ms of a 480x360 frame). A speck of a
@@ -751,11 +759,8 @@ class World:
         b = self._patch_bound
         n = cells + 1
         if not self._visual_bodies:
-            pinned = [0.0] * (n * n)
-            pinned[0], pinned[-1] = -b, b
             for _ in range(per_side * per_side):
-                shape = c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0], numHeightfieldRows=n,
-                                               numHeightfieldColumns=n, heightfieldData=pinned)
+                shape = _pinned_heightfield(c, res, n, b)
                 body = c.createMultiBody(0, shape)
                 c.setCollisionFilterGroupMask(body, -1, 0, 0)
                 # plain colour: PyBullet's checker texture on heightfields costs the software
