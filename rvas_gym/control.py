@@ -103,19 +103,21 @@ class UpperLayer:
     deliver it (``hold=True``: the allocation hit its friction circles), so that a launch limited by
     friction does not wind them up into an overshoot.
 
-    **Turns** (``turn_integral=True``; off by default). While the yaw-rate command exceeds
+    **Turns** (``turn_integral=True``, the default). While the yaw-rate command exceeds
     ``turn_rate`` (0.25 rad/s) the yaw integral sets the band aside, and holds only while the
     caller says the yaw moment itself was not delivered (``hold_yaw``): the scrub of a skid-steer
     turn lasts as long as the turn, it can hold the yaw rate further than the band from the command
     against the proportional moment alone, and a turn's wheels sit at their friction circles by its
-    nature. By default a turn in place on low friction can stall at 0.15-0.3 rad/s of a 0.8-1.0
-    rad/s command for as long as it is commanded; ``scripts/yaw_integral_in_turns.py`` measures what
-    the option changes on each task.
+    nature. With ``turn_integral=False`` (the band everywhere, as the package had it before) a turn
+    in place on low friction stalls at 0.15-0.3 rad/s of a 0.8-1.0 rad/s command for as long as it
+    is commanded: on the skid-steering task's ten test episodes the heuristic scores 1,239.4 that
+    way against 1,664.7 (yaw-rate RMSE 0.510 against 0.261); ``scripts/yaw_integral_in_turns.py``
+    measures both settings on each task.
     """
 
     def __init__(self, params: VehicleParams, dt: float, tau_v: float = 0.5, tau_r: float = 0.3,
                  ki_ratio: float = 0.5, grade_max: float = 0.35, band_v: float = 0.5, band_r: float = 0.5,
-                 turn_integral: bool = False, turn_rate: float = TURN_RATE):
+                 turn_integral: bool = True, turn_rate: float = TURN_RATE):
         self.params = params
         self.dt = dt
         m = params.m_total
@@ -259,7 +261,7 @@ class FrictionCircleAllocator:
     220 over six test episodes); set aside, 222."""
 
     def __init__(self, params: VehicleParams, dt: float, mu_nominal: float = 0.8, online_mu: bool = False,
-                 mu_margin: float = 1.3, slip_limit: bool = True, turn_integral: bool = False):
+                 mu_margin: float = 1.3, slip_limit: bool = True, turn_integral: bool = True):
         self.mu_margin = float(mu_margin)
         self.slip_limiter = SlipLimiter(dt, 5 * params.tire.v_eps_m_s) if slip_limit else None
         self.params = params

@@ -51,6 +51,11 @@ folders are written by whichever machine runs the trial, so ``--out`` must be a 
 sees (a shared file system mounted at the same path), and every machine needs the same checkout
 installed (``make install``).
 
+**The record.** Each finished trial's results (``config.json``, ``learning_curve.json``, ``test.json``,
+and each baseline's JSON: a few kB) are copied into ``docs/results/trials/`` in the same layout,
+which is committed: the report is written from it, so it outlives the trial folders. A trial
+rerun after a change to the code replaces its record.
+
 **The report.** :func:`write_report` turns whatever has finished into ``docs/results.md`` (tables of
 each task's metrics with 95% two-level bootstrap intervals over training seeds and episodes, the
 goals checked, throughput and the wall time to reach the heuristic) and its plots in
@@ -285,6 +290,38 @@ def run_study(specs: list[dict], out: Path, address: str | None = None, cpus_per
 # ----------------------------------------------------------------------------------------------- report
 
 
+RECORD_FILES = ("config.json", "learning_curve.json", "test.json")
+"""A trial's results that the report is built from (a few kB; the model and its logs stay in ``--out``)."""
+
+
+def record_results(out: Path, record: Path) -> int:
+    """Copy every trial's :data:`RECORD_FILES` and every baseline's result from the trial folders
+    under ``out`` into ``record`` (same layout), replacing older copies; returns how many files it
+    copied. ``record`` is the study's committed record (``docs/results/trials/``): the report is
+    written from it, so that it survives the trial folders (which hold models, checkpoints and
+    TensorBoard logs and are not kept)."""
+    out, record = Path(out), Path(record)
+    n = 0
+    if not out.is_dir():
+        return 0
+    for task_dir in (p for p in out.iterdir() if p.is_dir() and p.name.startswith("RVAS-")):
+        files = list((task_dir / "baselines").glob("*.json"))
+        for run in task_dir.glob("ppo-*-s*"):
+            if (run / "config.json").is_file():
+                files += [run / f for f in RECORD_FILES if (run / f).is_file()]
+        for f in files:
+            dst = record / f.relative_to(out)
+            data = f.read_bytes()
+            if dst.is_file() and dst.read_bytes() == data:
+                continue
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            tmp = dst.with_suffix(".tmp")
+            tmp.write_bytes(data)
+            tmp.replace(dst)
+            n += 1
+    return n
+
+
 def _load(out: Path) -> dict:
     """``{task: {"baselines": {name: result}, "policies": {config: [ (seed, config.json, curve, test) ]}}}``."""
     found: dict = {}
@@ -461,12 +498,16 @@ def _kept_notes(report: Path) -> str:
 
 
 def write_report(out: Path, report: Path) -> Path:
-    """Write the study's report (markdown, plots in ``<report's folder>/results/``) from the trial
-    folders under ``out``: every table holds what has finished; nothing is filled in."""
-    found = _load(Path(out))
+    """Write the study's report (markdown, plots in ``<report's folder>/results/``): first copy what
+    the trial folders under ``out`` hold into the record ``<report's folder>/results/trials/``
+    (:func:`record_results`), then write every table from the record. Every table holds what has
+    finished; nothing is filled in."""
     report = Path(report)
-    notes = _kept_notes(report)
     figs = report.parent / "results"
+    record = figs / "trials"
+    record_results(Path(out), record)
+    found = _load(record)
+    notes = _kept_notes(report)
     figs.mkdir(parents=True, exist_ok=True)
     lines = ["# Results: PPO on estimated states against the friction-circle heuristic", "",
              "Written by `rvas-study` (`rvas_gym/study.py`) from the finished trials; rerun `rvas-study --report` "

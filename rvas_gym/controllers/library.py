@@ -75,7 +75,7 @@ class FrictionCircleController(Controller):
     name = "friction_circle"
 
     def __init__(self, params, dt, oracle=False, mu_nominal: float = 0.8, online_mu: bool = False,
-                 turn_integral: bool = False):
+                 turn_integral: bool = True):
         super().__init__(params, dt, oracle)
         self.allocator = FrictionCircleAllocator(params, dt, mu_nominal, online_mu, turn_integral=turn_integral)
 
@@ -96,7 +96,7 @@ class EqualTorqueController(Controller):
 
     name = "equal_torque"
 
-    def __init__(self, params, dt, oracle=False, turn_integral: bool = False):
+    def __init__(self, params, dt, oracle=False, turn_integral: bool = True):
         super().__init__(params, dt, oracle)
         self.upper = UpperLayer(params, dt, turn_integral=turn_integral)
 
@@ -122,7 +122,7 @@ class SlipPIController(EqualTorqueController):
     name = "slip_pi"
 
     def __init__(self, params, dt, oracle=False, slip_target: float = 0.1, kp: float = 4.0, ki: float = 20.0,
-                 turn_integral: bool = False):
+                 turn_integral: bool = True):
         super().__init__(params, dt, oracle, turn_integral=turn_integral)
         self.limiter = SlipLimiter(dt, 5 * params.tire.v_eps_m_s, slip_target, kp, ki)
         self.reset()
