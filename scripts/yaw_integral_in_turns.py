@@ -1,19 +1,20 @@
-"""What the upper layer's yaw integral costs the hand-written controllers in turns.
+"""What the upper layer's yaw integral in turns changes for the hand-written controllers.
 
     python scripts/yaw_integral_in_turns.py [episodes]
 
-By default (``UpperLayer``) the yaw integral grows only within 0.5 rad/s of the command and while
-the allocation keeps inside its friction circles. In a skid-steer turn in place the tires' scrub
-can hold the yaw rate further than that from the command against the proportional moment alone,
-and the turn's wheels sit at their circles by its nature, so the integral that would overcome the
-scrub never grows. ``turn_integral=True`` sets the band aside while the command exceeds 0.25 rad/s
-and holds the integral only while the yaw moment itself was not delivered.
+With ``turn_integral=False`` (``UpperLayer``) the yaw integral grows only within 0.5 rad/s of the
+command and while the allocation keeps inside its friction circles. In a skid-steer turn in place
+the tires' scrub can hold the yaw rate further than that from the command against the
+proportional moment alone, and the turn's wheels sit at their circles by its nature, so the
+integral that would overcome the scrub never grows. ``turn_integral=True`` (the default) sets the
+band aside while the command exceeds 0.25 rad/s and holds the integral only while the yaw moment
+itself was not delivered.
 
-Runs the friction-circle heuristic, equal torque and slip PI, each with and without the option, on
+Runs the friction-circle heuristic, equal torque and slip PI, each with the option off and on, on
 the held-out test episodes (seeds from ``rvas_gym.evaluate.EVAL_SEED_BASE``, as ``rvas-evaluate``
 and ``rvas-study``) of RVAS-SkidSteer-v0, RVAS-Traction-v0 and RVAS-v0, and prints the return,
 yaw-rate RMSE, mean |slip| and speed RMSE of each (means over the episodes) and the return paired
-by episode against the default.
+by episode against the option off.
 """
 
 import sys

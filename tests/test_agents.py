@@ -66,8 +66,8 @@ def test_heuristic_beats_equal_torque_on_split_mu_straight_line():
 
 def test_heuristic_beats_equal_torque_turning_on_low_mu():
     """Turning on mu 0.3: more return than equal torque, with less wheel slip and no worse yaw-rate
-    tracking (measured: 789 against 780, mean |slip| 0.406 against 0.427, yaw RMSE 0.268 against
-    0.272). The margin is thin: in a skid-steer turn, slip is what frees the front and rear wheels
+    tracking (measured: 892 against 865, mean |slip| 0.492 against 0.525, yaw RMSE 0.225 against
+    0.233; with ``turn_integral=False`` 789 against 780, 0.406 against 0.427, 0.268 against 0.272). The margin is thin: in a skid-steer turn, slip is what frees the front and rear wheels
     from their scrub, so the heuristic sets its slip limiter aside in turns (with it, the heuristic
     won here by 5% on the old reward weights, but lost to equal torque by 15% on the task's
     yaw-weighted reward over six test episodes: 1,160 against 1,360)."""
@@ -381,16 +381,17 @@ def _turn_against_scrub(up, r_cmd: float, scrub: float, seconds: float = 15.0, *
     return r
 
 
-def test_the_turn_integral_overcomes_a_lasting_scrub_that_stalls_the_default():
+def test_the_turn_integral_overcomes_a_lasting_scrub_that_stalls_the_banded_integral():
     """A turn in place against a scrub moment the proportional term alone balances 0.7 rad/s short
-    of a 0.9 rad/s command: the default yaw integral, which grows only within 0.5 rad/s of the
-    command, never grows, and the turn stalls at 0.2 rad/s; with ``turn_integral`` a PI loop's
-    integral cancels a constant disturbance, and the yaw rate reaches the command. Straight
-    driving (a command under 0.25 rad/s) keeps the band and the hold either way; in a turn the
-    option holds only on ``hold_yaw`` (the yaw moment undelivered)."""
+    of a 0.9 rad/s command: with ``turn_integral=False`` the yaw integral, which then grows only
+    within 0.5 rad/s of the command, never grows, and the turn stalls at 0.2 rad/s; with the
+    default ``turn_integral`` a PI loop's integral cancels a constant disturbance, and the yaw rate
+    reaches the command. Straight driving (a command under 0.25 rad/s) keeps the band and the hold
+    either way; in a turn the default holds only on ``hold_yaw`` (the yaw moment undelivered)."""
     from rvas_gym.control import UpperLayer
 
-    default, turning = UpperLayer(RVAS, 0.02), UpperLayer(RVAS, 0.02, turn_integral=True)
+    default, turning = UpperLayer(RVAS, 0.02, turn_integral=False), UpperLayer(RVAS, 0.02)
+    assert turning.turn_integral
     scrub = 0.7 * default.kp_r
     assert scrub < default.m_max
     assert _turn_against_scrub(default, 0.9, scrub) == pytest.approx(0.2, abs=1e-6)

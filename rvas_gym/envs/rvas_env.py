@@ -83,14 +83,18 @@ class RVASEnv(gym.Env):
 
     | id | task | terrain | episode |
     |---|---|---|---|
-    | ``RVAS-v0`` | speed and yaw-rate commands, turns in place included | ``offroad`` (rough, mixed friction) | 1,000 steps (20 s) |
+    | ``RVAS-v0`` | speed and yaw-rate commands, turns in place included, each turn toward the course | ``offroad`` (rough, mixed friction), 120 m wide | 1,000 steps (20 s) |
     | ``RVAS-Traction-v0`` | launches from standstill and holds, straight ahead | flat at mu 0.2-0.4, ``split_mu`` (0.8 / 0.1-0.3), ``slope`` (10-20% at mu 0.4-0.6) or ``offroad``, drawn per episode | 1,000 steps (20 s) |
     | ``RVAS-SkidSteer-v0`` | yaw-rate commands of 0.3-1.2 rad/s at low speed, half in place | flat, mu 0.8, 0.5 or 0.3, drawn per episode | 750 steps (15 s) |
 
     What each task stresses (``rvas_gym.envs.tasks.TASKS[name].stresses``):
 
     * ``general``: speed and yaw-rate tracking on rough ground with mixed-friction patches
-      (pavement, gravel, mud, wet grass), turns in place included.
+      (pavement, gravel, mud, wet grass), turns in place included. Each turn takes its direction
+      when it begins, back toward the course along ``+x`` (``tasks.course_sign``; a turn within
+      0.3 rad of the course keeps its random direction), on a terrain 120 m wide: the vehicle that
+      makes the turns stays on the terrain (with turns drawn at random on a 40 m strip, 3 of the
+      heuristic's 10 test episodes ended off the terrain, and declining every turn paid more).
     * ``traction``: launches from standstill to 60-100% of top speed every 4-7 s near the friction
       limit (low, split, a grade, mud patches); the stops between them ask the vehicle to hold
       still, on a slope against gravity. Equal torque spins the low-friction wheels; the
@@ -164,10 +168,12 @@ class RVASEnv(gym.Env):
     - ``rollover``: ``-10`` on the step the vehicle rolls over;
     - ``off_terrain``: ``-10`` on the step the vehicle leaves the terrain.
 
-    ``RVAS-SkidSteer-v0`` weighs the turn: ``yaw_rate`` 2.0 and ``slip`` 1.0 (``Task.reward_weights``).
-    A skid-steer turn needs its wheels to slip, and with the defaults the slip a turn costs
-    outweighed the yaw rate it earned: the heuristic told to drive straight outscored the one that
-    turned (750 against 575 on six test episodes), and plain PPO learned to decline every turn.
+    ``RVAS-SkidSteer-v0`` and ``RVAS-v0`` weigh the turn: ``yaw_rate`` 2.0 and ``slip`` 1.0
+    (``Task.reward_weights``; ``RVAS-Traction-v0`` keeps the defaults). A skid-steer turn needs its
+    wheels to slip, and with the defaults the slip a turn costs outweighed the yaw rate it earned:
+    the heuristic told to drive straight outscored the one that turned (skid steering: 750 against
+    575 on six test episodes; RVAS-v0: 1,100.0 against 928.3 on ten), and plain PPO learned to
+    decline every turn.
 
     With ``only_positive_rewards=True`` (default) the reward is ``max(sum of the running terms,
     0)`` plus the two termination terms: a step never earns less than 0 and ending an episode
@@ -422,6 +428,7 @@ class RVASEnv(gym.Env):
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
         self.friction.reset()
         self.schedule = task_mod.command_schedule(self.task, np.random.default_rng(sub[2]), self.v_top)
+        self._segment = 0
         self.prev_action = np.zeros(6)
         self.steps = 0
         self.clipped_total = 0
@@ -463,6 +470,20 @@ class RVASEnv(gym.Env):
             cmd = a
         return cmd, (a, clipped, v_cmd, r_cmd)
 
+    def _next_command(self) -> np.ndarray:
+        """The command of the coming step (``self.steps``); where a segment begins and the task
+        keeps its course (:attr:`Task.keep_course`), the segment's turn takes its direction from the
+        vehicle's true heading and lateral offset now (:func:`~rvas_gym.envs.tasks.course_sign`)."""
+        i = task_mod.segment_index(self.schedule, self.steps * self.dt)
+        if i != self._segment:
+            self._segment = i
+            t0, v, r = self.schedule[i]
+            if self.task.keep_course and r != 0.0:
+                sign = task_mod.course_sign(float(self._truth.rpy[2]), float(self._truth.position[1]), r,
+                                            task_mod.COURSE_LOOKAHEAD * self.params.terrain_scale)
+                self.schedule[i] = (t0, v, sign * abs(r))
+        return np.array(self.schedule[i][1:], dtype=float)
+
     def _sense(self, truths, cmd) -> list:
         """The sensor samples of a step, one per truth sample."""
         return [self.sensors.sample(tr, cmd) for tr in truths]
@@ -491,7 +512,7 @@ class RVASEnv(gym.Env):
         reward, terms = task_mod.compute_reward(inputs, self.reward_weights, self.reward_terms,
                                                 self.only_positive_rewards)
         self.prev_action = a
-        command = np.array(task_mod.command_at(self.schedule, self.steps * self.dt))
+        command = self._next_command()
         obs = self._observation(command)
         info = self._info(command, terms, clipped)
         info["command_applied"] = np.array([v_cmd, r_cmd])

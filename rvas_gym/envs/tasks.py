@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +33,10 @@ class Task:
     :param reward_weights: the task's own weights, ``((term, weight), ...)``, replacing those of
         :data:`REWARD_WEIGHTS` for its environments (a user's ``reward_weights`` still override
         them): what the task's name asks for must pay more than declining it.
+    :param width: the terrain's width, m (times the vehicle's scale); its length is 210 m.
+    :param keep_course: each turning segment's direction is chosen when it begins, toward the
+        course along the terrain's ``+x`` axis (:func:`course_sign`), instead of kept as drawn: a
+        vehicle that makes the commanded turns stays on the terrain.
     """
 
     name: str
@@ -44,13 +49,26 @@ class Task:
     stop_s: tuple[float, float] | None = None
     stresses: str = ""
     reward_weights: tuple[tuple[str, float], ...] = ()
+    width: float = 40.0
+    keep_course: bool = False
 
 
 TASKS = {
     "general": Task(
         "general", 20.0, (3.0, 6.0), (0.1, 0.75), (0.0, 0.4), 0.2, (("offroad", {}),),
         stresses="speed and yaw-rate tracking on rough ground with mixed-friction patches (pavement, gravel, mud, "
-                 "wet grass), turns in place included"),
+                 "wet grass), turns in place included; each turn's direction steers back toward the course, so "
+                 "the vehicle that makes them stays on the terrain",
+        # Tracking the turns must pay more than declining them. With the default weights (yaw 0.5,
+        # slip 2.0), on a 40 m wide terrain with every turn's direction drawn at random, the
+        # heuristic told to drive straight scored 1,100.0 on the ten test episodes against the
+        # heuristic's 928.3: three of its ten episodes left the terrain sideways (a point vehicle
+        # following the commands exactly left it in 107 of 200 episodes), and a turn's slip cost
+        # more than its yaw rate earned. Now: a 120 m wide terrain, turns steered toward the course
+        # (a point vehicle following the commands exactly stays on in 400 of 400) and skid
+        # steering's weights. On the ten test episodes: heuristic 2,345.0, equal torque 2,332.0, slip PI 2,282.8, the heuristic
+        # driving straight 1,979.8, standing 1,353.7; no episode of any of them leaves the terrain.
+        reward_weights=(("yaw_rate", 2.0), ("slip", 1.0)), width=120.0, keep_course=True),
     "traction": Task(
         "traction", 20.0, (3.0, 5.0), (0.6, 1.0), (0.0, 0.0), 0.0,
         (("flat", {"mu": (0.2, 0.3, 0.4)}),
@@ -109,7 +127,7 @@ def terrain_for(task: Task, rng: np.random.Generator, scale: float, difficulty: 
     (eased by :func:`ease_terrain` below ``difficulty`` 1), on a shared grid so that the PyBullet
     heightfield can be refilled in place between episodes of the same kind."""
     kind, choices = task.terrains[int(rng.integers(len(task.terrains)))]
-    size = (210.0 * scale, 40.0 * scale)
+    size = (210.0 * scale, task.width * scale)
     res = 0.2 * scale if kind in ("offroad", "rough") else 1.0 * scale
     params = ease_terrain(kind, {k: float(rng.choice(v)) for k, v in sorted(choices.items())}, difficulty)
     return TerrainSpec(kind, size=size, resolution=res, params=params, scale=scale)
@@ -134,6 +152,37 @@ def command_schedule(task: Task, rng: np.random.Generator, v_top: float, seconds
         out.append((t, v, float(r)))
         t += dur
     return out
+
+
+COURSE_LOOKAHEAD = 20.0
+"""m (times the vehicle's scale): :func:`course_sign` aims at the centre line this far ahead."""
+
+COURSE_DEADBAND = 0.3
+"""rad: within this of the course's heading a turn keeps the direction it was drawn with."""
+
+
+def course_sign(heading: float, y: float, drawn: float, lookahead: float = COURSE_LOOKAHEAD,
+                deadband: float = COURSE_DEADBAND) -> float:
+    """The direction (+1: counter-clockwise, yaw rate > 0) of a turn that begins with the vehicle
+    at lateral offset ``y`` (m) and heading ``heading`` (rad, 0 along ``+x``): toward the course's
+    heading ``-atan(y / lookahead)`` (back to the centre line, ``lookahead`` ahead along ``+x``), the
+    shorter way round; within ``deadband`` of it, the sign of ``drawn`` (the turn keeps its random
+    direction while on course)."""
+    err = math.remainder(-math.atan2(y, lookahead) - heading, 2.0 * math.pi)
+    if not math.isfinite(err) or abs(err) <= deadband:
+        return 1.0 if drawn >= 0 else -1.0
+    return 1.0 if err > 0 else -1.0
+
+
+def segment_index(schedule, t: float) -> int:
+    """The index of the segment of ``schedule`` in force at time ``t``."""
+    i = 0
+    for j, seg in enumerate(schedule):
+        if seg[0] <= t:
+            i = j
+        else:
+            break
+    return i
 
 
 def command_at(schedule, t: float) -> tuple[float, float]:

@@ -235,7 +235,7 @@ class RVASVectorEnv(VectorEnv):
             if reading_rows is not None:
                 e._readings = tuple(reading_rows[i])
                 e._reading = e._readings[-1]
-            commands[i] = task_mod.command_at(e.schedule, e.steps * e.dt)
+            commands[i] = e._next_command()
             if terminated_by[i] is not None:
                 e._needs_reset = True
         if self._batched_obs:
