@@ -44,7 +44,7 @@ def main(argv=None) -> int:
     if not (run / "test.json").is_file():
         from rvas_gym import study
 
-        spec = {"env_id": env_id, "episodes": args.episodes, "robustness_episodes": 0, "max_steps": None,
+        spec = {"kind": "policy", "env_id": env_id, "episodes": args.episodes, "robustness_episodes": 0, "max_steps": None,
                 "scenarios": ["nominal"], "env_kwargs": {}, "out": str(run)}
         study._evaluate(spec, f"sb3:{src / 'model.zip'}", run / "test.json")
     dst = AGENTS_DIR / env_id / algo
