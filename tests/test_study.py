@@ -51,6 +51,13 @@ def test_a_two_trial_study_runs_locally_writes_its_artefacts_and_resumes(tmp_pat
     assert "| friction-circle heuristic | - |" in text and "| PPO residual, estimated obs | 1 |" in text
     assert (report.parent / "results" / "RVAS-v0-metrics.png").is_file()
     assert (report.parent / "results" / "RVAS-v0-learning-curves.png").is_file()
+    # the record beside the report holds each trial's results and nothing heavier, and the report
+    # written from it alone (the trial folders gone) is the same
+    record = report.parent / "results" / "trials"
+    kept = sorted(str(p.relative_to(record)) for p in record.rglob("*") if p.is_file())
+    assert kept == ["RVAS-v0/baselines/friction_circle.json"] + [
+        f"RVAS-v0/ppo-estimated-residual-s0/{f}" for f in sorted(study.RECORD_FILES)], kept
+    assert study.write_report(tmp_path / "gone", report).read_text() == text
 
     # a trial that trained but lost its test results is evaluated again, not retrained
     (run / "test.json").unlink()
