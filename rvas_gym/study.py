@@ -52,7 +52,7 @@ sees (a shared file system mounted at the same path), and every machine needs th
 installed (``make install``).
 
 **The record.** Each finished trial's results (``config.json``, ``learning_curve.json``, ``test.json``,
-and each baseline's JSON: a few kB) are copied into ``docs/results/trials/`` in the same layout,
+and each baseline's JSON: tens of kB) are copied into ``docs/results/trials/`` in the same layout,
 which is committed: the report is written from it, so it outlives the trial folders. A trial
 rerun after a change to the code replaces its record.
 
@@ -68,6 +68,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -291,19 +292,17 @@ def run_study(specs: list[dict], out: Path, address: str | None = None, cpus_per
 
 
 RECORD_FILES = ("config.json", "learning_curve.json", "test.json")
-"""A trial's results that the report is built from (a few kB; the model and its logs stay in ``--out``)."""
+"""A trial's results that the report is built from (tens of kB; the model and its logs stay in ``--out``)."""
 
 
-def record_results(out: Path, record: Path) -> int:
+def record_results(out: Path, record: Path) -> None:
     """Copy every trial's :data:`RECORD_FILES` and every baseline's result from the trial folders
-    under ``out`` into ``record`` (same layout), replacing older copies; returns how many files it
-    copied. ``record`` is the study's committed record (``docs/results/trials/``): the report is
-    written from it, so that it survives the trial folders (which hold models, checkpoints and
-    TensorBoard logs and are not kept)."""
+    under ``out`` into ``record`` (same layout), replacing older copies. ``record`` is the study's
+    committed record (``docs/results/trials/``): the report is written from it, so that it survives
+    the trial folders (which hold models, checkpoints and TensorBoard logs and are not kept)."""
     out, record = Path(out), Path(record)
-    n = 0
     if not out.is_dir():
-        return 0
+        return
     for task_dir in (p for p in out.iterdir() if p.is_dir() and p.name.startswith("RVAS-")):
         files = list((task_dir / "baselines").glob("*.json"))
         for run in task_dir.glob("ppo-*-s*"):
@@ -311,15 +310,10 @@ def record_results(out: Path, record: Path) -> int:
                 files += [run / f for f in RECORD_FILES if (run / f).is_file()]
         for f in files:
             dst = record / f.relative_to(out)
-            data = f.read_bytes()
-            if dst.is_file() and dst.read_bytes() == data:
-                continue
             dst.parent.mkdir(parents=True, exist_ok=True)
             tmp = dst.with_suffix(".tmp")
-            tmp.write_bytes(data)
+            shutil.copyfile(f, tmp)
             tmp.replace(dst)
-            n += 1
-    return n
 
 
 def _load(out: Path) -> dict:

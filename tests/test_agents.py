@@ -67,7 +67,8 @@ def test_heuristic_beats_equal_torque_on_split_mu_straight_line():
 def test_heuristic_beats_equal_torque_turning_on_low_mu():
     """Turning on mu 0.3: more return than equal torque, with less wheel slip and no worse yaw-rate
     tracking (measured: 892 against 865, mean |slip| 0.492 against 0.525, yaw RMSE 0.225 against
-    0.233; with ``turn_integral=False`` 789 against 780, 0.406 against 0.427, 0.268 against 0.272). The margin is thin: in a skid-steer turn, slip is what frees the front and rear wheels
+    0.233; with ``turn_integral=False`` 789 against 780, 0.406 against 0.427, 0.268 against
+    0.272). The margin is thin: in a skid-steer turn, slip is what frees the front and rear wheels
     from their scrub, so the heuristic sets its slip limiter aside in turns (with it, the heuristic
     won here by 5% on the old reward weights, but lost to equal torque by 15% on the task's
     yaw-weighted reward over six test episodes: 1,160 against 1,360)."""

@@ -66,8 +66,9 @@ TASKS = {
         # following the commands exactly left it in 107 of 200 episodes), and a turn's slip cost
         # more than its yaw rate earned. Now: a 120 m wide terrain, turns steered toward the course
         # (a point vehicle following the commands exactly stays on in 400 of 400) and skid
-        # steering's weights. On the ten test episodes: heuristic 2,345.0, equal torque 2,332.0, slip PI 2,282.8, the heuristic
-        # driving straight 1,979.8, standing 1,353.7; no episode of any of them leaves the terrain.
+        # steering's weights. On the ten test episodes: heuristic 2,345.0, equal torque 2,332.0,
+        # slip PI 2,282.8, the heuristic driving straight 1,979.8, standing 1,353.7; no episode of
+        # any of them leaves the terrain.
         reward_weights=(("yaw_rate", 2.0), ("slip", 1.0)), width=120.0, keep_course=True),
     "traction": Task(
         "traction", 20.0, (3.0, 5.0), (0.6, 1.0), (0.0, 0.0), 0.0,
@@ -187,12 +188,7 @@ def segment_index(schedule, t: float) -> int:
 
 def command_at(schedule, t: float) -> tuple[float, float]:
     """The command in force at time ``t``."""
-    v, r = schedule[0][1], schedule[0][2]
-    for t0, vv, rr in schedule:
-        if t0 <= t:
-            v, r = vv, rr
-        else:
-            break
+    _, v, r = schedule[segment_index(schedule, t)]
     return v, r
 
 
