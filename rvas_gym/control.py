@@ -80,12 +80,35 @@ TURN_RATE = 0.25
 """Yaw-rate command, rad/s, above which the controllers treat the vehicle as turning
 (:attr:`FrictionCircleAllocator.TURN_RATE`, and :class:`UpperLayer`'s ``turn_integral``)."""
 
+TAU_V, TAU_R, TAU_HOLD = 0.15, 0.12, 0.5
+"""Default time constants, s, of :class:`UpperLayer`'s speed and yaw-rate loops, and of its speed
+loop while it holds the vehicle still (how they were chosen: its docstring)."""
+
 
 class UpperLayer:
     """PI speed and yaw-rate controllers giving ``(F_x,des, M_z,des)``, with the grade fed forward.
 
     Gains are set from the vehicle's mass and yaw inertia so that the closed loops have time
     constants of about ``tau_v`` and ``tau_r`` seconds.
+
+    **Time constants** (:data:`TAU_V` 0.15 s, :data:`TAU_R` 0.12 s) were chosen on the training's
+    validation episodes (seeds 60,000-60,009, apart from the test suite) by
+    ``scripts/tune_upper_layer.py``: the speed and yaw-rate rewards' kernels are narrow (0.5 m/s,
+    0.3 rad/s), so a loop that settles in 0.5 s gives away much of each step of the command. The
+    heuristic's mean validation return, ``tau_v`` 0.5 s and ``tau_r`` 0.3 s (the package's earlier
+    gains) against these (with the hold below): traction 937.3 against 996.6, skid steering 1,665.4
+    against 1,739.9, RVAS-v0 2,365.9 against 2,634.4. In the sweep (before the hold) faster still
+    gained nothing (traction: ``tau_v`` 0.1 s 997.8 and 0.07 s 998.6 against 0.15 s 998.7; skid
+    steering: ``tau_r`` 0.08 s 1,745.5 against 0.12 s 1,740.7).
+
+    **Holding still** (``tau_hold``, 0.5 s). While the speed command is zero and the speed is within
+    ``band_v`` of it, the speed loop's gains are those of ``tau_hold``. The estimated speed lags
+    the truth by 0.1-0.15 m/s as a stop ends (it read 0.17 m/s with the vehicle at 0.015 m/s on
+    the traction task's 10% grade, test seed 10001), and at ``tau_v`` 0.15 s the proportional
+    term and the integral braked the vehicle on through zero: it rolled back at 0.13-0.18 m/s
+    (heuristic, equal torque, slip PI) where with ``tau_hold`` it stays above -0.035 m/s. The
+    integral is the same error integral in both, rescaled where the gains change so that its force
+    carries over unchanged (a bumpless transfer), and bounded in force at ``grade_max * m g``.
 
     **Grade.** With the body's (estimated) pitch ``theta`` the force gravity pulls along the body's
     ``x`` axis, ``m g sin(theta)`` (positive pitch is nose down), is fed forward with the opposite
@@ -115,29 +138,35 @@ class UpperLayer:
     measures both settings on each task.
     """
 
-    def __init__(self, params: VehicleParams, dt: float, tau_v: float = 0.5, tau_r: float = 0.3,
+    def __init__(self, params: VehicleParams, dt: float, tau_v: float = TAU_V, tau_r: float = TAU_R,
                  ki_ratio: float = 0.5, grade_max: float = 0.35, band_v: float = 0.5, band_r: float = 0.5,
-                 turn_integral: bool = True, turn_rate: float = TURN_RATE):
+                 turn_integral: bool = True, turn_rate: float = TURN_RATE, tau_hold: float = TAU_HOLD):
+        for name, tau in (("tau_v", tau_v), ("tau_r", tau_r), ("tau_hold", tau_hold)):
+            if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not (math.isfinite(tau) and tau > 0):
+                raise ValueError(f"{name} must be a positive time constant in seconds, got {tau!r}")
         self.params = params
         self.dt = dt
         m = params.m_total
         # yaw inertia of the whole vehicle about its c.g. (chassis plus wheels and arms as points)
         c = params.wheel_centres_static()
-        i_z = params.I_z + (params.m_w + params.m_arm) * float(np.sum(c[:, 0] ** 2 + c[:, 1] ** 2))
+        self.i_z = params.I_z + (params.m_w + params.m_arm) * float(np.sum(c[:, 0] ** 2 + c[:, 1] ** 2))
+        self.tau_v, self.tau_r, self.tau_hold = float(tau_v), float(tau_r), float(tau_hold)
         self.kp_v, self.ki_v = m / tau_v, ki_ratio * m / tau_v**2
-        self.kp_r, self.ki_r = i_z / tau_r, ki_ratio * i_z / tau_r**2
+        self.kp_hold, self.ki_hold = m / tau_hold, ki_ratio * m / tau_hold**2
+        self.kp_r, self.ki_r = self.i_z / tau_r, ki_ratio * self.i_z / tau_r**2
         self.weight = m * 9.81
         self.band_v, self.band_r = float(band_v), float(band_r)
         self.turn_integral, self.turn_rate = bool(turn_integral), float(turn_rate)
         self.f_max = 6 * params.peak_torque / params.R
         self.m_max = self.f_max * params.t_w
-        self.i_v_max = grade_max * m * 9.81 / self.ki_v
+        self.grade_force = grade_max * m * 9.81
         self.i_r_max = self.m_max / self.ki_r
         self.reset()
 
     def reset(self) -> None:
         self.i_v = 0.0
         self.i_r = 0.0
+        self._ki_v_in_use = self.ki_v
 
     def __call__(self, v_cmd: float, r_cmd: float, v: float, r: float, hold: bool = False,
                  pitch: float = 0.0, hold_yaw: bool | None = None) -> tuple[float, float]:
@@ -148,11 +177,17 @@ class UpperLayer:
         ``turn_integral``."""
         ev, er = v_cmd - v, r_cmd - r
         pitch = float(pitch) if math.isfinite(pitch) else 0.0
-        fx = -self.weight * math.sin(pitch) + self.kp_v * ev + self.ki_v * self.i_v
+        holding = v_cmd == 0.0 and abs(ev) < self.band_v
+        kp_v, ki_v = (self.kp_hold, self.ki_hold) if holding else (self.kp_v, self.ki_v)
+        if ki_v != self._ki_v_in_use:  # bumpless: the integral's force carries over
+            self.i_v *= self._ki_v_in_use / ki_v
+            self._ki_v_in_use = ki_v
+        fx = -self.weight * math.sin(pitch) + kp_v * ev + ki_v * self.i_v
         mz = self.kp_r * er + self.ki_r * self.i_r
         # integrate only near the command and while not saturated (anti-windup), within the bounds
         if abs(fx) < self.f_max and abs(ev) < self.band_v and not hold:
-            self.i_v = min(max(self.i_v + ev * self.dt, -self.i_v_max), self.i_v_max)
+            i_max = self.grade_force / ki_v
+            self.i_v = min(max(self.i_v + ev * self.dt, -i_max), i_max)
         if self.turn_integral and abs(r_cmd) > self.turn_rate:
             grow_r = not (hold if hold_yaw is None else hold_yaw)
         else:
@@ -261,14 +296,15 @@ class FrictionCircleAllocator:
     220 over six test episodes); set aside, 222."""
 
     def __init__(self, params: VehicleParams, dt: float, mu_nominal: float = 0.8, online_mu: bool = False,
-                 mu_margin: float = 1.3, slip_limit: bool = True, turn_integral: bool = True):
+                 mu_margin: float = 1.3, slip_limit: bool = True, turn_integral: bool = True,
+                 tau_v: float = TAU_V, tau_r: float = TAU_R):
         self.mu_margin = float(mu_margin)
         self.slip_limiter = SlipLimiter(dt, 5 * params.tire.v_eps_m_s) if slip_limit else None
         self.params = params
         self.dt = dt
         self.mu_nominal = float(mu_nominal)
         self.online_mu = bool(online_mu)
-        self.upper = UpperLayer(params, dt, turn_integral=turn_integral, turn_rate=self.TURN_RATE)
+        self.upper = UpperLayer(params, dt, tau_v, tau_r, turn_integral=turn_integral, turn_rate=self.TURN_RATE)
         self._yaw_row = allocation_matrix(params)[1] if turn_integral else None
         self.friction = FrictionEstimator(dt, mu_nominal)
         self.reset()

@@ -373,7 +373,7 @@ def _turn_against_scrub(up, r_cmd: float, scrub: float, seconds: float = 15.0, *
     """The yaw rate a vehicle of the upper layer's own yaw inertia reaches after ``seconds`` of a
     turn command against a Coulomb scrub moment ``scrub`` (N m, opposing the rotation; holding the
     vehicle still while the moment is smaller), each step's moment from ``up``."""
-    i_z = up.kp_r * 0.3  # kp_r = I_z / tau_r, tau_r = 0.3 s
+    i_z = up.i_z
     r = 0.0
     for _ in range(int(round(seconds / up.dt))):
         _, mz = up(0.0, r_cmd, 0.0, r, **kw)
@@ -391,7 +391,10 @@ def test_the_turn_integral_overcomes_a_lasting_scrub_that_stalls_the_banded_inte
     either way; in a turn the default holds only on ``hold_yaw`` (the yaw moment undelivered)."""
     from rvas_gym.control import UpperLayer
 
-    default, turning = UpperLayer(RVAS, 0.02, turn_integral=False), UpperLayer(RVAS, 0.02)
+    # tau_r 0.3 s: a proportional gain small enough that the drive's largest moment can bear the
+    # scrub below (with the default 0.12 s, 0.7 rad/s of error asks more than it has)
+    default = UpperLayer(RVAS, 0.02, tau_r=0.3, turn_integral=False)
+    turning = UpperLayer(RVAS, 0.02, tau_r=0.3)
     assert turning.turn_integral
     scrub = 0.7 * default.kp_r
     assert scrub < default.m_max

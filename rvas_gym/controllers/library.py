@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rvas_gym.control import (FrictionCircleAllocator, SlipLimiter, UpperLayer, command_from_torques, equal_side_forces,
-                              torques_from_forces)  # noqa: F401
+from rvas_gym.control import (TAU_R, TAU_V, FrictionCircleAllocator, SlipLimiter, UpperLayer,  # noqa: F401
+                              command_from_torques, equal_side_forces, torques_from_forces)
 from rvas_gym.envs.observations import decode
 from rvas_gym.vehicle import VehicleParams, get_vehicle
 
@@ -19,6 +19,11 @@ class Controller:
     :param params: the vehicle the controller assumes.
     :param dt: control period, s.
     :param oracle: read the ground truth (``info["truth"]``) instead of the observation.
+
+    The heuristic and the two baselines share :class:`rvas_gym.control.UpperLayer`; each takes its
+    time constants ``tau_v`` and ``tau_r`` (s; defaults :data:`rvas_gym.control.TAU_V` and
+    :data:`~rvas_gym.control.TAU_R`), so that a comparison of allocations holds the upper layer
+    fixed.
     """
 
     name = "controller"
@@ -75,9 +80,10 @@ class FrictionCircleController(Controller):
     name = "friction_circle"
 
     def __init__(self, params, dt, oracle=False, mu_nominal: float = 0.8, online_mu: bool = False,
-                 turn_integral: bool = True):
+                 turn_integral: bool = True, tau_v: float = TAU_V, tau_r: float = TAU_R):
         super().__init__(params, dt, oracle)
-        self.allocator = FrictionCircleAllocator(params, dt, mu_nominal, online_mu, turn_integral=turn_integral)
+        self.allocator = FrictionCircleAllocator(params, dt, mu_nominal, online_mu, turn_integral=turn_integral,
+                                                 tau_v=tau_v, tau_r=tau_r)
 
     def reset(self) -> None:
         self.allocator.reset()
@@ -96,9 +102,10 @@ class EqualTorqueController(Controller):
 
     name = "equal_torque"
 
-    def __init__(self, params, dt, oracle=False, turn_integral: bool = True):
+    def __init__(self, params, dt, oracle=False, turn_integral: bool = True, tau_v: float = TAU_V,
+                 tau_r: float = TAU_R):
         super().__init__(params, dt, oracle)
-        self.upper = UpperLayer(params, dt, turn_integral=turn_integral)
+        self.upper = UpperLayer(params, dt, tau_v, tau_r, turn_integral=turn_integral)
 
     def reset(self) -> None:
         self.upper.reset()
@@ -122,8 +129,8 @@ class SlipPIController(EqualTorqueController):
     name = "slip_pi"
 
     def __init__(self, params, dt, oracle=False, slip_target: float = 0.1, kp: float = 4.0, ki: float = 20.0,
-                 turn_integral: bool = True):
-        super().__init__(params, dt, oracle, turn_integral=turn_integral)
+                 turn_integral: bool = True, tau_v: float = TAU_V, tau_r: float = TAU_R):
+        super().__init__(params, dt, oracle, turn_integral=turn_integral, tau_v=tau_v, tau_r=tau_r)
         self.limiter = SlipLimiter(dt, 5 * params.tire.v_eps_m_s, slip_target, kp, ki)
         self.reset()
 
