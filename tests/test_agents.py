@@ -4,6 +4,8 @@ the rule that none of them reads the ground truth unless asked."""
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import rvas_gym  # noqa: F401
 from rvas_gym.controllers import make_controller
@@ -339,6 +341,54 @@ def test_the_speed_integral_is_bounded_by_the_steepest_grade_and_holds_when_told
     for _ in range(50):
         up(0.1, 0.1, 0.0, 0.0, hold=True)
     assert up.i_v == 0.0 and up.i_r == 0.0
+
+
+def test_the_speed_loop_holds_still_with_the_hold_gains_and_hands_its_integral_over_bumplessly():
+    """With the speed command zero and the speed within the 0.5 m/s band the proportional gain is
+    ``m / tau_hold`` (0.5 s), elsewhere ``m / tau_v`` (0.15 s); when the command steps from zero to
+    a small speed, the integral's force, ``ki * i_v``, is the same on both sides of the switch."""
+    from rvas_gym.control import TAU_HOLD, TAU_V, UpperLayer
+
+    up = UpperLayer(RVAS, 0.02)
+    m = RVAS.m_total
+    fx, _ = up(0.0, 0.0, 0.2, 0.0)  # holding: error -0.2 m/s, integral still zero before this step
+    assert fx == pytest.approx(m / TAU_HOLD * -0.2, rel=1e-12)
+    up.reset()
+    fx, _ = up(0.3, 0.0, 0.1, 0.0)  # moving command, same kind of small error
+    assert fx == pytest.approx(m / TAU_V * 0.2, rel=1e-12)
+    up.reset()
+    for _ in range(200):  # hold against a steady creep: the integral grows at the hold gain
+        up(0.0, 0.0, -0.05, 0.0)
+    force_before = up.ki_hold * up.i_v
+    assert force_before > 0.0
+    fx, _ = up(0.05, 0.0, 0.05, 0.0)  # the command steps up to the speed: no error, only the integral
+    assert fx == pytest.approx(force_before + 0.0, rel=1e-9)
+    assert up.ki_v * up.i_v == pytest.approx(force_before, rel=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from([0.0, 0.0, 0.2, 1.0, 4.0, -1.0]), st.floats(-6.0, 6.0)),
+                min_size=1, max_size=400))
+def test_the_speed_integral_force_stays_within_the_grade_bound_whatever_the_commands(steps):
+    """Law: whatever sequence of speed commands and speeds the loop sees, switching between its
+    hold and moving gains included, the integral's force never exceeds 35% of the weight."""
+    from rvas_gym.control import UpperLayer
+
+    up = UpperLayer(RVAS, 0.02)
+    bound = 0.35 * RVAS.m_total * 9.81
+    for v_cmd, v in steps:
+        up(v_cmd, 0.0, v, 0.0)
+        assert abs(up._ki_v_in_use * up.i_v) <= bound * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("kw", [{"tau_v": 0.0}, {"tau_r": -0.1}, {"tau_hold": float("nan")}, {"tau_v": "0.2"},
+                                {"tau_r": True}])
+def test_the_upper_layer_refuses_a_time_constant_that_is_not_a_positive_number(kw):
+    from rvas_gym.control import UpperLayer
+
+    name = next(iter(kw))
+    with pytest.raises(ValueError, match=f"{name} must be a positive time constant"):
+        UpperLayer(RVAS, 0.02, **kw)
 
 
 def test_load_agent_names_what_is_shipped_when_an_id_has_none():
