@@ -76,7 +76,7 @@ def test_the_heuristic_outscores_itself_declining_the_turns(env_id, seed):
     """A held-out episode (skid steering: three turns, two of them in place; general: turns at
     speed and in place on rough ground): the heuristic's return is at least 30% above that of the
     same heuristic driving straight, and it tracks the yaw rate better. Measured on the ten test
-    episodes: skid steering 1,664.7 against 790.8; RVAS-v0 2,345.0 against 1,979.8 (with the
+    episodes: skid steering 1,744.2 against 807.3; RVAS-v0 2,651.8 against 2,053.1 (with the
     default weights skid steering had been 575 against 750 over six episodes, and RVAS-v0, on a
     40 m wide terrain with turns drawn at random, 928.3 against 1,100.0)."""
     env = gym.make(env_id)

@@ -66,8 +66,8 @@ TASKS = {
         # following the commands exactly left it in 107 of 200 episodes), and a turn's slip cost
         # more than its yaw rate earned. Now: a 120 m wide terrain, turns steered toward the course
         # (a point vehicle following the commands exactly stays on in 400 of 400) and skid
-        # steering's weights. On the ten test episodes: heuristic 2,345.0, equal torque 2,332.0,
-        # slip PI 2,282.8, the heuristic driving straight 1,979.8, standing 1,353.7; no episode of
+        # steering's weights. On the ten test episodes: heuristic 2,651.8, equal torque 2,549.9,
+        # slip PI 2,527.3, the heuristic driving straight 2,053.1, standing 1,353.7; no episode of
         # any of them leaves the terrain.
         reward_weights=(("yaw_rate", 2.0), ("slip", 1.0)), width=120.0, keep_course=True),
     "traction": Task(
@@ -93,7 +93,9 @@ TASKS = {
         # episodes 10000-10005 the heuristic made 575, the same heuristic told to drive straight
         # 750, and a plain PPO policy learned to decline every turn (735). With these weights:
         # heuristic 1,414, equal torque 1,360, slip PI 1,297, driving straight 798, standing 638,
-        # that PPO policy 792 (``tests/test_tasks.py`` holds turning above declining).
+        # that PPO policy 792 (when the weights were chosen, on an earlier heuristic; now, on the
+        # ten test episodes, heuristic 1,744.2, equal torque 1,695.5, slip PI 1,452.3, driving
+        # straight 807.3; ``tests/test_tasks.py`` holds turning above declining).
         reward_weights=(("yaw_rate", 2.0), ("slip", 1.0))),
 }
 
