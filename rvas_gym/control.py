@@ -133,9 +133,10 @@ class UpperLayer:
     against the proportional moment alone, and a turn's wheels sit at their friction circles by its
     nature. With ``turn_integral=False`` (the band everywhere, as the package had it before) a turn
     in place on low friction stalls at 0.15-0.3 rad/s of a 0.8-1.0 rad/s command for as long as it
-    is commanded: on the skid-steering task's ten test episodes the heuristic scores 1,239.4 that
-    way against 1,664.7 (yaw-rate RMSE 0.510 against 0.261); ``scripts/yaw_integral_in_turns.py``
-    measures both settings on each task.
+    is commanded (at ``tau_r`` 0.3 s): on the skid-steering task's ten test episodes the heuristic
+    scores 1,528.8 that way against 1,744.2 (yaw-rate RMSE 0.275 against 0.212; at the earlier
+    time constants 1,239.4 against 1,664.7), and on RVAS-v0 2,625.1 against 2,651.8;
+    ``scripts/yaw_integral_in_turns.py`` measures both settings on each task.
     """
 
     def __init__(self, params: VehicleParams, dt: float, tau_v: float = TAU_V, tau_r: float = TAU_R,
