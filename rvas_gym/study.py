@@ -71,6 +71,7 @@ import os
 import shutil
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -436,10 +437,15 @@ def _plot_curves(task_name: str, task: dict, path: Path) -> bool:
             axes[0].plot(steps, ret, "o-", ms=2.5, lw=1, color=color, alpha=0.8, label=lab)
             axes[1].plot(wall, ret, "o-", ms=2.5, lw=1, color=color, alpha=0.8)
             refs.extend((e["config"].get("reference") or {}).values())
-    if refs:
+    # one line per level the trials were trained against: a trial keeps the level its training
+    # measured, so trials trained on an earlier heuristic keep theirs
+    levels = Counter(round(float(r), 1) for r in refs)
+    for n, (level, count) in enumerate(sorted(levels.items(), reverse=True)):
+        lab = "friction-circle heuristic, same episodes"
+        if len(levels) > 1:
+            lab += f" ({count} trial{'s' if count > 1 else ''} trained against {level:,.1f})"
         for k, ax in enumerate(axes):
-            ax.axhline(float(np.mean(refs)), color="k", ls="--", lw=1,
-                       label="friction-circle heuristic, same episodes" if k == 0 else None)
+            ax.axhline(level, color="k", ls=("--", ":", "-.")[n % 3], lw=1, label=lab if k == 0 else None)
     axes[0].set_xlabel("environment steps")
     axes[1].set_xlabel("wall time (min)")
     axes[0].set_ylabel("mean validation return")
