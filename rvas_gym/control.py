@@ -106,7 +106,8 @@ class UpperLayer:
     the truth by 0.1-0.15 m/s as a stop ends (it read 0.17 m/s with the vehicle at 0.015 m/s on
     the traction task's 10% grade, test seed 10001), and at ``tau_v`` 0.15 s the proportional
     term and the integral braked the vehicle on through zero: it rolled back at 0.13-0.18 m/s
-    (heuristic, equal torque, slip PI) where with ``tau_hold`` it stays above -0.035 m/s. The
+    (heuristic, equal torque, slip PI) where with ``tau_hold`` its slowest is -0.014, -0.045 and
+    -0.027 m/s (a test holds every stop above -0.05 m/s). The
     integral is the same error integral in both, rescaled where the gains change so that its force
     carries over unchanged (a bumpless transfer), and bounded in force at ``grade_max * m g``.
 
