@@ -107,9 +107,9 @@ class UpperLayer:
     the traction task's 10% grade, test seed 10001), and at ``tau_v`` 0.15 s the proportional
     term and the integral braked the vehicle on through zero: it rolled back at 0.13-0.18 m/s
     (heuristic, equal torque, slip PI) where with ``tau_hold`` its slowest is -0.014, -0.045 and
-    -0.027 m/s (a test holds every stop above -0.05 m/s). The
-    integral is the same error integral in both, rescaled where the gains change so that its force
-    carries over unchanged (a bumpless transfer), and bounded in force at ``grade_max * m g``.
+    -0.027 m/s (a test holds every stop above -0.05 m/s). The integral is the same error integral
+    in both, rescaled where the gains change so that its force carries over unchanged (a bumpless
+    transfer), and bounded in force at ``grade_max * m g``.
 
     **Grade.** With the body's (estimated) pitch ``theta`` the force gravity pulls along the body's
     ``x`` axis, ``m g sin(theta)`` (positive pitch is nose down), is fed forward with the opposite
