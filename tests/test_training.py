@@ -140,7 +140,7 @@ def test_the_controller_refuses_an_env_of_another_mode_than_the_policys_training
             env.close()
 
 
-SHIPPED_RETURNS = {"RVAS-Traction-v0": 423.5, "RVAS-SkidSteer-v0": 904.3, "RVAS-v0": 1074.2}
+SHIPPED_RETURNS = {"RVAS-Traction-v0": 470.7, "RVAS-SkidSteer-v0": 956.4, "RVAS-v0": 1074.2}
 """Each shipped agent's mean return on two fixed held-out 400-step episodes (seeds 10,000 and
 10,001), measured when it was shipped."""
 
