@@ -106,9 +106,10 @@ class UpperLayer:
     the truth by 0.1-0.15 m/s as a stop ends (it read 0.17 m/s with the vehicle at 0.015 m/s on
     the traction task's 10% grade, test seed 10001), and at ``tau_v`` 0.15 s the proportional
     term and the integral braked the vehicle on through zero: it rolled back at 0.13-0.18 m/s
-    (heuristic, equal torque, slip PI) where with ``tau_hold`` it stays above -0.035 m/s. The
-    integral is the same error integral in both, rescaled where the gains change so that its force
-    carries over unchanged (a bumpless transfer), and bounded in force at ``grade_max * m g``.
+    (heuristic, equal torque, slip PI) where with ``tau_hold`` its slowest is -0.014, -0.045 and
+    -0.027 m/s (a test holds every stop above -0.05 m/s). The integral is the same error integral
+    in both, rescaled where the gains change so that its force carries over unchanged (a bumpless
+    transfer), and bounded in force at ``grade_max * m g``.
 
     **Grade.** With the body's (estimated) pitch ``theta`` the force gravity pulls along the body's
     ``x`` axis, ``m g sin(theta)`` (positive pitch is nose down), is fed forward with the opposite
@@ -133,9 +134,10 @@ class UpperLayer:
     against the proportional moment alone, and a turn's wheels sit at their friction circles by its
     nature. With ``turn_integral=False`` (the band everywhere, as the package had it before) a turn
     in place on low friction stalls at 0.15-0.3 rad/s of a 0.8-1.0 rad/s command for as long as it
-    is commanded: on the skid-steering task's ten test episodes the heuristic scores 1,239.4 that
-    way against 1,664.7 (yaw-rate RMSE 0.510 against 0.261); ``scripts/yaw_integral_in_turns.py``
-    measures both settings on each task.
+    is commanded (at ``tau_r`` 0.3 s): on the skid-steering task's ten test episodes the heuristic
+    scores 1,528.8 that way against 1,744.2 (yaw-rate RMSE 0.275 against 0.212; at the earlier
+    time constants 1,239.4 against 1,664.7), and on RVAS-v0 2,625.1 against 2,651.8;
+    ``scripts/yaw_integral_in_turns.py`` measures both settings on each task.
     """
 
     def __init__(self, params: VehicleParams, dt: float, tau_v: float = TAU_V, tau_r: float = TAU_R,
