@@ -107,9 +107,10 @@ class UpperLayer:
     the traction task's 10% grade, test seed 10001), and at ``tau_v`` 0.15 s the proportional
     term and the integral braked the vehicle on through zero: it rolled back at 0.13-0.18 m/s
     (heuristic, equal torque, slip PI) where with ``tau_hold`` its slowest is -0.014, -0.045 and
-    -0.027 m/s (a test holds every stop above -0.05 m/s). The integral is the same error integral
-    in both, rescaled where the gains change so that its force carries over unchanged (a bumpless
-    transfer), and bounded in force at ``grade_max * m g``.
+    -0.027 m/s (a test holds every stop above -0.05 m/s). The speed integral is kept as a force
+    (``fx_i``, each step adding the gain in use times the error times ``dt``), so that it carries
+    over unchanged where the gains change (a bumpless transfer); it is bounded at
+    ``grade_max * m g``.
 
     **Grade.** With the body's (estimated) pitch ``theta`` the force gravity pulls along the body's
     ``x`` axis, ``m g sin(theta)`` (positive pitch is nose down), is fed forward with the opposite
@@ -152,7 +153,6 @@ class UpperLayer:
         # yaw inertia of the whole vehicle about its c.g. (chassis plus wheels and arms as points)
         c = params.wheel_centres_static()
         self.i_z = params.I_z + (params.m_w + params.m_arm) * float(np.sum(c[:, 0] ** 2 + c[:, 1] ** 2))
-        self.tau_v, self.tau_r, self.tau_hold = float(tau_v), float(tau_r), float(tau_hold)
         self.kp_v, self.ki_v = m / tau_v, ki_ratio * m / tau_v**2
         self.kp_hold, self.ki_hold = m / tau_hold, ki_ratio * m / tau_hold**2
         self.kp_r, self.ki_r = self.i_z / tau_r, ki_ratio * self.i_z / tau_r**2
@@ -166,9 +166,8 @@ class UpperLayer:
         self.reset()
 
     def reset(self) -> None:
-        self.i_v = 0.0
+        self.fx_i = 0.0  # the speed integral's force, N (kept as a force: bumpless across gains)
         self.i_r = 0.0
-        self._ki_v_in_use = self.ki_v
 
     def __call__(self, v_cmd: float, r_cmd: float, v: float, r: float, hold: bool = False,
                  pitch: float = 0.0, hold_yaw: bool | None = None) -> tuple[float, float]:
@@ -181,15 +180,11 @@ class UpperLayer:
         pitch = float(pitch) if math.isfinite(pitch) else 0.0
         holding = v_cmd == 0.0 and abs(ev) < self.band_v
         kp_v, ki_v = (self.kp_hold, self.ki_hold) if holding else (self.kp_v, self.ki_v)
-        if ki_v != self._ki_v_in_use:  # bumpless: the integral's force carries over
-            self.i_v *= self._ki_v_in_use / ki_v
-            self._ki_v_in_use = ki_v
-        fx = -self.weight * math.sin(pitch) + kp_v * ev + ki_v * self.i_v
+        fx = -self.weight * math.sin(pitch) + kp_v * ev + self.fx_i
         mz = self.kp_r * er + self.ki_r * self.i_r
         # integrate only near the command and while not saturated (anti-windup), within the bounds
         if abs(fx) < self.f_max and abs(ev) < self.band_v and not hold:
-            i_max = self.grade_force / ki_v
-            self.i_v = min(max(self.i_v + ev * self.dt, -i_max), i_max)
+            self.fx_i = min(max(self.fx_i + ki_v * ev * self.dt, -self.grade_force), self.grade_force)
         if self.turn_integral and abs(r_cmd) > self.turn_rate:
             grow_r = not (hold if hold_yaw is None else hold_yaw)
         else:

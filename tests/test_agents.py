@@ -336,17 +336,17 @@ def test_the_speed_integral_is_bounded_by_the_steepest_grade_and_holds_when_told
     for _ in range(5000):  # a small, lasting error: the output stays below saturation
         fx, _ = up(0.1, 0.0, 0.0, 0.0)
     assert abs(fx) < up.f_max
-    assert up.ki_v * up.i_v == pytest.approx(0.35 * RVAS.m_total * 9.81, rel=1e-12)
+    assert up.fx_i == pytest.approx(0.35 * RVAS.m_total * 9.81, rel=1e-12)
     up.reset()
     for _ in range(50):
         up(0.1, 0.1, 0.0, 0.0, hold=True)
-    assert up.i_v == 0.0 and up.i_r == 0.0
+    assert up.fx_i == 0.0 and up.i_r == 0.0
 
 
 def test_the_speed_loop_holds_still_with_the_hold_gains_and_hands_its_integral_over_bumplessly():
     """With the speed command zero and the speed within the 0.5 m/s band the proportional gain is
     ``m / tau_hold`` (0.5 s), elsewhere ``m / tau_v`` (0.15 s); when the command steps from zero to
-    a small speed, the integral's force, ``ki * i_v``, is the same on both sides of the switch."""
+    a small speed, the integral's force, ``fx_i``, is the same on both sides of the switch."""
     from rvas_gym.control import TAU_HOLD, TAU_V, UpperLayer
 
     up = UpperLayer(RVAS, 0.02)
@@ -359,11 +359,10 @@ def test_the_speed_loop_holds_still_with_the_hold_gains_and_hands_its_integral_o
     up.reset()
     for _ in range(200):  # hold against a steady creep: the integral grows at the hold gain
         up(0.0, 0.0, -0.05, 0.0)
-    force_before = up.ki_hold * up.i_v
-    assert force_before > 0.0
+    force_before = up.fx_i
+    assert force_before == pytest.approx(up.ki_hold * 0.05 * 0.02 * 200, rel=1e-9)
     fx, _ = up(0.05, 0.0, 0.05, 0.0)  # the command steps up to the speed: no error, only the integral
-    assert fx == pytest.approx(force_before + 0.0, rel=1e-9)
-    assert up.ki_v * up.i_v == pytest.approx(force_before, rel=1e-9)
+    assert fx == pytest.approx(force_before, rel=1e-12)
 
 
 @settings(max_examples=60, deadline=None)
@@ -378,7 +377,7 @@ def test_the_speed_integral_force_stays_within_the_grade_bound_whatever_the_comm
     bound = 0.35 * RVAS.m_total * 9.81
     for v_cmd, v in steps:
         up(v_cmd, 0.0, v, 0.0)
-        assert abs(up._ki_v_in_use * up.i_v) <= bound * (1 + 1e-12)
+        assert abs(up.fx_i) <= bound * (1 + 1e-12)
 
 
 @pytest.mark.parametrize("kw", [{"tau_v": 0.0}, {"tau_r": -0.1}, {"tau_hold": float("nan")}, {"tau_v": "0.2"},
@@ -412,9 +411,9 @@ def test_the_upper_layer_feeds_the_grade_forward_and_integrates_only_near_the_co
     up.reset()
     for _ in range(100):
         up(0.0, 0.0, 4.0, 0.0)  # braking: error -4 m/s, beyond the 0.5 m/s band
-    assert up.i_v == 0.0
-    up(0.0, 0.0, 0.2, 0.0)
-    assert up.i_v == pytest.approx(-0.2 * 0.02)
+    assert up.fx_i == 0.0
+    up(0.0, 0.0, 0.2, 0.0)  # holding (zero command, within the band): the hold's integral gain
+    assert up.fx_i == pytest.approx(up.ki_hold * -0.2 * 0.02)
     fx, _ = up(0.0, 0.0, 0.0, 0.0, pitch=float("nan"))  # an unknown pitch feeds nothing forward
     assert np.isfinite(fx)
 
