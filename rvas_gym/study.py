@@ -373,7 +373,7 @@ def _goals(task: dict) -> list[str]:
         return ["- the heuristic's test results are not in yet"]
     fcm = fc["scenarios"]["nominal"]["metrics"]
     better_is_lower = ("speed_rmse", "yaw_rmse", "mean_abs_slip", "energy_per_m", "power")
-    for c in ("residual", "plain", "residual-asymmetric"):
+    for c in ("residual", "plain", "residual-asymmetric", "residual-curriculum"):
         entries = [e for e in task["policies"].get(c, []) if e["test"]]
         if not entries:
             continue
