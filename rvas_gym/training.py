@@ -20,8 +20,11 @@ What a run does:
   only, the value network the ground-truth ``critic`` vector too.
 * **Terrain curriculum** (``--curriculum``): training starts on eased terrain (friction toward 0.8,
   grades and roughness scaled down: ``difficulty`` 0) and each time the policy's reward per step
-  over its last 32 episodes reaches the heuristic's on the full task, the difficulty rises by 0.1
-  (``curriculum.json`` keeps the level; the validation always runs the full task).
+  over its last 32 episodes reaches the heuristic's at the same difficulty, the difficulty rises by
+  0.1 (``curriculum.json`` keeps the level and the targets; the validation always runs the full
+  task). The target is measured at each level because eased terrain is not easier on every task:
+  the heuristic earns 2.315 per step on skid steering's eased terrain against 2.322 on the full
+  task (higher friction resists the turn), so a fixed full-task target held that curriculum at 0.
 * **Torch threads**: ``torch.set_num_threads(max(1, cores - num_processes))``, printed: with
   torch's default thread count beside two environment workers PPO ran 5x slower on a 2-core
   machine (127 s against 24.6 s for 6,144 steps).
@@ -288,13 +291,14 @@ CURRICULUM_WINDOW = 32
 """Episodes the terrain curriculum averages over before each decision."""
 
 
-def _curriculum_callback(out: Path, target_per_step: float, start: float, step: float, window: int | None = None):
+def _curriculum_callback(out: Path, target_at, start: float, step: float, window: int | None = None):
     """The terrain curriculum (legged_gym's, on this package's terrains): the training envs start at
     difficulty ``start``; after each rollout, once ``window`` episodes have ended since the last
-    change and their mean reward per step reaches ``target_per_step`` (the friction-circle
-    heuristic's on the full task's validation episodes), the difficulty rises by ``step``, up to 1
-    (:func:`rvas_gym.envs.tasks.ease_terrain`). The held-out evaluation always runs the full task.
-    The level and its history are kept in ``curriculum.json`` (``--resume`` goes on from it)."""
+    change and their mean reward per step reaches ``target_at(level)`` (the friction-circle
+    heuristic's reward per step on the validation episodes at the current difficulty, measured once
+    per level), the difficulty rises by ``step``, up to 1 (:func:`rvas_gym.envs.tasks.ease_terrain`).
+    The held-out evaluation always runs the full task. The level, the targets measured so far and
+    the history are kept in ``curriculum.json`` (``--resume`` goes on from it)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     path = out / "curriculum.json"
@@ -306,12 +310,23 @@ def _curriculum_callback(out: Path, target_per_step: float, start: float, step: 
             saved = json.loads(path.read_text()) if path.is_file() else None
             self.level = float(saved["level"]) if saved else float(start)
             self.history = saved["history"] if saved else []
+            self.targets = dict(saved.get("targets", {})) if saved else {}  # str(level) -> per step
             self.episodes = 0
+
+        def _target(self) -> float:
+            key = str(self.level)
+            if key not in self.targets:
+                self.targets[key] = float(target_at(self.level))
+                self._save()
+            return self.targets[key]
+
+        def _save(self) -> None:
+            path.write_text(json.dumps({"level": self.level, "step": step, "window": window,
+                                        "targets": self.targets, "history": self.history}, indent=1))
 
         def _apply(self) -> None:
             self.training_env.env_method("set_difficulty", self.level)
-            path.write_text(json.dumps({"level": self.level, "target_per_step": target_per_step,
-                                        "step": step, "window": window, "history": self.history}, indent=1))
+            self._save()
 
         def _on_training_start(self) -> None:
             if not self.history:
@@ -327,11 +342,12 @@ def _curriculum_callback(out: Path, target_per_step: float, start: float, step: 
             if self.level < 1.0 and self.episodes >= window and len(buf) >= window:
                 recent = buf[-window:]
                 per_step = float(np.mean([e["r"] for e in recent]) / max(np.mean([e["l"] for e in recent]), 1.0))
-                if per_step >= target_per_step:
+                target = self._target()
+                if per_step >= target:
                     self.level = min(1.0, round(self.level + step, 6))
                     self.episodes = 0
                     self.history.append({"timesteps": int(self.num_timesteps), "level": self.level,
-                                         "reward_per_step": per_step})
+                                         "reward_per_step": per_step, "target_per_step": target})
                     self._apply()
             self.logger.record("curriculum/difficulty", self.level)
 
@@ -354,7 +370,7 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
     :param num_envs: sub-environments in all (default: the hyperparameters' ``n_envs``).
     :param curriculum: a terrain curriculum (:func:`_curriculum_callback`): training starts at
         difficulty ``curriculum_start`` and rises by ``curriculum_step`` each time the policy's
-        reward per step reaches the heuristic's on the full task.
+        reward per step reaches the heuristic's at the same difficulty.
     :param env_kwargs: ``obs_mode``, ``action_mode``, ``vehicle``, ``physics_hz``, ``privileged``
         (anything ``gym.make(env_id, ...)`` takes), the same for training and evaluation.
     """
@@ -463,11 +479,12 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
                             wall_offset, title, config["reference"])
         callbacks = [ev, ck]
         if curriculum:
-            steps_per_episode = env_kwargs.get("max_episode_steps") or gym.spec(env_id).max_episode_steps
-            target = config["reference"]["friction_circle"] / float(steps_per_episode)
-            callbacks.append(_curriculum_callback(out, target, curriculum_start, curriculum_step))
-            config["curriculum"]["target_per_step"] = target
-            (out / "config.json").write_text(json.dumps(config, indent=1, default=str))
+            steps_per_episode = float(env_kwargs.get("max_episode_steps") or gym.spec(env_id).max_episode_steps)
+
+            def target_at(level: float) -> float:
+                return heuristic_level(env_id, eval_episodes, **env_kwargs, difficulty=level) / steps_per_episode
+
+            callbacks.append(_curriculum_callback(out, target_at, curriculum_start, curriculum_step))
         remaining = total - model.num_timesteps
         t0, start_steps = time.perf_counter(), model.num_timesteps
         if remaining > 0:

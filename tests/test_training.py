@@ -209,16 +209,26 @@ def test_privileged_training_gives_an_asymmetric_critic_whose_actor_ignores_the_
 
 
 def test_the_terrain_curriculum_raises_the_difficulty_when_the_policy_reaches_its_target(tmp_path, monkeypatch):
-    """With the target at zero reward per step (reached by any policy: the running reward is never
-    negative) and a two-episode window, every rollout raises the level by its step: 0, 0.5, 1 and
-    no further; the run records it, and a resume with another curriculum is refused."""
-    monkeypatch.setattr(training, "heuristic_level", lambda *a, **k: 0.0)
+    """With the heuristic's level at zero reward per step (reached by any policy: the running reward
+    is never negative) and a two-episode window, every rollout raises the level by its step: 0, 0.5,
+    1 and no further. Each level's target is the heuristic measured at that level's difficulty (once
+    per level; the full task's for the reference line); the run records it, and a resume with
+    another curriculum is refused."""
+    asked = []
+
+    def level(env_id, episodes, **kw):
+        asked.append(kw.get("difficulty"))
+        return 0.0
+
+    monkeypatch.setattr(training, "heuristic_level", level)
     monkeypatch.setattr(training, "CURRICULUM_WINDOW", 2)
     out = _tiny(tmp_path, curriculum=True, curriculum_step=0.5)
     cur = json.loads((out / "curriculum.json").read_text())
     assert [h["level"] for h in cur["history"]] == [0.0, 0.5, 1.0] and cur["level"] == 1.0
+    assert asked == [None, 0.0, 0.5] and cur["targets"] == {"0.0": 0.0, "0.5": 0.0}
+    assert [h.get("target_per_step") for h in cur["history"]] == [None, 0.0, 0.0]
     cfg = json.loads((out / "config.json").read_text())
-    assert cfg["curriculum"] == {"start": 0.0, "step": 0.5, "target_per_step": 0.0}
+    assert cfg["curriculum"] == {"start": 0.0, "step": 0.5}
     with pytest.raises(ValueError, match="curriculum"):
         _tiny(tmp_path, resume=True, total_timesteps=512, curriculum=False)
     with pytest.raises(ValueError, match="curriculum_step"):
