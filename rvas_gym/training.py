@@ -19,12 +19,11 @@ What a run does:
   trains :class:`rvas_gym.policies.AsymmetricActorCriticPolicy`: the actor sees the ``policy`` entry
   only, the value network the ground-truth ``critic`` vector too.
 * **Terrain curriculum** (``--curriculum``): training starts on eased terrain (friction toward 0.8,
-  grades and roughness scaled down: ``difficulty`` 0) and each time the policy's reward per step
-  over its last 32 episodes reaches the heuristic's at the same difficulty, the difficulty rises by
-  0.1 (``curriculum.json`` keeps the level and the targets; the validation always runs the full
-  task). The target is measured at each level because eased terrain is not easier on every task:
-  the heuristic earns 2.315 per step on skid steering's eased terrain against 2.322 on the full
-  task (higher friction resists the turn), so a fixed full-task target held that curriculum at 0.
+  grades and roughness scaled down: ``difficulty`` 0); every 10,000 steps the deterministic policy
+  runs the validation episodes at the current difficulty, and once it scores the heuristic's return
+  on them, the difficulty rises by ``curriculum_step`` (0.2) (``curriculum.json`` keeps the level,
+  the heuristic's returns and the history; the evaluation that keeps the best model always runs
+  the full task).
 * **Torch threads**: ``torch.set_num_threads(max(1, cores - num_processes))``, printed: with
   torch's default thread count beside two environment workers PPO ran 5x slower on a 2-core
   machine (127 s against 24.6 s for 6,144 steps).
@@ -287,22 +286,32 @@ def _callbacks(out: Path, eval_env, eval_freq: int, eval_episodes: int, checkpoi
     return HeldOutEval(), ckpt
 
 
-CURRICULUM_WINDOW = 32
-"""Episodes the terrain curriculum averages over before each decision."""
+CURRICULUM_CHECK = 10_000
+"""Environment steps between the terrain curriculum's decisions."""
 
 
-def _curriculum_callback(out: Path, target_at, start: float, step: float, window: int | None = None):
-    """The terrain curriculum (legged_gym's, on this package's terrains): the training envs start at
-    difficulty ``start``; after each rollout, once ``window`` episodes have ended since the last
-    change and their mean reward per step reaches ``target_at(level)`` (the friction-circle
-    heuristic's reward per step on the validation episodes at the current difficulty, measured once
-    per level), the difficulty rises by ``step``, up to 1 (:func:`rvas_gym.envs.tasks.ease_terrain`).
-    The held-out evaluation always runs the full task. The level, the targets measured so far and
-    the history are kept in ``curriculum.json`` (``--resume`` goes on from it)."""
+def _curriculum_callback(out: Path, eval_env, eval_episodes: int, heuristic_at, start: float, step: float,
+                         check: int | None = None):
+    """The terrain curriculum (legged_gym's, on this package's terrains), raised as the policy
+    succeeds: the training envs start at difficulty ``start``; every ``check`` steps the
+    deterministic policy runs the validation episodes at the current difficulty, and once its mean
+    return reaches the friction-circle heuristic's on the same episodes (``heuristic_at(level)``,
+    measured once per level), the difficulty rises by ``step``, up to 1
+    (:func:`rvas_gym.envs.tasks.ease_terrain`).
+
+    Both sides of the comparison run the same episodes the same way. A target taken from the full
+    task, or from the training episodes' rewards (which exploration noise and other seeds lower by
+    5-20% here), does not: on skid steering the eased terrain pays the heuristic less than the full
+    task (2.315 against 2.322 per step; higher friction resists the turn), and such a curriculum
+    never left level 0. The held-out evaluation that keeps the best model always runs the full task.
+    The level, the heuristic's returns measured so far and the history are kept in
+    ``curriculum.json`` (``--resume`` goes on from it)."""
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import VecNormalize, sync_envs_normalization
 
     path = out / "curriculum.json"
-    window = CURRICULUM_WINDOW if window is None else int(window)
+    check = CURRICULUM_CHECK if check is None else int(check)
 
     class TerrainCurriculum(BaseCallback):
         def __init__(self):
@@ -310,46 +319,53 @@ def _curriculum_callback(out: Path, target_at, start: float, step: float, window
             saved = json.loads(path.read_text()) if path.is_file() else None
             self.level = float(saved["level"]) if saved else float(start)
             self.history = saved["history"] if saved else []
-            self.targets = dict(saved.get("targets", {})) if saved else {}  # str(level) -> per step
-            self.episodes = 0
-
-        def _target(self) -> float:
-            key = str(self.level)
-            if key not in self.targets:
-                self.targets[key] = float(target_at(self.level))
-                self._save()
-            return self.targets[key]
+            self.heuristic = dict(saved.get("heuristic", {})) if saved else {}  # str(level) -> return
+            self.next_at = None
 
         def _save(self) -> None:
-            path.write_text(json.dumps({"level": self.level, "step": step, "window": window,
-                                        "targets": self.targets, "history": self.history}, indent=1))
-
-        def _apply(self) -> None:
-            self.training_env.env_method("set_difficulty", self.level)
-            self._save()
+            path.write_text(json.dumps({"level": self.level, "step": step, "check": check,
+                                        "heuristic": self.heuristic, "history": self.history}, indent=1))
 
         def _on_training_start(self) -> None:
             if not self.history:
                 self.history.append({"timesteps": int(self.num_timesteps), "level": self.level})
-            self._apply()
+            self.next_at = (self.num_timesteps // check + 1) * check
+            self.training_env.env_method("set_difficulty", self.level)
+            self._save()
 
         def _on_step(self) -> bool:
-            self.episodes += sum("episode" in i for i in self.locals.get("infos", ()))
+            if self.num_timesteps >= self.next_at:
+                self.next_at += check
+                if self.level < 1.0:
+                    self._decide()
+                self.logger.record("curriculum/difficulty", self.level)
             return True
 
-        def _on_rollout_end(self) -> None:
-            buf = list(self.model.ep_info_buffer or [])
-            if self.level < 1.0 and self.episodes >= window and len(buf) >= window:
-                recent = buf[-window:]
-                per_step = float(np.mean([e["r"] for e in recent]) / max(np.mean([e["l"] for e in recent]), 1.0))
-                target = self._target()
-                if per_step >= target:
-                    self.level = min(1.0, round(self.level + step, 6))
-                    self.episodes = 0
-                    self.history.append({"timesteps": int(self.num_timesteps), "level": self.level,
-                                         "reward_per_step": per_step, "target_per_step": target})
-                    self._apply()
-            self.logger.record("curriculum/difficulty", self.level)
+        def _policy_return(self) -> float:
+            if isinstance(self.model.get_env(), VecNormalize):
+                sync_envs_normalization(self.model.get_env(), eval_env)
+            eval_env.env_method("set_difficulty", self.level)
+            try:
+                eval_env.seed(VALIDATION_SEED_BASE)
+                returns, _ = evaluate_policy(self.model, eval_env, n_eval_episodes=eval_episodes,
+                                             deterministic=True, return_episode_rewards=True)
+            finally:
+                eval_env.env_method("set_difficulty", 1.0)
+            return float(np.mean(returns))
+
+        def _decide(self) -> None:
+            key = str(self.level)
+            if key not in self.heuristic:
+                self.heuristic[key] = float(heuristic_at(self.level))
+            policy, heuristic = self._policy_return(), self.heuristic[key]
+            self.logger.record("curriculum/policy_return", policy)
+            self.logger.record("curriculum/heuristic_return", heuristic)
+            if policy >= heuristic:
+                self.level = min(1.0, round(self.level + step, 6))
+                self.history.append({"timesteps": int(self.num_timesteps), "level": self.level,
+                                     "policy_return": policy, "heuristic_return": heuristic})
+                self.training_env.env_method("set_difficulty", self.level)
+            self._save()
 
     return TerrainCurriculum()
 
@@ -358,7 +374,7 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
           out: str | Path | None = None, num_processes: int = 2, num_envs: int | None = None,
           eval_freq: int = 50_000, eval_episodes: int = 4, checkpoint_freq: int = 50_000, resume: bool = False,
           hyperparams: str | Path | None = None, progress: bool = True, verbose: int = 0,
-          curriculum: bool = False, curriculum_start: float = 0.0, curriculum_step: float = 0.1,
+          curriculum: bool = False, curriculum_start: float = 0.0, curriculum_step: float = 0.2,
           **env_kwargs) -> Path:
     """Train ``algo`` on ``env_id`` (module docstring); returns the run's folder.
 
@@ -370,7 +386,7 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
     :param num_envs: sub-environments in all (default: the hyperparameters' ``n_envs``).
     :param curriculum: a terrain curriculum (:func:`_curriculum_callback`): training starts at
         difficulty ``curriculum_start`` and rises by ``curriculum_step`` each time the policy's
-        reward per step reaches the heuristic's at the same difficulty.
+        return on the validation episodes at the current difficulty reaches the heuristic's there.
     :param env_kwargs: ``obs_mode``, ``action_mode``, ``vehicle``, ``physics_hz``, ``privileged``
         (anything ``gym.make(env_id, ...)`` takes), the same for training and evaluation.
     """
@@ -479,12 +495,11 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
                             wall_offset, title, config["reference"])
         callbacks = [ev, ck]
         if curriculum:
-            steps_per_episode = float(env_kwargs.get("max_episode_steps") or gym.spec(env_id).max_episode_steps)
+            def heuristic_at(level: float) -> float:
+                return heuristic_level(env_id, eval_episodes, **env_kwargs, difficulty=level)
 
-            def target_at(level: float) -> float:
-                return heuristic_level(env_id, eval_episodes, **env_kwargs, difficulty=level) / steps_per_episode
-
-            callbacks.append(_curriculum_callback(out, target_at, curriculum_start, curriculum_step))
+            callbacks.append(_curriculum_callback(out, eval_env, eval_episodes, heuristic_at, curriculum_start,
+                                                  curriculum_step))
         remaining = total - model.num_timesteps
         t0, start_steps = time.perf_counter(), model.num_timesteps
         if remaining > 0:

@@ -209,26 +209,48 @@ def test_privileged_training_gives_an_asymmetric_critic_whose_actor_ignores_the_
 
 
 def test_the_terrain_curriculum_raises_the_difficulty_when_the_policy_reaches_its_target(tmp_path, monkeypatch):
-    """With the heuristic's level at zero reward per step (reached by any policy: the running reward
-    is never negative) and a two-episode window, every rollout raises the level by its step: 0, 0.5,
-    1 and no further. Each level's target is the heuristic measured at that level's difficulty (once
-    per level; the full task's for the reference line); the run records it, and a resume with
-    another curriculum is refused."""
-    asked = []
+    """With the heuristic's return at zero (reached by any policy: the running reward is never
+    negative) and a decision every 64 steps, each decision raises the level by its step: 0, 0.5, 1
+    and no further. Each decision compares the deterministic policy on the validation episodes at
+    the current difficulty with the heuristic measured there (once per level; the full task's for
+    the reference line), and the held-out evaluation's env goes back to the full task after it; the
+    run records it, and a resume with another curriculum is refused."""
+    from stable_baselines3.common import evaluation
+
+    asked, ran = [], []
 
     def level(env_id, episodes, **kw):
         asked.append(kw.get("difficulty"))
         return 0.0
 
+    real = evaluation.evaluate_policy
+
+    def evaluate(model, env, **kw):
+        ran.append(env.get_attr("difficulty")[0])  # before the reset: the level it was told
+        return real(model, env, **kw)
+
     monkeypatch.setattr(training, "heuristic_level", level)
-    monkeypatch.setattr(training, "CURRICULUM_WINDOW", 2)
-    out = _tiny(tmp_path, curriculum=True, curriculum_step=0.5)
+    monkeypatch.setattr(training, "CURRICULUM_CHECK", 64)
+    monkeypatch.setattr(evaluation, "evaluate_policy", evaluate)
+    out = _tiny(tmp_path, curriculum=True, curriculum_step=0.5, eval_freq=10_000)
     cur = json.loads((out / "curriculum.json").read_text())
     assert [h["level"] for h in cur["history"]] == [0.0, 0.5, 1.0] and cur["level"] == 1.0
-    assert asked == [None, 0.0, 0.5] and cur["targets"] == {"0.0": 0.0, "0.5": 0.0}
-    assert [h.get("target_per_step") for h in cur["history"]] == [None, 0.0, 0.0]
+    assert asked == [None, 0.0, 0.5] and cur["heuristic"] == {"0.0": 0.0, "0.5": 0.0}
+    # the two decisions, then the run's final held-out evaluation: back on the full task
+    assert ran == [0.0, 0.5, 1.0] and all(h["policy_return"] >= 0.0 for h in cur["history"][1:])
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["curriculum"] == {"start": 0.0, "step": 0.5}
+
+
+def test_the_terrain_curriculum_holds_its_level_while_the_policy_trails_the_heuristic(tmp_path, monkeypatch):
+    """A heuristic return no policy reaches keeps the training at the starting difficulty: every
+    decision evaluates and none raises the level."""
+    monkeypatch.setattr(training, "heuristic_level", lambda *a, **k: float("inf"))
+    monkeypatch.setattr(training, "CURRICULUM_CHECK", 64)
+    out = _tiny(tmp_path, curriculum=True, curriculum_start=0.3, eval_freq=10_000)
+    cur = json.loads((out / "curriculum.json").read_text())
+    assert cur["level"] == 0.3 and [h["level"] for h in cur["history"]] == [0.3]
+    assert cur["heuristic"] == {"0.3": float("inf")}
     with pytest.raises(ValueError, match="curriculum"):
         _tiny(tmp_path, resume=True, total_timesteps=512, curriculum=False)
     with pytest.raises(ValueError, match="curriculum_step"):
