@@ -20,8 +20,8 @@ What a run does:
   only, the value network the ground-truth ``critic`` vector too.
 * **Terrain curriculum** (``--curriculum``): training starts on eased terrain (friction toward 0.8,
   grades and roughness scaled down: ``difficulty`` 0); every 10,000 steps the deterministic policy
-  runs the validation episodes at the current difficulty, and once it scores the heuristic's return
-  on them, the difficulty rises by ``curriculum_step`` (0.2) (``curriculum.json`` keeps the level,
+  runs the validation episodes at the current difficulty, and once it scores within 1% of the
+  heuristic's return on them, the difficulty rises by ``curriculum_step`` (0.2) (``curriculum.json`` keeps the level,
   the heuristic's returns and the history; the evaluation that keeps the best model always runs
   the full task).
 * **Torch threads**: ``torch.set_num_threads(max(1, cores - num_processes))``, printed: with
@@ -289,15 +289,22 @@ def _callbacks(out: Path, eval_env, eval_freq: int, eval_episodes: int, checkpoi
 CURRICULUM_CHECK = 10_000
 """Environment steps between the terrain curriculum's decisions."""
 
+CURRICULUM_MARGIN = 0.01
+"""How far (a fraction of the heuristic's return) the policy may trail the heuristic at a level and
+still pass it: a residual policy starts at the heuristic and stays within a few tenths of a percent
+of it on the validation episodes (1,181.5 against 1,181.7 on eased traction at the first decision),
+so a strict "reaches it" held the curriculum at level 0; legged_gym raises its levels at fractions
+of the task's best too."""
+
 
 def _curriculum_callback(out: Path, eval_env, eval_episodes: int, heuristic_at, start: float, step: float,
                          check: int | None = None):
     """The terrain curriculum (legged_gym's, on this package's terrains), raised as the policy
     succeeds: the training envs start at difficulty ``start``; every ``check`` steps the
     deterministic policy runs the validation episodes at the current difficulty, and once its mean
-    return reaches the friction-circle heuristic's on the same episodes (``heuristic_at(level)``,
-    measured once per level), the difficulty rises by ``step``, up to 1
-    (:func:`rvas_gym.envs.tasks.ease_terrain`).
+    return comes within :data:`CURRICULUM_MARGIN` (1%) of the friction-circle heuristic's on the
+    same episodes (``heuristic_at(level)``, measured once per level) or passes it, the difficulty
+    rises by ``step``, up to 1 (:func:`rvas_gym.envs.tasks.ease_terrain`).
 
     Both sides of the comparison run the same episodes the same way. A target taken from the full
     task, or from the training episodes' rewards (which exploration noise and other seeds lower by
@@ -360,7 +367,7 @@ def _curriculum_callback(out: Path, eval_env, eval_episodes: int, heuristic_at, 
             policy, heuristic = self._policy_return(), self.heuristic[key]
             self.logger.record("curriculum/policy_return", policy)
             self.logger.record("curriculum/heuristic_return", heuristic)
-            if policy >= heuristic:
+            if policy >= heuristic - CURRICULUM_MARGIN * abs(heuristic):
                 self.level = min(1.0, round(self.level + step, 6))
                 self.history.append({"timesteps": int(self.num_timesteps), "level": self.level,
                                      "policy_return": policy, "heuristic_return": heuristic})
@@ -386,7 +393,8 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
     :param num_envs: sub-environments in all (default: the hyperparameters' ``n_envs``).
     :param curriculum: a terrain curriculum (:func:`_curriculum_callback`): training starts at
         difficulty ``curriculum_start`` and rises by ``curriculum_step`` each time the policy's
-        return on the validation episodes at the current difficulty reaches the heuristic's there.
+        return on the validation episodes at the current difficulty comes within 1% of the
+        heuristic's there.
     :param env_kwargs: ``obs_mode``, ``action_mode``, ``vehicle``, ``physics_hz``, ``privileged``
         (anything ``gym.make(env_id, ...)`` takes), the same for training and evaluation.
     """

@@ -243,14 +243,20 @@ def test_the_terrain_curriculum_raises_the_difficulty_when_the_policy_reaches_it
 
 
 def test_the_terrain_curriculum_holds_its_level_while_the_policy_trails_the_heuristic(tmp_path, monkeypatch):
-    """A heuristic return no policy reaches keeps the training at the starting difficulty: every
-    decision evaluates and none raises the level."""
-    monkeypatch.setattr(training, "heuristic_level", lambda *a, **k: float("inf"))
+    """A policy more than the margin (1%) below the heuristic keeps the training at its starting
+    difficulty: every decision evaluates and none raises the level; within the margin it passes."""
+    from stable_baselines3.common import evaluation
+
+    monkeypatch.setattr(training, "heuristic_level", lambda *a, **k: 100.0)
     monkeypatch.setattr(training, "CURRICULUM_CHECK", 64)
-    out = _tiny(tmp_path, curriculum=True, curriculum_start=0.3, eval_freq=10_000)
-    cur = json.loads((out / "curriculum.json").read_text())
-    assert cur["level"] == 0.3 and [h["level"] for h in cur["history"]] == [0.3]
-    assert cur["heuristic"] == {"0.3": float("inf")}
+    for got, passes in ((98.9, False), (99.1, True)):
+        monkeypatch.setattr(evaluation, "evaluate_policy", lambda model, env, n_eval_episodes, **kw:
+                            ([got] * n_eval_episodes, [40] * n_eval_episodes))
+        out = _tiny(tmp_path, out=tmp_path / f"r{got}", curriculum=True, curriculum_start=0.3,
+                    curriculum_step=0.7, eval_freq=10_000)
+        cur = json.loads((out / "curriculum.json").read_text())
+        assert cur["heuristic"] == {"0.3": 100.0}
+        assert [h["level"] for h in cur["history"]] == ([0.3, 1.0] if passes else [0.3]), got
     with pytest.raises(ValueError, match="curriculum"):
         _tiny(tmp_path, resume=True, total_timesteps=512, curriculum=False)
     with pytest.raises(ValueError, match="curriculum_step"):
