@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -146,8 +147,10 @@ def evaluate_controller(name: str, env_id: str, episodes: int, max_steps: int | 
         if video is not None:
             from gymnasium.wrappers import RecordVideo
 
-            env = RecordVideo(env, str(video), episode_trigger=lambda k: k == 0, name_prefix=_file_label(label),
-                              disable_logger=True)
+            with warnings.catch_warnings():  # one folder for every controller: the files' prefixes differ
+                warnings.filterwarnings("ignore", message=".*Overwriting existing videos")
+                env = RecordVideo(env, str(video), episode_trigger=lambda k: k == 0, name_prefix=_file_label(label),
+                                  disable_logger=True)
         rows, trace = [], None
         for k in range(episodes):
             r = run_episode(env, ctrl, seed_base + k, max_steps, record=record_first and k == 0)
