@@ -23,7 +23,8 @@ estimator's output against the friction-circle heuristic, run as Ray Tune trials
    (``sensor_noise=2``) and with the vehicle 20% heavier on 20% less friction than the estimator
    and the heuristic assume (``domain_randomization`` fixed at mass x1.2, mu x0.8).
 6. ``residual-curriculum``: the row-1 policy trained with the terrain curriculum (``rvas-train
-   --curriculum``: eased terrain first, harder as the policy reaches the heuristic's reward).
+   --curriculum``: eased terrain first, harder as the policy reaches the heuristic's return on
+   the validation episodes at the current difficulty).
 
 **Trials.** One Ray Tune trial per (task, configuration, training seed), plus one per (task,
 baseline controller); ``--seeds`` training seeds (0, 1, ...) per configuration. The grid is

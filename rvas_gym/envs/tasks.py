@@ -109,7 +109,9 @@ def ease_terrain(kind: str, params: dict[str, float], difficulty: float) -> dict
     friction coefficient moves toward :data:`EASY_MU` (``mu_eff = 0.8 + d (mu - 0.8)``, so a split
     loses its contrast), a grade scales by ``d``, and off-road ground's roughness and mud-patch share
     scale by ``d``. A terrain curriculum (``rvas-train --curriculum``) raises ``d`` as the policy
-    succeeds."""
+    succeeds. Milder ground is not easier for every task: the heuristic earns 2.315 per step on
+    skid steering's terrain at ``d`` 0 against 2.322 at 1 (higher friction resists the turn), while
+    on traction it earns 1.18 against 1.01."""
     d = float(difficulty)
     if d >= 1.0:
         return dict(params)
