@@ -21,9 +21,9 @@ What a run does:
 * **Terrain curriculum** (``--curriculum``): training starts on eased terrain (friction toward 0.8,
   grades and roughness scaled down: ``difficulty`` 0); every 10,000 steps the deterministic policy
   runs the validation episodes at the current difficulty, and once it scores within 1% of the
-  heuristic's return on them, the difficulty rises by ``curriculum_step`` (0.2) (``curriculum.json`` keeps the level,
-  the heuristic's returns and the history; the evaluation that keeps the best model always runs
-  the full task).
+  heuristic's return on them, the difficulty rises by ``curriculum_step`` (0.2). ``curriculum.json``
+  keeps the level, the heuristic's returns and the history; the evaluation that keeps the best
+  model always runs the full task.
 * **Torch threads**: ``torch.set_num_threads(max(1, cores - num_processes))``, printed: with
   torch's default thread count beside two environment workers PPO ran 5x slower on a 2-core
   machine (127 s against 24.6 s for 6,144 steps).

@@ -240,6 +240,10 @@ def test_the_terrain_curriculum_raises_the_difficulty_when_the_policy_reaches_it
     assert ran == [0.0, 0.5, 1.0] and all(h["policy_return"] >= 0.0 for h in cur["history"][1:])
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["curriculum"] == {"start": 0.0, "step": 0.5}
+    with pytest.raises(ValueError, match="has curriculum="):
+        _tiny(tmp_path, resume=True, total_timesteps=512, curriculum=False)
+    with pytest.raises(ValueError, match="curriculum_start must be"):
+        _tiny(tmp_path, out=tmp_path / "b", curriculum=True, curriculum_step=0.0)
 
 
 def test_the_terrain_curriculum_holds_its_level_while_the_policy_trails_the_heuristic(tmp_path, monkeypatch):
@@ -257,7 +261,3 @@ def test_the_terrain_curriculum_holds_its_level_while_the_policy_trails_the_heur
         cur = json.loads((out / "curriculum.json").read_text())
         assert cur["heuristic"] == {"0.3": 100.0}
         assert [h["level"] for h in cur["history"]] == ([0.3, 1.0] if passes else [0.3]), got
-    with pytest.raises(ValueError, match="curriculum"):
-        _tiny(tmp_path, resume=True, total_timesteps=512, curriculum=False)
-    with pytest.raises(ValueError, match="curriculum_step"):
-        _tiny(tmp_path, out=tmp_path / "b", curriculum=True, curriculum_step=0.0)
