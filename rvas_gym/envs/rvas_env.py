@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from typing import Any
@@ -47,6 +48,19 @@ _DEFAULTS: dict[str, Any] = {
 _RATE_BOUNDS_HZ = {"control_hz": (1.0, 1000.0), "physics_hz": (100.0, 10000.0), "sensor_hz": (1.0, 10000.0)}
 """Accepted rates: the tire model needs at least 100 Hz of physics (World's 10 ms limit); above
 10 kHz a step costs more than a real-time second is worth."""
+
+
+DR_DEFAULTS: dict[str, tuple[float, float]] = {"mass": (0.9, 1.1), "mu": (0.8, 1.2), "motor": (0.9, 1.1),
+                                               "sensor_noise": (0.5, 1.5)}
+"""``domain_randomization=True``'s ranges: factors on the sprung mass and inertias, the terrain's
+friction, the motors' torque and power (or torque constant), and every sensor noise."""
+
+DR_BOUNDS: dict[str, tuple[float, float]] = {"mass": (0.5, 2.0), "mu": (0.05, 3.0), "motor": (0.5, 2.0),
+                                             "sensor_noise": (0.0, 10.0)}
+"""The accepted factors of each domain-randomisation range. Mass and motor from half to twice the
+nominal (the suspension carries twice the sprung mass on its springs: static loads still sum to
+``m g`` within 0.3%; a 100x mass settles the chassis through the ground); friction as the world's
+friction scale allows (0.05-3); sensor noise from ideal sensors to ten times the nominal."""
 
 
 def default_config_dict() -> dict[str, Any]:
@@ -182,7 +196,10 @@ class RVASEnv(gym.Env):
     The ``reward_*`` entries in ``info`` are the weighted terms before the clip.
 
     ``reward_terms={"name": fn}`` adds terms of your own (``fn(RewardInputs) -> float``, weight 1
-    unless ``reward_weights`` gives one).
+    unless ``reward_weights`` gives one). They run right after the step's physics, before anything
+    else of the step: one that raises or returns anything but a finite number raises
+    ``rvas_gym.envs.tasks.RewardTermError`` (a ``ValueError``) naming the term and the step, with
+    the physics of the step undone, so the env is as it was before the call.
 
     ## Starting state
 
@@ -211,7 +228,7 @@ class RVASEnv(gym.Env):
     | ``residual_scale`` | 0.3 | size of the residual correction |
     | ``sensor_noise`` | 1.0 | scale of every sensor noise (0: ideal sensors) |
     | ``estimator`` | ``None`` | ``EstimatorConfig`` fields as a dict (Kalman order, steady state, ``cornering_method``, ``method="ukf"`` for the unscented Kalman filter on the body and wheel states; the vector env batches the paper's only) |
-    | ``domain_randomization`` | ``False`` | ``True`` or a dict of ranges: ``mass`` (+-10%), ``mu`` (+-20%), ``motor`` (+-10%), ``sensor_noise`` (0.5-1.5); the estimator and the heuristic keep the nominal vehicle and sensors |
+    | ``domain_randomization`` | ``False`` | ``True`` or a dict of ``(low, high)`` factor ranges: ``mass`` (0.9-1.1), ``mu`` (0.8-1.2), ``motor`` (0.9-1.1), ``sensor_noise`` (0.5-1.5), each inside ``DR_BOUNDS`` (mass and motor 0.5-2, mu 0.05-3, sensor noise 0-10); the estimator and the heuristic keep the nominal vehicle and sensors |
     | ``control_hz`` | 50 | control rate (``env.unwrapped.dt = 1 / control_hz``) |
     | ``physics_hz`` | 500 | physics rate; must be a multiple of ``control_hz``; 200 halves the physics time for training at an error far below the estimator's (``rvas-benchmark --suite rates``) |
     | ``sensor_hz`` | 100 | sensor and estimator rate; must divide ``physics_hz`` and be a multiple of ``control_hz`` |
@@ -267,6 +284,7 @@ class RVASEnv(gym.Env):
         obs_cls = obs_mod.observation_type(cfg["obs_mode"])
         self.reward_terms = task_mod.reward_terms(cfg["reward_terms"])
         self.reward_weights = task_mod.reward_weights(cfg["reward_weights"], cfg["reward_terms"], self.task)
+        self._user_terms = task_mod.user_terms(self.reward_terms, self.reward_weights)
         if not isinstance(cfg["only_positive_rewards"], (bool, np.bool_)):
             raise ValueError(f"only_positive_rewards must be True or False, got {cfg['only_positive_rewards']!r}")
         self.only_positive_rewards = bool(cfg["only_positive_rewards"])
@@ -351,23 +369,31 @@ class RVASEnv(gym.Env):
     # ------------------------------------------------------------------ helpers
     @staticmethod
     def _parse_dr(dr) -> dict[str, tuple[float, float]] | None:
-        defaults = {"mass": (0.9, 1.1), "mu": (0.8, 1.2), "motor": (0.9, 1.1), "sensor_noise": (0.5, 1.5)}
+        """The domain-randomisation ranges, each a finite ``(low, high)`` pair inside
+        :data:`DR_BOUNDS`, or ``ValueError`` naming the key, its value and the allowed range."""
         if dr is False or dr is None:
             return None
         if dr is True:
-            return defaults
-        if isinstance(dr, dict):
-            bad = set(dr) - set(defaults)
-            if bad:
-                raise ValueError(f"unknown domain_randomization key(s) {sorted(bad)}; valid: {sorted(defaults)}")
-            out = dict(defaults)
-            for k, v in dr.items():
-                lo, hi = (float(x) for x in v)
-                if not (0 < lo <= hi):
-                    raise ValueError(f"domain_randomization[{k!r}] must be a range 0 < lo <= hi, got {v!r}")
-                out[k] = (lo, hi)
-            return out
-        raise ValueError(f"domain_randomization must be a bool or a dict, got {dr!r}")
+            return dict(DR_DEFAULTS)
+        if not isinstance(dr, dict):
+            raise ValueError(f"domain_randomization must be True, False or a dict of (low, high) ranges, got {dr!r}")
+        bad = set(dr) - set(DR_DEFAULTS)
+        if bad:
+            raise ValueError(f"unknown domain_randomization key(s) {sorted(bad)}; valid: {sorted(DR_DEFAULTS)}")
+        out = dict(DR_DEFAULTS)
+        for k, v in dr.items():
+            lo_b, hi_b = DR_BOUNDS[k]
+            allowed = f"a pair (low, high) with {lo_b:g} <= low <= high <= {hi_b:g}"
+            pair = v if isinstance(v, (tuple, list, np.ndarray)) else None
+            if pair is None or len(pair) != 2 or not all(
+                    isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+                    for x in pair):
+                raise ValueError(f"domain_randomization[{k!r}]={v!r} must be {allowed}")
+            lo, hi = float(pair[0]), float(pair[1])
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo_b <= lo <= hi <= hi_b):
+                raise ValueError(f"domain_randomization[{k!r}]={v!r} must be {allowed}")
+            out[k] = (lo, hi)
+        return out
 
     def _randomise(self, rng: np.random.Generator, world: World) -> float | None:
         """Draw the true vehicle for this episode into ``world`` (the nominal one, ``self.params``,
@@ -447,8 +473,50 @@ class RVASEnv(gym.Env):
         return self._observation(command), self._info(command, {}, 0)
 
     def step(self, action):
+        guard = self._guard()
         cmd, ctx = self._begin_step(action)
-        return self._end_step(self.world.step_sampled(cmd, self.samples_per_step), cmd, ctx)
+        truths = self.world.step_sampled(cmd, self.samples_per_step)
+        user = self._user_rewards(truths[-1], ctx, guard)
+        return self._end_step(truths, cmd, ctx, user=user)
+
+    def _guard(self):
+        """What undoes a step whose user reward term fails (:meth:`_user_rewards`): the world's
+        snapshot and the heuristic's state before the step; ``None`` (nothing to undo, nothing
+        paid) without user terms."""
+        if not self._user_terms or self._closed or self._needs_reset:
+            return None
+        return self.world.snapshot(), copy.deepcopy(self.heuristic)
+
+    def _undo(self, guard) -> None:
+        """Put the world and the heuristic back as :meth:`_guard` found them."""
+        snap, heuristic = guard
+        self.world.restore(snap)
+        self.heuristic = heuristic
+
+    def _termination(self, truth) -> str | None:
+        """``"rollover"``, ``"off_terrain"`` or ``None`` for the truth at a step's end."""
+        if task_mod.rolled_over(truth.rpy):
+            return "rollover"
+        if not self.world.terrain.contains(truth.position[0], truth.position[1], margin=self.params.body_size[0]):
+            return "off_terrain"
+        return None
+
+    def _user_rewards(self, truth, ctx, guard) -> dict[str, float] | None:
+        """The user's reward terms on the step's inputs, evaluated right after the physics and
+        before anything else of the step: a term that raises or returns a non-finite value undoes
+        the physics (``guard``) and raises :class:`~rvas_gym.envs.tasks.RewardTermError`, so the env
+        is as it was before the step."""
+        if guard is None:
+            return None
+        a, _, v_cmd, r_cmd = ctx
+        inputs = task_mod.RewardInputs(truth, (v_cmd, r_cmd), a, self.prev_action, self.params, self.speed_sigma,
+                                       self._termination(truth))
+        try:
+            return task_mod.user_term_values(inputs, self.reward_weights, self.reward_terms,
+                                             f" at step {self.steps} (the step was undone)")
+        except task_mod.RewardTermError:
+            self._undo(guard)
+            raise
 
     def _begin_step(self, action) -> tuple[np.ndarray, tuple]:
         """Check the action and turn it into the six motor commands of this step (the residual on
@@ -488,9 +556,10 @@ class RVASEnv(gym.Env):
         """The sensor samples of a step, one per truth sample."""
         return [self.sensors.sample(tr, cmd) for tr in truths]
 
-    def _end_step(self, truths, cmd, ctx, readings=None, est=None):
+    def _end_step(self, truths, cmd, ctx, readings=None, est=None, user=None):
         """Sensors, estimator, reward, termination and observation after the physics of a step
-        (a vector env passes the readings and the estimate it computed for all its vehicles)."""
+        (a vector env passes the readings and the estimate it computed for all its vehicles;
+        ``user``: the user's reward terms already evaluated, :meth:`_user_rewards`)."""
         a, clipped, v_cmd, r_cmd = ctx
         self.clipped_total += clipped
         if readings is None:
@@ -503,14 +572,12 @@ class RVASEnv(gym.Env):
         self.friction.update(est.slip_ratio, est.longitudinal_force, est.lateral_force, est.vertical_force,
                              wheel_speed(self.params, est.omega, est.wheel_velocity_x))
         self.steps += 1
-        rolled = task_mod.rolled_over(truth.rpy)
-        off = not self.world.terrain.contains(truth.position[0], truth.position[1], margin=self.params.body_size[0])
-        terminated_by = "rollover" if rolled else ("off_terrain" if off else None)
+        terminated_by = self._termination(truth)
         terminated = terminated_by is not None
         inputs = task_mod.RewardInputs(truth, (v_cmd, r_cmd), a, self.prev_action, self.params, self.speed_sigma,
                                        terminated_by)
         reward, terms = task_mod.compute_reward(inputs, self.reward_weights, self.reward_terms,
-                                                self.only_positive_rewards)
+                                                self.only_positive_rewards, user=user or {})
         self.prev_action = a
         command = self._next_command()
         obs = self._observation(command)

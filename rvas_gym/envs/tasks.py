@@ -333,8 +333,39 @@ def reward_terms(terms=None) -> dict:
     return dict(REWARD_TERMS, **terms)
 
 
+class RewardTermError(ValueError):
+    """A user's reward term (``reward_terms=``) raised or returned a value that is not one finite
+    number. The env raises it before the step changes any state (the physics of the step is undone)."""
+
+
+def user_terms(terms: dict, weights: dict[str, float]) -> dict:
+    """The user's terms of ``terms`` (those not in :data:`REWARD_TERMS`) that carry a non-zero weight."""
+    return {k: f for k, f in terms.items() if REWARD_TERMS.get(k) is not f and weights[k] != 0.0}
+
+
+def user_term_values(inputs: RewardInputs, weights: dict[str, float], terms: dict, where: str = "") -> dict[str, float]:
+    """``{name: weight * term}`` of the user's terms (:func:`user_terms`) on one vehicle's ``inputs``,
+    each checked: a term that raises, or returns anything but one finite real number, raises
+    :class:`RewardTermError` naming the term, what it did and ``where`` (the step, the
+    sub-environment)."""
+    out = {}
+    for name, fn in user_terms(terms, weights).items():
+        try:
+            value = fn(inputs)
+        except Exception as e:  # noqa: BLE001 - any failure of a user's function is reported as its own
+            raise RewardTermError(f"reward term {name!r} raised {type(e).__name__}: {e}{where}") from e
+        arr = np.asarray(value) if isinstance(value, (int, float, np.number, np.ndarray)) else None
+        if arr is None or arr.size != 1 or arr.dtype.kind not in "biuf" or isinstance(value, bool):
+            raise RewardTermError(f"reward term {name!r} returned {value!r}{where}; it must return one finite number")
+        v = float(arr.reshape(()))
+        if not math.isfinite(v):
+            raise RewardTermError(f"reward term {name!r} returned {v!r}{where}; it must return one finite number")
+        out[name] = weights[name] * v
+    return out
+
+
 def compute_reward(inputs: RewardInputs, weights: dict[str, float], terms: dict,
-                   only_positive: bool = True) -> tuple[float, dict[str, float]]:
+                   only_positive: bool = True, user: dict[str, float] | None = None) -> tuple[float, dict[str, float]]:
     """``(reward, {name: weight * term})``; a term with weight 0 is not evaluated.
 
     The reward is ``max(sum of the running terms, 0) + sum of the termination terms`` with
@@ -344,11 +375,16 @@ def compute_reward(inputs: RewardInputs, weights: dict[str, float], terms: dict,
     early: whatever a policy earns before quitting, it would have kept and added to by going on.
     Without the clip, the penalties (slip, energy, action rate) outweigh the tracking terms on a
     bad step, and a policy learns to end episodes to stop paying them.
+
+    ``user`` holds the user's weighted terms already evaluated (:func:`user_term_values`, as the
+    env does before the rest of a step); without it they are evaluated here, guarded the same way.
     """
+    if user is None:
+        user = user_term_values(inputs, weights, terms)
     out = {}
     for name, fn in terms.items():
         w = weights[name]
-        out[name] = w * float(fn(inputs)) if w != 0.0 else 0.0
+        out[name] = user[name] if name in user else (w * float(fn(inputs)) if w != 0.0 else 0.0)
     running = sum(v for k, v in out.items() if k not in TERMINATION_TERMS)
     ending = sum(v for k, v in out.items() if k in TERMINATION_TERMS)
     if only_positive:
@@ -357,26 +393,42 @@ def compute_reward(inputs: RewardInputs, weights: dict[str, float], terms: dict,
 
 
 def compute_rewards(inputs: RewardInputs, weights: dict[str, float], terms: dict,
-                    only_positive: bool = True) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+                    only_positive: bool = True,
+                    user: dict[str, np.ndarray] | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """:func:`compute_reward` for ``N`` vehicles at once (``inputs`` batched, see
     :class:`RewardInputs`): ``((N,) rewards, {name: (N,) weight * term})``. Built-in terms run once
-    over the batch, a user's term once per vehicle; each vehicle's numbers are those
-    :func:`compute_reward` gives it alone."""
+    over the batch, a user's term once per vehicle (``user``: those already evaluated, ``{name:
+    (N,)}``; else evaluated here, guarded by :func:`user_term_values`); each vehicle's numbers are
+    those :func:`compute_reward` gives it alone."""
     n = len(inputs.truth)
+    if user is None:
+        user = user_values_batch(inputs, weights, terms)
     out = {}
     for name, fn in terms.items():
         w = weights[name]
-        if w == 0.0:
+        if name in user:
+            out[name] = np.asarray(user[name], dtype=float)
+        elif w == 0.0:
             out[name] = np.zeros(n)
-        elif REWARD_TERMS.get(name) is fn:
-            out[name] = w * np.asarray(fn(inputs), dtype=float).reshape(n)
         else:
-            out[name] = w * np.array([float(fn(inputs.row(i))) for i in range(n)])
+            out[name] = w * np.asarray(fn(inputs), dtype=float).reshape(n)
     running = sum((v for k, v in out.items() if k not in TERMINATION_TERMS), np.zeros(n))
     ending = sum((v for k, v in out.items() if k in TERMINATION_TERMS), np.zeros(n))
     if only_positive:
         running = np.maximum(running, 0.0)
     return running + ending, out
+
+
+def user_values_batch(inputs: RewardInputs, weights: dict[str, float], terms: dict,
+                      where: str = "") -> dict[str, np.ndarray]:
+    """:func:`user_term_values` for each vehicle of a batch: ``{name: (N,) weight * term}``
+    (a failure names the sub-environment)."""
+    names = user_terms(terms, weights)
+    if not names:
+        return {}
+    n = len(inputs.truth)
+    rows = [user_term_values(inputs.row(i), weights, terms, f" in sub-environment {i}{where}") for i in range(n)]
+    return {k: np.array([r[k] for r in rows]) for k in names}
 
 
 def rolled_over(rpy, limit: float = 1.0):

@@ -30,7 +30,9 @@ Semantics (Gymnasium 1.x):
   the returned observation is the new episode's first, and ``info["final_obs"]`` /
   ``info["final_info"]`` (masked by ``info["_final_obs"]``) hold the last one's;
 * ``reset(seed=s)`` seeds sub-environment ``i`` with ``s + i`` (a list gives one seed each);
-  ``options={"reset_mask": mask}`` resets only those;
+  ``options={"reset_mask": mask}`` resets only those; a reset is all or nothing: every seed and
+  option is checked (non-negative integers, a boolean mask, no other option) before any
+  sub-environment is touched;
 * ``info`` is Gymnasium's vector form: each key an array over sub-environments with a boolean
   ``_key`` mask;
 * truncation at ``max_episode_steps`` (the registration's, or the keyword), as Gymnasium's
@@ -136,8 +138,16 @@ class RVASVectorEnv(VectorEnv):
             if seeds is None or len(seeds) != self.num_envs or not all(
                     s is None or isinstance(s, (int, np.integer)) and not isinstance(s, bool) for s in seeds):
                 raise ValueError(f"seed must be an int, None, or a list of {self.num_envs} ints or None, got {seed!r}")
+        negative = [i for i, s in enumerate(seeds) if s is not None and s < 0]
+        if negative:
+            i = negative[0]
+            raise ValueError(f"seed of sub-environment {i} is {seeds[i]!r}: seeds must be non-negative integers "
+                             "(no sub-environment was reset)")
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
+        if options:
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; the only one is 'reset_mask' "
+                             "(no sub-environment was reset)")
         if mask is None:
             mask = np.ones(self.num_envs, dtype=np.bool_)
         else:
@@ -149,7 +159,7 @@ class RVASVectorEnv(VectorEnv):
                 raise ValueError("the first reset must reset every sub-environment (no reset_mask)")
         infos: dict = {}
         for i in np.nonzero(mask)[0]:
-            self._env_obs[i], info = self._reset_one(int(i), seed=seeds[i], options=options or None)
+            self._env_obs[i], info = self._reset_one(int(i), seed=seeds[i])
             infos = self._add_info(infos, info, int(i))
             self._terminations[i] = self._truncations[i] = False
         self._needs_reset = False
@@ -170,16 +180,18 @@ class RVASVectorEnv(VectorEnv):
             raise ValueError(f"action of sub-environment {i} is not finite: {a[i].tolist()} (no sub-environment "
                              f"was stepped)")
         envs, n = self.envs, self.num_envs
+        guards = [env._guard() for env in envs] if envs[0]._user_terms else None
         begun = [env._begin_step(a[i]) for i, env in enumerate(envs)]
         cmds = [cmd for cmd, _ in begun]
         truths = step_shared(self.worlds, cmds, self.samples_per_step)
+        user = self._user_rewards(truths[-1], begun, guards)
         suites = [env.sensors for env in envs]
         readings = []
         for bt in truths:
             readings.append(sample_batch(suites, bt, cmds))
             est = self._batch.update(readings[-1])
         truth = truths[-1]
-        obs, rewards, terminated, step_info = self._end_step(truth, readings, est, begun)
+        obs, rewards, terminated, step_info = self._end_step(truth, readings, est, begun, user)
         truncated = np.array([self.max_episode_steps is not None and e.steps >= self.max_episode_steps for e in envs])
         done = terminated | truncated
         self._rewards[:], self._terminations[:], self._truncations[:] = rewards, terminated, truncated
@@ -198,7 +210,38 @@ class RVASVectorEnv(VectorEnv):
         self._obs = concatenate(self.single_observation_space, self._env_obs, self._obs)
         return self._copy_obs(), self._rewards.copy(), self._terminations.copy(), self._truncations.copy(), infos
 
-    def _end_step(self, truth, readings, est, begun):
+    def _termination(self, truth) -> np.ndarray:
+        """Each vehicle's ``"rollover"``, ``"off_terrain"`` or ``None`` (an object array of N)."""
+        envs = self.envs
+        rolled = task_mod.rolled_over(truth.rpy)
+        xy = truth.position[:, :2].tolist()
+        off = np.array([not e.world.terrain.contains(x, y, margin=e.params.body_size[0]) for e, (x, y) in zip(envs, xy)])
+        terminated_by = np.full(self.num_envs, None, dtype=object)
+        terminated_by[off] = "off_terrain"
+        terminated_by[rolled] = "rollover"
+        return terminated_by
+
+    def _user_rewards(self, truth, begun, guards):
+        """The user's reward terms of every vehicle, right after the physics (as
+        :meth:`RVASEnv._user_rewards <rvas_gym.envs.RVASEnv._user_rewards>`): a failing term undoes
+        every vehicle's physics and raises, naming the term and the sub-environment."""
+        if guards is None:
+            return None
+        first = self.envs[0]
+        acts = np.array([ctx[0] for _, ctx in begun])
+        applied = np.array([(ctx[2], ctx[3]) for _, ctx in begun], dtype=float)
+        prev = np.array([e.prev_action for e in self.envs])
+        inputs = task_mod.RewardInputs(truth, applied, acts, prev, first.params, first.speed_sigma,
+                                       self._termination(truth))
+        try:
+            return task_mod.user_values_batch(inputs, first.reward_weights, first.reward_terms,
+                                              f" at step {first.steps} (no sub-environment was stepped)")
+        except task_mod.RewardTermError:
+            for env, guard in zip(self.envs, guards):
+                env._undo(guard)
+            raise
+
+    def _end_step(self, truth, readings, est, begun, user=None):
         """What :meth:`RVASEnv._end_step <rvas_gym.envs.RVASEnv._end_step>` does for one vehicle,
         for all of them at once: the friction estimate, termination, reward (built-in terms over
         the batch, a user's per vehicle) and observation (in one call for a batched observation
@@ -213,15 +256,10 @@ class RVASVectorEnv(VectorEnv):
         mu = first.friction.advance(np.array([e.friction.mu for e in envs]), est.slip_ratio, est.longitudinal_force,
                                     est.lateral_force, est.vertical_force,
                                     wheel_speed(first.params, est.omega, est.wheel_velocity_x))
-        rolled = task_mod.rolled_over(truth.rpy)
-        xy = truth.position[:, :2].tolist()
-        off = np.array([not e.world.terrain.contains(x, y, margin=e.params.body_size[0]) for e, (x, y) in zip(envs, xy)])
-        terminated_by = np.full(n, None, dtype=object)
-        terminated_by[off] = "off_terrain"
-        terminated_by[rolled] = "rollover"
+        terminated_by = self._termination(truth)
         inputs = task_mod.RewardInputs(truth, applied, acts, prev, first.params, first.speed_sigma, terminated_by)
         rewards, terms = task_mod.compute_rewards(inputs, first.reward_weights, first.reward_terms,
-                                                  first.only_positive_rewards)
+                                                  first.only_positive_rewards, user=user or {})
         truth_rows = [truth.row(i) for i in range(n)]
         est_rows = est.rows()
         reading_rows = [[r.row(i) for r in readings] for i in range(n)] if not self._batched_obs else None

@@ -23,7 +23,14 @@ Kinds (:data:`TERRAIN_KINDS`):
 ``steps``
     Flat with discrete rectangular obstacles across the whole width: ``step_height`` (default
     0.05 m), ``step_length`` (plateau length along x, default 1.5 m), ``spacing`` (default 6 m),
-    ``first_step_x`` (default 8 m past the start line).
+    ``first_step_x`` (default 8 m past the start line). A negative ``step_height`` makes ditches.
+
+Every parameter has a physical range (:data:`PARAM_BOUNDS`: friction in (0, 2], RMS roughness up
+to 0.5 m, grades within +-100%, steps and ditches within +-1 m, whole octaves 1-12, fractions in
+[0, 1]; lengths times the spec's ``scale``), and the rules that tie them together hold (a
+wavelength and a patch scale of at least two grid cells, a plateau of at least one cell and no
+longer than the spacing, the first step on the terrain): :class:`TerrainSpec` raises
+``ValueError`` naming the parameter, its value and the range before anything is generated.
 
 Sizes and frames. The terrain is centred on the world origin, ``x`` from ``-length/2`` to
 ``+length/2`` and ``y`` from ``-width/2`` to ``+width/2``; vehicles start at :attr:`Terrain.start_xy`,
@@ -78,6 +85,32 @@ _DEFAULT_PARAMS: dict[str, dict[str, float]] = {
 }
 
 
+PARAM_BOUNDS: dict[str, tuple[float, float, bool, bool]] = {
+    "mu": (0.0, 2.0, True, False),
+    "mu_left": (0.0, 2.0, True, False),
+    "mu_right": (0.0, 2.0, True, False),
+    "amplitude": (0.0, 0.5, False, True),
+    "wavelength": (0.0, 1000.0, True, True),
+    "octaves": (1, 12, False, False),
+    "persistence": (0.0, 1.0, False, False),
+    "patch_scale": (0.0, 1000.0, True, True),
+    "patch_fraction": (0.0, 1.0, False, False),
+    "grade": (-1.0, 1.0, False, False),
+    "step_height": (-1.0, 1.0, False, True),
+    "step_length": (0.0, 1000.0, True, True),
+    "spacing": (0.0, 1000.0, True, True),
+    "first_step_x": (0.0, 1000.0, False, True),
+}
+"""Parameter name -> ``(low, high, low_open, scaled)``: the accepted range ``[low, high]`` (``(low,
+high]`` where ``low_open``), in m times the spec's :attr:`TerrainSpec.scale` where ``scaled``. The
+bounds are those of ground the package's vehicles can meet: friction up to 2 (racing rubber on
+dry asphalt reaches about 1.5); RMS roughness up to 0.5 m (ten times the default, beyond a
+wheel's diameter); grades up to 100% (45 degrees) either way; steps and ditches up to 1 m (three
+wheel radii of the RVAS); whole octaves 1 to 12 (a 12th octave of an 8 m wavelength is 2 mm);
+``persistence`` and ``patch_fraction`` are fractions. Beyond a bound :class:`TerrainSpec` raises
+``ValueError`` naming the parameter, its value and the range, before anything is generated."""
+
+
 def default_params(kind: str) -> dict[str, float]:
     """The parameters a terrain ``kind`` takes, with their defaults."""
     if kind not in _DEFAULT_PARAMS:
@@ -118,7 +151,7 @@ class TerrainSpec:
                 f"valid: {sorted(_DEFAULT_PARAMS[self.kind])}"
             )
         for k, v in self.params.items():
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+            if isinstance(v, bool) or not (isinstance(v, (int, float, np.integer, np.floating)) and math.isfinite(v)):
                 raise ValueError(f"terrain parameter {k}={v!r} must be a finite number")
         if not (math.isfinite(self.scale) and self.scale > 0):
             raise ValueError(f"terrain scale must be positive, got {self.scale!r}")
@@ -133,9 +166,41 @@ class TerrainSpec:
             raise ValueError(f"terrain of {length} x {width} m at {res} m has {n} cells; the limit is 4,000,000")
         if min(length, width) < 4 * res:
             raise ValueError(f"terrain {length} x {width} m is smaller than 4 cells of {res} m")
-        for k in ("mu", "mu_left", "mu_right"):
-            if k in self.params and not (0.0 < self.params[k] <= 2.0):
-                raise ValueError(f"terrain parameter {k}={self.params[k]!r} must lie in (0, 2]")
+        self._check_bounds(length, res)
+
+    def _check_bounds(self, length: float, res: float) -> None:
+        """Every parameter against :data:`PARAM_BOUNDS` (lengths times :attr:`scale`) and the
+        rules that tie parameters to each other and to the grid (module docstring)."""
+        for k in self.params:
+            lo, hi, lo_open, scaled = PARAM_BOUNDS[k]
+            v = self.params[k]
+            lo_s, hi_s = (lo * self.scale, hi * self.scale) if scaled else (lo, hi)
+            if k == "octaves" and (isinstance(v, bool) or float(v) != int(v)):
+                raise ValueError(f"terrain parameter octaves={v!r} must be a whole number in [{lo:g}, {hi:g}]")
+            if (v <= lo_s if lo_open else v < lo_s) or v > hi_s:
+                unit = " m" if scaled else ""
+                raise ValueError(f"terrain parameter {k}={v!r} is outside {'(' if lo_open else '['}{lo_s:g}, "
+                                 f"{hi_s:g}]{unit} for terrain {self.kind!r}")
+        kind = self.kind
+        if kind in ("rough", "offroad") and self.param("wavelength") < 2 * res:
+            raise ValueError(f"terrain parameter wavelength={self.param('wavelength')!r} m is below two grid cells "
+                             f"({2 * res:g} m): every octave would alias, leaving flat ground")
+        if kind == "offroad" and self.param("patch_scale") < 2 * res:
+            raise ValueError(f"terrain parameter patch_scale={self.param('patch_scale')!r} m must be at least two "
+                             f"grid cells ({2 * res:g} m)")
+        if kind == "steps":
+            plateau, spacing = self.param("step_length"), self.param("spacing")
+            if plateau < res:
+                raise ValueError(f"terrain parameter step_length={plateau!r} m is below the grid's cell ({res:g} m): "
+                                 "the steps would fall between grid nodes")
+            if spacing < plateau:
+                raise ValueError(f"terrain parameter spacing={spacing!r} m is shorter than step_length={plateau!r} m "
+                                 "(steps would merge into one raised plane)")
+            start = min(10.0 * self.scale, 0.25 * length)
+            room = length - start
+            if self.param("first_step_x") >= room:
+                raise ValueError(f"terrain parameter first_step_x={self.param('first_step_x')!r} m lies beyond the "
+                                 f"terrain's end ({room:g} m past the start line)")
 
     @property
     def resolved_size(self) -> tuple[float, float]:
@@ -319,8 +384,6 @@ def _offroad(spec, rng):
     # surface classes from a low-frequency field: the lowest `patch_fraction` quantile becomes
     # patches, split evenly into gravel, mud and wet grass by a second field
     scale = spec.param("patch_scale")
-    if scale < 2 * res:
-        raise ValueError(f"offroad patch_scale={scale} m must be at least two cells ({2 * res} m)")
     field_a = fractal_noise(shape, res, scale, 2, 0.5, rng)
     field_b = fractal_noise(shape, res, 0.7 * scale, 2, 0.5, rng)
     frac = float(np.clip(spec.param("patch_fraction"), 0.0, 1.0))
