@@ -328,7 +328,88 @@ def suite_faults(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seco
         _, e, est = _fault_run(terrain, seconds, kernel)
         out[f"nominal_{terrain}_rejected"] = int(est.body_velocity.rejected)
         out[f"nominal_{terrain}_vx_rmse"] = float(np.sqrt(np.mean(e[100:] ** 2)))
+    # sensor faults in the env, the heuristic driving on its estimate (docs/estimator.md's fault table)
+    out["env_faults"] = fault_table(seeds=(10_000,) if seconds < 20.0 else (10_000, 10_001, 10_002))
     return out
+
+
+def _all_channels(**fault) -> dict:
+    from rvas_gym.sensors import CHANNELS
+
+    return {c: dict(fault) for c in CHANNELS}
+
+
+FAULT_CASES: dict[str, tuple[str, dict | None]] = {
+    "none": ("RVAS-v0", None),
+    "dropout 10%, every channel": ("RVAS-v0", _all_channels(dropout=0.1)),
+    "dropout 30%, every channel": ("RVAS-v0", _all_channels(dropout=0.3)),
+    "dropout 60%, every channel": ("RVAS-v0", _all_channels(dropout=0.6)),
+    "latency 200 ms, every channel": ("RVAS-v0", _all_channels(latency=0.2)),
+    "traction: none": ("RVAS-Traction-v0", None),
+    "traction: accelerometer dropout 10%": ("RVAS-Traction-v0", {"accel": {"dropout": 0.1}}),
+    "traction: ground-speed dropout 10%": ("RVAS-Traction-v0", {"ground_speed": {"dropout": 0.1}}),
+    "traction: encoder dropout 10%": ("RVAS-Traction-v0", {"encoder_counts": {"dropout": 0.1}}),
+    "traction: gyro dropout 10%": ("RVAS-Traction-v0", {"gyro": {"dropout": 0.1}}),
+    "traction: ground speed +5 m/s for 0.6 s at 2 s": (
+        "RVAS-Traction-v0", {"ground_speed": {"bias": (5.0, 0.0), "start": 2.0, "duration": 0.6}}),
+    "traction: ground speed stuck at 0 for 3 s at 6 s": (
+        "RVAS-Traction-v0", {"ground_speed": {"stuck_at": 0.0, "start": 6.0, "duration": 3.0}}),
+    "traction: ground speed absent": ("RVAS-Traction-v0", {"ground_speed": {"absent": True}}),
+}
+"""The fault table's cases (``fault_table``): the env id the friction-circle heuristic drives and
+the ``sensor_faults`` it is built with."""
+
+
+def fault_case(env_id: str, faults: dict | None, seeds=(10_000, 10_001, 10_002), steps: int = 750,
+               estimator: dict | None = None) -> dict:
+    """The friction-circle heuristic on its estimate with ``faults`` (``gym.make(env_id,
+    sensor_faults=faults)``), over held-out seeds: the RMSE of ``v_x`` and of the slip ratio (all
+    wheels) against the truth, the largest ``|v_x|`` error, the worst 2 s after a windowed fault
+    has ended, and the return."""
+    import gymnasium as gym
+
+    import rvas_gym  # noqa: F401 - registers the ids
+    from rvas_gym.controllers import make_controller
+
+    vx_err, slip_err, returns, after = [], [], [], []
+    window = None
+    for f in (faults or {}).values():
+        if "start" in f and math.isfinite(f.get("duration", math.inf)):
+            window = (f["start"], f["start"] + f["duration"])
+    for seed in seeds:
+        env = gym.make(env_id, sensor_faults=faults, estimator=estimator, max_episode_steps=steps)
+        ctrl = make_controller("friction_circle", env)
+        obs, info = env.reset(seed=seed)
+        ctrl.reset()
+        ret = 0.0
+        for _ in range(steps):
+            obs, r, term, trunc, info = env.step(ctrl.act(obs, info))
+            ret += r
+            tr, es = info["truth"], info["estimate"]
+            e = float(es["velocity"][0] - tr["velocity"][0])
+            vx_err.append(e)
+            slip_err.append(np.asarray(es["slip_ratio"]) - np.asarray(tr["slip_ratio"]))
+            t = info["step"] * env.unwrapped.dt
+            if window is not None and window[1] <= t < window[1] + 2.0:
+                after.append(abs(e))
+            if term or trunc:
+                break
+        returns.append(ret)
+        env.close()
+    vx, slip = np.array(vx_err), np.concatenate(slip_err)
+    out = {"vx_rmse": float(np.sqrt(np.mean(vx**2))), "slip_rmse": float(np.sqrt(np.mean(slip**2))),
+           "vx_max_abs_error": float(np.max(np.abs(vx))), "return": float(np.mean(returns))}
+    if after:
+        out["vx_max_abs_error_2s_after"] = float(np.max(after))
+    return out
+
+
+def fault_table(cases: dict | None = None, **kw) -> dict:
+    """:func:`fault_case` of every case of :data:`FAULT_CASES` (or ``cases``), keyed by its name."""
+    rows = {}
+    for name, (env_id, faults) in (cases or FAULT_CASES).items():
+        rows[name] = {"env": env_id, **fault_case(env_id, faults, **kw)}
+    return rows
 
 
 def weave_command(t: float) -> np.ndarray:

@@ -19,6 +19,11 @@ Options on every channel: ``dropout`` (probability that a sample is missing: NaN
 sensor periods), and ``noise_scale`` scales every noise, bias and bias walk at once
 (0 = ideal sensors, still quantised).
 
+Faults per channel (:class:`SensorFaults` of :class:`ChannelFault`, ``SensorConfig.faults``;
+``gym.make(id, sensor_faults={"accel": {"dropout": 0.1}, "ground_speed": {"stuck_at": 0.0,
+"start": 3.0, "duration": 3.0}})``): dropout, latency, bias, stuck-at (a value or the last
+sample held) within a time window, or the channel absent; seeded, from a stream of their own.
+
 Everything is drawn from one ``numpy.random.Generator`` seeded at construction or :meth:`reset`.
 """
 
@@ -60,6 +65,8 @@ class SensorConfig:
     :param dropout: probability that any one sample of any channel is missing.
     :param latency: delay of every reading, s.
     :param noise_scale: multiplies every noise, bias and bias walk.
+    :param faults: per-channel faults (:class:`SensorFaults`; ``None``: none), applied after the
+        noise and the options above. The estimator is never told of them.
     """
 
     rate_hz: float = 100.0
@@ -80,14 +87,16 @@ class SensorConfig:
     dropout: float = 0.0
     latency: float = 0.0
     noise_scale: float = 1.0
+    faults: SensorFaults | None = None
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "faults", as_faults(self.faults))
         if not isinstance(self.has_ground_speed, (bool, np.bool_)):
             raise ValueError(f"SensorConfig.has_ground_speed must be True or False, got {self.has_ground_speed!r}")
         object.__setattr__(self, "has_ground_speed", bool(self.has_ground_speed))
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.name == "has_ground_speed":
+            if f.name in ("has_ground_speed", "faults"):
                 continue
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"SensorConfig.{f.name} must be a finite number >= 0, got {v!r}")
@@ -112,6 +121,181 @@ class SensorConfig:
 def hall_encoder(pulses_per_motor_rev: int = 11, gear_ratio: float = 34.0, quadrature: int = 4) -> int:
     """Counts per wheel revolution of a Hall encoder on the motor shaft (the prototype's)."""
     return int(round(pulses_per_motor_rev * gear_ratio * quadrature))
+
+
+CHANNELS = ("encoder_counts", "motor_current", "accel", "gyro", "arm_angle", "ground_speed")
+"""The measured channels of a :class:`SensorReading`, in the order of ``info["sensor_faults"]``."""
+
+_PER_DEVICE = {"accel", "gyro", "ground_speed"}  # one device a channel: a dropout loses every axis at once
+
+
+@dataclass(frozen=True)
+class ChannelFault:
+    """A fault of one sensor channel (:data:`CHANNELS`), in the channel's own units.
+
+    Applied to each sample in this order: ``bias`` is added and ``stuck_at`` replaces the value
+    (both only within the window ``start <= t < start + duration``, ``t`` the sample's time since
+    the reset), then ``latency`` delays the channel, ``dropout`` loses samples and ``absent``
+    loses them all. A channel that samples at a lower rate (the ground speed) is faulted only on
+    the samples it takes.
+
+    :param dropout: probability that a sample is missing (NaN): for the wheel-wise channels each
+        wheel's sensor on its own, for the IMU's accelerometer and gyro and for the ground-speed
+        sensor every axis of the device at once (a lost packet).
+    :param latency: delay of this channel, s (rounded to whole sensor periods); NaN until the
+        delay has filled.
+    :param bias: added to every axis (a number) or per axis (a tuple of the channel's width).
+    :param stuck_at: the value reported (a number, every axis) or ``"hold"`` (the last sample
+        before ``start``, frozen); ``None``: not stuck.
+    :param start: when ``bias`` and ``stuck_at`` begin, s after the reset.
+    :param duration: how long they last, s (``inf``: to the episode's end).
+    :param absent: the channel never reports (every sample NaN).
+    """
+
+    dropout: float = 0.0
+    latency: float = 0.0
+    bias: float | tuple = 0.0
+    stuck_at: float | str | None = None
+    start: float = 0.0
+    duration: float = math.inf
+    absent: bool = False
+
+    def __post_init__(self) -> None:
+        def number(v) -> bool:
+            return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+        if not (number(self.dropout) and 0.0 <= self.dropout < 1.0):
+            raise ValueError(f"ChannelFault.dropout={self.dropout!r} must be a probability in [0, 1)")
+        if not (number(self.latency) and 0.0 <= self.latency <= 10.0):
+            raise ValueError(f"ChannelFault.latency={self.latency!r} must be a number of seconds in [0, 10]")
+        bias = self.bias if isinstance(self.bias, (tuple, list, np.ndarray)) else (self.bias,)
+        if not (len(bias) >= 1 and all(number(b) and math.isfinite(b) and abs(b) <= 1e6 for b in bias)):
+            raise ValueError(f"ChannelFault.bias={self.bias!r} must be a finite number (or one per axis) within +-1e6")
+        object.__setattr__(self, "bias", tuple(float(b) for b in bias) if len(bias) > 1 else float(bias[0]))
+        if not (self.stuck_at is None or self.stuck_at == "hold"
+                or number(self.stuck_at) and math.isfinite(self.stuck_at) and abs(self.stuck_at) <= 1e6):
+            raise ValueError(f"ChannelFault.stuck_at={self.stuck_at!r} must be None, 'hold' or a finite number "
+                             "within +-1e6")
+        if not (number(self.start) and math.isfinite(self.start) and self.start >= 0):
+            raise ValueError(f"ChannelFault.start={self.start!r} must be a finite number of seconds >= 0")
+        if not (number(self.duration) and self.duration > 0 and not math.isnan(self.duration)):
+            raise ValueError(f"ChannelFault.duration={self.duration!r} must be a positive number of seconds (or inf)")
+        if not isinstance(self.absent, (bool, np.bool_)):
+            raise ValueError(f"ChannelFault.absent={self.absent!r} must be True or False")
+
+    def replace(self, **changes) -> "ChannelFault":
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class SensorFaults:
+    """Faults of some channels: ``((channel, ChannelFault), ...)`` (:func:`as_faults` builds one
+    from ``{channel: ChannelFault or dict of its fields}``, what ``gym.make(id, sensor_faults=...)``
+    takes). The faults draw from a random stream of their own (seeded with the sensors), so the
+    same seed gives the same sensor noise with and without them."""
+
+    channels: tuple = ()
+
+    def __post_init__(self) -> None:
+        seen = set()
+        for item in self.channels:
+            if not (isinstance(item, tuple) and len(item) == 2 and isinstance(item[1], ChannelFault)):
+                raise ValueError(f"SensorFaults.channels holds (channel, ChannelFault) pairs, got {item!r}")
+            name = item[0]
+            if name not in CHANNELS:
+                raise ValueError(f"unknown sensor channel {name!r}; choose among {list(CHANNELS)}")
+            if name in seen:
+                raise ValueError(f"sensor channel {name!r} is given twice")
+            seen.add(name)
+            bias = item[1].bias
+            if isinstance(bias, tuple) and len(bias) != _WIDTHS[name]:
+                raise ValueError(f"the bias of channel {name!r} has {len(bias)} axes; the channel has {_WIDTHS[name]}")
+
+    def __bool__(self) -> bool:
+        return bool(self.channels)
+
+    def as_dict(self) -> dict[str, ChannelFault]:
+        return dict(self.channels)
+
+
+def as_faults(faults) -> SensorFaults | None:
+    """``None``, a :class:`SensorFaults` or ``{channel: ChannelFault or dict of its fields}`` as a
+    :class:`SensorFaults` (``None`` for no fault), or ``ValueError`` naming what is wrong."""
+    if faults is None or isinstance(faults, SensorFaults):
+        return faults or None
+    if not isinstance(faults, dict):
+        raise ValueError(f"sensor_faults must be a dict {{channel: {{fault: value}}}} over {list(CHANNELS)}, "
+                         f"got {faults!r}")
+    items = []
+    for name, f in faults.items():
+        if name not in CHANNELS:
+            raise ValueError(f"sensor_faults: unknown channel {name!r}; choose among {list(CHANNELS)}")
+        if isinstance(f, dict):
+            bad = sorted(set(f) - {x.name for x in dataclasses.fields(ChannelFault)})
+            if bad:
+                raise ValueError(f"sensor_faults[{name!r}]: unknown fault(s) {bad}; valid: "
+                                 f"{[x.name for x in dataclasses.fields(ChannelFault)]}")
+            try:
+                f = ChannelFault(**f)
+            except ValueError as e:
+                raise ValueError(f"sensor_faults[{name!r}]: {e}") from None
+        if not isinstance(f, ChannelFault):
+            raise ValueError(f"sensor_faults[{name!r}] must be a ChannelFault or a dict of its fields, got {f!r}")
+        items.append((name, f))
+    return SensorFaults(tuple(items)) or None
+
+
+class FaultInjector:
+    """Applies a :class:`SensorFaults` to a vehicle's readings, one sample at a time, from a random
+    stream of its own; :attr:`counts` holds, per channel (:data:`CHANNELS`), the sample values the
+    faults changed (biased, stuck, delayed, lost) since the reset."""
+
+    def __init__(self, faults: SensorFaults, rate_hz: float, seed):
+        self.faults = faults.as_dict()
+        self.rate_hz = rate_hz
+        self.rng = np.random.default_rng(None if seed is None else [int(seed), 0xFA]) 
+        self.counts = np.zeros(len(CHANNELS), dtype=np.int64)
+        self._t0: float | None = None
+        self._held: dict[str, np.ndarray] = {}
+        self._queues = {name: deque() for name, f in self.faults.items() if f.latency > 0}
+
+    def apply(self, reading: SensorReading) -> None:
+        """Fault ``reading`` in place."""
+        if self._t0 is None:
+            self._t0 = float(reading.time)
+        t = float(reading.time) - self._t0
+        for k, name in enumerate(CHANNELS):
+            f = self.faults.get(name)
+            if f is None:
+                continue
+            arr = getattr(reading, name)
+            before = arr.copy()
+            taken = np.isfinite(arr)
+            active = f.start <= t < f.start + f.duration
+            if active and taken.any():
+                if f.stuck_at is not None:
+                    if f.stuck_at == "hold":
+                        held = self._held.get(name)
+                        arr[taken] = np.nan if held is None else held[taken]
+                    else:
+                        arr[taken] = f.stuck_at
+                else:
+                    arr[taken] = arr[taken] + np.broadcast_to(np.asarray(f.bias, float), arr.shape)[taken]
+            elif not active and t < f.start and taken.all():
+                self._held[name] = arr.copy()  # what "hold" freezes
+            if f.latency > 0:
+                q = self._queues[name]
+                q.append(arr.copy())
+                delay = int(round(f.latency * self.rate_hz))
+                arr[:] = q.popleft() if len(q) > delay else np.nan
+            if f.dropout > 0:
+                lost = (np.full(arr.shape, self.rng.random() < f.dropout) if name in _PER_DEVICE
+                        else self.rng.random(arr.shape) < f.dropout)
+                arr[lost] = np.nan
+            if f.absent:
+                arr[:] = np.nan
+            changed = ~((arr == before) | (np.isnan(arr) & np.isnan(before)))
+            self.counts[k] += int(np.count_nonzero(changed))
 
 
 SENSOR_KITS: dict[str, SensorConfig] = {
@@ -199,6 +383,7 @@ class SensorSuite:
         self._n = 0
         self._last_time: float | None = None
         self.dropouts = 0
+        self.faults = FaultInjector(c.faults, c.rate_hz, seed) if c.faults else None
 
     def sample(self, truth: TruthState, command=None) -> SensorReading:
         """Sample every sensor from ``truth``; returns the reading due now (after latency)."""
@@ -249,6 +434,8 @@ class SensorSuite:
                 lost = rng.random(arr.shape) < c.dropout
                 self.dropouts += int(np.count_nonzero(lost & ~np.isnan(arr)))
                 arr[lost] = np.nan
+        if self.faults is not None:
+            self.faults.apply(reading)
         delay = int(round(c.latency * c.rate_hz))
         self._queue.append(reading)
         if len(self._queue) <= delay:
@@ -318,7 +505,7 @@ def sample_batch(suites: list[SensorSuite], truth, commands):
         raise ValueError("sample_batch needs at least one sensor suite")
     rows = None if isinstance(truth, BatchTruth) else list(truth)
     c = suites[0].config
-    if any(s.config != c for s in suites) or c.latency > 0:
+    if any(s.config != c for s in suites) or c.latency > 0 or c.faults:
         rows = rows if rows is not None else [truth.row(i) for i in range(n)]
         return BatchReading.stack([s.sample(t, u) for s, t, u in zip(suites, rows, commands)])
     if rows is not None:

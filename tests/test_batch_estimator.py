@@ -354,3 +354,32 @@ def test_ground_speed_faults_batch_equals_independent_estimators(rvas_readings):
             (bv.rejected, bv.relocks, bv.odometry_updates), f"vehicle {i}"
     assert singles[0].body_velocity.rejected == singles[1].body_velocity.rejected == 1
     assert singles[2].body_velocity.relocks >= 1 and singles[4].body_velocity.odometry_updates > 300
+
+
+def test_held_imu_samples_and_refused_relocks_batch_equals_independent_estimators(rvas_readings):
+    """Vehicle 0 losing 30% of its accelerometer samples, vehicle 1 30% of its gyro samples (each
+    missing axis held, not zeroed), vehicle 2 a +5 m/s ground-speed burst of eight samples (the
+    relock refused: the wheels disagree), vehicle 3 its ground speed stuck at 0 from sample 150 on:
+    the holds, the refusals and every field agree between the batch and the independent
+    estimators."""
+    rng = np.random.default_rng(5)
+    readings = [[SensorReading(r.time, *(np.array(getattr(r, f)) for f in SensorReading.FIELDS)) for r in s]
+                for s in rvas_readings]
+    due = [k for k, s in enumerate(readings) if np.isfinite(s[0].ground_speed[0])]
+    for k, s in enumerate(readings):
+        if rng.random() < 0.3:
+            s[0].accel[:] = np.nan
+        if rng.random() < 0.3:
+            s[1].gyro[rng.integers(0, 3)] = np.nan
+    for k in due[10:18]:
+        readings[k][2].ground_speed[0] += 5.0
+    for k in due[15:]:
+        readings[k][3].ground_speed[:] = 0.0
+    batch, singles = _run_both(readings, "rvas", default_config())
+    for i, e in enumerate(singles):
+        bv = e.body_velocity
+        assert (batch.ground_speed_rejected[i], batch.ground_speed_relocks[i], batch.odometry_updates[i],
+                batch.ground_speed_relocks_refused[i], batch.body_velocity_skipped[i]) == \
+            (bv.rejected, bv.relocks, bv.odometry_updates, bv.relocks_refused, bv.skipped), f"vehicle {i}"
+    assert singles[0].body_velocity.skipped > 0.2 * len(readings) and singles[1].body_velocity.skipped > 0
+    assert singles[2].body_velocity.relocks_refused >= 1 and singles[2].body_velocity.relocks == 0

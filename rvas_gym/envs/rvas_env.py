@@ -15,7 +15,7 @@ from rvas_gym.control import FrictionCircleAllocator, FrictionEstimator, wheel_s
 from rvas_gym.envs import observations as obs_mod
 from rvas_gym.envs import tasks as task_mod
 from rvas_gym.estimation import EstimatorConfig, make_estimator
-from rvas_gym.sensors import SensorSuite, default_config
+from rvas_gym.sensors import CHANNELS, SensorConfig, SensorSuite, as_faults, default_config
 from rvas_gym.sim.terrain import TerrainSpec, as_spec
 from rvas_gym.sim.world import World
 from rvas_gym.vehicle import DCMotorParams, IdealMotorParams, VehicleParams, get_vehicle
@@ -29,6 +29,7 @@ _DEFAULTS: dict[str, Any] = {
     "action_mode": "torque",
     "residual_scale": 0.3,
     "sensor_noise": 1.0,
+    "sensor_faults": None,
     "estimator": None,
     "domain_randomization": False,
     "control_hz": 50.0,
@@ -227,6 +228,7 @@ class RVASEnv(gym.Env):
     | ``action_mode`` | ``"torque"`` | ``"torque"`` or ``"residual"`` |
     | ``residual_scale`` | 0.3 | size of the residual correction |
     | ``sensor_noise`` | 1.0 | scale of every sensor noise (0: ideal sensors) |
+    | ``sensor_faults`` | ``None`` | per-channel faults the estimator is not told of: ``{channel: {fault: value}}`` over ``rvas_gym.sensors.CHANNELS`` (``encoder_counts``, ``motor_current``, ``accel``, ``gyro``, ``arm_angle``, ``ground_speed``) with the fields of ``ChannelFault``: ``dropout`` (probability), ``latency`` (s), ``bias``, ``stuck_at`` (a value or ``"hold"``), ``start`` and ``duration`` (s, the window of bias and stuck-at), ``absent``; seeded from ``reset(seed=...)`` on a stream of their own; ``info["sensor_faults"]`` counts the faulted values per channel and step |
     | ``estimator`` | ``None`` | ``EstimatorConfig`` fields as a dict (Kalman order, steady state, ``cornering_method``, ``method="ukf"`` for the unscented Kalman filter on the body and wheel states; the vector env batches the paper's only) |
     | ``domain_randomization`` | ``False`` | ``True`` or a dict of ``(low, high)`` factor ranges: ``mass`` (0.9-1.1), ``mu`` (0.8-1.2), ``motor`` (0.9-1.1), ``sensor_noise`` (0.5-1.5), each inside ``DR_BOUNDS`` (mass and motor 0.5-2, mu 0.05-3, sensor noise 0-10); the estimator and the heuristic keep the nominal vehicle and sensors |
     | ``control_hz`` | 50 | control rate (``env.unwrapped.dt = 1 / control_hz``) |
@@ -299,6 +301,11 @@ class RVASEnv(gym.Env):
             raise ValueError(f"action_mode must be 'torque' or 'residual', got {cfg['action_mode']!r}")
         if cfg["render_mode"] not in (None, "human", "rgb_array"):
             raise ValueError(f"render_mode must be None, 'human' or 'rgb_array', got {cfg['render_mode']!r}")
+        if isinstance(cfg["sensor_noise"], SensorConfig):
+            raise ValueError("sensor_noise is one number, the scale of every sensor noise; for dropout, latency, "
+                             "bias, stuck-at or absent channels pass sensor_faults={channel: {fault: value}} "
+                             f"(channels {list(CHANNELS)}; rvas_gym.sensors.ChannelFault)")
+        self.sensor_faults = as_faults(cfg["sensor_faults"])
         for key in ("control_hz", "physics_hz", "sensor_hz", "sensor_noise", "residual_scale"):
             v = cfg[key]
             if isinstance(v, (bool, np.bool_)) or not (isinstance(v, (int, float, np.integer, np.floating))
@@ -338,6 +345,9 @@ class RVASEnv(gym.Env):
             else as_spec(cfg["terrain"]))
         self.sensor_config = default_config(self.params, rate_hz=sens, noise_scale=self.sensor_noise,
                                             ground_speed_rate_hz=min(10.0, sens))
+        # the sensors carry the faults; the estimator and the observations know the nominal sensors
+        self._suite_config = self.sensor_config.replace(faults=self.sensor_faults)
+        self._fault_counts = np.zeros(len(CHANNELS), dtype=np.int64)
         # spaces
         self._obs = obs_cls(self.params, control_dt=1.0 / ctrl, sensor_config=self.sensor_config)
         self._critic = obs_mod.GroundTruthObservation(self.params, control_dt=1.0 / ctrl,
@@ -359,7 +369,7 @@ class RVASEnv(gym.Env):
                            gui=self.render_mode == "human", settle_time=0.5, kernel=cfg["kernel"],
                            client=_shared.get("client"), slot=_shared.get("slot", 0),
                            renderer="auto" if self.render_mode == "rgb_array" and not _shared else "tiny")
-        self.sensors = SensorSuite(self.params, self.sensor_config, seed=0)
+        self.sensors = SensorSuite(self.params, self._suite_config, seed=0)
         self.estimator = make_estimator(self.params, self.sensor_config, self.estimator_config)
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
         self.friction = FrictionEstimator(self.dt)
@@ -445,8 +455,10 @@ class RVASEnv(gym.Env):
         target.reset(seed=int(sub[0]), terrain=terrain, friction_scale=friction)
         if self._settler is not None:
             self.world.restore(self._settler.snapshot())
-        cfg = self.sensor_config if self._noise_scale == self.sensor_noise else self.sensor_config.replace(noise_scale=self._noise_scale)
+        cfg = (self._suite_config if self._noise_scale == self.sensor_noise
+               else self._suite_config.replace(noise_scale=self._noise_scale))
         self.sensors = SensorSuite(self.world.params, cfg, seed=int(sub[1]))
+        self._fault_counts = np.zeros(len(CHANNELS), dtype=np.int64)
         # the estimator is tuned to the nominal sensors, as it would be on a real vehicle: the
         # randomised noise level is the truth's, like the randomised mass
         self.estimator = make_estimator(self.params, self.sensor_config, self.estimator_config)
@@ -611,7 +623,18 @@ class RVASEnv(gym.Env):
         info["command"] = command
         info["clipped_actions"] = clipped
         info["step"] = self.steps
+        if self.sensor_faults is not None:
+            info["sensor_faults"] = self.faulted_samples()
         return info
+
+    def faulted_samples(self) -> np.ndarray:
+        """Per channel (``rvas_gym.sensors.CHANNELS``), the sample values the sensor faults changed
+        since the last call (``info["sensor_faults"]``: during the step; at reset, during the
+        estimator's warm-up)."""
+        now = self.sensors.faults.counts
+        out = now - self._fault_counts
+        self._fault_counts = now.copy()
+        return out
 
     def render(self):
         if self.render_mode == "rgb_array":

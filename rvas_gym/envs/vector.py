@@ -288,6 +288,8 @@ class RVASVectorEnv(VectorEnv):
         info["command"] = commands
         info["clipped_actions"] = clipped
         info["step"] = np.array([e.steps for e in envs], dtype=np.int64)
+        if first.sensor_faults is not None:
+            info["sensor_faults"] = np.array([e.faulted_samples() for e in envs])
         info["command_applied"] = applied
         info["terminated_by"] = terminated_by
         if first.info_level == "full":

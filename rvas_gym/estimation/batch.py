@@ -151,6 +151,7 @@ class BatchEstimator:
         self._bv_F0 = np.array([[1.0, 0.0, -h, 0.0], [0.0, 1.0, 0.0, -h], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
         self._bv_Q = np.diag([bv.q_v, bv.q_v, bv.q_b, bv.q_b])  # the process noise added to P's diagonal
         self._bv_gate, self._bv_relock, self._bv_stale = bv.gate_nis, bv.relock, bv.stale
+        self._bv_relock_slip, self._bv_relock_noise, self._bv_model_accel = bv.relock_slip, bv.relock_noise, bv.model_accel
         self._bv_vmax = bv.max_speed
         self._bv_odo_slip, self._bv_odo_floor = bv.odometry_slip, bv.odometry_floor
         # cornering-stiffness RLS (CorneringStiffnessRLS)
@@ -167,7 +168,6 @@ class BatchEstimator:
                                                      np.array([0.0, 0.0, GRAVITY]), np.zeros(6))
         self._fz0 = p.static_wheel_loads()
         self._piv = p.pivot_positions
-        self._accel_fill = np.array([0.0, 0.0, 9.81])
         self._allocate()
         self.reset()
 
@@ -185,6 +185,13 @@ class BatchEstimator:
         self.odometry_updates = np.zeros(n, int)        # samples corrected by wheel odometry instead
         self.ground_speed_relocks = np.zeros(n, int)
         self._bv_reject_run = np.zeros(n, int)
+        self.ground_speed_relocks_refused = np.zeros(n, int)  # relocks the wheels or the IMU did not confirm
+        self._bv_imu_v = np.zeros((n, 2))               # the accelerometer's integral (BodyVelocityFilter._imu_v)
+        self._bv_run_z0 = np.full((n, 2), np.nan)       # the rejection run's first sample ...
+        self._bv_run_imu0 = np.zeros((n, 2))            # ... the IMU integral then ...
+        self._bv_run_time = np.zeros(n, int)            # ... and the IMU samples since
+        self._accel_last = np.tile([0.0, 0.0, GRAVITY], (n, 1))  # a missing IMU axis holds its last sample
+        self._gyro_last = np.zeros((n, 3))
         self._bv_since = np.zeros(n, int)               # samples since the last accepted ground speed
         self._gs_t = np.full(n, np.nan)                      # time of the last finite ground speed (NaN: none)
         self._gs_v = np.full((n, 2), np.nan)
@@ -232,6 +239,13 @@ class BatchEstimator:
         self.odometry_updates[sel] = 0
         self.ground_speed_relocks[sel] = 0
         self._bv_reject_run[sel] = 0
+        self.ground_speed_relocks_refused[sel] = 0
+        self._bv_imu_v[sel] = 0.0
+        self._bv_run_z0[sel] = np.nan
+        self._bv_run_imu0[sel] = 0.0
+        self._bv_run_time[sel] = 0
+        self._accel_last[sel] = (0.0, 0.0, GRAVITY)
+        self._gyro_last[sel] = 0.0
         self._bv_since[sel] = 0
         self._gs_t[sel] = np.nan
         self._gs_v[sel] = np.nan
@@ -251,6 +265,8 @@ class BatchEstimator:
 
     _ROW_STATE = ("_started", "_last_counts", "_rpy", "_bv_x", "_bv_P", "_bv_F", "body_velocity_skipped",
                   "ground_speed_rejected", "odometry_updates", "ground_speed_relocks", "_bv_reject_run", "_bv_since",
+                  "ground_speed_relocks_refused", "_bv_imu_v", "_bv_run_z0", "_bv_run_imu0", "_bv_run_time",
+                  "_accel_last", "_gyro_last",
                   "_gs_t", "_gs_v", "_a_motion", "_rls_c", "_rls_P", "low_slip", "rls_updates", "_yaw_rate_prev",
                   "_yaw_acc", "_buf", "_buf_count",
                   "_torque_prev", "_fz_prev", "imu_skipped")
@@ -321,9 +337,9 @@ class BatchEstimator:
         wheel_angle, wheel_rate, wheel_acc = self._wheel_state(readings)
         arm, arm_rate, arm_acc = self._arm_state(readings)
         gyro, gyro_f, accel = self._imu(readings)
-        gs = self._gate_ground_speed(readings.ground_speed)
+        gs = self._gate_ground_speed(readings.ground_speed, lambda: self._wheel_odometry(wheel_rate, gyro_f, arm, arm_rate))
         odo = self._odometry(gs, wheel_rate, gyro_f, arm, arm_rate)
-        rpy = self._attitude(readings, gs, odo, gyro, gyro_f, accel, rest)
+        rpy = self._attitude(readings, gs, odo, gyro_f, accel, rest)
         accel_f, a_body, v = self._body_velocity(gs, odo, gyro_f, accel, rpy)
         omega, omega_dot, v_tx, v_ty = self._wheel_kinematics(wheel_rate, wheel_acc, gyro_f, arm, arm_rate, arm_acc, v)
         f_x = self._longitudinal_force(omega, omega_dot)
@@ -391,24 +407,49 @@ class BatchEstimator:
         return a[:, :, 0], a[:, :, 1], a[:, :, 2]
 
     def _imu(self, r: BatchReading):
-        """The raw gyro, the gyro with missing axes read as 0 (eq. 3's body rates) and the raw
-        accelerometer, ``(N, 3)`` each; a vehicle's sample with any missing axis counts in
-        :attr:`imu_skipped`. (Keeps the per-vehicle flags ``_gyro_ok`` and ``_accel_ok`` of this
-        sample for the later steps.)"""
+        """The raw gyro, the gyro with each missing axis holding its last sample (eq. 3's body
+        rates) and the raw accelerometer, ``(N, 3)`` each (:meth:`Estimator._imu`); the
+        accelerometer with its missing axes held is kept for :meth:`_body_velocity`. A vehicle's
+        sample with any missing axis counts in :attr:`imu_skipped`. (Keeps the per-vehicle flags
+        ``_gyro_ok``, ``_accel_ok`` and ``_imu_ok`` of this sample for the later steps.)"""
         gyro, accel = r.gyro, r.accel
-        gfin = np.isfinite(gyro)
+        gfin, afin = np.isfinite(gyro), np.isfinite(accel)
         self._gyro_ok = g_ok = gfin.all(axis=1)
-        self._accel_ok = a_ok = np.isfinite(accel).all(axis=1)
-        ok = g_ok & a_ok
+        self._accel_ok = a_ok = afin.all(axis=1)
+        self._imu_ok = ok = g_ok & a_ok
         self._imu_all = bool(ok.all())
         if self._imu_all:
-            return gyro, gyro.copy(), accel  # a copy: the estimate's angular_velocity
+            self._gyro_last, self._accel_last = gyro.copy(), accel.copy()
+            return gyro, self._gyro_last, accel  # a copy: the estimate's angular_velocity
         self.imu_skipped += ~ok
-        return gyro, np.where(gfin, gyro, 0.0), accel
+        self._gyro_last = np.where(gfin, gyro, self._gyro_last)
+        self._accel_last = np.where(afin, accel, self._accel_last)
+        return gyro, self._gyro_last.copy(), accel
 
-    def _gate_ground_speed(self, z):
+    def _wheel_odometry(self, wheel_rate, gyro_f, arm, arm_rate):
+        """The wheels' say on the body speed, ``(v_x, |R omega|)``, ``(N,)`` each
+        (:meth:`Estimator._wheel_odometry`, batched)."""
+        rolling = self.params.R * (wheel_rate + gyro_f[:, 1:2] + arm_rate)
+        oz = -self.params.l_arm * np.sin(arm)
+        piv = self._piv
+        rot_x = gyro_f[:, 1:2] * (piv[:, 2] + oz) - gyro_f[:, 2:3] * piv[:, 1] + arm_rate * oz
+        return np.median(rolling - rot_x, axis=1), np.abs(np.median(np.abs(rolling), axis=1))
+
+    def _confirms_relock(self, z, wheels) -> np.ndarray:
+        """Per vehicle, whether the wheels and the IMU agree with the sample ``z``
+        (:meth:`~rvas_gym.estimation.kinematics.BodyVelocityFilter.confirms_relock`, batched)."""
+        v_odo, rolling = wheels()
+        with np.errstate(invalid="ignore"):
+            wheel_ok = np.abs(z[:, 0] - v_odo) <= self._bv_odo_floor + self._bv_relock_slip * np.maximum(
+                rolling, np.abs(z[:, 0]))
+            drift = (z - self._bv_run_z0) - (self._bv_imu_v - self._bv_run_imu0)
+            imu_ok = np.hypot(drift[:, 0], drift[:, 1]) <= self._bv_relock_noise + self._bv_model_accel * self._bv_run_time * self.h
+        return wheel_ok & imu_ok
+
+    def _gate_ground_speed(self, z, wheels):
         """The ground-speed samples, ``(N, 2)``, with NaN where the innovation gate rejects one
-        (:meth:`~rvas_gym.estimation.kinematics.BodyVelocityFilter.gate`, batched)."""
+        (:meth:`~rvas_gym.estimation.kinematics.BodyVelocityFilter.gate`, batched; ``wheels`` a
+        function giving :meth:`_wheel_odometry`, called only when a relock is due)."""
         fin = np.isfinite(z).all(axis=1)
         if not fin.any():
             self._bv_since += 1
@@ -425,7 +466,17 @@ class BatchEstimator:
         with np.errstate(invalid="ignore"):
             nis = (s11 * n0 * n0 - 2 * s01 * n0 * n1 + s00 * n1 * n1) / (s00 * s11 - s01 * s01)
             over = fin & (nis > self._bv_gate)
-        reject = over & (self._bv_reject_run < self._bv_relock)
+        start = over & (self._bv_reject_run == 0)
+        if start.any():
+            self._bv_run_z0 = np.where(start[:, None], z, self._bv_run_z0)
+            self._bv_run_imu0 = np.where(start[:, None], self._bv_imu_v, self._bv_run_imu0)
+            self._bv_run_time = np.where(start, 0, self._bv_run_time)
+        due = over & (self._bv_reject_run >= self._bv_relock)
+        reject = over & ~due
+        if due.any():
+            refused = due & ~self._confirms_relock(z, wheels)
+            self.ground_speed_relocks_refused += refused
+            reject = reject | refused
         accept = fin & ~reject
         relock = over & ~reject
         if relock.any():  # BodyVelocityFilter.gate: forget the velocity (and the motion term's last sample)
@@ -451,15 +502,11 @@ class BatchEstimator:
         odo = (self._bv_since > self._bv_stale) & ~np.isfinite(z).all(axis=1)
         if not odo.any():
             return None
-        rolling = self.params.R * (wheel_rate + gyro_f[:, 1:2] + arm_rate)
-        oz = -self.params.l_arm * np.sin(arm)
-        piv = self._piv
-        rot_x = gyro_f[:, 1:2] * (piv[:, 2] + oz) - gyro_f[:, 2:3] * piv[:, 1] + arm_rate * oz
-        v = np.median(rolling - rot_x, axis=1)
+        v, rolling = self._wheel_odometry(wheel_rate, gyro_f, arm, arm_rate)
         odo &= np.isfinite(v)
         if not odo.any():
             return None
-        return odo, np.where(odo, v, np.nan), np.abs(np.median(np.abs(rolling), axis=1))
+        return odo, np.where(odo, v, np.nan), rolling
 
     def _motion_acceleration(self, r: BatchReading, gs, odo, gyro_f):
         """The body's own acceleration, ``(N, 2)`` horizontal part (its vertical part is 0): the
@@ -486,14 +533,14 @@ class BatchEstimator:
         gz = gyro_f[:, 2]
         return self._a_motion[:, 0] + -gz * vy, self._a_motion[:, 1] + gz * vx
 
-    def _attitude(self, r: BatchReading, gs, odo, gyro, gyro_f, accel, rest) -> np.ndarray:
+    def _attitude(self, r: BatchReading, gs, odo, gyro, accel, rest) -> np.ndarray:
         """Roll, pitch and yaw, ``(N, 3)``, by :class:`~rvas_gym.estimation.kinematics.AttitudeFilter`'s
-        complementary filter: the gyro's Euler rates (ZYX) integrated for the vehicles whose three
-        gyro axes are finite; then, where the accelerometer minus the motion acceleration is finite
+        complementary filter: the gyro's Euler rates (ZYX) integrated (a missing axis holding its
+        last sample, ``gyro`` as :meth:`_imu` fills it); then, where the accelerometer minus the motion acceleration is finite
         and longer than g/2, a pull toward its tilt with ``k = h / (tau + h)``, ``tau`` 0.1 s for
         vehicles at rest and 5 s otherwise."""
         h = self.h
-        amx, amy = self._motion_acceleration(r, gs, odo, gyro_f)
+        amx, amy = self._motion_acceleration(r, gs, odo, gyro)
         ax, ay, az = accel[:, 0] - amx, accel[:, 1] - amy, accel[:, 2]  # the vertical motion term is 0
         rpy = self._rpy
         rr, p, y = rpy[:, 0], rpy[:, 1], rpy[:, 2]
@@ -506,8 +553,6 @@ class BatchEstimator:
         out[:, 0] = rr + h * (gx + sr * tp * gy + cr * tp * gz)
         out[:, 1] = p + h * (cr * gy - sr * gz)
         out[:, 2] = y + h * (sr * gy + cr * gz) / cp
-        if not self._gyro_ok.all():
-            out = np.where(self._gyro_ok[:, None], out, rpy)
         a_ok = ax * ax + ay * ay + az * az > (0.5 * GRAVITY) ** 2
         if not self._accel_ok.all():
             a_ok &= np.isfinite(ax) & np.isfinite(ay) & np.isfinite(az)
@@ -524,39 +569,42 @@ class BatchEstimator:
         return out.copy()
 
     def _body_velocity(self, z, odo, gyro_f, accel, rpy):
-        """The filled specific force (a missing axis read as ``(0, 0, g)``'s), the body acceleration
+        """The filled specific force (a missing axis holding its last sample), the body acceleration
         (specific force plus gravity in the body frame) and the velocity ``(v_x, v_y, 0)``, ``(N, 3)``
         each, by :class:`~rvas_gym.estimation.kinematics.BodyVelocityFilter` batched over the
         vehicles (its 4 x 4 products as stacked matrix products): the eq. (3) ``v_x, v_y`` (also
         eq. 22's), corrected by the gated ground speed ``z`` or, where that is stale, by the wheel
         odometry."""
         h, n = self.h, self.n
-        accel_f = accel if self._accel_ok.all() else np.where(np.isfinite(accel), accel, self._accel_fill)
+        accel_f = accel if self._imu_all else self._accel_last.copy()
         sin, cos = np.sin(rpy[:, :2]), np.cos(rpy[:, :2])
         g_body = np.empty((n, 3))
         g_body[:, 0] = -GRAVITY * -sin[:, 1]
         g_body[:, 1] = -GRAVITY * (sin[:, 0] * cos[:, 1])
         g_body[:, 2] = -GRAVITY * (cos[:, 0] * cos[:, 1])
         a_body = accel_f + g_body
-        # predict (a skipped vehicle keeps its state, with 10 times the process noise)
+        # predict (with a held IMU sample: ten times the process noise, BodyVelocityFilter.update)
         a0, a1, yaw = a_body[:, 0], a_body[:, 1], gyro_f[:, 2]
-        ok = np.isfinite(a_body[:, :2]).all(axis=1) & np.isfinite(yaw)
         x, P = self._bv_x, self._bv_P
         vx, vy, bx, by = x[:, 0], x[:, 1], x[:, 2], x[:, 3]
         F = self._bv_F
         F[:, 0, 1] = h * yaw
         F[:, 1, 0] = -h * yaw
         x_pred = x.copy()
-        x_pred[:, 0] = vx + h * (a0 - bx + yaw * vy)
-        x_pred[:, 1] = vy + h * (a1 - by - yaw * vx)
+        dv = np.empty((n, 2))
+        dv[:, 0] = h * (a0 - bx + yaw * vy)
+        dv[:, 1] = h * (a1 - by - yaw * vx)
+        x_pred[:, :2] += dv
+        self._bv_imu_v = self._bv_imu_v + dv
+        self._bv_run_time = self._bv_run_time + 1
         P_pred = F @ P @ F.transpose(0, 2, 1)
-        if ok.all():
-            x, P = x_pred, P_pred
+        x, P = x_pred, P_pred
+        if self._imu_all:
             P += self._bv_Q
         else:
-            x = np.where(ok[:, None], x_pred, x)
-            P = np.where(ok[:, None, None], P_pred, P) + np.where(ok[:, None, None], self._bv_Q, 10 * self._bv_Q)
-            self.body_velocity_skipped += ~ok
+            held = ~self._imu_ok
+            P = P + np.where(held[:, None, None], 10 * self._bv_Q, self._bv_Q)
+            self.body_velocity_skipped += held
         # update with the ground speed, H = [I 0] (the 2 x 2 inverse written out), Joseph form; where
         # it is stale, with the wheel odometry (BodyVelocityFilter)
         z_ok = np.isfinite(z).all(axis=1)

@@ -114,8 +114,17 @@ class BodyVelocityFilter:
     covariance plus the sensor's noise) exceeds ``gate`` (a chi-square quantile with 2 degrees of
     freedom; 25 is exceeded by a consistent filter's samples with probability 4e-6) is rejected. After
     ``relock`` rejections in a row the next sample is accepted whatever its innovation, and the
-    velocity's covariance reset to its initial one (so the estimate jumps to it): it is then the
-    filter, not the sensor, that is off (a real change the model missed).
+    velocity's covariance reset to its initial one (so the estimate jumps to it), **if the wheels
+    and the IMU agree with it**: it is then the filter, not the sensor, that is off (a real change
+    the model missed). Persistence alone is not enough: a burst of a few wrong samples, or a sensor
+    stuck at one value, persists too. The sample agrees with the wheels when it lies within
+    ``odometry_floor + relock_slip max(|R omega|, |v|)`` of the wheel odometry's speed (below; a
+    wheel slipping by less than ``relock_slip``, 50%, still tells the speed), and with the IMU when
+    its change since the run's first rejected sample matches the accelerometer's integral over the
+    same time within ``3 sqrt(2) speed_noise + model_accel T`` (the sensor's noise on two samples,
+    the model's acceleration error over the run's duration ``T``). A relock refused is one more
+    rejection; while the samples stay rejected the ground speed turns stale and the wheel odometry
+    corrects the velocity.
 
     **Without the ground speed** (the sensor absent, or no accepted sample for ``stale`` IMU
     samples) the update is wheel odometry: each wheel says ``v_x = R omega_i - (omega_body x r_i)_x``
@@ -141,12 +150,21 @@ class BodyVelocityFilter:
     :param max_speed: ground speeds beyond it (either axis, m/s) are rejected always, relock or not
         (the estimator passes three times the vehicle's top speed): a sensor stuck at garbage
         cannot be relocked onto.
+    :param relock_slip: the slip within which the wheels confirm a relock (above).
+
+    **A missing IMU sample** (an accelerometer or gyro axis lost) is not read as zero: the
+    estimator holds the axis's last sample and predicts with it (``held=True``), with ten times the
+    process noise for the hold's error.
     """
 
     def __init__(self, h: float, accel_noise: float = 0.05, bias_walk: float = 0.002, speed_noise: float = 0.05,
                  model_accel: float = 0.5, gate: float = 25.0, relock: int = 5, stale: int = 25,
-                 odometry_slip: float = 0.2, odometry_floor: float = 0.02, max_speed: float = math.inf):
+                 odometry_slip: float = 0.2, odometry_floor: float = 0.02, max_speed: float = math.inf,
+                 relock_slip: float = 0.5):
         self.h = h
+        self.relock_slip = float(relock_slip)
+        self.model_accel = float(model_accel)
+        self.relock_noise = 3.0 * math.sqrt(2.0) * max(speed_noise, 1e-4)
         # per-step velocity variance: white acceleration error over h
         self.q_v = (max(accel_noise, 1e-4) ** 2 + model_accel**2) * h * h
         self.q_b = max(bias_walk, 1e-6) ** 2 * h
@@ -159,6 +177,10 @@ class BodyVelocityFilter:
         self.skipped = 0
         self.rejected = 0          # ground-speed samples the gate rejected
         self.relocks = 0           # times it accepted a sample after ``relock`` rejections
+        self.relocks_refused = 0   # relocks the wheels or the IMU did not confirm
+        self._imu_v = np.zeros(2)  # the accelerometer's integral (the velocity change it says), m/s
+        self._run_start = None     # (sample, IMU integral) at the rejection run's first sample
+        self._run_time = 0         # IMU samples since then
         self.odometry_updates = 0  # samples corrected by odometry instead
         self.odometry_applied = None  # (v_x, its deviation) of the last sample, when odometry corrected it
         self._reject_run = 0
@@ -171,10 +193,26 @@ class BodyVelocityFilter:
         odometry's turn."""
         return self._since > self.stale
 
-    def gate(self, ground_speed) -> np.ndarray:
-        """The ground-speed sample if it passes the innovation gate (or is accepted to relock), else
-        NaN (counted in :attr:`rejected`); NaN in, NaN out. Call once per sample, before
-        :meth:`update`: the estimator's other parts then see only accepted samples."""
+    def confirms_relock(self, z, wheels) -> bool:
+        """Whether the wheels (``wheels = (v_x, |R omega|)``, the odometry's median wheel, or a
+        function that returns it; ``None``: no opinion, refused) and the IMU agree with the sample
+        ``z`` (class docstring)."""
+        if callable(wheels):
+            wheels = wheels()
+        if wheels is None or self._run_start is None or not math.isfinite(wheels[0]):
+            return False
+        v_odo, rolling = wheels
+        if abs(z[0] - v_odo) > self.odometry_floor + self.relock_slip * max(abs(rolling), abs(z[0])):
+            return False
+        z0, imu0 = self._run_start
+        drift = (z - z0) - (self._imu_v - imu0)
+        return bool(math.hypot(drift[0], drift[1]) <= self.relock_noise + self.model_accel * self._run_time * self.h)
+
+    def gate(self, ground_speed, wheels=None) -> np.ndarray:
+        """The ground-speed sample if it passes the innovation gate (or is accepted to relock, which
+        needs ``wheels``, the wheel odometry's ``(v_x, |R omega|)``, and the IMU to agree), else NaN
+        (counted in :attr:`rejected`); NaN in, NaN out. Call once per sample, before :meth:`update`:
+        the estimator's other parts then see only accepted samples."""
         z = np.asarray(ground_speed, float)
         if not (math.isfinite(z[0]) and math.isfinite(z[1])):
             self._since += 1
@@ -188,7 +226,11 @@ class BodyVelocityFilter:
         n0, n1 = z[0] - self.x[0], z[1] - self.x[1]
         nis = (s11 * n0 * n0 - 2 * s01 * n0 * n1 + s00 * n1 * n1) / (s00 * s11 - s01 * s01)
         if nis > self.gate_nis:
-            if self._reject_run < self.relock:
+            if self._reject_run == 0:
+                self._run_start, self._run_time = (z.copy(), self._imu_v.copy()), 0
+            if self._reject_run < self.relock or not self.confirms_relock(z, wheels):
+                if self._reject_run >= self.relock:
+                    self.relocks_refused += 1
                 self._reject_run += 1
                 self.rejected += 1
                 self._since += 1
@@ -199,6 +241,7 @@ class BodyVelocityFilter:
             self.P[0, 0] = self.P[1, 1] = 1.0
             self.relocks += 1
         self._reject_run = 0
+        self._run_start = None
         self._since = 0
         return z
 
@@ -214,19 +257,26 @@ class BodyVelocityFilter:
         I_KH[:, :2] -= K
         self.P = I_KH @ P @ I_KH.T + (r0 * (K @ K.T) if r0 == r1 else (K * np.array([r0, r1])) @ K.T)
 
-    def update(self, accel_body, yaw_rate, ground_speed, odometry=None) -> np.ndarray:
+    def update(self, accel_body, yaw_rate, ground_speed, odometry=None, held: bool = False) -> np.ndarray:
         """One IMU sample: predict, then correct with the (gated) ground speed, or with the wheel
         odometry ``odometry = (v_x, |R omega|)`` (the median wheel's body speed and rolling speed)
-        while the ground speed is stale; returns ``(v_x, v_y)``."""
+        while the ground speed is stale; returns ``(v_x, v_y)``. ``held``: the IMU sample is the
+        last one held for a missing one (prediction with it, ten times the process noise)."""
         h = self.h
         a = np.asarray(accel_body, float)
         qv, qb = self.q_v, self.q_b
+        self._run_time += 1
         if np.isfinite(a[0]) and np.isfinite(a[1]) and math.isfinite(yaw_rate):
             vx, vy, bx, by = self.x
             F = self._F
             F[0, 1], F[1, 0] = h * yaw_rate, -h * yaw_rate
-            self.x = np.array([vx + h * (a[0] - bx + yaw_rate * vy), vy + h * (a[1] - by - yaw_rate * vx), bx, by])
+            dvx, dvy = h * (a[0] - bx + yaw_rate * vy), h * (a[1] - by - yaw_rate * vx)
+            self._imu_v = self._imu_v + (dvx, dvy)
+            self.x = np.array([vx + dvx, vy + dvy, bx, by])
             self.P = F @ self.P @ F.T
+            if held:
+                qv, qb = 10 * qv, 10 * qb
+                self.skipped += 1
         else:
             qv, qb = 10 * qv, 10 * qb
             self.skipped += 1

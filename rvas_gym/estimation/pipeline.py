@@ -47,7 +47,7 @@ from rvas_gym.estimation.kinematics import (AttitudeFilter, BodyVelocityFilter, 
 from rvas_gym.sensors import SensorConfig, SensorReading, default_config
 from rvas_gym.models.motor import make_motor
 from rvas_gym.state import EstimatedState
-from rvas_gym.vehicle import DCMotorParams, N_WHEELS, VehicleParams, get_vehicle
+from rvas_gym.vehicle import GRAVITY, DCMotorParams, N_WHEELS, VehicleParams, get_vehicle
 
 
 _ZERO3 = np.zeros(3)
@@ -234,6 +234,8 @@ class Estimator:
         self._last_counts = None
         self._started = False
         self.imu_skipped = 0
+        self._accel_last = np.array([0.0, 0.0, GRAVITY])  # what a missing axis holds (level, at rest) ...
+        self._gyro_last = np.zeros(3)                     # ... until a first sample of it arrives
 
     def update(self, reading: SensorReading, at_rest: bool = False) -> EstimatedState:
         """Process one sensor sample; returns the estimate after it (never NaN from finite input).
@@ -250,12 +252,13 @@ class Estimator:
         arm, arm_rate, arm_acc = self._arm_state(reading)
         gyro, gyro_f, accel = self._imu(reading)
         relocks = self.body_velocity.relocks
-        gs = self.body_velocity.gate(reading.ground_speed)
+        gs = self.body_velocity.gate(reading.ground_speed,
+                                     lambda: self._wheel_odometry(wheel_rate, gyro_f, arm, arm_rate))
         if self.body_velocity.relocks != relocks:
             self._gs_last = None  # a relock's jump is not an acceleration: the motion term starts over
         self.ground_speed_accepted = gs  # the sample the gate let through (NaN otherwise), for UKFEstimator
         odo = self._odometry(gs, wheel_rate, gyro_f, arm, arm_rate)
-        rpy = self._attitude(reading, gs, odo, gyro, gyro_f, accel, at_rest)
+        rpy = self._attitude(reading, gs, odo, gyro_f, accel, at_rest)
         accel_f, a_body, v = self._body_velocity(gs, odo, gyro_f, accel, rpy)
         omega, omega_dot, v_tx, v_ty = self._wheel_kinematics(wheel_rate, wheel_acc, gyro_f, arm, arm_rate, arm_acc, v)
         f_x = self._longitudinal_force(omega, omega_dot)
@@ -316,28 +319,41 @@ class Estimator:
         return a[:, 0], a[:, 1], a[:, 2]
 
     def _imu(self, reading: SensorReading):
-        """The raw gyro sample, the gyro rates with missing axes read as 0 (the body rates of eq. 3)
-        and the raw accelerometer sample; counts a sample with any missing axis in
-        :attr:`imu_skipped`."""
+        """The raw gyro sample, the gyro rates with each missing axis holding its last sample (the
+        body rates of eq. 3) and the raw accelerometer sample; the accelerometer with its missing
+        axes held the same way is kept for :meth:`_body_velocity`. A missing sample is missing, not
+        zero: the filters predict with the held value (:class:`BodyVelocityFilter`). Counts a sample
+        with any missing axis in :attr:`imu_skipped`."""
         gyro = np.asarray(reading.gyro, float)
         accel = np.asarray(reading.accel, float)
-        if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
+        gfin, afin = np.isfinite(gyro), np.isfinite(accel)
+        self._imu_held = not (gfin.all() and afin.all())
+        if self._imu_held:
             self.imu_skipped += 1
-        return gyro, np.where(np.isfinite(gyro), gyro, 0.0), accel
+            self._gyro_last = np.where(gfin, gyro, self._gyro_last)
+            self._accel_last = np.where(afin, accel, self._accel_last)
+            return gyro, self._gyro_last.copy(), accel
+        self._gyro_last, self._accel_last = gyro.copy(), accel.copy()
+        return gyro, self._gyro_last, accel
 
-    def _odometry(self, gs, wheel_rate, gyro_f, arm, arm_rate):
-        """The wheel odometry ``(v_x, |R omega|)`` while the ground speed is absent or stale (else
-        ``None``): the median over the wheels of each one's rolling speed ``R omega`` less the body
-        rotation's part of its centre velocity (eq. 3), and the median rolling speed (the scale of
-        the odometry's slip-bound deviation; :class:`BodyVelocityFilter`)."""
-        if not self.config.odometry or not self.body_velocity.stale_now:
-            return None
-        if math.isfinite(gs[0]) and math.isfinite(gs[1]):
-            return None
+    def _wheel_odometry(self, wheel_rate, gyro_f, arm, arm_rate):
+        """The wheels' say on the body speed, ``(v_x, |R omega|)`` (``None`` if no wheel reads): the
+        median over the wheels of each one's rolling speed ``R omega`` less the body rotation's part
+        of its centre velocity (eq. 3), and the median rolling speed (the scale of the odometry's
+        slip-bound deviation; :class:`BodyVelocityFilter`)."""
         rolling = self.params.R * (wheel_rate + gyro_f[1] + arm_rate)
         rot_x, _ = wheel_centre_velocity(self.params, _ZERO3, gyro_f, arm, arm_rate)
         v = float(np.median(rolling - rot_x))
         return (v, float(np.median(np.abs(rolling)))) if math.isfinite(v) else None
+
+    def _odometry(self, gs, wheel_rate, gyro_f, arm, arm_rate):
+        """The wheel odometry (:meth:`_wheel_odometry`) as the body-velocity filter's measurement
+        while the ground speed is absent or stale, else ``None``."""
+        if not self.config.odometry or not self.body_velocity.stale_now:
+            return None
+        if math.isfinite(gs[0]) and math.isfinite(gs[1]):
+            return None
+        return self._wheel_odometry(wheel_rate, gyro_f, arm, arm_rate)
 
     def _motion_acceleration(self, reading: SensorReading, gs, odo, gyro_f) -> np.ndarray:
         """The body's own acceleration in the body frame: low-passed differences of the ground-speed
@@ -358,21 +374,23 @@ class Estimator:
         v_prev = self.body_velocity.x[:2]
         return self._a_motion + np.array([-gyro_f[2] * v_prev[1], gyro_f[2] * v_prev[0], 0.0])
 
-    def _attitude(self, reading: SensorReading, gs, odo, gyro, gyro_f, accel, at_rest: bool) -> np.ndarray:
+    def _attitude(self, reading: SensorReading, gs, odo, gyro_f, accel, at_rest: bool) -> np.ndarray:
         """Roll, pitch and yaw by the complementary filter (the body angles whose rates enter eq. 3;
-        the paper measures them), with the body's own acceleration taken out of the accelerometer's
-        tilt (:meth:`_motion_acceleration`)."""
+        the paper measures them) on the gyro (a missing axis held), with the body's own acceleration
+        taken out of the accelerometer's tilt (:meth:`_motion_acceleration`; a missing accelerometer
+        sample corrects nothing)."""
         a_motion = self._motion_acceleration(reading, gs, odo, gyro_f)
-        return self.attitude.update(gyro, accel, a_motion, tau=0.1 if at_rest else None).copy()
+        return self.attitude.update(gyro_f, accel, a_motion, tau=0.1 if at_rest else None).copy()
 
     def _body_velocity(self, gs, odo, gyro_f, accel, rpy):
-        """The body's acceleration (specific force plus gravity, a missing accelerometer read as
-        ``(0, 0, g)``) and its velocity ``(v_x, v_y, 0)`` from the IMU fused with the gated
-        ground-speed sample ``gs``, or with the wheel odometry ``odo`` while that is stale: the ``v_x, v_y``
-        of eq. (3) and (22). Returns the filled specific force, the acceleration and the velocity."""
-        accel_f = np.where(np.isfinite(accel), accel, np.array([0.0, 0.0, 9.81]))
+        """The body's acceleration (specific force plus gravity, a missing accelerometer axis
+        holding its last sample, :meth:`_imu`) and its velocity ``(v_x, v_y, 0)`` from the IMU fused
+        with the gated ground-speed sample ``gs``, or with the wheel odometry ``odo`` while that is
+        stale: the ``v_x, v_y`` of eq. (3) and (22). Returns the filled specific force, the
+        acceleration and the velocity."""
+        accel_f = self._accel_last.copy() if self._imu_held else accel
         a_body = accel_f + gravity_in_body(rpy[0], rpy[1])
-        v_xy = self.body_velocity.update(a_body, gyro_f[2], gs, odo)
+        v_xy = self.body_velocity.update(a_body, gyro_f[2], gs, odo, held=self._imu_held)
         return accel_f, a_body, np.array([v_xy[0], v_xy[1], 0.0])
 
     def _wheel_kinematics(self, wheel_rate, wheel_acc, gyro_f, arm, arm_rate, arm_acc, v):
