@@ -353,6 +353,82 @@ class VehicleParams:
         loads.flags.writeable = False
         return loads
 
+    def lateral_mobility(self) -> np.ndarray:
+        """The vehicle's lateral mobility at its wheels, 1/kg, shape (6, 6) (a copy).
+
+        Entry ``(j, i)`` is the lateral (body ``y``) acceleration of wheel centre ``j`` per newton
+        of lateral force at wheel ``i``'s contact point (``R`` below its centre), for the vehicle at
+        rest in its static stance, free of the ground, its arms and wheels free on their joints.
+        Every joint turns about ``y``, so a lateral force passes them whole to the chassis, and no
+        joint moves a wheel centre sideways; but the arms swing freely as the chassis rolls, so the
+        chassis carries the arms' and wheels' inertia only in the directions their joints do not
+        free: the chassis answers with its articulated-body inertia (each wheel projected out of its
+        spin about its axle, then each arm with its wheel out of its swing about its pivot). The
+        contact points lie below the c.g., so a lateral force also rolls the vehicle (and, off the
+        c.g.'s ``x``, yaws it): all six pushing together move the wheel centres faster than the
+        vehicle's mass alone would. This is the mobility of PyBullet's multibody (a test
+        steps it). Computed once per parameter set.
+        """
+        return self._lateral_mobility.copy()
+
+    @property
+    def lateral_hub_mass(self) -> float:
+        """The wheel hub's effective mass against its tire's lateral force, kg: the inverse of the
+        largest eigenvalue of :meth:`lateral_mobility` (the modal mass of the most mobile pattern of
+        lateral wheel forces, all six pushing together: the vehicle translates and rolls).
+
+        The tire's semi-implicit step takes it as the hub's lateral mass
+        (:func:`rvas_gym.models.tire.implicit_contact_force`; the hub's acceleration from
+        everything else comes from the previous physics step). Being no heavier than any pattern's
+        modal mass, it never takes the hub for heavier than it is. A hub taken for heavier lets the
+        previous step's hub acceleration carry the error of the assumed mass back into the next
+        force; for a single hub with ``k_y dt / m >> 1`` (a light vehicle at rest, where ``k_y`` is
+        the cornering stiffness over ``v_eps``) that feedback's gain passes one once the assumed
+        mass exceeds the true one by 4/3, and the vehicle then oscillates at half the physics rate.
+        ``m_total / 6`` is 1.27 times this mass for the RVAS and 1.36 times for the prototype.
+        """
+        return float(1.0 / self._lateral_mobility_peak)
+
+    @functools.cached_property
+    def _lateral_mobility(self) -> np.ndarray:
+        def skew(a):
+            return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+        def spatial_inertia(mass, centre, inertia):
+            # about the body origin, coordinates (omega, v_origin): v_cg = v_origin - [c]x omega
+            g = np.hstack([-skew(centre), np.eye(3)])
+            out = mass * g.T @ g
+            out[:3, :3] += np.diag(inertia)
+            return out
+
+        def freed(inertia, axis_point):
+            # articulated inertia through a passive hinge about +y at axis_point (no joint torque)
+            s = np.concatenate([[0.0, 1.0, 0.0], np.cross(axis_point, [0.0, 1.0, 0.0])])
+            i_s = inertia @ s
+            return inertia - np.outer(i_s, i_s) / (s @ i_s)
+
+        pivots = self.pivot_positions
+        hubs = self.wheel_centres_static()
+        arm_cg = pivots + 0.5 * self.wheel_offsets()
+        chassis = spatial_inertia(self.m_s, np.zeros(3), (self.I_x, self.I_y, self.I_z))
+        for i in range(N_WHEELS):
+            wheel = spatial_inertia(self.m_w, hubs[i], (self.I_w_x, self.J_w, self.I_w_z))
+            arm = spatial_inertia(self.m_arm, arm_cg[i], (self.I_arm_x, self.I_arm_y, self.I_arm_z))
+            chassis = chassis + freed(arm + freed(wheel, hubs[i]), pivots[i])
+        inv = np.linalg.inv(chassis)
+        e_y = np.array([0.0, 1.0, 0.0])
+        contacts = hubs - np.array([0.0, 0.0, self.R])
+        mob = np.empty((N_WHEELS, N_WHEELS))
+        for i in range(N_WHEELS):
+            acc = inv @ np.concatenate([np.cross(contacts[i], e_y), e_y])  # (alpha, a_origin)
+            mob[:, i] = acc[4] + np.cross(acc[:3], hubs)[:, 1]
+        mob.flags.writeable = False
+        return mob
+
+    @functools.cached_property
+    def _lateral_mobility_peak(self) -> float:
+        return float(np.max(np.linalg.eigvals(self._lateral_mobility).real))
+
     def arm_preload_torques(self) -> np.ndarray:
         """Constant torque at each pivot (on the arm, about +y) that holds the static stance, N m.
 
