@@ -208,7 +208,11 @@ def implicit_contact_force(
 
     ``drive_accel = R (T + M_rr) / J_w`` is what the wheel's torques do to the slip velocity;
     ``hub_accel_*`` is the hub's acceleration from everything but this tire (the simulator takes it
-    from the previous physics step); ``1 / m_eff_x = R^2 / J_w + 1 / m_share``. When that
+    from the previous physics step); ``1 / m_eff_x = R^2 / J_w + 1 / m_share`` and ``m_eff_y`` is
+    the hub's lateral mass (:attr:`~rvas_gym.vehicle.VehicleParams.lateral_hub_mass`: the chassis
+    rolls under lateral forces, so the hub is lighter sideways than its share of the mass; taken
+    heavier than it is, the previous step's hub acceleration would feed the force back with a gain
+    above one and the force would alternate sign every step). When that
     prediction holds (steady driving, steady acceleration) the force is exactly the brush force at
     the end-of-step slip; in transients it never overshoots the slip's zero crossing, so the wheel
     neither chatters nor creeps. The result is finally held inside the friction circle.

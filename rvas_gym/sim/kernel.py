@@ -75,7 +75,7 @@ def pack_params(params: VehicleParams, physics_dt: float) -> array:
     P[P_VEPS] = tp.v_eps_m_s
     P[P_WEPS] = tp.omega_eps_rad_s
     P[P_MEX] = 1.0 / (p.R * p.R / p.J_w + 1.0 / m_share)
-    P[P_MEY] = m_share
+    P[P_MEY] = p.lateral_hub_mass
     P[P_DT] = physics_dt
     P[P_ROJ] = p.R / p.J_w
     P[P_JW] = p.J_w
@@ -345,8 +345,9 @@ def slip_state(P, omega: float, v_x: float) -> tuple[float, float, float]:
 
 def hub_acceleration(P, S, o: int, v_x: float, v_y: float) -> tuple[float, float]:
     """The hub's acceleration from everything but this tire, from the last substep's record at
-    ``S[o:]`` (its velocity change less its own tire force over the wheel's mass share); zero
-    when the wheel was not in contact then."""
+    ``S[o:]`` (its velocity change less its own tire force over the hub's mass: the wheel's share
+    ``m_total / 6`` along the heading, ``VehicleParams.lateral_hub_mass`` across it); zero when
+    the wheel was not in contact then."""
     if S[o + S_CONTACT] == 0.0:
         return 0.0, 0.0
     inv_dt = 1.0 / P[P_DT]
