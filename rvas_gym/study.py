@@ -97,9 +97,13 @@ SCENARIOS: dict[str, dict[str, Any]] = {
     "nominal": {},
     "noise_x2": {"sensor_noise": 2.0},
     "mismatch": {"domain_randomization": {"mass": (1.2, 1.2), "mu": (0.8, 0.8)}},
+    "faults": {"sensor_faults": {c: {"dropout": 0.1} for c in
+                                 ("encoder_counts", "motor_current", "accel", "gyro", "arm_angle", "ground_speed")}
+               | {"ground_speed": {"dropout": 0.1, "bias": (5.0, 0.0), "start": 6.0, "duration": 0.6}}},
 }
-"""Test conditions: ``nominal``; row 5's doubled sensor noise, and a vehicle 20% heavier on 20% less
-friction than the estimator and the heuristic assume."""
+"""Test conditions: ``nominal``; row 5's doubled sensor noise, a vehicle 20% heavier on 20% less
+friction than the estimator and the heuristic assume, and sensor faults (``sensor_faults``: 10% of
+every channel's samples lost, and a 0.6 s burst of ground speed 5 m/s too fast at 6 s)."""
 LABELS = {"friction_circle": "friction-circle heuristic", "equal_torque": "equal torque", "slip_pi": "slip PI",
           "residual": "PPO residual, estimated obs", "residual-ground-truth": "PPO residual, ground-truth obs",
           "plain": "PPO plain, estimated obs", "residual-asymmetric": "PPO residual, asymmetric critic",
@@ -134,7 +138,7 @@ def trial_specs(out: Path, tasks=TASKS, rows=(1, 2), seeds: int = 3, timesteps: 
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ValueError(f"{k} must be a positive integer, got {v!r}")
     out = Path(out).resolve()
-    scenarios = ["nominal"] + (["noise_x2", "mismatch"] if 5 in rows else [])
+    scenarios = ["nominal"] + ([k for k in SCENARIOS if k != "nominal"] if 5 in rows else [])
     common = {"episodes": episodes, "robustness_episodes": robustness_episodes, "max_steps": max_steps,
               "scenarios": scenarios, "env_kwargs": dict(env_kwargs or {})}
     specs = []
@@ -531,7 +535,8 @@ def write_report(out: Path, report: Path) -> Path:
             any_res = next(iter(task["baselines"].values()), None)
             n = (any_res or {}).get("scenarios", {}).get(scen, {}).get("episodes", "?")
             title = {"nominal": "Test suite", "noise_x2": "Row 5: sensor noise doubled",
-                     "mismatch": "Row 5: vehicle 20% heavier, friction 20% lower than the estimator assumes"}[scen]
+                     "mismatch": "Row 5: vehicle 20% heavier, friction 20% lower than the estimator assumes",
+                     "faults": "Row 5: sensor faults (10% of every channel lost, a 5 m/s ground-speed burst)"}[scen]
             lines += [f"### {title} ({n} episodes)", "",
                       "| controller | seeds | " + " | ".join(lab for _, lab, _ in METRICS) + " |",
                       "|---|---|" + "---|" * len(METRICS)]
