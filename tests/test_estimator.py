@@ -87,12 +87,17 @@ def test_moving_average_lags_by_half_its_window():
     assert lag == pytest.approx((40 - 1) / 2 * h + h / 2, abs=1e-9)
 
 
-def _drive(vehicle, terrain, seconds, sensors, seed=0):
+def _drive(vehicle, terrain, seconds, sensors, seed=0, command=None, friction_scale=None):
+    """Sensor readings and truths of a drive at 100 Hz; ``command(t)`` the wheel command (default:
+    0.25 + 0.1 sin(0.8 t) on every wheel), ``friction_scale`` scales the ground's friction."""
     with World(vehicle, terrain, seed=seed, control_dt=0.02) as w:
+        if friction_scale is not None:
+            w.set_friction_scale(friction_scale)
         suite = SensorSuite(vehicle, sensors, seed=seed)
         out = []
         for k in range(int(seconds / 0.02)):
-            u = np.full(6, 0.25 + 0.1 * math.sin(0.8 * k * 0.02))
+            t = k * 0.02
+            u = command(t) if command is not None else np.full(6, 0.25 + 0.1 * math.sin(0.8 * t))
             for tr in w.step_sampled(u, 2):
                 out.append((tr, suite.sample(tr, u)))
         return out
@@ -103,7 +108,46 @@ def flat_drive():
     return _drive("rvas", SMALL_FLAT, 6.0, default_config())
 
 
+@pytest.fixture(scope="module")
+def slippery_launch():
+    """Full torque on every wheel from rest for 3 s on flat ground at 0.3 of its friction: the
+    wheels spin up at a slip ratio near 0.9 and the slip falls to 0 as the vehicle reaches its top
+    speed (true slip RMS about 0.3 after the first second)."""
+    return _drive("rvas", SMALL_FLAT, 3.0, default_config(), command=lambda t: np.ones(6), friction_scale=0.3)
+
+
+def _rms(a):
+    return float(np.sqrt(np.mean(np.square(a))))
+
+
+def _window_mean(x, n=10):
+    """Means over consecutive windows of ``n`` samples (along axis 0)."""
+    x = np.asarray(x)[: len(x) // n * n]
+    return x.reshape(-1, n, *x.shape[1:]).mean(axis=1)
+
+
+def _assert_vertical_force_follows_the_load_transfer(tail):
+    """Eq. (19)'s F_z against the truth where the loads move away from the static ones: raw, its
+    RMSE is below that of the static loads themselves; averaged over 0.1 s (eq. 17's window, which
+    takes the arm-acceleration noise of about 160 N down to about 30 N and keeps the load transfer,
+    whose time scale is the drive's) it errs by less than a quarter of the static loads' error. A
+    constant (static) F_z is off by the whole transfer and fails both."""
+    truth = np.array([t.vertical_force for t, _ in tail])
+    est = np.array([e.vertical_force for _, e in tail])
+    static = RVAS.static_wheel_loads()
+    static_err = _rms(truth - static)
+    assert _rms(est - truth) < static_err, f"F_z RMSE {_rms(est - truth):.0f} N, static loads' {static_err:.0f} N"
+    avg_err, avg_static_err = _rms(_window_mean(est) - _window_mean(truth)), _rms(_window_mean(truth) - static)
+    assert avg_err < 0.25 * avg_static_err, \
+        f"0.1 s means: F_z RMSE {avg_err:.0f} N, static loads' {avg_static_err:.0f} N"
+
+
 def test_closed_loop_tracks_the_simulator_within_noise(flat_drive):
+    """On a gentle flat drive the fused body speed errs by less than the ground-speed sensor's noise,
+    the wheel speed by less than a raw encoder difference's quantisation, the slip ratio by less than
+    the project's 0.02 target, F_x and F_z by less than 5% and 10% of the mean static load, and F_z
+    follows the front-to-rear load transfer of the acceleration (up to 600 N on the front wheels)
+    far closer than the static loads do."""
     est = Estimator("rvas", default_config())
     pairs = [(tr, est.update(r)) for tr, r in flat_drive]
     tail = pairs[100:]  # after 1 s of convergence
@@ -114,13 +158,31 @@ def test_closed_loop_tracks_the_simulator_within_noise(flat_drive):
     # wheel speed from 4096-count encoders at 100 Hz: quantisation alone is 0.15 rad/s per raw
     # difference; the filter must do better than a raw difference
     assert np.sqrt(np.mean(err("omega") ** 2)) < 0.15
-    # slip ratio on flat: the project's target, 0.02
+    # slip ratio on flat: the project's target, 0.02 (the true slip here is smaller than that, so
+    # this bounds the noise only; test_closed_loop_reads_the_slip_of_a_launch_on_low_friction
+    # checks slip that matters)
     assert np.sqrt(np.mean(err("slip_ratio") ** 2)) < 0.02
     # longitudinal force within 5% and vertical within 10% of the mean static wheel load
     load = RVAS.static_wheel_loads().mean()
     assert np.sqrt(np.mean(err("longitudinal_force") ** 2)) < 0.05 * load
+    _assert_vertical_force_follows_the_load_transfer(tail)
     assert np.sqrt(np.mean(err("vertical_force") ** 2)) < 0.10 * load
     assert all(np.all(np.isfinite(e.slip_ratio)) for _, e in pairs)
+
+
+def test_closed_loop_reads_the_slip_of_a_launch_on_low_friction(slippery_launch):
+    """A full-torque launch at 0.3 of the ground's friction (true slip ratio from 0.6 down to 0 after
+    the first second, RMS about 0.3): the estimated slip ratio's RMSE is below a tenth of the true
+    slip's RMS (the estimate's noise floor, seen on flat ground, is about 0.01), so an estimate
+    that misses the slip, or reads only part of it, fails; F_z follows the load transfer of the
+    launch as on the gentle drive."""
+    est = Estimator("rvas", default_config())
+    tail = [(tr, est.update(r)) for tr, r in slippery_launch][100:]
+    truth = np.array([t.slip_ratio for t, _ in tail])
+    lam = np.array([e.slip_ratio for _, e in tail])
+    assert _rms(truth) > 0.2  # the wheels really slip
+    assert _rms(lam - truth) < 0.1 * _rms(truth), f"slip RMSE {_rms(lam - truth):.4f}, true slip RMS {_rms(truth):.4f}"
+    _assert_vertical_force_follows_the_load_transfer(tail)
 
 
 def test_dropouts_are_skipped_counted_and_survived(flat_drive):
