@@ -168,3 +168,41 @@ def test_kernel_suspension_is_the_shared_law_of_eq_10(params):
         joints = [(q[i], qd[i]) for i in range(6)] + [(0.0, 0.0)] * 6
         law = suspension_torque(params, params.theta_static + q, qd)
         np.testing.assert_allclose(pykernel.suspension_torques(P, joints), law, rtol=1e-12, atol=1e-12 * params.k_s)
+
+
+@pytest.mark.parametrize("params", [RVAS, PROTOTYPE], ids=["rvas", "prototype"])
+def test_kernel_rolling_resistance_is_the_tires_law(params):
+    """The substep's rolling-resistance moment is :func:`rvas_gym.models.tire.rolling_resistance_moment`
+    (``-f_rr F_z R clip(omega / omega_eps, -1, 1)``, the law the estimator's eq. 16 uses), and its
+    point-of-action shift ``e`` is ``-M_rr / F_z``: swept over the spin rate (through the fade and
+    beyond it), the load and the coefficient in the Python kernel's :func:`rolling_resistance`; and
+    in both kernels' per-wheel records (``S_MRR`` against ``S_FZ``, ``S_OMEGA``) after a substep on
+    random states over ground of one coefficient."""
+    from rvas_gym.models.tire import rolling_resistance_moment
+
+    P = pykernel.pack_params(params, 0.002)
+    R, weps = params.R, params.tire.omega_eps_rad_s
+    omegas = np.concatenate([np.linspace(-3, 3, 61) * weps, [0.0, 1e-300, -1e-300, weps, -weps, 500.0, -500.0]])
+    for f_rr in (0.0, 0.015, 0.05, 0.08):
+        for fz in (0.0, 1e-3, 1.0, params.static_wheel_loads().mean(), 1e5):
+            law = rolling_resistance_moment(fz, omegas, R, f_rr, weps)
+            got = np.array([pykernel.rolling_resistance(P, f_rr, float(w), fz) for w in omegas])
+            np.testing.assert_allclose(got[:, 1], law, rtol=1e-12, atol=1e-300, err_msg=f"f_rr={f_rr}, F_z={fz}")
+            if fz > 0:
+                np.testing.assert_allclose(got[:, 0] * fz, -law, rtol=1e-12, atol=1e-300)
+    rng = np.random.default_rng(11)
+    impls = [pykernel.contact_math] + ([_c.contact_math] if _c is not None else [])
+    checked = 0
+    for _ in range(100):
+        states, joints, cmd, P, S, h, mu, rr = _random_case(rng, params)
+        f_rr = float(rng.uniform(0.0, 0.08))
+        rr = array("d", [f_rr] * len(rr))
+        for fn in impls:
+            rec = array("d", S)
+            fn(states, joints, cmd, P, rec, h, mu, rr)
+            r = np.asarray(rec).reshape(6, pykernel.S_STRIDE)
+            on = r[:, pykernel.S_CONTACT] == 1.0
+            law = rolling_resistance_moment(r[on, pykernel.S_FZ], r[on, pykernel.S_OMEGA], R, f_rr, weps)
+            np.testing.assert_allclose(r[on, pykernel.S_MRR], law, rtol=1e-12, atol=1e-9, err_msg=fn.__module__)
+            checked += int(np.count_nonzero(law))
+    assert checked > 100  # wheels in contact with a resistance

@@ -106,17 +106,50 @@ def test_skid_steer_breakaway_agrees_with_coulomb_theory():
     assert rates[1.2] > 5 * creep and rates[1.5] > rates[1.2]
 
 
+def _free_roll_speed(params, grade, f_rr, t):
+    """The downhill speed after ``t`` s of rolling from rest, motors off, on a ``grade`` with
+    rolling-resistance coefficient ``f_rr``, wheels rolling without slip.
+
+    Per wheel, ``J_w omega_dot = -R F_x + M_rr`` with ``M_rr = -f_rr F_z R fade(omega)`` (``fade``
+    ramps over ``|omega| <= omega_eps``, the tire's law); along the slope ``m a = m g sin(phi) +
+    sum F_x``, and rolling ``a = R_e omega_dot``. With ``sum F_z = m g cos(phi)``::
+
+        a = g (sin(phi) - f_rr cos(phi) fade) / (1 + 6 J_w / (m R R_e))
+
+    While ``v < v_e = R_e omega_eps`` the fade is ``v / v_e``: ``v = (alpha / beta)(1 - exp(-beta t))``
+    with ``alpha = g sin(phi) / k``, ``beta = g f_rr cos(phi) / (k v_e)``, until ``v = v_e`` at
+    ``t_1 = -ln(1 - beta v_e / alpha) / beta``; then ``v = v_e + a (t - t_1)`` with the full
+    resistance (``k`` the inertia factor above)."""
+    phi = math.atan(grade)
+    r_e = params.R * params.tire.rolling_radius_ratio
+    k = 1 + 6 * params.J_w / (params.m_total * params.R * r_e)
+    v_e = r_e * params.tire.omega_eps_rad_s
+    alpha = GRAVITY * math.sin(phi) / k
+    beta = GRAVITY * f_rr * math.cos(phi) / (k * v_e)
+    t_1 = -math.log(1 - beta * v_e / alpha) / beta
+    if t <= t_1:
+        return alpha / beta * (1 - math.exp(-beta * t))
+    return v_e + GRAVITY * (math.sin(phi) - f_rr * math.cos(phi)) / k * (t - t_1)
+
+
 def test_slope_start_is_at_rest_and_braked_settle_holds():
     """After a reset the vehicle stands on a 10% grade (the brakes held it while it settled), and
-    without torque it then rolls downhill (the brakes are released)."""
+    without torque it then rolls downhill (the brakes are released) at the free-rolling speed of
+    :func:`_free_roll_speed`: the grade's ``g sin(phi)`` (0.976 m/s^2) less the rolling resistance
+    (``f_rr = 0.015``: 0.146 m/s^2), over the wheels' inertia factor 1.076: 0.771 m/s^2, 0.783 m/s
+    after 1 s. The simulator is within 1% of it (what the model leaves out: the tires' creep,
+    slip ratios of 5e-4, and the chassis settling on its arms after the release); 1% of the speed
+    is 6% of the rolling resistance's share, so a doubled resistance (0.66 m/s) fails."""
     spec = TerrainSpec("slope", size=(60.0, 20.0), resolution=1.0, params={"grade": 0.1})
     with World("rvas", spec) as w:
         tr = w.reset(seed=3)
         assert np.linalg.norm(tr.velocity) < 1e-9 and np.linalg.norm(tr.acceleration) < 1e-9
         assert tr.rpy[1] == pytest.approx(-np.arctan(0.1), abs=0.02)
+        f_rr = float(np.unique(w.terrain.rolling_resistance)[0])
+        assert np.all(w.terrain.rolling_resistance == f_rr) and f_rr == 0.015
         later = run(w, np.zeros(6), 1.0)[-1]
-        # free-rolling: the grade's g sin(atan 0.1) = 0.976 m/s^2, less rolling resistance
-        assert -0.976 < later.velocity[0] < -0.6
+        theory = -_free_roll_speed(w.params, 0.1, f_rr, later.time)
+        assert later.velocity[0] == pytest.approx(theory, rel=0.01), f"v_x {later.velocity[0]:.4f}, theory {theory:.4f}"
     env = gym.make("RVAS-Traction-v0", terrain={"kind": "slope", "size": (60.0, 20.0), "resolution": 1.0,
                                                  "params": {"grade": 0.1}})
     try:
