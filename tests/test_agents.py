@@ -312,19 +312,24 @@ def test_sb3_missing_file_is_a_value_error_naming_it(make_env, tmp_path):
 # --- the heuristic's parts -----------------------------------------------------------------------
 
 def test_friction_estimate_ignores_slip_at_standstill_and_reads_a_sliding_wheel():
-    """At standstill eq. 2's slip ratio is noise and a wheel carries no force: the estimate must not
-    take that for ice. A wheel sliding at 2 m/s while carrying 30% of its load reads mu = 0.3."""
+    """A wheel sliding at 2 m/s while carrying 30% of its load reads mu = 0.3. Then 4 s at
+    standstill, where eq. 2's slip ratio is noise and a wheel carries no force: the estimate does not
+    take that for ice, it relaxes from 0.3 toward the nominal 0.8 with the time constant
+    tau = 5 s, step by step ``mu += (dt / tau)(0.8 - mu)``: 0.8 - 0.5 (1 - 0.02/5)^200 = 0.576
+    (0.8 - 0.5 exp(-4/5) = 0.575 in continuous time)."""
     from rvas_gym.control import FrictionEstimator, wheel_speed
 
     f = FrictionEstimator(0.02)
-    rng = np.random.default_rng(0)
-    for _ in range(200):  # 4 s standing: noisy slip of +-0.5, no force
-        slip = rng.uniform(-0.5, 0.5, 6)
-        f.update(slip, np.zeros(6), np.zeros(6), np.full(6, 2500.0), wheel_speed(RVAS, np.zeros(6), np.zeros(6)))
-    np.testing.assert_array_equal(f.mu, np.full(6, 0.8))
+    assert f.tau == 5.0 and f.mu_nominal == 0.8
     est = f.update(np.full(6, 0.5), np.full(6, 750.0), np.zeros(6), np.full(6, 2500.0),
                    wheel_speed(RVAS, np.full(6, 4.0 / RVAS.R), np.full(6, 2.0)))
     np.testing.assert_allclose(est, 0.3)
+    rng = np.random.default_rng(0)
+    for _ in range(200):  # 4 s standing: noisy slip of +-0.5, no force
+        slip = rng.uniform(-0.5, 0.5, 6)
+        est = f.update(slip, np.zeros(6), np.zeros(6), np.full(6, 2500.0), wheel_speed(RVAS, np.zeros(6), np.zeros(6)))
+    np.testing.assert_allclose(est, 0.8 - 0.5 * (1 - 0.02 / 5.0) ** 200, rtol=1e-12)
+    np.testing.assert_allclose(est, 0.8 - 0.5 * np.exp(-4.0 / 5.0), atol=2e-3)
 
 
 def test_the_speed_integral_is_bounded_by_the_steepest_grade_and_holds_when_told():

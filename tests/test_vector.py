@@ -1,6 +1,8 @@
 """The vector environment: N vehicles in one PyBullet client, each the single env of its seed;
 Gymnasium's vector semantics; bad input; SB3 on it."""
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -255,21 +257,52 @@ def test_batched_state_observation_is_each_vehicles_observation_alone():
         np.testing.assert_array_equal(rows[i], ob.build(truth.row(i), cmd[i], prev[i], truth.mu[i]))
 
 
+def _friction_law(mu, slip, f_x, f_y, f_z, speed, dt, mu_nominal=0.8, tau=5.0, v_min=0.3):
+    """:class:`~rvas_gym.control.FrictionEstimator`'s documented law for one wheel, one step: a
+    wheel slipping (``|slip| > 0.08``) faster than ``v_min`` reads its utilisation ``|F_xy| / F_z``
+    (``F_z`` floored at 1 N), clipped to [0.05, nominal]; any other relaxes toward the nominal
+    value with time constant ``tau``, ``mu + (dt / tau)(nominal - mu)``."""
+    if abs(slip) > 0.08 and speed > v_min:
+        return min(max(math.hypot(f_x, f_y) / max(f_z, 1.0), 0.05), mu_nominal)
+    return mu + (dt / tau) * (mu_nominal - mu)
+
+
 def test_batched_friction_estimate_is_each_vehicles_alone():
+    """``FrictionEstimator.advance`` on ``(N, 6)`` arrays, from estimates spread away from the
+    nominal 0.8, with wheel speeds on both sides of ``v_min``: each vehicle's row is what its own
+    estimator's ``update`` gives, and both are the documented law computed wheel by wheel
+    (:func:`_friction_law`); the steps exercise both the relaxation and the slipping reading."""
     from rvas_gym.control import FrictionEstimator
 
     rng = np.random.default_rng(5)
-    n = 7
-    alone = [FrictionEstimator(0.02) for _ in range(n)]
-    law = FrictionEstimator(0.02)
-    mu = np.array([f.mu for f in alone])
-    for _ in range(30):
-        slip, fx, fy = rng.normal(0, 0.2, (3, n, 6))
+    n, dt = 7, 0.02
+    alone = [FrictionEstimator(dt) for _ in range(n)]
+    law = FrictionEstimator(dt)
+    mu = rng.uniform(0.05, 0.8, (n, 6))
+    for i, f in enumerate(alone):
+        f.mu = mu[i].copy()
+    ref = mu.copy()
+    relaxed = read = gated = 0
+    for _ in range(60):
+        slip = rng.normal(0, 0.08, (n, 6))
+        fx, fy = rng.normal(0, 1, (2, n, 6))
         fz = rng.uniform(-10.0, 800.0, (n, 6))
-        mu = law.advance(mu, slip, fx * 500, fy * 300, fz)
+        speed = rng.uniform(0.0, 1.0, (n, 6))
+        mu = law.advance(mu, slip, fx * 500, fy * 300, fz, speed)
         for i, f in enumerate(alone):
-            f.update(slip[i], fx[i] * 500, fy[i] * 300, fz[i])
+            f.update(slip[i], fx[i] * 500, fy[i] * 300, fz[i], speed[i])
             np.testing.assert_array_equal(mu[i], f.mu)
+        for i in range(n):
+            for j in range(6):
+                slipping = abs(slip[i, j]) > 0.08
+                read += slipping and speed[i, j] > 0.3
+                gated += slipping and speed[i, j] <= 0.3
+                relaxed += not (slipping and speed[i, j] > 0.3)
+                ref[i, j] = _friction_law(ref[i, j], slip[i, j], fx[i, j] * 500, fy[i, j] * 300, fz[i, j],
+                                          speed[i, j], dt)
+        np.testing.assert_allclose(mu, ref, rtol=1e-12, atol=0)
+    assert read > 200 and relaxed > 1000 and gated > 100  # both branches; slip below v_min relaxes
+    assert np.any(np.abs(ref - 0.8) > 0.1)  # estimates still away from nominal, where relaxing moves them
 
 
 def test_subprocess_env_method_reaches_every_sub_environment_and_raises_their_errors():
