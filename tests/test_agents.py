@@ -92,7 +92,7 @@ def test_controllers_never_read_the_truth_unless_oracle(name):
             assert a.shape == (6,) and np.all(np.abs(a) <= 1)
             obs, _, _, _, info = env.step(a)
         oracle = make_controller(name, env, oracle=True)
-        with pytest.raises(KeyError):
+        with pytest.raises(KeyError, match="truth"):
             oracle.act(obs, {k: v for k, v in info.items() if k != "truth"})
         assert oracle.act(obs, info).shape == (6,)
     finally:
@@ -104,7 +104,7 @@ def test_unknown_controller_and_bad_modes():
     try:
         with pytest.raises(ValueError, match="unknown controller"):
             make_controller("magic", env)
-        with pytest.raises(ValueError, match="obs_mode"):
+        with pytest.raises(ValueError, match="FrictionCircleController needs obs_mode 'estimated' or 'ground_truth'"):
             make_controller("friction_circle", env)
     finally:
         env.close()
@@ -260,7 +260,9 @@ def test_sb3_policy_works_in_every_obs_and_action_mode(sb3, make_env, tmp_path, 
     if privileged:
         venv.save(tmp_path / "m_vecnormalize.pkl")
     else:
-        with pytest.raises(ValueError):
+        refusal = {"obs_mode": "needs obs_mode 'estimated' or 'ground_truth'",
+                   "action_mode": "outputs torque commands: use action_mode='torque'"}
+        with pytest.raises(ValueError, match=refusal[next(iter(mode))]):
             make_controller("friction_circle", env)
     ctrl = make_controller(f"sb3:{tmp_path / 'm.zip'}", env)
     assert (ctrl.normalizer is not None) == privileged

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -289,13 +290,13 @@ def test_row_is_the_independent_estimators_estimated_state(rvas_readings):
 
 def test_bad_inputs_raise():
     """A wrong vehicle count, a wrongly shaped channel or a non-positive n raise ValueError."""
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="n must be a positive integer, got 0"):
         BatchEstimator(0)
     est = BatchEstimator(2)
     r = SensorReading(0.0, *(np.zeros(k) for k in (6, 6, 3, 3, 6, 2, 6)))
-    with pytest.raises(ValueError, match="2"):
+    with pytest.raises(ValueError, match="readings hold 3 vehicles, the estimator 2"):
         est.update(BatchReading.stack([r, r, r]))
-    with pytest.raises(ValueError, match="accel"):
+    with pytest.raises(ValueError, match=re.escape("BatchReading.accel must have shape (2, 3), got (2, 2)")):
         BatchReading(np.zeros(2), np.zeros((2, 6)), np.zeros((2, 6)), np.zeros((2, 2)), np.zeros((2, 3)),
                      np.zeros((2, 6)), np.zeros((2, 2)), np.zeros((2, 6)))
 

@@ -1,6 +1,7 @@
 """The estimator's parts on synthetic inputs, and the whole pipeline against the simulator."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -225,10 +226,18 @@ def test_offline_input_errors():
         estimate_offline({k: v for k, v in good.items() if k != "gyro"}, "rvas")
 
 
-@pytest.mark.parametrize("change", [dict(kalman_order=1), dict(measurement="pulse"), dict(vertical_method="x"),
-                                    dict(kalman_order=2, measurement="angle"), dict(rls_forgetting=0.0)])
-def test_bad_estimator_config_raises(change):
-    with pytest.raises(ValueError):
+@pytest.mark.parametrize("change, message", [
+    (dict(kalman_order=1), "kalman_order must be an integer in [2, 12], got 1"),
+    (dict(kalman_order=13, measurement="speed"), "kalman_order must be an integer in [2, 12], got 13"),
+    (dict(measurement="pulse"), "measurement must be 'angle' or 'speed', got 'pulse'"),
+    (dict(vertical_method="x"), "vertical_method must be 'arm' or 'averaged', got 'x'"),
+    (dict(kalman_order=2, measurement="angle"), "kalman_order must be >= 3 with angle measurements"),
+    (dict(rls_forgetting=0.0), "rls_forgetting must lie in (0, 1], got 0.0"),
+])
+def test_bad_estimator_config_raises(change, message):
+    """Each bad setting is refused by its own rule, with that rule's message (``kalman_order=1``
+    breaks the range and, with angle measurements, the order-3 rule too: the range speaks first)."""
+    with pytest.raises(ValueError, match=re.escape(message)):
         EstimatorConfig(**change)
 
 

@@ -1,6 +1,7 @@
 """The wheel Kalman filter (eq. 14-15) against filterpy and scipy."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -152,10 +153,16 @@ def test_recovers_after_a_burst_of_dropouts_and_never_emits_nan():
     assert kf.skipped.tolist() == [80, 80]
 
 
-@pytest.mark.parametrize("kwargs", [dict(n=1), dict(n=3, h=0.0), dict(n=3, r=0.0), dict(n=3, q=-1.0)])
-def test_bad_parameters_raise(kwargs):
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(n=1), "Taylor model order n must be an integer in [2, 12], got 1"),
+    (dict(n=3, h=0.0), "sample period h must be positive, got 0.0"),
+    (dict(n=3, r=0.0), "measurement-noise variance r must be positive, got 0.0"),
+    (dict(n=3, q=-1.0), "process noise density q must be >= 0, got -1.0"),
+])
+def test_bad_parameters_raise(kwargs, message):
+    """Each bad parameter is refused by its own rule's message."""
     args = dict(n=3, h=0.01, q=1.0, r=1e-3) | kwargs
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=re.escape(message)):
         TaylorKalmanFilter(**args)
 
 
@@ -185,7 +192,7 @@ def test_adaptive_noise_raises_q_where_innovations_exceed_the_filters_prediction
     late = slice(100, None)
     rms = {a: np.sqrt(np.mean(np.square(np.array(e)[late, 1]))) for a, e in err.items()}
     assert rms[0.3] < rms[None]
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="adaptive_tau must be a positive time without steady_state, got 0.3"):
         TaylorKalmanFilter(3, h, 1.0, 1.0, steady_state=True, adaptive_tau=0.3)
 
 

@@ -73,7 +73,7 @@ def test_ideal_motor_limits():
 def test_make_motor():
     assert isinstance(make_motor(RVAS.motor), IdealMotor)
     assert isinstance(make_motor(PROTOTYPE.motor), DCMotor)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="unknown motor parameters <object object"):
         make_motor(object())
 
 

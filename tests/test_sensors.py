@@ -1,5 +1,7 @@
 """Sensor models: seeded, quantised, delayed and dropped as configured."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -75,10 +77,17 @@ def test_prototype_has_hall_encoders():
     assert default_config("prototype").counts_per_rev == 1496
 
 
-@pytest.mark.parametrize("change", [{"rate_hz": -1.0}, {"ground_speed_rate_hz": 30.0}, {"dropout": 1.0},
-                                    {"counts_per_rev": 0}, {"accel_noise": float("nan")}])
-def test_bad_sensor_config_raises(change):
-    with pytest.raises(ValueError):
+@pytest.mark.parametrize("change, message", [
+    ({"rate_hz": -1.0}, "SensorConfig.rate_hz must be a finite number >= 0, got -1.0"),
+    ({"rate_hz": 0.0}, "SensorConfig rates must be positive"),
+    ({"ground_speed_rate_hz": 30.0}, "ground_speed_rate_hz=30.0 must divide rate_hz=100.0"),
+    ({"dropout": 1.0}, "SensorConfig.dropout must be < 1, got 1.0"),
+    ({"counts_per_rev": 0}, "SensorConfig.counts_per_rev and arm_bits must be >= 1"),
+    ({"accel_noise": float("nan")}, "SensorConfig.accel_noise must be a finite number >= 0, got nan"),
+])
+def test_bad_sensor_config_raises(change, message):
+    """Each bad setting is refused by its own rule's message."""
+    with pytest.raises(ValueError, match=re.escape(message)):
         SensorConfig(**change)
 
 

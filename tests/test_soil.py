@@ -3,6 +3,7 @@ it against the force balance; the tire's effective rolling radius against kinema
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -74,11 +75,16 @@ def test_edge_loads_and_the_series_law():
     assert series_stiffness(50.0, 1e300) == pytest.approx(50.0)
 
 
-@pytest.mark.parametrize("bad", [dict(n=0.0), dict(n=3.0), dict(k_c=-1.0), dict(cohesion=-1.0),
-                                 dict(friction_angle_deg=90.0), dict(shear_modulus=0.0), dict(k_c=0.0, k_phi=0.0),
-                                 dict(n=float("nan"))])
-def test_out_of_range_soils_are_refused(bad):
-    with pytest.raises(ValueError, match="Soil"):
+@pytest.mark.parametrize("bad, message", [
+    (dict(n=0.0), "Soil.n=0.0 is out of range"), (dict(n=3.0), "Soil.n=3.0 is out of range"),
+    (dict(k_c=-1.0), "Soil.k_c=-1.0 is out of range"), (dict(cohesion=-1.0), "Soil.cohesion=-1.0 is out of range"),
+    (dict(friction_angle_deg=90.0), "Soil.friction_angle_deg=90.0 is out of range"),
+    (dict(shear_modulus=0.0), "Soil.shear_modulus=0.0 is out of range"),
+    (dict(k_c=0.0, k_phi=0.0), "Soil needs k_c + k_phi > 0"), (dict(n=float("nan")), "Soil.n=nan is out of range"),
+])
+def test_out_of_range_soils_are_refused(bad, message):
+    """Each out-of-range field is refused by its own rule, the message naming the field and value."""
+    with pytest.raises(ValueError, match=re.escape(message)):
         dataclasses.replace(SOILS["sandy_loam"], **bad)
 
 

@@ -130,11 +130,16 @@ def test_failed_construction_leaks_no_client():
     assert _connected_clients() == before
 
 
-@pytest.mark.parametrize("bad", [[0.1] * 5, [[0.1] * 6], [0.1, 0.2, math.nan, 0, 0, 0], [math.inf] * 6])
-def test_bad_commands_raise_and_leave_the_world_untouched(bad):
+@pytest.mark.parametrize("bad, message", [
+    ([0.1] * 5, r"command must have shape \(6,\), got \(5,\)"),
+    ([[0.1] * 6], r"command must have shape \(6,\), got \(1, 6\)"),
+    ([0.1, 0.2, math.nan, 0, 0, 0], "command must be finite"),
+    ([math.inf] * 6, "command must be finite"),
+])
+def test_bad_commands_raise_and_leave_the_world_untouched(bad, message):
     with World("rvas", SMALL_FLAT) as w:
         before = w.truth()
-        with pytest.raises(ValueError, match="command"):
+        with pytest.raises(ValueError, match=message):
             w.step(bad)
         after = w.truth()
         assert after.time == before.time
