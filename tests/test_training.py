@@ -142,15 +142,19 @@ def test_the_controller_refuses_an_env_of_another_mode_than_the_policys_training
 
 SHIPPED_RETURNS = {"RVAS-Traction-v0": 470.7, "RVAS-SkidSteer-v0": 956.4, "RVAS-v0": 1074.2}
 """Each shipped agent's mean return on two fixed held-out 400-step episodes (seeds 10,000 and
-10,001), measured when it was shipped."""
+10,001), measured when it was shipped (``scripts/ship_agent.py`` prints it, to one decimal)."""
 
 
 @pytest.mark.parametrize("env_id", sorted(SHIPPED_RETURNS))
 def test_a_shipped_agent_loads_with_its_normaliser_and_keeps_its_return(env_id):
     """agents/<id>/ppo loads by env id with its normaliser and training modes (in one call), refuses
-    an env of another action mode, and on two fixed held-out 400-step episodes keeps a mean return
-    above 90% of the one measured when it was shipped (the deterministic policy on fixed seeds
-    repeats its return exactly; the margin is for physics changes elsewhere in the package)."""
+    an env of another action mode, and on two fixed held-out 400-step episodes repeats the mean
+    return measured when it was shipped, to the 0.05 of its one-decimal record. The deterministic
+    policy on fixed seeds repeats its return exactly, and the closed loop is not chaotic: observations
+    perturbed by a relative 1e-9 (far beyond the rounding differences of another machine's BLAS or
+    thread count) move the mean return by less than 1e-6. So any change of the return is a change
+    of the agent's closed loop (physics, sensors, estimator, heuristic, normaliser) and must be
+    re-measured on purpose, not absorbed by a margin."""
     from rvas_gym.controllers import load_agent
     from rvas_gym.evaluate import run_episode
 
@@ -163,7 +167,7 @@ def test_a_shipped_agent_loads_with_its_normaliser_and_keeps_its_return(env_id):
         returns = [run_episode(env, agent, s, max_steps=400)["return"] for s in (10_000, 10_001)]
     finally:
         env.close()
-    assert np.mean(returns) > 0.9 * SHIPPED_RETURNS[env_id], returns
+    assert np.mean(returns) == pytest.approx(SHIPPED_RETURNS[env_id], abs=0.05), returns
     other = "torque" if modes.get("action_mode") == "residual" else "residual"
     wrong = gym.make(env_id, **{**modes, "action_mode": other})
     try:
