@@ -407,7 +407,11 @@ def test_load_agent_names_what_is_shipped_when_an_id_has_none():
 def test_the_upper_layer_feeds_the_grade_forward_and_integrates_only_near_the_command():
     """Standing on a pitch theta with nothing to correct, the force asked is the grade's pull,
     -m g sin(theta) (positive pitch nose down), exactly; a large speed error (a stop from 4 m/s)
-    leaves the integral where it was, a small one moves it."""
+    leaves the integral where it was, a small one moves it. An unknown pitch (NaN, or infinite) feeds
+    nothing forward: the output and the integrals are exactly those of a level pitch (0) from the
+    same state."""
+    import copy
+
     from rvas_gym.control import UpperLayer
 
     up = UpperLayer(RVAS, 0.02)
@@ -421,8 +425,13 @@ def test_the_upper_layer_feeds_the_grade_forward_and_integrates_only_near_the_co
     assert up.fx_i == 0.0
     up(0.0, 0.0, 0.2, 0.0)  # holding (zero command, within the band): the hold's integral gain
     assert up.fx_i == pytest.approx(up.ki_hold * -0.2 * 0.02)
-    fx, _ = up(0.0, 0.0, 0.0, 0.0, pitch=float("nan"))  # an unknown pitch feeds nothing forward
-    assert np.isfinite(fx)
+    for args in ((0.0, 0.0, 0.0, 0.0), (1.0, 0.3, 0.8, 0.1)):  # holding; tracking a speed and a turn
+        for unknown in (float("nan"), float("inf"), -float("inf")):
+            level = copy.deepcopy(up)
+            got, want = up(*args, pitch=unknown), level(*args, pitch=0.0)
+            assert got == want and (up.fx_i, up.i_r) == (level.fx_i, level.i_r), (args, unknown, got, want)
+    up.reset()
+    assert up(0.0, 0.0, 0.0, 0.0, pitch=float("nan")) == (0.0, 0.0)  # no grade term from nowhere
 
 
 def _turn_against_scrub(up, r_cmd: float, scrub: float, seconds: float = 15.0, **kw) -> float:
