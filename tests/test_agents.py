@@ -481,24 +481,26 @@ def test_the_turn_integral_overcomes_a_lasting_scrub_that_stalls_the_banded_inte
 @pytest.mark.parametrize("name", ["friction_circle", "equal_torque", "slip_pi"])
 def test_a_zero_speed_command_after_a_launch_holds_without_rolling_back(name):
     """RVAS-Traction-v0, held-out seed 10001 (a 10% grade at mu 0.6; launches, each followed by a
-    stop), its first 12 s: once the speed command drops to zero the vehicle never rolls back, its
-    true speed stays above -0.05 m/s through every stop (before the grade feed-forward and the
-    integral's band it reached -0.2 to -1.1 m/s)."""
+    stop), its first 12 s, run in full without a termination: once the speed command drops to zero
+    the vehicle never rolls back, its true speed stays above -0.05 m/s through every stop (before
+    the grade feed-forward and the integral's band it reached -0.2 to -1.1 m/s)."""
     env = gym.make("RVAS-Traction-v0")
     try:
         ctrl = make_controller(name, env)
         obs, info = env.reset(seed=10_001)
         assert env.unwrapped.world.terrain.spec.kind == "slope"
         ctrl.reset()
-        stops, moved = [], False
+        stops, moved, steps = [], False, 0
         for _ in range(600):
             obs, _, term, trunc, info = env.step(ctrl.act(obs, info))
+            steps += 1
             v_cmd = info["command"][0]
             moved = moved or v_cmd > 0
             if v_cmd == 0.0 and moved:
                 stops.append(info["truth"]["velocity"][0])
             if term or trunc:
                 break
+        assert steps == 600, f"ended after {steps} steps ({info['terminated_by']})"
         assert len(stops) > 50, "the stretch has stops after launches"
         assert min(stops) > -0.05, f"{name} rolled back at {min(stops):.2f} m/s"
     finally:

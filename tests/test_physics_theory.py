@@ -36,15 +36,22 @@ def test_standing_still_for_30_s_stays_finite_and_at_rest(terrain):
 
 
 def test_env_standing_still_has_finite_rewards_past_the_old_failure():
+    """RVAS-v0 with zero actions on flat ground runs its whole episode, 1000 steps (20 s, past the
+    18-20 s where the state once went NaN), to the time limit without terminating, every reward,
+    observation and aligning torque finite."""
     env = gym.make("RVAS-v0", terrain="flat")
     try:
         env.reset(seed=0)
+        steps = 0
         for k in range(1000):
             obs, r, term, trunc, info = env.step(np.zeros(6, np.float32))
+            steps += 1
             assert math.isfinite(r) and np.all(np.isfinite(obs)), f"step {k}"
             assert np.all(np.isfinite(info["truth"]["aligning_torque"]))
             if term or trunc:
                 break
+        assert steps == 1000 and trunc and not term, f"ended after {steps} steps ({info['terminated_by']})"
+        assert env.unwrapped.world.time == pytest.approx(20.0)
     finally:
         env.close()
 
