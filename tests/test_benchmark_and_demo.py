@@ -59,13 +59,22 @@ def test_demo_drives_and_reports():
     assert "distance covered" in text and "real-time factor" in text and "mean slip ratio" in text
 
 
-def test_render_gives_an_rgb_frame_of_the_vehicle():
-    with World("rvas", SMALL_FLAT) as w:
-        img = w.render(160, 120)
-    assert img.shape == (120, 160, 3) and img.dtype == np.uint8
-    # the orange chassis is in the picture
+def _assert_a_frame_of_the_vehicle(img, renderer: str) -> None:
+    """A 160 x 120 RGB frame with a picture in it (not one colour, not a few) and the orange
+    chassis in view (more than 100 of its pixels)."""
+    assert img.shape == (120, 160, 3) and img.dtype == np.uint8, (renderer, img.shape, img.dtype)
+    colours = len(np.unique(img.reshape(-1, 3), axis=0))
+    assert colours > 10, f"{renderer}: a frame of {colours} colours"
     orange = (img[..., 0] > 180) & (img[..., 1] > 90) & (img[..., 1] < 170) & (img[..., 2] < 60)
-    assert orange.sum() > 100
+    assert orange.sum() > 100, f"{renderer}: {orange.sum()} chassis pixels"
+
+
+def test_render_gives_an_rgb_frame_of_the_vehicle():
+    """The default renderer (the TinyRenderer) draws the vehicle."""
+    with World("rvas", SMALL_FLAT) as w:
+        assert w.renderer == "tiny"
+        img = w.render(160, 120)
+    _assert_a_frame_of_the_vehicle(img, "tiny")
 
 
 def test_render_draws_a_coarse_ground_that_follows_the_patch_without_new_shapes():
@@ -185,17 +194,44 @@ def test_env_suite_reports_rates():
 
 def test_render_suite_times_each_renderer_against_its_empty_scene():
     """The render suite reports, per renderer that loads, a frame time and its floor from the same
-    run, with the ratio between them; the TinyRenderer is built into PyBullet and always reports."""
+    run, with the ratio between them; the TinyRenderer is built into PyBullet and always reports.
+    Each renderer the suite timed draws a real frame of the vehicle, and ``renderer="auto"`` draws
+    one with EGL where it loads, else with the TinyRenderer (printed: which ran, and why)."""
     res = benchmark.suite_render(frames=3, size=(64, 48))
     assert res["size"] == "64x48"
+    timed = []
     for name in ("egl", "tiny"):
         r = res[name]
         if name == "egl" and isinstance(r, str):
             assert "not available" in r
+            print(f"render suite: EGL {r}")
             continue
         assert 0 < r["empty_scene_ms"] and 0 < r["frame_ms"] < 10_000
         assert r["ratio_to_floor"] == pytest.approx(r["empty_scene_ms"] / r["frame_ms"])
         assert r["frames_per_s"] == pytest.approx(1e3 / r["frame_ms"])
+        timed.append(name)
+    for name in timed:
+        with World("rvas", SMALL_FLAT, renderer=name) as w:
+            assert w.renderer == name
+            _assert_a_frame_of_the_vehicle(w.render(160, 120), name)
+    with World("rvas", SMALL_FLAT, renderer="auto") as w:
+        print(f"renderer='auto' ran {w.renderer}" + ("" if w.renderer == "egl" else
+                                                     ": PyBullet's EGL plugin did not load here"))
+        assert w.renderer == ("egl" if "egl" in timed else "tiny")
+        _assert_a_frame_of_the_vehicle(w.render(160, 120), w.renderer)
+
+
+def test_without_egl_auto_falls_back_to_a_tinyrenderer_frame(monkeypatch):
+    """Where the EGL plugin does not load (forced here, whatever this machine has):
+    ``renderer="auto"`` falls back to the TinyRenderer and draws the vehicle with it,
+    ``renderer="egl"`` is refused by name, and the render suite says EGL is not available."""
+    monkeypatch.setattr(world_mod, "load_egl_plugin", lambda client: -1)
+    with World("rvas", SMALL_FLAT, renderer="auto") as w:
+        assert w.renderer == "tiny"
+        _assert_a_frame_of_the_vehicle(w.render(160, 120), "tiny (the fallback)")
+    with pytest.raises(ValueError, match="renderer='egl': PyBullet's EGL plugin did not load here"):
+        World("rvas", SMALL_FLAT, renderer="egl")
+    assert "not available" in benchmark.suite_render(frames=1, size=(32, 24))["egl"]
 
 
 def test_env_suite_runs_and_reports_the_kernel_asked_for():
