@@ -92,7 +92,7 @@ def test_controllers_never_read_the_truth_unless_oracle(name):
             assert a.shape == (6,) and np.all(np.abs(a) <= 1)
             obs, _, _, _, info = env.step(a)
         oracle = make_controller(name, env, oracle=True)
-        with pytest.raises(KeyError):
+        with pytest.raises(KeyError, match="truth"):
             oracle.act(obs, {k: v for k, v in info.items() if k != "truth"})
         assert oracle.act(obs, info).shape == (6,)
     finally:
@@ -104,7 +104,7 @@ def test_unknown_controller_and_bad_modes():
     try:
         with pytest.raises(ValueError, match="unknown controller"):
             make_controller("magic", env)
-        with pytest.raises(ValueError, match="obs_mode"):
+        with pytest.raises(ValueError, match="FrictionCircleController needs obs_mode 'estimated' or 'ground_truth'"):
             make_controller("friction_circle", env)
     finally:
         env.close()
@@ -260,7 +260,9 @@ def test_sb3_policy_works_in_every_obs_and_action_mode(sb3, make_env, tmp_path, 
     if privileged:
         venv.save(tmp_path / "m_vecnormalize.pkl")
     else:
-        with pytest.raises(ValueError):
+        refusal = {"obs_mode": "needs obs_mode 'estimated' or 'ground_truth'",
+                   "action_mode": "outputs torque commands: use action_mode='torque'"}
+        with pytest.raises(ValueError, match=refusal[next(iter(mode))]):
             make_controller("friction_circle", env)
     ctrl = make_controller(f"sb3:{tmp_path / 'm.zip'}", env)
     assert (ctrl.normalizer is not None) == privileged
@@ -312,19 +314,24 @@ def test_sb3_missing_file_is_a_value_error_naming_it(make_env, tmp_path):
 # --- the heuristic's parts -----------------------------------------------------------------------
 
 def test_friction_estimate_ignores_slip_at_standstill_and_reads_a_sliding_wheel():
-    """At standstill eq. 2's slip ratio is noise and a wheel carries no force: the estimate must not
-    take that for ice. A wheel sliding at 2 m/s while carrying 30% of its load reads mu = 0.3."""
+    """A wheel sliding at 2 m/s while carrying 30% of its load reads mu = 0.3. Then 4 s at
+    standstill, where eq. 2's slip ratio is noise and a wheel carries no force: the estimate does not
+    take that for ice, it relaxes from 0.3 toward the nominal 0.8 with the time constant
+    tau = 5 s, step by step ``mu += (dt / tau)(0.8 - mu)``: 0.8 - 0.5 (1 - 0.02/5)^200 = 0.576
+    (0.8 - 0.5 exp(-4/5) = 0.575 in continuous time)."""
     from rvas_gym.control import FrictionEstimator, wheel_speed
 
     f = FrictionEstimator(0.02)
-    rng = np.random.default_rng(0)
-    for _ in range(200):  # 4 s standing: noisy slip of +-0.5, no force
-        slip = rng.uniform(-0.5, 0.5, 6)
-        f.update(slip, np.zeros(6), np.zeros(6), np.full(6, 2500.0), wheel_speed(RVAS, np.zeros(6), np.zeros(6)))
-    np.testing.assert_array_equal(f.mu, np.full(6, 0.8))
+    assert f.tau == 5.0 and f.mu_nominal == 0.8
     est = f.update(np.full(6, 0.5), np.full(6, 750.0), np.zeros(6), np.full(6, 2500.0),
                    wheel_speed(RVAS, np.full(6, 4.0 / RVAS.R), np.full(6, 2.0)))
     np.testing.assert_allclose(est, 0.3)
+    rng = np.random.default_rng(0)
+    for _ in range(200):  # 4 s standing: noisy slip of +-0.5, no force
+        slip = rng.uniform(-0.5, 0.5, 6)
+        est = f.update(slip, np.zeros(6), np.zeros(6), np.full(6, 2500.0), wheel_speed(RVAS, np.zeros(6), np.zeros(6)))
+    np.testing.assert_allclose(est, 0.8 - 0.5 * (1 - 0.02 / 5.0) ** 200, rtol=1e-12)
+    np.testing.assert_allclose(est, 0.8 - 0.5 * np.exp(-4.0 / 5.0), atol=2e-3)
 
 
 def test_the_speed_integral_is_bounded_by_the_steepest_grade_and_holds_when_told():
@@ -400,7 +407,11 @@ def test_load_agent_names_what_is_shipped_when_an_id_has_none():
 def test_the_upper_layer_feeds_the_grade_forward_and_integrates_only_near_the_command():
     """Standing on a pitch theta with nothing to correct, the force asked is the grade's pull,
     -m g sin(theta) (positive pitch nose down), exactly; a large speed error (a stop from 4 m/s)
-    leaves the integral where it was, a small one moves it."""
+    leaves the integral where it was, a small one moves it. An unknown pitch (NaN, or infinite) feeds
+    nothing forward: the output and the integrals are exactly those of a level pitch (0) from the
+    same state."""
+    import copy
+
     from rvas_gym.control import UpperLayer
 
     up = UpperLayer(RVAS, 0.02)
@@ -414,8 +425,13 @@ def test_the_upper_layer_feeds_the_grade_forward_and_integrates_only_near_the_co
     assert up.fx_i == 0.0
     up(0.0, 0.0, 0.2, 0.0)  # holding (zero command, within the band): the hold's integral gain
     assert up.fx_i == pytest.approx(up.ki_hold * -0.2 * 0.02)
-    fx, _ = up(0.0, 0.0, 0.0, 0.0, pitch=float("nan"))  # an unknown pitch feeds nothing forward
-    assert np.isfinite(fx)
+    for args in ((0.0, 0.0, 0.0, 0.0), (1.0, 0.3, 0.8, 0.1)):  # holding; tracking a speed and a turn
+        for unknown in (float("nan"), float("inf"), -float("inf")):
+            level = copy.deepcopy(up)
+            got, want = up(*args, pitch=unknown), level(*args, pitch=0.0)
+            assert got == want and (up.fx_i, up.i_r) == (level.fx_i, level.i_r), (args, unknown, got, want)
+    up.reset()
+    assert up(0.0, 0.0, 0.0, 0.0, pitch=float("nan")) == (0.0, 0.0)  # no grade term from nowhere
 
 
 def _turn_against_scrub(up, r_cmd: float, scrub: float, seconds: float = 15.0, **kw) -> float:
@@ -465,24 +481,26 @@ def test_the_turn_integral_overcomes_a_lasting_scrub_that_stalls_the_banded_inte
 @pytest.mark.parametrize("name", ["friction_circle", "equal_torque", "slip_pi"])
 def test_a_zero_speed_command_after_a_launch_holds_without_rolling_back(name):
     """RVAS-Traction-v0, held-out seed 10001 (a 10% grade at mu 0.6; launches, each followed by a
-    stop), its first 12 s: once the speed command drops to zero the vehicle never rolls back, its
-    true speed stays above -0.05 m/s through every stop (before the grade feed-forward and the
-    integral's band it reached -0.2 to -1.1 m/s)."""
+    stop), its first 12 s, run in full without a termination: once the speed command drops to zero
+    the vehicle never rolls back, its true speed stays above -0.05 m/s through every stop (before
+    the grade feed-forward and the integral's band it reached -0.2 to -1.1 m/s)."""
     env = gym.make("RVAS-Traction-v0")
     try:
         ctrl = make_controller(name, env)
         obs, info = env.reset(seed=10_001)
         assert env.unwrapped.world.terrain.spec.kind == "slope"
         ctrl.reset()
-        stops, moved = [], False
+        stops, moved, steps = [], False, 0
         for _ in range(600):
             obs, _, term, trunc, info = env.step(ctrl.act(obs, info))
+            steps += 1
             v_cmd = info["command"][0]
             moved = moved or v_cmd > 0
             if v_cmd == 0.0 and moved:
                 stops.append(info["truth"]["velocity"][0])
             if term or trunc:
                 break
+        assert steps == 600, f"ended after {steps} steps ({info['terminated_by']})"
         assert len(stops) > 50, "the stretch has stops after launches"
         assert min(stops) > -0.05, f"{name} rolled back at {min(stops):.2f} m/s"
     finally:
