@@ -205,3 +205,21 @@ def test_a_failing_user_term_in_the_vector_env_names_its_sub_environment_and_ste
     _, _, _, _, info = venv.step(np.zeros((3, 6)))
     assert info["step"].tolist() == [2, 2, 2]
     venv.close()
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(residual_scale=1e6), r"residual_scale=1000000.0 is outside \[0, 2\]"),
+    (dict(sensor_noise=1e9), r"sensor_noise=1000000000.0 is outside \[0, 10\]"),
+    (dict(estimator={"vertical_window": 10**9}), r"vertical_window=1000000000 must be an integer in \[1, 1000\]"),
+    (dict(estimator={"vertical_window": 0}), r"vertical_window=0 must be an integer in \[1, 1000\]"),
+    (dict(estimator={"ground_speed_relock": 10**9}), r"ground_speed_relock=1000000000 must be at most 1000"),
+    (dict(estimator={"odometry_slip": 50}), r"odometry_slip=50 must lie in \[0, 1\]"),
+    (dict(terrain={"kind": "flat", "scale": 1e6}), r"terrain scale=1000000.0 must lie in \[0.01, 10\]"),
+])
+def test_other_arguments_out_of_their_range_are_refused_at_gym_make(kwargs, message):
+    """The scalar arguments' ranges (the manual's argument table): a residual beyond 2 already spans
+    the command range, ten times the nominal noise is the noise bound, eq. 17's window holds at most
+    10 s, the odometry's slip bound is a slip ratio, the terrain scale spans the presets' (0.1, 1)
+    and more."""
+    with pytest.raises(ValueError, match=message):
+        gym.make("RVAS-v0", **kwargs)

@@ -226,8 +226,8 @@ class RVASEnv(gym.Env):
     | ``obs_mode`` | ``"estimated"`` | ``"estimated"``, ``"ground_truth"``, ``"raw_sensors"`` |
     | ``privileged`` | ``False`` | add the critic's ground-truth vector (Dict observation) |
     | ``action_mode`` | ``"torque"`` | ``"torque"`` or ``"residual"`` |
-    | ``residual_scale`` | 0.3 | size of the residual correction |
-    | ``sensor_noise`` | 1.0 | scale of every sensor noise (0: ideal sensors) |
+    | ``residual_scale`` | 0.3 | size of the residual correction, in [0, 2] |
+    | ``sensor_noise`` | 1.0 | scale of every sensor noise, in [0, 10] (0: ideal sensors) |
     | ``sensor_faults`` | ``None`` | per-channel faults the estimator is not told of: ``{channel: {fault: value}}`` over ``rvas_gym.sensors.CHANNELS`` (``encoder_counts``, ``motor_current``, ``accel``, ``gyro``, ``arm_angle``, ``ground_speed``) with the fields of ``ChannelFault``: ``dropout`` (probability), ``latency`` (s), ``bias``, ``stuck_at`` (a value or ``"hold"``), ``start`` and ``duration`` (s, the window of bias and stuck-at), ``absent``; seeded from ``reset(seed=...)`` on a stream of their own; ``info["sensor_faults"]`` counts the faulted values per channel and step |
     | ``estimator`` | ``None`` | ``EstimatorConfig`` fields as a dict (Kalman order, steady state, ``cornering_method``, ``method="ukf"`` for the unscented Kalman filter on the body and wheel states; the vector env batches the paper's only) |
     | ``domain_randomization`` | ``False`` | ``True`` or a dict of ``(low, high)`` factor ranges: ``mass`` (0.9-1.1), ``mu`` (0.8-1.2), ``motor`` (0.9-1.1), ``sensor_noise`` (0.5-1.5), each inside ``DR_BOUNDS`` (mass and motor 0.5-2, mu 0.05-3, sensor noise 0-10); the estimator and the heuristic keep the nominal vehicle and sensors |
@@ -311,6 +311,11 @@ class RVASEnv(gym.Env):
             if isinstance(v, (bool, np.bool_)) or not (isinstance(v, (int, float, np.integer, np.floating))
                                                        and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{key} must be a finite number >= 0, got {v!r}")
+        for key, hi in (("sensor_noise", DR_BOUNDS["sensor_noise"][1]), ("residual_scale", 2.0)):
+            if cfg[key] > hi:
+                raise ValueError(f"{key}={cfg[key]!r} is outside [0, {hi:g}]" + (
+                    " (ten times the nominal sensor noise)" if key == "sensor_noise" else
+                    " (at 2 a residual already spans the whole command range from any heuristic command)"))
         for key, (lo, hi) in _RATE_BOUNDS_HZ.items():
             if not lo <= cfg[key] <= hi:
                 raise ValueError(f"{key}={cfg[key]!r} is outside [{lo:g}, {hi:g}] Hz")

@@ -154,8 +154,16 @@ class EstimatorConfig:
         if not (isinstance(self.ground_speed_relock, int) and not isinstance(self.ground_speed_relock, bool)
                 and self.ground_speed_relock >= 0):
             raise ValueError(f"ground_speed_relock must be an integer >= 0, got {self.ground_speed_relock!r}")
-        if not (math.isfinite(self.odometry_slip) and self.odometry_slip >= 0):
-            raise ValueError(f"odometry_slip must be a finite number >= 0, got {self.odometry_slip!r}")
+        if not (isinstance(self.vertical_window, int) and not isinstance(self.vertical_window, bool)
+                and 1 <= self.vertical_window <= 1000):
+            raise ValueError(f"vertical_window={self.vertical_window!r} must be an integer in [1, 1000] (eq. 17's "
+                             "N samples: at most 10 s at 100 Hz)")
+        if self.ground_speed_relock > 1000:
+            raise ValueError(f"ground_speed_relock={self.ground_speed_relock!r} must be at most 1000 (100 s of a "
+                             "10 Hz sensor)")
+        if not (math.isfinite(self.odometry_slip) and 0 <= self.odometry_slip <= 1):
+            raise ValueError(f"odometry_slip={self.odometry_slip!r} must lie in [0, 1] (a bound on the wheels' "
+                             "slip ratio)")
         if not (0 < self.rls_forgetting <= 1):
             raise ValueError(f"rls_forgetting must lie in (0, 1], got {self.rls_forgetting!r}")
 

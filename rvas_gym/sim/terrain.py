@@ -153,8 +153,9 @@ class TerrainSpec:
         for k, v in self.params.items():
             if isinstance(v, bool) or not (isinstance(v, (int, float, np.integer, np.floating)) and math.isfinite(v)):
                 raise ValueError(f"terrain parameter {k}={v!r} must be a finite number")
-        if not (math.isfinite(self.scale) and self.scale > 0):
-            raise ValueError(f"terrain scale must be positive, got {self.scale!r}")
+        if not (isinstance(self.scale, (int, float, np.integer, np.floating)) and not isinstance(self.scale, bool)
+                and math.isfinite(self.scale) and 0.01 <= self.scale <= 10.0):
+            raise ValueError(f"terrain scale={self.scale!r} must lie in [0.01, 10] (the prototype's is 0.1)")
         length, width = self.resolved_size
         res = self.resolved_resolution
         if not (length > 0 and width > 0 and math.isfinite(length) and math.isfinite(width)):
