@@ -1,8 +1,8 @@
 """rvas-gym: a reinforcement-learning testbed for traction control and torque distribution on a
 six-wheeled in-wheel-motor vehicle with articulated suspension (RVAS).
 
-``import rvas_gym`` registers the Gymnasium ids ``RVAS-v0``, ``RVAS-Traction-v0`` and
-``RVAS-SkidSteer-v0`` (:class:`rvas_gym.envs.RVASEnv` documents them).
+``import rvas_gym`` registers the Gymnasium ids ``RVAS-v0``, ``RVAS-Traction-v0``,
+``RVAS-SkidSteer-v0`` and ``RVAS-Climb-v0`` (:class:`rvas_gym.envs.RVASEnv` documents them).
 """
 
 from gymnasium.envs.registration import register, registry
@@ -13,6 +13,7 @@ _IDS = {
     "RVAS-v0": ("general", 1000),
     "RVAS-Traction-v0": ("traction", 1000),
     "RVAS-SkidSteer-v0": ("skid_steer", 750),
+    "RVAS-Climb-v0": ("climb", 750),
 }
 
 for _id, (_task, _steps) in _IDS.items():

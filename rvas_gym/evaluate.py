@@ -25,6 +25,7 @@ zero and energy per metre says nothing); roll-over.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import warnings
 from pathlib import Path
@@ -46,6 +47,12 @@ METRICS = [
     ("power", "mean drive power (W)", "{:.0f}"),
     ("rollover", "roll-overs", "{:.2f}"),
 ]
+
+PROGRESS_METRICS = [
+    ("progress_m", "progress along x (m)", "{:.1f}"),
+]
+"""Reported beside :data:`METRICS` on a task that pays progress (``RVAS-Climb-v0``): how far along
+the course the vehicle got."""
 
 
 def run_episode(env, controller, seed: int, max_steps: int | None = None, record: bool = False) -> dict:
@@ -83,8 +90,10 @@ def run_episode(env, controller, seed: int, max_steps: int | None = None, record
             rolled = True
         if terminated or truncated or (max_steps is not None and k >= max_steps):
             break
-    distance = float(np.linalg.norm(np.asarray(tr["position"])[:2] - start))
+    end = np.asarray(tr["position"])[:2]
+    distance = float(np.linalg.norm(end - start))
     out = {
+        "progress_m": float(end[0] - start[0]),
         "return": ret,
         "speed_rmse": float(np.sqrt(np.mean(np.square(ev)))),
         "yaw_rmse": float(np.sqrt(np.mean(np.square(er)))),
@@ -161,7 +170,7 @@ def evaluate_controller(name: str, env_id: str, episodes: int, max_steps: int | 
                 progress()
     finally:
         env.close()
-    return label, {m: [r[m] for r in rows] for m, _, _ in METRICS}, trace
+    return label, {m: [r[m] for r in rows] for m, _, _ in METRICS + PROGRESS_METRICS}, trace
 
 
 def _file_label(label: str) -> str:
@@ -190,23 +199,69 @@ def evaluate(controllers: list[str], env_id: str = "RVAS-v0", episodes: int = 5,
         bar(close=True)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "evaluation.md").write_text(markdown_table(results, env_id, episodes, max_steps))
+        (out / "evaluation.md").write_text(markdown_table(results, env_id, episodes, max_steps, _pays_progress(env_id)))
         _plots(results, traces, out)
     return results
 
 
-def markdown_table(results: dict, env_id: str, episodes: int, max_steps: int | None) -> str:
-    head = "| controller | " + " | ".join(label for _, label, _ in METRICS) + " |"
+def _pays_progress(env_id: str) -> bool:
+    from rvas_gym.envs import tasks
+
+    spec = gym.spec(env_id)
+    task = tasks.TASKS[(spec.kwargs or {}).get("task", "general")]
+    return dict(task.reward_weights).get("progress", tasks.REWARD_WEIGHTS["progress"]) != 0.0
+
+
+def normalised_score(returns, heuristic, oracle, n_boot: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    """``(R - R_heuristic) / (R_oracle - R_heuristic)`` of mean returns over the same episodes (0: the
+    heuristic's, 1: the oracle's), with its 95% bootstrap interval (the episodes resampled together,
+    paired); ``nan`` where the oracle's mean does not exceed the heuristic's."""
+    r, h, o = (np.asarray(x, float) for x in (returns, heuristic, oracle))
+    if not (len(r) == len(h) == len(o) >= 1):
+        raise ValueError("normalised_score needs the same episodes for the three controllers")
+
+    def score(idx):
+        gap = o[idx].mean() - h[idx].mean()
+        return (r[idx].mean() - h[idx].mean()) / gap if gap > 0 else math.nan
+
+    mean = score(np.arange(len(r)))
+    if len(r) < 2:
+        return mean, math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    boot = np.array([score(rng.integers(0, len(r), len(r))) for _ in range(n_boot)])
+    boot = boot[np.isfinite(boot)]
+    if not len(boot):
+        return mean, math.nan, math.nan
+    lo, hi = np.percentile(boot, [2.5, 97.5])
+    return float(mean), float(lo), float(hi)
+
+
+def markdown_table(results: dict, env_id: str, episodes: int, max_steps: int | None,
+                   progress: bool = False) -> str:
+    metrics = METRICS + (PROGRESS_METRICS if progress else [])
+    scored = "oracle" in results and "friction_circle" in results
+    head = "| controller | " + " | ".join(label for _, label, _ in metrics) + (
+        " | normalised score |" if scored else " |")
     lines = [
         f"Evaluation on `{env_id}`: {episodes} held-out episode(s) (seeds {EVAL_SEED_BASE}..{EVAL_SEED_BASE + episodes - 1})"
         + (f", at most {max_steps} steps each" if max_steps else "")
         + "; mean [95% bootstrap interval].",
         "",
         head,
-        "|" + "---|" * (len(METRICS) + 1),
+        "|" + "---|" * (len(metrics) + 1 + scored),
     ]
     for name, res in results.items():
-        lines.append(f"| {name} | " + " | ".join(format_ci(res[m], fmt) for m, _, fmt in METRICS) + " |")
+        row = f"| {name} | " + " | ".join(format_ci(res[m], fmt) for m, _, fmt in metrics) + " |"
+        if scored:
+            m, lo, hi = normalised_score(res["return"], results["friction_circle"]["return"],
+                                         results["oracle"]["return"])
+            row += (f" {m:.2f} [{lo:.2f}, {hi:.2f}] |" if math.isfinite(lo) else f" {m:.2f} |")
+        lines.append(row)
+    if scored:
+        lines += ["", "Normalised score: (R - R_heuristic) / (R_oracle - R_heuristic) of the mean returns, 95% "
+                  "bootstrap interval over the episodes (paired). The oracle is sampling MPC in the simulator from "
+                  "the true state (rvas_gym.controllers.oracle): an upper-bound estimate, not a controller a vehicle "
+                  "could run."]
     return "\n".join(lines) + "\n"
 
 

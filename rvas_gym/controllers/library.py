@@ -514,13 +514,24 @@ def controller_modes(name: str, env_id: str) -> dict:
 
 def make_controller(name: str, env, **kwargs) -> Controller:
     """A controller by name (``friction_circle``, ``equal_torque``, ``slip_pi``, ``sb3:PATH``, or
-    ``agent`` / ``agent:ALGO`` for the shipped agent of the env's id); ``kwargs`` go to its
-    constructor (for ``sb3:``: ``algo=``, ``normalizer=``, see :class:`SB3PolicyController`)."""
+    ``agent`` / ``agent:ALGO`` for the shipped agent of the env's id; ``<name>:truth`` for a
+    heuristic fed the ground truth, ``oracle=True``; ``oracle`` for the sampling-MPC upper bound,
+    :class:`~rvas_gym.controllers.oracle.SamplingMPCOracle`); ``kwargs`` go to its constructor
+    (for ``sb3:``: ``algo=``, ``normalizer=``, see :class:`SB3PolicyController`)."""
     if name.startswith("sb3:"):
         return SB3PolicyController.for_env(env, path=name[4:], **kwargs)
     if name == "agent" or name.startswith("agent:"):
         return load_agent(env, name[6:] or "ppo")
+    if name == "oracle":
+        from rvas_gym.controllers.oracle import SamplingMPCOracle
+
+        return SamplingMPCOracle(env, **kwargs)
+    if name.endswith(":truth") and name[:-6] in CONTROLLERS:
+        ctrl = CONTROLLERS[name[:-6]].for_env(env, oracle=True, **kwargs)
+        ctrl.name = name
+        return ctrl
     try:
         return CONTROLLERS[name].for_env(env, **kwargs)
     except KeyError:
-        raise ValueError(f"unknown controller {name!r}; choose one of {sorted(CONTROLLERS)} or sb3:PATH") from None
+        raise ValueError(f"unknown controller {name!r}; choose one of {sorted(CONTROLLERS)}, <name>:truth, oracle, "
+                         "agent or sb3:PATH") from None

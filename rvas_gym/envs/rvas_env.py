@@ -101,6 +101,7 @@ class RVASEnv(gym.Env):
     | ``RVAS-v0`` | speed and yaw-rate commands, turns in place included, each turn toward the course | ``offroad`` (rough, mixed friction), 120 m wide | 1,000 steps (20 s) |
     | ``RVAS-Traction-v0`` | launches from standstill and holds, straight ahead | flat at mu 0.2-0.4, ``split_mu`` (0.8 / 0.1-0.3), ``slope`` (10-20% at mu 0.4-0.6) or ``offroad``, drawn per episode | 1,000 steps (20 s) |
     | ``RVAS-SkidSteer-v0`` | yaw-rate commands of 0.3-1.2 rad/s at low speed, half in place | flat, mu 0.8, 0.5 or 0.3, drawn per episode | 750 steps (15 s) |
+    | ``RVAS-Climb-v0`` | one low speed command (15-35% of top speed), straight ahead; paid for progress | a ``course`` of blocks, ledges, ditches and one-sided rocks of 0.1-1.0 wheel radius every 5 m, mu 0.3, 0.5 or 0.8, drawn per episode; 120 x 16 m | 750 steps (15 s) |
 
     What each task stresses (``rvas_gym.envs.tasks.TASKS[name].stresses``):
 
@@ -117,6 +118,14 @@ class RVASEnv(gym.Env):
     * ``skid_steer``: turns whose yaw moment needs most of the tires' friction: the front and rear
       wheels scrub sideways, so their friction circles leave less for drive than the middle
       wheels'; an allocation that puts the drive where the friction is turns faster with less slip.
+    * ``climb``: getting over obstacles of 0.1 to 1.0 wheel radius at low speed and friction
+      0.3-0.8. A wheel at a step pushes against its edge (the contact normal tilts toward the
+      vehicle) and needs more torque than the friction circle of a flat contact allows it, the
+      wheels behind must push it, and a one-sided rock loads one side: the suspension's
+      articulation and the torque distribution decide whether the vehicle gets over. Its reward
+      pays progress and charges energy, not tracking: the heuristic's assumptions (a Coulomb
+      circle on a flat contact, quasi-static loads) break here, and what the controller knows
+      matters (fed the truth, the heuristic climbs further).
 
     ## Action space
 
@@ -181,10 +190,15 @@ class RVASEnv(gym.Env):
       the positive part of each motor's ``T omega``; also in ``info["drive_power"]``, W);
     - ``action_rate``: ``-0.1 * mean((a - a_prev)^2)``;
     - ``rollover``: ``-10`` on the step the vehicle rolls over;
-    - ``off_terrain``: ``-10`` on the step the vehicle leaves the terrain.
+    - ``off_terrain``: ``-10`` on the step the vehicle leaves the terrain;
+    - ``progress``: ``0.0 * clip(dx / (max(v_cmd, 0.1 v_top) dt), -1, 1)``: the c.g.'s advance along
+      the world's ``+x`` over the step against what the commanded speed covers (off except on
+      ``RVAS-Climb-v0``).
 
     ``RVAS-SkidSteer-v0`` and ``RVAS-v0`` weigh the turn: ``yaw_rate`` 2.0 and ``slip`` 1.0
-    (``Task.reward_weights``; ``RVAS-Traction-v0`` keeps the defaults). A skid-steer turn needs its
+    (``Task.reward_weights``; ``RVAS-Traction-v0`` keeps the defaults). ``RVAS-Climb-v0`` pays
+    ``progress`` 1.0 and ``energy`` 0.2, ``action_rate`` 0.05, and nothing for speed or yaw-rate
+    tracking or slip (slip costs there only as it costs energy or progress). A skid-steer turn needs its
     wheels to slip, and with the defaults the slip a turn costs outweighed the yaw rate it earned:
     the heuristic told to drive straight outscored the one that turned (skid steering: 750 against
     575 on six test episodes; RVAS-v0: 1,100.0 against 928.3 on ten), and plain PPO learned to
@@ -510,6 +524,11 @@ class RVASEnv(gym.Env):
         self.world.restore(snap)
         self.heuristic = heuristic
 
+    def _displacement(self, truth) -> np.ndarray:
+        """The c.g.'s move in the world's ``(x, y)`` since the previous step's end (the reward's
+        ``displacement``); call before the step's truth replaces the previous one."""
+        return truth.position[:2] - self._truth.position[:2]
+
     def _termination(self, truth) -> str | None:
         """``"rollover"``, ``"off_terrain"`` or ``None`` for the truth at a step's end."""
         if task_mod.rolled_over(truth.rpy):
@@ -527,7 +546,7 @@ class RVASEnv(gym.Env):
             return None
         a, _, v_cmd, r_cmd = ctx
         inputs = task_mod.RewardInputs(truth, (v_cmd, r_cmd), a, self.prev_action, self.params, self.speed_sigma,
-                                       self._termination(truth))
+                                       self._termination(truth), self._displacement(truth), self.dt)
         try:
             return task_mod.user_term_values(inputs, self.reward_weights, self.reward_terms,
                                              f" at step {self.steps} (the step was undone)")
@@ -585,6 +604,7 @@ class RVASEnv(gym.Env):
             for reading in readings:
                 est = self.estimator.update(reading)
         truth = truths[-1]
+        moved = self._displacement(truth)
         self._truth, self._est, self._reading, self._readings = truth, est, readings[-1], tuple(readings)
         self.friction.update(est.slip_ratio, est.longitudinal_force, est.lateral_force, est.vertical_force,
                              wheel_speed(self.params, est.omega, est.wheel_velocity_x))
@@ -592,7 +612,7 @@ class RVASEnv(gym.Env):
         terminated_by = self._termination(truth)
         terminated = terminated_by is not None
         inputs = task_mod.RewardInputs(truth, (v_cmd, r_cmd), a, self.prev_action, self.params, self.speed_sigma,
-                                       terminated_by)
+                                       terminated_by, moved, self.dt)
         reward, terms = task_mod.compute_reward(inputs, self.reward_weights, self.reward_terms,
                                                 self.only_positive_rewards, user=user or {})
         self.prev_action = a

@@ -33,7 +33,8 @@ class Task:
     :param reward_weights: the task's own weights, ``((term, weight), ...)``, replacing those of
         :data:`REWARD_WEIGHTS` for its environments (a user's ``reward_weights`` still override
         them): what the task's name asks for must pay more than declining it.
-    :param width: the terrain's width, m (times the vehicle's scale); its length is 210 m.
+    :param width: the terrain's width, m (times the vehicle's scale).
+    :param length: the terrain's length, m (times the vehicle's scale).
     :param keep_course: each turning segment's direction is chosen when it begins, toward the
         course along the terrain's ``+x`` axis (:func:`course_sign`), instead of kept as drawn: a
         vehicle that makes the commanded turns stays on the terrain.
@@ -51,6 +52,7 @@ class Task:
     reward_weights: tuple[tuple[str, float], ...] = ()
     width: float = 40.0
     keep_course: bool = False
+    length: float = 210.0
 
 
 TASKS = {
@@ -97,6 +99,20 @@ TASKS = {
         # ten test episodes, heuristic 1,744.2, equal torque 1,695.5, slip PI 1,452.3, driving
         # straight 807.3; ``tests/test_tasks.py`` holds turning above declining).
         reward_weights=(("yaw_rate", 2.0), ("slip", 1.0))),
+    "climb": Task(
+        "climb", 15.0, (30.0, 30.0), (0.15, 0.35), (0.0, 0.0), 0.0,
+        (("course", {"height": tuple(round(f * 0.31, 4) for f in (0.1, 0.25, 0.5, 0.75, 1.0)),
+                     "mu": (0.3, 0.5, 0.8)}),),
+        stresses="a course of blocks, ledges, ditches and one-sided rocks of 0.1 to 1.0 wheel radius (0.03-0.31 m), "
+                 "every 5 m, at friction 0.3-0.8, at a low speed command (15-35% of top speed) held for the whole "
+                 "episode: a wheel at a step needs more torque than one on the flat, the others less; the "
+                 "suspension's articulation and the torque distribution decide whether the vehicle gets over. "
+                 "Paid for progress along the course and charged for energy",
+        # Progress along +x pays 1 a step at the commanded speed (no more for going faster, and
+        # driving back costs), energy is charged as elsewhere, slip only through the two.
+        reward_weights=(("progress", 1.0), ("speed", 0.0), ("yaw_rate", 0.0), ("slip", 0.0), ("energy", 0.2),
+                        ("action_rate", 0.05)),
+        width=16.0, length=120.0),
 }
 
 
@@ -132,8 +148,8 @@ def terrain_for(task: Task, rng: np.random.Generator, scale: float, difficulty: 
     (eased by :func:`ease_terrain` below ``difficulty`` 1), on a shared grid so that the PyBullet
     heightfield can be refilled in place between episodes of the same kind."""
     kind, choices = task.terrains[int(rng.integers(len(task.terrains)))]
-    size = (210.0 * scale, task.width * scale)
-    res = 0.2 * scale if kind in ("offroad", "rough") else 1.0 * scale
+    size = (task.length * scale, task.width * scale)
+    res = {"offroad": 0.2, "rough": 0.2, "course": 0.05, "steps": 0.05}.get(kind, 1.0) * scale
     params = ease_terrain(kind, {k: float(rng.choice(v)) for k, v in sorted(choices.items())}, difficulty)
     return TerrainSpec(kind, size=size, resolution=res, params=params, scale=scale)
 
@@ -209,6 +225,9 @@ class RewardInputs:
     :param params: the nominal vehicle (for its scales).
     :param speed_sigma: width of the speed-tracking kernel, m/s.
     :param terminated_by: ``"rollover"``, ``"off_terrain"`` or ``None``.
+    :param displacement: the c.g.'s move over the step in the world's ``(x, y)``, m (``None``
+        where the caller has none: :func:`reward_progress` then pays nothing).
+    :param dt: the control step, s.
 
     A vector environment evaluates the built-in terms once for all its vehicles: then ``truth`` is
     a :class:`~rvas_gym.state.BatchTruth`, ``command`` ``(N, 2)``, the actions ``(N, 6)`` and
@@ -224,11 +243,14 @@ class RewardInputs:
     params: VehicleParams
     speed_sigma: float
     terminated_by: str | None = None
+    displacement: np.ndarray | None = None
+    dt: float = 0.02
 
     def row(self, i: int) -> "RewardInputs":
         """Vehicle ``i``'s inputs, from a batch (see the class docstring)."""
         return RewardInputs(self.truth.row(i), tuple(np.asarray(self.command)[i].tolist()), self.action[i],
-                            self.previous_action[i], self.params, self.speed_sigma, self.terminated_by[i])
+                            self.previous_action[i], self.params, self.speed_sigma, self.terminated_by[i],
+                            None if self.displacement is None else np.asarray(self.displacement)[i], self.dt)
 
 
 SPEED_SIGMA, YAW_SIGMA = 0.5, 0.3  # m/s (times the vehicle's scale), rad/s
@@ -271,6 +293,21 @@ def reward_action_rate(s: RewardInputs) -> float:
     return -np.mean(np.square(np.asarray(s.action) - np.asarray(s.previous_action)), axis=-1)
 
 
+PROGRESS_FLOOR = 0.1
+"""The smallest reference speed of :func:`reward_progress`, as a fraction of the top speed."""
+
+
+def reward_progress(s: RewardInputs) -> float:
+    """Progress along the course (the world's ``+x``), in [-1, 1]: the step's ``dx`` over what the
+    commanded speed covers in the step, ``dx / (max(v_cmd, 0.1 v_top) dt)``, clipped (going faster
+    than commanded earns no more; backing off costs as much)."""
+    if s.displacement is None:
+        return np.zeros(np.shape(s.truth.rpy)[:-1])
+    dx = np.asarray(s.displacement)[..., 0]
+    ref = np.maximum(np.asarray(s.command)[..., 0], PROGRESS_FLOOR * s.params.top_ground_speed) * s.dt
+    return np.clip(dx / ref, -1.0, 1.0)
+
+
 def reward_rollover(s: RewardInputs) -> float:
     """-1 on the step the vehicle rolls over, else 0 (a termination term)."""
     return np.where(np.asarray(s.terminated_by, dtype=object) == "rollover", -1.0, 0.0)
@@ -284,6 +321,7 @@ def reward_off_terrain(s: RewardInputs) -> float:
 REWARD_TERMS = {
     "speed": reward_speed, "yaw_rate": reward_yaw_rate, "slip": reward_slip, "energy": reward_energy,
     "action_rate": reward_action_rate, "rollover": reward_rollover, "off_terrain": reward_off_terrain,
+    "progress": reward_progress,
 }
 """The reward's terms by name (see :func:`compute_reward` for how they combine)."""
 
@@ -293,7 +331,7 @@ non-negative clip, so ending an episode can only cost."""
 
 REWARD_WEIGHTS = {
     "speed": 1.0, "yaw_rate": 0.5, "slip": 2.0, "energy": 0.2, "action_rate": 0.1, "rollover": 10.0,
-    "off_terrain": 10.0,
+    "off_terrain": 10.0, "progress": 0.0,
 }
 """Default weights (``gym.make(id, reward_weights={...})`` overrides some or all)."""
 

@@ -210,6 +210,11 @@ class RVASVectorEnv(VectorEnv):
         self._obs = concatenate(self.single_observation_space, self._env_obs, self._obs)
         return self._copy_obs(), self._rewards.copy(), self._terminations.copy(), self._truncations.copy(), infos
 
+    def _displacement(self, truth) -> np.ndarray:
+        """Each vehicle's c.g. move in the world's ``(x, y)`` over the step, ``(N, 2)`` (before the
+        sub-environments' records take the step's truth)."""
+        return truth.position[:, :2] - np.array([e._truth.position[:2] for e in self.envs])
+
     def _termination(self, truth) -> np.ndarray:
         """Each vehicle's ``"rollover"``, ``"off_terrain"`` or ``None`` (an object array of N)."""
         envs = self.envs
@@ -232,7 +237,7 @@ class RVASVectorEnv(VectorEnv):
         applied = np.array([(ctx[2], ctx[3]) for _, ctx in begun], dtype=float)
         prev = np.array([e.prev_action for e in self.envs])
         inputs = task_mod.RewardInputs(truth, applied, acts, prev, first.params, first.speed_sigma,
-                                       self._termination(truth))
+                                       self._termination(truth), self._displacement(truth), first.dt)
         try:
             return task_mod.user_values_batch(inputs, first.reward_weights, first.reward_terms,
                                               f" at step {first.steps} (no sub-environment was stepped)")
@@ -257,7 +262,8 @@ class RVASVectorEnv(VectorEnv):
                                     est.lateral_force, est.vertical_force,
                                     wheel_speed(first.params, est.omega, est.wheel_velocity_x))
         terminated_by = self._termination(truth)
-        inputs = task_mod.RewardInputs(truth, applied, acts, prev, first.params, first.speed_sigma, terminated_by)
+        inputs = task_mod.RewardInputs(truth, applied, acts, prev, first.params, first.speed_sigma, terminated_by,
+                                       self._displacement(truth), first.dt)
         rewards, terms = task_mod.compute_rewards(inputs, first.reward_weights, first.reward_terms,
                                                   first.only_positive_rewards, user=user or {})
         truth_rows = [truth.row(i) for i in range(n)]

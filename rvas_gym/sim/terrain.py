@@ -20,6 +20,13 @@ Kinds (:data:`TERRAIN_KINDS`):
     ``y < 0`` has ``mu_right`` (default 0.2).
 ``slope``
     A plane rising along ``+x`` with ``grade`` (rise over run, default 0.1), ``mu``.
+``course``
+    A climbing course (:func:`course_obstacles`): every ``spacing`` m (default 5, jittered) from
+    ``first_step_x`` (default 6 m past the start line) one obstacle of ``height`` (default
+    0.15 m), drawn from the seed among blocks (a short plateau the axles straddle), ledges (a
+    plateau the whole vehicle climbs onto and drops off), ditches (``-height``) and rocks (a
+    block under one side's wheels only, ``rock_offset`` from the centre line), at friction
+    ``mu``; 120 x 16 m at 0.05 m.
 ``steps``
     Flat with discrete rectangular obstacles across the whole width: ``step_height`` (default
     0.05 m), ``step_length`` (plateau length along x, default 1.5 m), ``spacing`` (default 6 m),
@@ -59,7 +66,8 @@ SURFACES: dict[str, tuple[float, float]] = {
 }
 """Surface name -> (friction coefficient mu, rolling-resistance coefficient f_rr)."""
 
-_DEFAULT_RESOLUTION = {"flat": 1.0, "rough": 0.2, "offroad": 0.2, "split_mu": 1.0, "slope": 1.0, "steps": 0.05}
+_DEFAULT_RESOLUTION = {"flat": 1.0, "rough": 0.2, "offroad": 0.2, "split_mu": 1.0, "slope": 1.0, "steps": 0.05,
+                       "course": 0.05}
 _DEFAULT_SIZE = {
     "flat": (210.0, 60.0),
     "rough": (210.0, 40.0),
@@ -67,6 +75,7 @@ _DEFAULT_SIZE = {
     "split_mu": (210.0, 40.0),
     "slope": (210.0, 40.0),
     "steps": (60.0, 8.0),
+    "course": (120.0, 16.0),
 }
 _DEFAULT_PARAMS: dict[str, dict[str, float]] = {
     "flat": {"mu": 0.8},
@@ -82,6 +91,7 @@ _DEFAULT_PARAMS: dict[str, dict[str, float]] = {
     "split_mu": {"mu_left": 0.8, "mu_right": 0.2},
     "slope": {"grade": 0.1, "mu": 0.8},
     "steps": {"step_height": 0.05, "step_length": 1.5, "spacing": 6.0, "first_step_x": 8.0, "mu": 0.8},
+    "course": {"height": 0.15, "spacing": 5.0, "first_step_x": 6.0, "mu": 0.6, "rock_offset": 0.66},
 }
 
 
@@ -100,6 +110,8 @@ PARAM_BOUNDS: dict[str, tuple[float, float, bool, bool]] = {
     "step_length": (0.0, 1000.0, True, True),
     "spacing": (0.0, 1000.0, True, True),
     "first_step_x": (0.0, 1000.0, False, True),
+    "height": (0.0, 1.0, False, True),
+    "rock_offset": (0.0, 10.0, False, True),
 }
 """Parameter name -> ``(low, high, low_open, scaled)``: the accepted range ``[low, high]`` (``(low,
 high]`` where ``low_open``), in m times the spec's :attr:`TerrainSpec.scale` where ``scaled``. The
@@ -189,6 +201,17 @@ class TerrainSpec:
         if kind == "offroad" and self.param("patch_scale") < 2 * res:
             raise ValueError(f"terrain parameter patch_scale={self.param('patch_scale')!r} m must be at least two "
                              f"grid cells ({2 * res:g} m)")
+        if kind == "course":
+            if self.param("spacing") < 3.0 * self.scale:
+                raise ValueError(f"terrain parameter spacing={self.param('spacing')!r} m is below the course's "
+                                 f"longest obstacle ({3.0 * self.scale:g} m)")
+            start = min(10.0 * self.scale, 0.25 * length)
+            if self.param("first_step_x") >= length - start:
+                raise ValueError(f"terrain parameter first_step_x={self.param('first_step_x')!r} m lies beyond the "
+                                 f"terrain's end ({length - start:g} m past the start line)")
+            if self.param("rock_offset") + 0.3 * self.scale >= 0.5 * self.resolved_size[1]:
+                raise ValueError(f"terrain parameter rock_offset={self.param('rock_offset')!r} m puts the rocks off "
+                                 f"the terrain's width ({self.resolved_size[1]:g} m)")
         if kind == "steps":
             plateau, spacing = self.param("step_length"), self.param("spacing")
             if plateau < res:
@@ -219,7 +242,8 @@ class TerrainSpec:
     def param(self, name: str) -> float:
         """A parameter's value, defaulted; lengths and heights are multiplied by :attr:`scale`."""
         value = self.params.get(name, _DEFAULT_PARAMS[self.kind][name])
-        if name in ("amplitude", "wavelength", "patch_scale", "step_height", "step_length", "spacing", "first_step_x"):
+        if name in ("amplitude", "wavelength", "patch_scale", "step_height", "step_length", "spacing", "first_step_x",
+                    "height", "rock_offset"):
             if name not in self.params:
                 value *= self.scale
         return float(value)
@@ -429,6 +453,51 @@ def _steps(spec, rng):
     return h, mu, np.full_like(h, SURFACES["pavement"][1])
 
 
+COURSE_OBSTACLES = ("block", "ledge", "ditch", "rock")
+"""The obstacles of a ``course`` terrain, in the order their kinds are drawn from."""
+
+
+def course_obstacles(spec: TerrainSpec, rng: np.random.Generator) -> list[tuple[str, float, float, float]]:
+    """The obstacles of a ``course`` terrain: ``(kind, x_start, x_end, y_sign)`` along the course (x
+    in the terrain's frame; ``y_sign`` +1 left, -1 right for a rock, 0 for the full-width kinds),
+    one every ``spacing`` m (jittered by +-20%) from ``first_step_x`` past the start line to 3 m
+    short of the terrain's end. Lengths along x (times the spec's scale): a block's plateau
+    0.8-2.0 m (shorter than the RVAS's 1.8 m wheelbase, so its axles stand on different levels), a
+    ledge's 2.5-3.0 m (the whole vehicle climbs up and drops off), a ditch 0.4-1.0 m (narrower and
+    wider than the wheel's 0.62 m diameter), a rock 0.5-1.0 m long and 0.6 m wide under one side's
+    wheels (``rock_offset`` from the centre line)."""
+    x, _, _ = _grid(spec)
+    sc = spec.scale
+    start = x[0] + min(10.0 * sc, 0.25 * (x[-1] - x[0]))
+    spacing = spec.param("spacing")
+    pos = start + spec.param("first_step_x")
+    out = []
+    lengths = {"block": (0.8, 2.0), "ledge": (2.5, 3.0), "ditch": (0.4, 1.0), "rock": (0.5, 1.0)}
+    while pos + 3.0 * sc < x[-1] - 3.0 * sc:
+        kind = COURSE_OBSTACLES[int(rng.integers(len(COURSE_OBSTACLES)))]
+        lo, hi = lengths[kind]
+        length = float(rng.uniform(lo, hi)) * sc
+        side = float(rng.choice([-1.0, 1.0])) if kind == "rock" else 0.0
+        out.append((kind, pos, pos + length, side))
+        pos += spacing * float(rng.uniform(0.8, 1.2))
+    return out
+
+
+def _course(spec, rng):
+    x, y, res = _grid(spec)
+    h = np.zeros((len(y), len(x)))
+    height, off, half = spec.param("height"), spec.param("rock_offset"), 0.3 * spec.scale
+    for kind, x0, x1, side in course_obstacles(spec, rng):
+        cols = (x >= x0) & (x < x1)
+        if kind == "rock":
+            rows = np.abs(y - side * off) <= half
+            h[np.ix_(rows, cols)] = height
+        else:
+            h[:, cols] = -height if kind == "ditch" else height
+    mu = np.full_like(h, spec.param("mu"))
+    return h, mu, np.full_like(h, SURFACES["pavement"][1])
+
+
 TERRAIN_KINDS: dict[str, Callable[[TerrainSpec, np.random.Generator], tuple[np.ndarray, np.ndarray, np.ndarray]]] = {
     "flat": _flat,
     "rough": _rough,
@@ -436,6 +505,7 @@ TERRAIN_KINDS: dict[str, Callable[[TerrainSpec, np.random.Generator], tuple[np.n
     "split_mu": _split_mu,
     "slope": _slope,
     "steps": _steps,
+    "course": _course,
 }
 
 
