@@ -12,7 +12,14 @@ Suites:
 ``faults``
     The body-velocity estimate under ground-speed faults, with the estimator's defenses on and off:
     the sensor absent (driving 20 s, standing 15 s), one 100 m/s and one 1e6 m/s sample, and the
-    samples the innovation gate rejects on fault-free drives.
+    samples the innovation gate rejects on fault-free drives; then ``env_faults``, the closed-loop
+    fault table (:data:`FAULT_CASES`: the heuristic driving on its estimate with
+    ``sensor_faults``, the v_x and slip RMSE and the return per fault; ``docs/estimator.md``).
+
+``oracle``
+    The sampling-MPC oracle's cost (seconds per control step, simulated vehicle-steps per step)
+    on one short ``RVAS-Climb-v0`` episode against the heuristic's, and that task's env step
+    against ``RVAS-v0``'s.
 
 ``cornering``
     Part 6 in turns (flat, rough, offroad) with both cornering-stiffness methods: the stiffness's
@@ -515,6 +522,48 @@ def suite_env(repeats: int = 3, substeps: int = 0, kernel: str = "auto", steps: 
         env.close()
 
 
+def suite_oracle(repeats: int = 1, substeps: int = 0, kernel: str = "auto", steps: int = 50) -> dict:
+    """The oracle's cost (:class:`~rvas_gym.controllers.oracle.SamplingMPCOracle` at its defaults)
+    on one short ``RVAS-Climb-v0`` episode against the heuristic's on the same episode, and the
+    task's env steps against ``RVAS-v0``'s in the same run (a new task must run no slower per step):
+    seconds per control step of each, and their ratios."""
+    import gymnasium as gym
+
+    import rvas_gym  # noqa: F401
+    from rvas_gym.controllers import make_controller
+
+    def per_step(env_id: str, name: str | None) -> tuple[float, object]:
+        env = gym.make(env_id, kernel=kernel)
+        try:
+            ctrl = make_controller(name, env) if name else None
+            obs, info = env.reset(seed=10_001)
+            action = np.full(6, 0.3)
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                obs, _, term, trunc, info = env.step(ctrl.act(obs, info) if ctrl else action)
+                if term or trunc:
+                    obs, info = env.reset(seed=10_002)
+            dt = (time.perf_counter() - t0) / steps
+            if hasattr(ctrl, "close"):
+                ctrl.close()
+            return dt, ctrl
+        finally:
+            env.close()
+
+    out: dict = {"steps": steps}
+    oracle_s, oracle = per_step("RVAS-Climb-v0", "oracle")
+    heur_s, _ = per_step("RVAS-Climb-v0", "friction_circle")
+    climb_s = min(per_step("RVAS-Climb-v0", None)[0] for _ in range(max(repeats, 1)))
+    base_s = min(per_step("RVAS-v0", None)[0] for _ in range(max(repeats, 1)))
+    out.update({
+        "oracle_s_per_step": oracle_s, "heuristic_s_per_step": heur_s, "oracle_over_heuristic": oracle_s / heur_s,
+        "oracle_vehicle_steps_per_step": oracle.rollout_steps / steps,
+        "oracle_s_per_750_step_episode": 750 * oracle_s,
+        "climb_env_s_per_step": climb_s, "rvas_v0_env_s_per_step": base_s, "climb_over_rvas_v0": climb_s / base_s,
+    })
+    return out
+
+
 def suite_soak(seconds: float = 600.0, kernel: str = "auto", **_) -> dict:
     """Every registered id, both vehicles, zero / constant / random commands, ``seconds`` of
     simulated time each (:func:`rvas_gym.soak.soak`), on ``kernel``."""
@@ -837,6 +886,7 @@ def suite_render(repeats: int = 1, substeps: int = 0, kernel: str = "auto", fram
 
 
 SUITES = {"physics": suite_physics, "estimator": suite_estimator, "faults": suite_faults, "cornering": suite_cornering, "env": suite_env, "soak": suite_soak,
+          "oracle": suite_oracle,
           "vector": suite_vector, "resets": suite_resets, "reliability": suite_reliability, "rates": suite_rates,
           "train": suite_train, "render": suite_render}
 
@@ -853,7 +903,9 @@ def _print(res: dict, indent: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(
         "rvas-gym benchmark suites: physics (substep rate against the bare PyBullet floor), estimator "
-        "(accuracy against ground truth), faults (the body velocity under ground-speed faults), cornering (part 6 in turns), env (RVAS-v0 steps per second), render (ms per rgb_array frame against the renderer's empty-scene floor), vector (the vector env against its "
+        "(accuracy against ground truth), faults (the body velocity under ground-speed faults, and the closed-loop "
+        "fault table), oracle (the sampling-MPC oracle's cost per step of RVAS-Climb-v0 against the heuristic's, "
+        "and that task's env steps against RVAS-v0's), cornering (part 6 in turns), env (RVAS-v0 steps per second), render (ms per rgb_array frame against the renderer's empty-scene floor), vector (the vector env against its "
         "floor at N = 1, 4, 16), resets (reset share of an episode, memory over 1,000 resets) and soak (long "
         "runs), reliability (1,000 random episodes), rates (physics rate against accuracy), train (SB3 PPO "
         "steps per second on the vector env); the last five are not in the default run. Timings are medians on a shared machine: compare ratios within one run."))

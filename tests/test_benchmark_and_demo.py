@@ -364,3 +364,25 @@ def test_estimator_report_writes_a_plot_per_quantity(tmp_path):
     assert all(p.stat().st_size > 10_000 for p in paths)
     for name in ("default", "yaw"):
         assert all(np.isfinite(s["rmse"]) and s["truth_rms"] > 0 for s in res[name].values())
+
+
+def test_oracle_suite_reports_the_oracles_cost_against_the_heuristic():
+    """The oracle simulates ``samples x iterations x horizon / replan`` vehicle-steps per control
+    step (160 at its defaults) and costs more per step than the heuristic; the climbing task's env
+    step is reported against RVAS-v0's."""
+    res = benchmark.suite_oracle(steps=5)
+    assert res["oracle_vehicle_steps_per_step"] == pytest.approx(16 * 2 * 25 / 5)
+    assert res["oracle_over_heuristic"] > 1.0
+    assert res["climb_over_rvas_v0"] > 0 and res["oracle_s_per_750_step_episode"] == pytest.approx(
+        750 * res["oracle_s_per_step"])
+
+
+def test_a_fault_case_reports_the_errors_it_caused():
+    """Ten seconds of RVAS-Traction-v0 under the heuristic: a ground speed stuck at 0 from 2 s for
+    2 s is reported with the worst v_x error in the 2 s after it, and a fault-free run has none."""
+    faulty = benchmark.fault_case("RVAS-Traction-v0", {"ground_speed": {"stuck_at": 0.0, "start": 2.0, "duration": 2.0}},
+                                  seeds=(10_000,), steps=300)
+    clean = benchmark.fault_case("RVAS-Traction-v0", None, seeds=(10_000,), steps=300)
+    assert "vx_max_abs_error_2s_after" in faulty and "vx_max_abs_error_2s_after" not in clean
+    assert clean["vx_rmse"] < 0.1 and faulty["vx_rmse"] < 0.2
+    assert set(benchmark.FAULT_CASES) >= {"none", "traction: ground speed stuck at 0 for 3 s at 6 s"}

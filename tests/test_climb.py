@@ -122,3 +122,55 @@ def test_standing_spinning_in_place_or_driving_off_earn_less_than_the_heuristic(
         env.close()
     assert h_dx > 5.0 and abs(spin_dx) < 1.0 and end == "off_terrain"
     assert max(still, spin, off) < h, (h, still, spin, off)
+
+
+# ------------------------------------------------------------------ the terrain preview
+def test_the_terrain_preview_reports_a_step_ahead_of_the_front_wheels_before_they_reach_it():
+    """``terrain_preview`` with its noise off, on a step field whose first 0.1 m step begins 2.3 m
+    past the start line: at the start every wheel's four readings (0.25-1.0 m ahead) are the
+    step's height over R exactly where the step lies by its own geometry (the front wheels'
+    centres sit 1.07 m ahead of the c.g., so their last reading falls on the step) and 0 where the
+    ground is flat; the friction readings are the terrain's mu; the layout appends 48 entries."""
+    terrain = {"kind": "steps", "params": {"step_height": 0.1, "first_step_x": 1.9, "step_length": 1.5,
+                                           "spacing": 6.0, "mu": 0.55}}
+    env = gym.make("RVAS-Climb-v0", terrain=terrain,
+                   terrain_preview={"height_noise": 0.0, "mu_noise": 0.0})
+    plain = gym.make("RVAS-Climb-v0", terrain=terrain)
+    try:
+        obs, info = env.reset(seed=1)
+        assert obs.shape == (plain.observation_space.shape[0] + 48,) == env.observation_space.shape
+        u = env.unwrapped
+        x_cg = info["truth"]["position"][0]
+        start = u.world.terrain.start_xy[0]
+        wheel_x = x_cg + RVAS.wheel_centres_static()[:, 0]
+        d = np.array([0.25, 0.5, 0.75, 1.0])
+        rel = wheel_x[:, None] + d[None, :] - (start + 1.9)
+        on_step = (rel >= 0) & (rel < 1.5)
+        expected = np.where(on_step, 0.1 / RVAS.R, 0.0)
+        got = obs[-48:-24].reshape(6, 4)
+        np.testing.assert_allclose(got, expected, atol=1e-6)
+        assert on_step[:2].any() and not on_step[2:].any()
+        np.testing.assert_allclose(obs[-24:], 0.55, atol=1e-6)
+    finally:
+        env.close()
+        plain.close()
+
+
+def test_the_preview_is_seeded_noisy_and_refused_when_malformed():
+    """Its noise is the stated deviation (0.01 m over R on flat ground, to 15% on 240 readings), the
+    same seed repeats it, and a bad field is refused naming it."""
+    a, b = gym.make("RVAS-Climb-v0", terrain="flat", terrain_preview=True), gym.make(
+        "RVAS-Climb-v0", terrain="flat", terrain_preview=True)
+    try:
+        oa, _ = a.reset(seed=3)
+        ob, _ = b.reset(seed=3)
+        np.testing.assert_array_equal(oa, ob)
+        heights = np.concatenate([a.step(np.zeros(6))[0][-48:-24] for _ in range(10)])
+        assert np.std(heights) == pytest.approx(0.01 / RVAS.R, rel=0.15)
+    finally:
+        a.close()
+        b.close()
+    with pytest.raises(ValueError, match=r"unknown terrain_preview field\(s\) \['range'\]"):
+        gym.make("RVAS-Climb-v0", terrain_preview={"range": 2.0})
+    with pytest.raises(ValueError, match=r"terrain_preview\['distances'\]=\(0.0,\) must be 1 to 16 distances"):
+        gym.make("RVAS-Climb-v0", terrain_preview={"distances": (0.0,)})

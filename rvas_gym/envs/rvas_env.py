@@ -43,7 +43,13 @@ _DEFAULTS: dict[str, Any] = {
     "info_level": "full",
     "kernel": "auto",
     "difficulty": 1.0,
+    "terrain_preview": False,
 }
+
+PREVIEW_DEFAULTS: dict[str, Any] = {"distances": (0.25, 0.5, 0.75, 1.0), "height_noise": 0.01, "mu_noise": 0.05}
+"""``terrain_preview=True``'s sensor: heights and friction at these distances (m, times the
+vehicle's scale) ahead of each wheel along the heading, with white noise of these deviations (m,
+and of the friction coefficient) on every reading."""
 
 
 _RATE_BOUNDS_HZ = {"control_hz": (1.0, 1000.0), "physics_hz": (100.0, 10000.0), "sensor_hz": (1.0, 10000.0)}
@@ -255,6 +261,7 @@ class RVASEnv(gym.Env):
     | ``only_positive_rewards`` | ``True`` | clip the running reward at 0 (see Rewards) |
     | ``info_level`` | ``"full"`` | ``"minimal"`` leaves ``truth`` and ``estimate`` out of ``info`` (what training needs, cheaper) |
     | ``kernel`` | ``"auto"`` | the physics substep's arithmetic: ``"c"``, ``"python"`` or ``"auto"`` (C if built, else Python with a warning) |
+    | ``terrain_preview`` | ``False`` | ``True`` or a dict of ``PREVIEW_DEFAULTS``' fields: append a range sensor's view of the terrain ahead to the policy's observation (legged_gym's height scan): per wheel (FL, FR, ML, MR, RL, RR), the height at 0.25, 0.5, 0.75 and 1.0 m ahead of its centre along the heading, less the height under it, over the wheel radius (24 entries), then the friction coefficient at the same points (24), each with white noise (0.01 m, 0.05); off, no controller and no observation mode knows the terrain ahead |
     | ``difficulty`` | 1.0 | terrain difficulty in [0, 1] (``rvas_gym.envs.tasks.ease_terrain``: friction toward 0.8, grades and roughness scaled down); ``set_difficulty(d)`` changes it from the next reset (a terrain curriculum) |
 
     Unknown arguments raise ``TypeError`` listing the valid ones; a bad value raises ``ValueError``
@@ -320,6 +327,7 @@ class RVASEnv(gym.Env):
                              "bias, stuck-at or absent channels pass sensor_faults={channel: {fault: value}} "
                              f"(channels {list(CHANNELS)}; rvas_gym.sensors.ChannelFault)")
         self.sensor_faults = as_faults(cfg["sensor_faults"])
+        self.preview = self._parse_preview(cfg["terrain_preview"])
         for key in ("control_hz", "physics_hz", "sensor_hz", "sensor_noise", "residual_scale"):
             v = cfg[key]
             if isinstance(v, (bool, np.bool_)) or not (isinstance(v, (int, float, np.integer, np.floating))
@@ -371,10 +379,17 @@ class RVASEnv(gym.Env):
         self._obs = obs_cls(self.params, control_dt=1.0 / ctrl, sensor_config=self.sensor_config)
         self._critic = obs_mod.GroundTruthObservation(self.params, control_dt=1.0 / ctrl,
                                                       sensor_config=self.sensor_config)
+        policy_space = self._obs.space()
+        if self.preview is not None:
+            n = len(self.preview["distances"]) * 12
+            policy_space = spaces.Box(np.concatenate([policy_space.low, np.full(n, -obs_mod.OBS_CLIP, np.float32)]),
+                                      np.concatenate([policy_space.high, np.full(n, obs_mod.OBS_CLIP, np.float32)]),
+                                      dtype=np.float32)
+        self._policy_space = policy_space
         if self.privileged:
-            self.observation_space = spaces.Dict({"policy": self._obs.space(), "critic": self._critic.space()})
+            self.observation_space = spaces.Dict({"policy": policy_space, "critic": self._critic.space()})
         else:
-            self.observation_space = self._obs.space()
+            self.observation_space = policy_space
         self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
         self.dt = 1.0 / ctrl
         self.metadata = {**type(self).metadata, "render_fps": int(ctrl) if float(ctrl).is_integer() else ctrl}
@@ -392,10 +407,57 @@ class RVASEnv(gym.Env):
         self.estimator = make_estimator(self.params, self.sensor_config, self.estimator_config)
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
         self.friction = FrictionEstimator(self.dt)
+        self._wheel_xy = self.params.wheel_centres_static()[:, :2]
+        self._preview_rng = np.random.default_rng(0)
         self._needs_reset = True
         self._closed = False
 
     # ------------------------------------------------------------------ helpers
+    def _parse_preview(self, preview) -> dict | None:
+        """``terrain_preview``: ``False``, ``True`` (:data:`PREVIEW_DEFAULTS`) or a dict overriding
+        some of its fields; ``ValueError`` naming what is wrong."""
+        if preview is False or preview is None:
+            return None
+        if preview is True:
+            preview = {}
+        if not isinstance(preview, dict):
+            raise ValueError(f"terrain_preview must be True, False or a dict of {sorted(PREVIEW_DEFAULTS)}, "
+                             f"got {preview!r}")
+        bad = sorted(set(preview) - set(PREVIEW_DEFAULTS))
+        if bad:
+            raise ValueError(f"unknown terrain_preview field(s) {bad}; valid: {sorted(PREVIEW_DEFAULTS)}")
+        out = {**PREVIEW_DEFAULTS, **preview}
+        d = out["distances"]
+        if not (isinstance(d, (tuple, list)) and 1 <= len(d) <= 16 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and 0 < x <= 5.0 for x in d)):
+            raise ValueError(f"terrain_preview['distances']={d!r} must be 1 to 16 distances in (0, 5] m")
+        for k in ("height_noise", "mu_noise"):
+            v = out[k]
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and 0 <= v <= 1.0):
+                raise ValueError(f"terrain_preview[{k!r}]={v!r} must be a deviation in [0, 1]")
+        out["distances"] = tuple(float(x) * self.params.terrain_scale for x in d)
+        return out
+
+    def _preview_obs(self, truth) -> np.ndarray:
+        """The terrain preview (``terrain_preview``): per wheel (FL, FR, ML, MR, RL, RR) the terrain's
+        height at each distance ahead of the wheel's static centre along the heading, less the
+        height under that centre, over the wheel radius; then the friction coefficient at the same
+        points; each with the sensor's white noise (a stream of its own, seeded at reset)."""
+        cfg, p, t = self.preview, self.params, self.world.terrain
+        yaw = float(truth.rpy[2])
+        c, s_ = math.cos(yaw), math.sin(yaw)
+        wc = self._wheel_xy
+        x = truth.position[0] + c * wc[:, 0] - s_ * wc[:, 1]
+        y = truth.position[1] + s_ * wc[:, 0] + c * wc[:, 1]
+        d = np.asarray(cfg["distances"])
+        px, py = x[:, None] + c * d[None, :], y[:, None] + s_ * d[None, :]
+        h = (t.height_at(px, py) - t.height_at(x, y)[:, None]) / p.R
+        mu = t.mu_at(px, py) * self.world.friction_scale
+        rng = self._preview_rng
+        h = h + rng.normal(0.0, cfg["height_noise"] / p.R, h.shape) if cfg["height_noise"] > 0 else h
+        mu = mu + rng.normal(0.0, cfg["mu_noise"], mu.shape) if cfg["mu_noise"] > 0 else mu
+        return np.clip(np.concatenate([h.ravel(), mu.ravel()]), -obs_mod.OBS_CLIP, obs_mod.OBS_CLIP).astype(np.float32)
+
     @staticmethod
     def _parse_dr(dr) -> dict[str, tuple[float, float]] | None:
         """The domain-randomisation ranges, each a finite ``(low, high)`` pair inside
@@ -485,6 +547,7 @@ class RVASEnv(gym.Env):
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
         self.friction.reset()
         self.schedule = task_mod.command_schedule(self.task, np.random.default_rng(sub[2]), self.v_top)
+        self._preview_rng = np.random.default_rng([int(sub[1]), 0x9E])
         self._segment = 0
         self.prev_action = np.zeros(6)
         self.steps = 0
@@ -635,6 +698,8 @@ class RVASEnv(gym.Env):
         src = obs_mod.ObservationSources(self._truth, self._est, self._reading, self.friction.mu, command,
                                          self.prev_action, self._readings)
         pol = self._obs.observe(src)
+        if self.preview is not None:
+            pol = np.concatenate([pol, self._preview_obs(self._truth)])
         if not self.privileged:
             return pol
         return {"policy": pol, "critic": self._critic.observe(src)}

@@ -285,6 +285,8 @@ class RVASVectorEnv(VectorEnv):
         if self._batched_obs:
             src = obs_mod.ObservationSources(truth, est, readings[-1], mu, commands, acts, tuple(readings))
             pol = first._obs.observe(src)
+            if first.preview is not None:
+                pol = np.concatenate([pol, np.stack([e._preview_obs(e._truth) for e in envs])], axis=1)
             obs = pol if not first.privileged else {"policy": pol, "critic": first._critic.observe(src)}
         else:
             per = [e._observation(commands[i]) for i, e in enumerate(envs)]

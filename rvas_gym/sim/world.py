@@ -431,6 +431,7 @@ class World:
         kernel.set_soil(self._P, t.soil, self.params)
         self._h_map = _as_doubles(t.heights)
         self._mu_map = _as_doubles(t.mu)
+        self.friction_scale = 1.0
         self._rr_map = _as_doubles(t.rolling_resistance)
         self._patch_centre = None
         return time.perf_counter() - t0
@@ -652,6 +653,7 @@ class World:
         return {"params": self.params, "terrain": self.terrain, "maps": (self._h_map, self._mu_map, self._rr_map),
                 "pose": (pos, orn), "velocity": (lin, ang), "joints": joints, "S": array("d", self._S),
                 "base_vel_prev": tuple(self._base_vel_prev), "command": list(self._command), "time": self.time,
+                "friction_scale": self.friction_scale,
                 "seed": self.seed}
 
     def restore(self, snap: dict) -> TruthState:
@@ -668,6 +670,7 @@ class World:
         kernel.set_grid(self._P, t.x0, t.y0, t.resolution, nx, ny)
         kernel.set_soil(self._P, t.soil, self.params)
         self._h_map, self._mu_map, self._rr_map = snap["maps"]
+        self.friction_scale = snap.get("friction_scale", 1.0)
         c = self._client
         pos, orn = snap["pose"]
         c.resetBasePositionAndOrientation(self.body, pos, orn)
@@ -688,6 +691,7 @@ class World:
         if not (math.isfinite(scale) and 0.05 <= scale <= 3.0):
             raise ValueError(f"friction scale must lie in [0.05, 3], got {scale!r}")
         self._mu_map = _as_doubles(self.terrain.mu * scale)
+        self.friction_scale = float(scale)
 
     def on_terrain(self, margin: float | None = None) -> bool:
         """Whether the chassis is over the terrain, at least ``margin`` (default: the vehicle's
