@@ -126,7 +126,7 @@ def test_standing_spinning_in_place_or_driving_off_earn_less_than_the_heuristic(
 
 # ------------------------------------------------------------------ the terrain preview
 def test_the_terrain_preview_reports_a_step_ahead_of_the_front_wheels_before_they_reach_it():
-    """``terrain_preview`` with its noise off, on a step field whose first 0.1 m step begins 2.3 m
+    """``terrain_preview`` with its noise off, on a step field whose first 0.1 m step begins 1.9 m
     past the start line: at the start every wheel's four readings (0.25-1.0 m ahead) are the
     step's height over R exactly where the step lies by its own geometry (the front wheels'
     centres sit 1.07 m ahead of the c.g., so their last reading falls on the step) and 0 where the
