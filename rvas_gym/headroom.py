@@ -111,9 +111,12 @@ def headroom(env_id: str, episodes: int = 10, controllers=DEFAULT_CONTROLLERS, o
                 todo.append((key, path))
     bar = None
     if progress and sys.stderr.isatty():
-        from tqdm import tqdm
+        try:
+            from tqdm import tqdm
 
-        bar = tqdm(total=len(todo), unit="episode", desc=f"headroom {env_id}")
+            bar = tqdm(total=len(todo), unit="episode", desc=f"headroom {env_id}")
+        except ImportError:
+            bar = None
     if todo:
         # the oracle's episodes first: they are the long ones
         todo.sort(key=lambda j: j[0][0] != "oracle")

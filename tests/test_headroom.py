@@ -1,0 +1,74 @@
+"""rvas_gym.headroom and the oracle: the table, its normalised score, resuming, and the oracle's
+plan against the cheap bounds it contains."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rvas_gym  # noqa: F401 - registers the ids
+from rvas_gym.controllers.oracle import SamplingMPCOracle
+from rvas_gym.evaluate import normalised_score
+from rvas_gym.headroom import headroom
+
+
+def test_normalised_score_is_zero_at_the_heuristic_one_at_the_oracle_and_undefined_without_a_gap():
+    h, o = [1.0, 2.0, 3.0], [3.0, 4.0, 5.0]
+    assert normalised_score(h, h, o)[0] == 0.0 and normalised_score(o, h, o)[0] == 1.0
+    assert normalised_score([2.0, 3.0, 4.0], h, o)[0] == pytest.approx(0.5)
+    assert np.isnan(normalised_score(h, h, h)[0])
+    m, lo, hi = normalised_score([2.0, 3.5, 3.9], h, o)
+    assert lo <= m <= hi
+    with pytest.raises(ValueError, match="same episodes"):
+        normalised_score([1.0], h, o)
+
+
+def test_the_oracles_plan_scores_at_least_its_best_constant_anchor_on_its_own_model():
+    """A plan's return (on the simulator, over its horizon) is at least that of each constant
+    torque it tried: the anchors are candidates, and the best candidate is kept. Checked by rolling
+    the anchors out through the oracle's own candidate worlds from the same snapshot."""
+    env = gym.make("RVAS-Climb-v0")
+    try:
+        env.reset(seed=10_001)
+        oracle = SamplingMPCOracle(env, horizon=10, samples=6, iterations=1, replan=5, knots=2)
+        oracle.act()
+        best = oracle.last_plan_return
+        snap = env.unwrapped.world.snapshot()
+        seqs = np.stack([np.full((10, 6), a) for a in (0.3, 0.6, 1.0, 0.0, 0.0, 0.0)])
+        anchors = oracle._rollout(snap, seqs)[:3]
+        assert best >= anchors.max() - 1e-9, (best, anchors)
+        assert oracle.plans == 1 and oracle.rollout_steps == 6 * 10 + 6 * 10
+        oracle.close()
+    finally:
+        env.close()
+
+
+def test_the_oracle_refuses_a_residual_env_and_bad_settings():
+    env = gym.make("RVAS-Climb-v0", action_mode="residual")
+    with pytest.raises(ValueError, match="plans torque commands: use action_mode='torque'"):
+        SamplingMPCOracle(env)
+    env.close()
+    env = gym.make("RVAS-Climb-v0")
+    with pytest.raises(ValueError, match=r"samples=17 must be an integer in \[2, 16\]"):
+        SamplingMPCOracle(env, samples=17)
+    with pytest.raises(ValueError, match=r"anchors=\(2.0,\) must be at most samples - 2 torques"):
+        SamplingMPCOracle(env, anchors=(2.0,))
+    env.close()
+
+
+def test_headroom_writes_its_table_and_resumes_from_its_jobs(tmp_path):
+    """Two short episodes of the oracle, the heuristic and a constant torque: the table holds each
+    with a normalised-score column and the oracle's cost; a second run finds every job done and
+    gives the same numbers."""
+    kw = dict(episodes=2, controllers=("oracle", "friction_circle", "constant:0.5"), out=tmp_path, workers=1,
+              max_steps=8, progress=False)
+    first = headroom("RVAS-Climb-v0", **kw)
+    table = (tmp_path / "headroom.md").read_text()
+    assert "| friction_circle |" in table and "normalised score" in table and "Oracle: CEM" in table
+    assert "progress along x (m)" in table
+    assert len(list((tmp_path / "jobs").glob("*.json"))) == 6
+    again = headroom("RVAS-Climb-v0", **kw)
+    assert json.dumps(first["oracle"]["return"]) == json.dumps(again["oracle"]["return"])
