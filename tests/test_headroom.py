@@ -72,3 +72,27 @@ def test_headroom_writes_its_table_and_resumes_from_its_jobs(tmp_path):
     assert len(list((tmp_path / "jobs").glob("*.json"))) == 6
     again = headroom("RVAS-Climb-v0", **kw)
     assert json.dumps(first["oracle"]["return"]) == json.dumps(again["oracle"]["return"])
+
+
+def test_the_guided_candidate_is_the_truth_fed_heuristic_closed_loop():
+    """The guide's candidate replays the friction-circle heuristic fed the truth: its first command
+    is what ``friction_circle:truth`` commands on the same first step, and the plan scores at least
+    the guide's rollout."""
+    from rvas_gym.controllers import make_controller
+
+    env = gym.make("RVAS-Climb-v0")
+    try:
+        obs, info = env.reset(seed=10_002)
+        ref = make_controller("friction_circle:truth", env)
+        ref.reset()
+        first = ref.act(obs, info)
+        oracle = SamplingMPCOracle(env, horizon=10, samples=6, iterations=1, replan=5, knots=2)
+        oracle.act()
+        snap = env.unwrapped.world.snapshot()
+        seqs = np.zeros((6, 10, 6))
+        ret = oracle._rollout(snap, seqs, guided=4)
+        np.testing.assert_allclose(seqs[4, 0], first, atol=1e-6)
+        assert oracle.last_plan_return >= ret[4] - 1e-9
+        oracle.close()
+    finally:
+        env.close()

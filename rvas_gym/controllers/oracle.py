@@ -25,17 +25,21 @@ every 5 steps) that is 160 vehicle-steps per control step, about 25 times an env
 Sequences are piecewise constant over ``knots`` equal pieces of the horizon (6 torques a piece),
 so that 16 samples search 30 numbers rather than 150; each plan starts from the previous one
 shifted by ``replan`` steps (warm start), the first candidate of each iteration is the current
-mean itself and the first iteration also tries constant torques (``anchors``), so a plan never
-scores below the mean it started from, nor below the best constant torque, on the same model.
+mean itself, and the first iteration also tries constant torques (``anchors``) and the
+friction-circle heuristic fed the truth, closed loop (``guide``), so a plan never scores below the
+mean it started from, the best constant torque or that heuristic over its horizon, on the same
+model.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 
 import numpy as np
 
+from rvas_gym.control import FrictionCircleAllocator
 from rvas_gym.envs import tasks as task_mod
 from rvas_gym.sim.world import World, new_client, step_shared
 
@@ -55,13 +59,19 @@ class SamplingMPCOracle:
     :param anchors: constant torques tried as candidates of their own in every first iteration
         (the same torque on every wheel over the whole horizon), so that a plan never scores below
         the best of them on the simulator's own model (the cheap open-loop bound).
+    :param guide: also try, in every first iteration, the friction-circle heuristic fed the
+        truth, closed loop over the horizon in its own candidate (its state kept in step with the
+        episode): a plan then never scores below that heuristic's over the horizon either, and the
+        short horizon's greed (a torque pattern that pays progress now and rolls the vehicle over
+        later) has a competent alternative at every plan.
     :param seed: seed of the sampling.
     """
 
     name = "oracle"
 
     def __init__(self, env, horizon: int = 25, samples: int = 16, iterations: int = 2, elites: int = 4,
-                 replan: int = 5, knots: int = 5, sigma: float = 0.4, anchors=(0.3, 0.6, 1.0), seed: int = 0):
+                 replan: int = 5, knots: int = 5, sigma: float = 0.4, anchors=(0.3, 0.6, 1.0), guide: bool = True,
+                 seed: int = 0):
         u = env.unwrapped
         if u.action_mode != "torque":
             raise ValueError("SamplingMPCOracle plans torque commands: use action_mode='torque'")
@@ -73,9 +83,11 @@ class SamplingMPCOracle:
         if not (isinstance(sigma, (int, float)) and 0 < sigma <= 2):
             raise ValueError(f"sigma={sigma!r} must lie in (0, 2]")
         anchors = tuple(float(a) for a in anchors)
-        if len(anchors) > samples - 2 or not all(-1.0 <= a <= 1.0 for a in anchors):
-            raise ValueError(f"anchors={anchors!r} must be at most samples - 2 torques in [-1, 1]")
+        if len(anchors) + bool(guide) > samples - 2 or not all(-1.0 <= a <= 1.0 for a in anchors):
+            raise ValueError(f"anchors={anchors!r} must be at most samples - 2 torques in [-1, 1] (one fewer with "
+                             "the guide)")
         self.anchors = anchors
+        self.guide = bool(guide)
         self.env = u
         self.horizon, self.samples, self.iterations = int(horizon), int(samples), int(iterations)
         self.elites, self.replan, self.knots, self.sigma0 = int(elites), int(replan), int(knots), float(sigma)
@@ -90,6 +102,8 @@ class SamplingMPCOracle:
         """A new episode: the plan and the sampling stream start over (the candidate worlds are
         kept and take the env's terrain at the next plan)."""
         self.rng = np.random.default_rng(self.seed)
+        self._guide = FrictionCircleAllocator(self.env.params, self.env.dt) if self.guide else None
+        self.guide_chosen = 0
         self._mean = np.zeros((self.knots, 6))
         self._plan: np.ndarray | None = None
         self._k = 0
@@ -98,8 +112,19 @@ class SamplingMPCOracle:
         self.plan_seconds = 0.0
         self.last_plan_return = math.nan
 
+    @staticmethod
+    def _heuristic(alloc, truth, v_cmd: float, r_cmd: float) -> np.ndarray:
+        """The friction-circle allocation fed one vehicle's truth (as ``friction_circle:truth``)."""
+        return alloc(v_cmd, r_cmd, v=truth.velocity[0], r=truth.angular_velocity[2], slip=truth.slip_ratio,
+                     f_x=truth.longitudinal_force, f_y=truth.lateral_force, f_z=truth.vertical_force, mu=truth.mu,
+                     pitch=truth.rpy[1], omega=truth.omega)
+
     def act(self, obs=None, info=None) -> np.ndarray:
         """The next torque command (the observation and ``info`` are not read)."""
+        if self._guide is not None:  # the guide's integrators follow the episode
+            env = self.env
+            self._guide_before = copy.deepcopy(self._guide)
+            self._heuristic(self._guide, env.world.truth(), *task_mod.command_at(env.schedule, env.steps * env.dt))
         if self._plan is None or self._k >= self.replan:
             self._plan = self._make_plan()
             self._k = 0
@@ -148,9 +173,11 @@ class SamplingMPCOracle:
         idx = np.minimum((np.arange(self.horizon) * self.knots) // self.horizon, self.knots - 1)
         return knots[:, idx, :], knots
 
-    def _rollout(self, snap: dict, seqs: np.ndarray) -> np.ndarray:
+    def _rollout(self, snap: dict, seqs: np.ndarray, guided: int | None = None) -> np.ndarray:
         """Each sequence's return over the horizon under the env's reward (a candidate that rolls
-        over or leaves the terrain stops there, paying its termination term)."""
+        over or leaves the terrain stops there, paying its termination term). Candidate ``guided``
+        is driven closed loop by a copy of the guide instead, and its row of ``seqs`` is overwritten
+        with the commands it gave."""
         env = self.env
         worlds = self._candidates()
         for w in worlds:
@@ -159,13 +186,20 @@ class SamplingMPCOracle:
         ret = np.zeros(n)
         alive = np.ones(n, bool)
         prev = np.tile(env.prev_action, (n, 1))
-        pos = np.tile(env.world.truth().position[:2], (n, 1))
+        now = env.world.truth()
+        pos = np.tile(now.position[:2], (n, 1))
+        guide = copy.deepcopy(self._guide_before) if guided is not None else None
+        guide_truth = now
         for h in range(self.horizon):
+            t = (env.steps + h) * dt
+            v_cmd, r_cmd = task_mod.command_at(env.schedule, t)
+            if guide is not None:
+                seqs[guided, h] = self._heuristic(guide, guide_truth, v_cmd, r_cmd)
             acts = seqs[:, h]
             truth = step_shared(worlds, acts, 1)[-1]
             self.rollout_steps += n
-            t = (env.steps + h) * dt
-            v_cmd, r_cmd = task_mod.command_at(env.schedule, t)
+            if guide is not None:
+                guide_truth = truth.row(guided)
             rolled = task_mod.rolled_over(truth.rpy)
             off = np.array([not w.terrain.contains(x, y, margin=env.params.body_size[0])
                             for w, (x, y) in zip(worlds, truth.position[:, :2].tolist())])
@@ -187,16 +221,25 @@ class SamplingMPCOracle:
         mean = np.concatenate([self._mean[shift:], np.repeat(self._mean[-1:], shift, axis=0)])
         std = np.full((self.knots, 6), self.sigma0)
         best, best_ret = None, -math.inf
+        guided = None
+        self._best_guided = False
         for it in range(self.iterations):
             seqs, knots = self._sequences(mean, std, anchored=it == 0)
-            ret = self._rollout(snap, seqs)
+            guided = 1 + len(self.anchors) if it == 0 and self._guide is not None else None
+            ret = self._rollout(snap, seqs, guided)
             order = np.argsort(-ret)
             if ret[order[0]] > best_ret:
-                best_ret, best, best_knots = float(ret[order[0]]), seqs[order[0]], knots[order[0]]
+                best_ret, best, best_knots = float(ret[order[0]]), seqs[order[0]].copy(), knots[order[0]]
+                if order[0] == guided:
+                    # the guide's knots: its commands averaged over each piece (a warm start for the next plan)
+                    idx = np.minimum((np.arange(self.horizon) * self.knots) // self.horizon, self.knots - 1)
+                    best_knots = np.stack([best[idx == k].mean(axis=0) for k in range(self.knots)])
+                self._best_guided = order[0] == guided
             elite = knots[order[:self.elites]]
             mean = elite.mean(axis=0)
             std = np.maximum(elite.std(axis=0), 0.05)
         self._mean = best_knots
+        self.guide_chosen += bool(getattr(self, "_best_guided", False))
         self.plans += 1
         self.last_plan_return = best_ret
         self.plan_seconds += time.perf_counter() - t0
