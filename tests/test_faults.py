@@ -260,3 +260,25 @@ def test_channel_fault_round_trips_through_as_faults():
     assert f.as_dict()["gyro"].bias == 0.1 and f.as_dict()["accel"].dropout == 0.2
     assert as_faults(f) is f
     assert isinstance(SensorReading.FIELDS, tuple) and set(CHANNELS) <= set(SensorReading.FIELDS)
+
+
+@pytest.mark.parametrize("fault", [{"stuck_at": 1e3}, {"bias": -1e6, "start": 1.0}], ids=["stuck-1e3", "bias-1e6"])
+def test_a_gyro_beyond_its_range_is_no_reading_and_the_estimate_stays_finite(launch, fault):
+    """A gyro stuck at 1e3 rad/s or biased by 1e6 rad/s (faults within ChannelFault's range) is read
+    as missing, each axis holding its last sample in range (GYRO_RANGE): the body velocity stays
+    finite and near the truth, where predicting with such a rate diverged to NaN. BatchEstimator
+    reads it the same way."""
+    from rvas_gym.estimation.batch import BatchEstimator, BatchReading
+
+    readings, _ = _sample(launch, {"gyro": fault})
+    assert max(np.abs(r.gyro).max() for r in readings) >= 1e3
+    est = Estimator("rvas", default_config())
+    batch = BatchEstimator(1, "rvas", default_config())
+    for r in readings:
+        e = est.update(r)
+        b = batch.update(BatchReading.stack([r]))
+        assert np.all(np.isfinite(e.velocity)) and np.all(np.isfinite(e.slip_ratio))
+        np.testing.assert_allclose(b.velocity[0], e.velocity, rtol=1e-9, atol=1e-9)
+    assert abs(e.velocity[0] - launch[-1].velocity[0]) < 0.5
+    assert np.all(np.abs(e.angular_velocity) < 1.0)  # a held rate of the launch, not the fault's
+    assert e.skipped["imu"] > 0 and int(batch.imu_skipped[0]) == e.skipped["imu"]

@@ -62,7 +62,7 @@ import numpy as np
 
 from rvas_gym.estimation import forces
 from rvas_gym.estimation.kalman import TaylorKalmanFilter
-from rvas_gym.estimation.pipeline import Estimator, EstimatorConfig
+from rvas_gym.estimation.pipeline import GYRO_RANGE, Estimator, EstimatorConfig
 from rvas_gym.models.tire import slip_angle, slip_ratio
 from rvas_gym.sensors import BatchReading, SensorConfig
 from rvas_gym.state import EstimatedState
@@ -410,10 +410,13 @@ class BatchEstimator:
         """The raw gyro, the gyro with each missing axis holding its last sample (eq. 3's body
         rates) and the raw accelerometer, ``(N, 3)`` each (:meth:`Estimator._imu`); the
         accelerometer with its missing axes held is kept for :meth:`_body_velocity`. A vehicle's
-        sample with any missing axis counts in :attr:`imu_skipped`. (Keeps the per-vehicle flags
+        sample with any missing axis (a gyro axis beyond :data:`~rvas_gym.estimation.pipeline.GYRO_RANGE`
+        included) counts in :attr:`imu_skipped`. (Keeps the per-vehicle flags
         ``_gyro_ok``, ``_accel_ok`` and ``_imu_ok`` of this sample for the later steps.)"""
         gyro, accel = r.gyro, r.accel
-        gfin, afin = np.isfinite(gyro), np.isfinite(accel)
+        gfin, afin = np.abs(gyro) <= GYRO_RANGE, np.isfinite(accel)
+        if not gfin.all():
+            gyro = np.where(gfin, gyro, np.nan)  # beyond the range: no reading
         self._gyro_ok = g_ok = gfin.all(axis=1)
         self._accel_ok = a_ok = afin.all(axis=1)
         self._imu_ok = ok = g_ok & a_ok

@@ -54,6 +54,12 @@ _ZERO3 = np.zeros(3)
 ADAPTIVE_TAU = 0.3
 """The wheel filter's adaptation time constant with ``EstimatorConfig(adaptive_noise=True)``, s."""
 
+GYRO_RANGE = 35.0
+"""rad/s (2000 deg/s, the widest full scale of a MEMS gyro): a gyro axis reading beyond it is no
+reading (missing, its last sample held). No chassis turns that fast, and the body-velocity
+filter's prediction, which rotates the velocity by ``h r`` a sample, diverges to NaN on rates of
+hundreds of rad/s (a gyro stuck at 1e3 rad/s did within two seconds)."""
+
 
 def ground_speed_stale(sensors: SensorConfig) -> int:
     """IMU samples without an accepted ground speed after which the body-velocity filter turns to
@@ -330,11 +336,14 @@ class Estimator:
         """The raw gyro sample, the gyro rates with each missing axis holding its last sample (the
         body rates of eq. 3) and the raw accelerometer sample; the accelerometer with its missing
         axes held the same way is kept for :meth:`_body_velocity`. A missing sample is missing, not
-        zero: the filters predict with the held value (:class:`BodyVelocityFilter`). Counts a sample
-        with any missing axis in :attr:`imu_skipped`."""
+        zero: the filters predict with the held value (:class:`BodyVelocityFilter`). A gyro axis beyond
+        :data:`GYRO_RANGE` is missing too (NaN in the raw sample returned). Counts a sample with any
+        missing axis in :attr:`imu_skipped`."""
         gyro = np.asarray(reading.gyro, float)
         accel = np.asarray(reading.accel, float)
-        gfin, afin = np.isfinite(gyro), np.isfinite(accel)
+        gfin, afin = np.abs(gyro) <= GYRO_RANGE, np.isfinite(accel)
+        if not gfin.all():
+            gyro = np.where(gfin, gyro, np.nan)  # beyond the range (GYRO_RANGE): no reading
         self._imu_held = not (gfin.all() and afin.all())
         if self._imu_held:
             self.imu_skipped += 1
