@@ -223,3 +223,28 @@ def test_other_arguments_out_of_their_range_are_refused_at_gym_make(kwargs, mess
     and more."""
     with pytest.raises(ValueError, match=message):
         gym.make("RVAS-v0", **kwargs)
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"rolling_resistance": math.nan}, r"rolling_resistance=nan must lie in \[0, 1\]"),
+    ({"rolling_resistance": math.inf}, r"rolling_resistance=inf must lie in \[0, 1\]"),
+    ({"rolling_resistance": -5.0}, r"rolling_resistance=-5.0 must lie in \[0, 1\]"),
+    ({"rolling_resistance": "x"}, r"rolling_resistance='x' must be a number"),
+    ({"cornering_stiffness0": math.inf}, r"cornering_stiffness0=inf must be None \(the default\) or a finite number > 0"),
+    ({"cornering_stiffness0": -1e5}, r"cornering_stiffness0=-100000.0 must be None"),
+    ({"cornering_stiffness0": "x"}, r"cornering_stiffness0='x' must be None"),
+    ({"process_noise": "x"}, r"process_noise='x' must be None"),
+    ({"arm_process_noise": "x"}, r"arm_process_noise='x' must be a number"),
+    ({"arm_process_noise": math.inf}, r"arm_process_noise=inf must be a finite number >= 0"),
+    ({"ground_speed_gate": None}, r"ground_speed_gate=None must be a number"),
+    ({"rls_forgetting": "x"}, r"rls_forgetting='x' must be a number"),
+    ({"odometry_slip": True}, r"odometry_slip=True must be a number"),
+    ({"steady_state": "yes"}, r"steady_state='yes' must be True or False"),
+])
+def test_an_estimator_option_of_the_wrong_type_or_out_of_range_is_refused_by_name(options, message):
+    """Every numeric EstimatorConfig field is checked at gym.make, naming it: a NaN, infinite or
+    negative rolling resistance (an estimate of NaN or 1e30 N forces, hidden in the observation
+    as 0 or clipped), an infinite initial cornering stiffness (NaN lateral forces), or a string
+    that failed in a comparison, at the first step, or after the world was built."""
+    with pytest.raises(ValueError, match=message):
+        gym.make("RVAS-v0", estimator=options)

@@ -135,6 +135,25 @@ class EstimatorConfig:
     odometry_slip: float = 0.2
 
     def __post_init__(self) -> None:
+        def number(v) -> bool:
+            return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+        # the numeric fields' types first, so that a string or None is refused by name, not by a
+        # comparison's TypeError (or, for the fields used only once the estimator runs, not at all)
+        for name in ("ground_speed_gate", "odometry_slip", "rls_forgetting", "arm_process_noise", "rolling_resistance"):
+            if not number(getattr(self, name)):
+                raise ValueError(f"{name}={getattr(self, name)!r} must be a number")
+        for name in ("process_noise", "cornering_stiffness0"):
+            v = getattr(self, name)
+            if v is not None and not (number(v) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name}={v!r} must be None (the default) or a finite number > 0")
+        if not (math.isfinite(self.arm_process_noise) and self.arm_process_noise >= 0):
+            raise ValueError(f"arm_process_noise={self.arm_process_noise!r} must be a finite number >= 0")
+        if not (math.isfinite(self.rolling_resistance) and 0 <= self.rolling_resistance <= 1):
+            raise ValueError(f"rolling_resistance={self.rolling_resistance!r} must lie in [0, 1] (a rolling-resistance "
+                             "coefficient; the terrains' lie within 0.015-0.08)")
+        if not isinstance(self.steady_state, (bool, np.bool_)):
+            raise ValueError(f"steady_state={self.steady_state!r} must be True or False")
         if not (isinstance(self.kalman_order, int) and 2 <= self.kalman_order <= 12):
             raise ValueError(f"kalman_order must be an integer in [2, 12], got {self.kalman_order!r}")
         if self.measurement not in ("angle", "speed"):
@@ -151,8 +170,6 @@ class EstimatorConfig:
             raise ValueError(f"dc_torque must be one of {forces.DC_TORQUE_LAWS}, got {self.dc_torque!r}")
         if self.vertical_method not in ("arm", "averaged"):
             raise ValueError(f"vertical_method must be 'arm' or 'averaged', got {self.vertical_method!r}")
-        if self.process_noise is not None and not (math.isfinite(self.process_noise) and self.process_noise > 0):
-            raise ValueError(f"process_noise must be positive, got {self.process_noise!r}")
         if not (self.ground_speed_gate > 0):  # NaN fails too
             raise ValueError(f"ground_speed_gate must be positive (inf: no gate), got {self.ground_speed_gate!r}")
         if not isinstance(self.odometry, bool) or not isinstance(self.adaptive_noise, bool):
