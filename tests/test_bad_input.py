@@ -248,3 +248,19 @@ def test_an_estimator_option_of_the_wrong_type_or_out_of_range_is_refused_by_nam
     that failed in a comparison, at the first step, or after the world was built."""
     with pytest.raises(ValueError, match=message):
         gym.make("RVAS-v0", estimator=options)
+
+
+@pytest.mark.parametrize("value, weight, message", [
+    (np.array(True), 1.0, r"reward term 'mine' returned array\(True\) at step 0"),
+    (np.array([False]), 1.0, r"reward term 'mine' returned array\(\[False\]\) at step 0"),
+    (1e308, 2.0, r"reward term 'mine' returned 1e\+308 at step 0 \(the step was undone\): times its weight 2.0"),
+])
+def test_a_user_term_returning_a_bool_array_or_overflowing_its_weight_is_refused(value, weight, message):
+    """A bool is no reward in any wrapping (``True`` and ``np.True_`` were refused, a 0-d bool array
+    passed as 1.0), and a finite value that its weight makes infinite is refused, not paid."""
+    env = gym.make("RVAS-v0", terrain="flat", reward_terms={"mine": lambda s: value}, reward_weights={"mine": weight})
+    env.reset(seed=0)
+    with pytest.raises(RewardTermError, match=message):
+        env.step(np.zeros(6))
+    assert env.unwrapped.steps == 0
+    env.close()

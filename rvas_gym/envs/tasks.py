@@ -355,11 +355,14 @@ def user_term_values(inputs: RewardInputs, weights: dict[str, float], terms: dic
         except Exception as e:  # noqa: BLE001 - any failure of a user's function is reported as its own
             raise RewardTermError(f"reward term {name!r} raised {type(e).__name__}: {e}{where}") from e
         arr = np.asarray(value) if isinstance(value, (int, float, np.number, np.ndarray)) else None
-        if arr is None or arr.size != 1 or arr.dtype.kind not in "biuf" or isinstance(value, bool):
+        if arr is None or arr.size != 1 or arr.dtype.kind not in "iuf":  # a bool, also in an array, is no number
             raise RewardTermError(f"reward term {name!r} returned {value!r}{where}; it must return one finite number")
         v = float(arr.reshape(()))
         if not math.isfinite(v):
             raise RewardTermError(f"reward term {name!r} returned {v!r}{where}; it must return one finite number")
+        if not math.isfinite(weights[name] * v):
+            raise RewardTermError(f"reward term {name!r} returned {v!r}{where}: times its weight {weights[name]!r} it "
+                                  "is not a finite number")
         out[name] = weights[name] * v
     return out
 
