@@ -172,7 +172,7 @@ class ChannelFault:
         if not (len(bias) >= 1 and all(number(b) and math.isfinite(b) and abs(b) <= 1e6 for b in bias)):
             raise ValueError(f"ChannelFault.bias={self.bias!r} must be a finite number (or one per axis) within +-1e6")
         object.__setattr__(self, "bias", tuple(float(b) for b in bias) if len(bias) > 1 else float(bias[0]))
-        if not (self.stuck_at is None or self.stuck_at == "hold"
+        if not (self.stuck_at is None or isinstance(self.stuck_at, str) and self.stuck_at == "hold"
                 or number(self.stuck_at) and math.isfinite(self.stuck_at) and abs(self.stuck_at) <= 1e6):
             raise ValueError(f"ChannelFault.stuck_at={self.stuck_at!r} must be None, 'hold' or a finite number "
                              "within +-1e6")

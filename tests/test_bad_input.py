@@ -264,3 +264,19 @@ def test_a_user_term_returning_a_bool_array_or_overflowing_its_weight_is_refused
         env.step(np.zeros(6))
     assert env.unwrapped.steps == 0
     env.close()
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(terrain={"kind": "flat", "size": (10.0,)}), r"terrain size must be \(length, width\), two numbers in m, got \(10.0,\)"),
+    (dict(terrain={"kind": "flat", "size": ("a", "b")}), r"terrain size must be \(length, width\).*got \('a', 'b'\)"),
+    (dict(terrain={"kind": "flat", "resolution": "1"}), r"terrain resolution must be a number of m, got '1'"),
+    (dict(terrain={"kind": "flat", "resolution": True}), r"terrain resolution must be a number of m, got True"),
+    (dict(sensor_faults={"accel": {"stuck_at": np.array([1.0, 2.0, 3.0])}}),
+     r"sensor_faults\['accel'\]: ChannelFault.stuck_at=array\(\[1., 2., 3.\]\) must be None, 'hold' or a finite number"),
+])
+def test_a_malformed_terrain_size_resolution_or_stuck_value_is_refused_by_name(kwargs, message):
+    """A size that is not two numbers (it failed unpacking or converting, unnamed), a resolution
+    that is a string or a bool (both were taken), and an array as the stuck-at value (NumPy's
+    ambiguous truth value, unnamed) are refused naming the argument."""
+    with pytest.raises(ValueError, match=message):
+        gym.make("RVAS-v0", **kwargs)

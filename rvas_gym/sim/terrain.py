@@ -156,6 +156,14 @@ class TerrainSpec:
         if not (isinstance(self.scale, (int, float, np.integer, np.floating)) and not isinstance(self.scale, bool)
                 and math.isfinite(self.scale) and 0.01 <= self.scale <= 10.0):
             raise ValueError(f"terrain scale={self.scale!r} must lie in [0.01, 10] (the prototype's is 0.1)")
+        def number(v) -> bool:
+            return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+        if self.size is not None and not (isinstance(self.size, (tuple, list)) and len(self.size) == 2
+                                          and all(number(v) for v in self.size)):
+            raise ValueError(f"terrain size must be (length, width), two numbers in m, got {self.size!r}")
+        if self.resolution is not None and not number(self.resolution):
+            raise ValueError(f"terrain resolution must be a number of m, got {self.resolution!r}")
         length, width = self.resolved_size
         res = self.resolved_resolution
         if not (length > 0 and width > 0 and math.isfinite(length) and math.isfinite(width)):
