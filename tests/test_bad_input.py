@@ -115,8 +115,9 @@ def test_twice_the_mass_at_the_bound_still_stands_on_its_wheels():
 
 # ------------------------------------------------------------------ vector resets
 def test_a_vector_reset_with_a_bad_seed_touches_no_sub_environment():
-    """After 20 steps, ``reset(seed=[10, 11, 12, -1])`` raises naming sub-environment 3, and every
-    sub-environment goes on from step 20 (none was reset)."""
+    """After 20 steps, ``reset(seed=[10, 11, 12, -1])`` raises naming sub-environment 3, options
+    that are not a dict (a string; a list of pairs, which ``dict()`` would have taken) are refused
+    naming ``options``, and every sub-environment goes on from step 20 (none was reset)."""
     venv = gym.make_vec("RVAS-v0", num_envs=4, vectorization_mode="vector_entry_point")
     venv.reset(seed=0)
     for _ in range(20):
@@ -127,6 +128,9 @@ def test_a_vector_reset_with_a_bad_seed_touches_no_sub_environment():
         venv.reset(seed=-5)
     with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['bogus'\]"):
         venv.reset(options={"bogus": 1})
+    for options in ("reset_mask", [("reset_mask", np.ones(4, bool))]):
+        with pytest.raises(ValueError, match=r"options must be None or a dict.*no sub-environment was reset"):
+            venv.reset(options=options)
     _, _, _, _, info = venv.step(np.zeros((4, 6)))
     assert info["step"].tolist() == [21, 21, 21, 21]
     venv.close()

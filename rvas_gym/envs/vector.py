@@ -143,6 +143,9 @@ class RVASVectorEnv(VectorEnv):
             i = negative[0]
             raise ValueError(f"seed of sub-environment {i} is {seeds[i]!r}: seeds must be non-negative integers "
                              "(no sub-environment was reset)")
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options must be None or a dict (the only key: 'reset_mask'), got {options!r} "
+                             "(no sub-environment was reset)")
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if options:
