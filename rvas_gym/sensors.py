@@ -146,8 +146,10 @@ class ChannelFault:
         delay has filled.
     :param bias: added to every axis (a number) or per axis (a tuple of the channel's width).
     :param stuck_at: the value reported (a number, every axis) or ``"hold"`` (the last sample
-        before ``start``, frozen); ``None``: not stuck.
-    :param start: when ``bias`` and ``stuck_at`` begin, s after the reset.
+        before ``start`` with every axis present, frozen; with no such sample, as with ``start``
+        0, the channel reports nothing, NaN, within the window); ``None``: not stuck.
+    :param start: when ``bias`` and ``stuck_at`` begin, s after the reset (the env's reset takes
+        its estimator's warm-up samples at the reset's time, 0: a window from 0 covers them too).
     :param duration: how long they last, s (``inf``: to the episode's end).
     :param absent: the channel never reports (every sample NaN).
     """

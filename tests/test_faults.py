@@ -282,3 +282,17 @@ def test_a_gyro_beyond_its_range_is_no_reading_and_the_estimate_stays_finite(lau
     assert abs(e.velocity[0] - launch[-1].velocity[0]) < 0.5
     assert np.all(np.abs(e.angular_velocity) < 1.0)  # a held rate of the launch, not the fault's
     assert e.skipped["imu"] > 0 and int(batch.imu_skipped[0]) == e.skipped["imu"]
+
+
+def test_hold_without_an_earlier_sample_reports_nothing_in_its_window(launch):
+    """``stuck_at="hold"`` from ``start`` 0 has no sample to hold: the channel reads NaN for the
+    window (counted as faulted), then the clean samples again."""
+    clean, _ = _sample(launch)
+    held, suite = _sample(launch, {"motor_current": {"stuck_at": "hold", "start": 0.0, "duration": 0.5}})
+    t0 = clean[0].time
+    for c, h in zip(clean, held):
+        if c.time - t0 < 0.5:
+            assert np.all(np.isnan(h.motor_current))
+        else:
+            np.testing.assert_array_equal(h.motor_current, c.motor_current)
+    assert suite.faults.counts[CHANNELS.index("motor_current")] == 6 * 50
