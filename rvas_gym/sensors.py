@@ -146,8 +146,10 @@ class ChannelFault:
         delay has filled.
     :param bias: added to every axis (a number) or per axis (a tuple of the channel's width).
     :param stuck_at: the value reported (a number, every axis) or ``"hold"`` (the last sample
-        before ``start``, frozen); ``None``: not stuck.
-    :param start: when ``bias`` and ``stuck_at`` begin, s after the reset.
+        before ``start`` with every axis present, frozen; with no such sample, as with ``start``
+        0, the channel reports nothing, NaN, within the window); ``None``: not stuck.
+    :param start: when ``bias`` and ``stuck_at`` begin, s after the reset (the env's reset takes
+        its estimator's warm-up samples at the reset's time, 0: a window from 0 covers them too).
     :param duration: how long they last, s (``inf``: to the episode's end).
     :param absent: the channel never reports (every sample NaN).
     """
@@ -172,7 +174,7 @@ class ChannelFault:
         if not (len(bias) >= 1 and all(number(b) and math.isfinite(b) and abs(b) <= 1e6 for b in bias)):
             raise ValueError(f"ChannelFault.bias={self.bias!r} must be a finite number (or one per axis) within +-1e6")
         object.__setattr__(self, "bias", tuple(float(b) for b in bias) if len(bias) > 1 else float(bias[0]))
-        if not (self.stuck_at is None or self.stuck_at == "hold"
+        if not (self.stuck_at is None or isinstance(self.stuck_at, str) and self.stuck_at == "hold"
                 or number(self.stuck_at) and math.isfinite(self.stuck_at) and abs(self.stuck_at) <= 1e6):
             raise ValueError(f"ChannelFault.stuck_at={self.stuck_at!r} must be None, 'hold' or a finite number "
                              "within +-1e6")

@@ -115,8 +115,9 @@ def test_twice_the_mass_at_the_bound_still_stands_on_its_wheels():
 
 # ------------------------------------------------------------------ vector resets
 def test_a_vector_reset_with_a_bad_seed_touches_no_sub_environment():
-    """After 20 steps, ``reset(seed=[10, 11, 12, -1])`` raises naming sub-environment 3, and every
-    sub-environment goes on from step 20 (none was reset)."""
+    """After 20 steps, ``reset(seed=[10, 11, 12, -1])`` raises naming sub-environment 3, options
+    that are not a dict (a string; a list of pairs, which ``dict()`` would have taken) are refused
+    naming ``options``, and every sub-environment goes on from step 20 (none was reset)."""
     venv = gym.make_vec("RVAS-v0", num_envs=4, vectorization_mode="vector_entry_point")
     venv.reset(seed=0)
     for _ in range(20):
@@ -127,6 +128,9 @@ def test_a_vector_reset_with_a_bad_seed_touches_no_sub_environment():
         venv.reset(seed=-5)
     with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['bogus'\]"):
         venv.reset(options={"bogus": 1})
+    for options in ("reset_mask", [("reset_mask", np.ones(4, bool))]):
+        with pytest.raises(ValueError, match=r"options must be None or a dict.*no sub-environment was reset"):
+            venv.reset(options=options)
     _, _, _, _, info = venv.step(np.zeros((4, 6)))
     assert info["step"].tolist() == [21, 21, 21, 21]
     venv.close()
@@ -221,5 +225,62 @@ def test_other_arguments_out_of_their_range_are_refused_at_gym_make(kwargs, mess
     the command range, ten times the nominal noise is the noise bound, eq. 17's window holds at most
     10 s, the odometry's slip bound is a slip ratio, the terrain scale spans the presets' (0.1, 1)
     and more."""
+    with pytest.raises(ValueError, match=message):
+        gym.make("RVAS-v0", **kwargs)
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"rolling_resistance": math.nan}, r"rolling_resistance=nan must lie in \[0, 1\]"),
+    ({"rolling_resistance": math.inf}, r"rolling_resistance=inf must lie in \[0, 1\]"),
+    ({"rolling_resistance": -5.0}, r"rolling_resistance=-5.0 must lie in \[0, 1\]"),
+    ({"rolling_resistance": "x"}, r"rolling_resistance='x' must be a number"),
+    ({"cornering_stiffness0": math.inf}, r"cornering_stiffness0=inf must be None \(the default\) or a finite number > 0"),
+    ({"cornering_stiffness0": -1e5}, r"cornering_stiffness0=-100000.0 must be None"),
+    ({"cornering_stiffness0": "x"}, r"cornering_stiffness0='x' must be None"),
+    ({"process_noise": "x"}, r"process_noise='x' must be None"),
+    ({"arm_process_noise": "x"}, r"arm_process_noise='x' must be a number"),
+    ({"arm_process_noise": math.inf}, r"arm_process_noise=inf must be a finite number >= 0"),
+    ({"ground_speed_gate": None}, r"ground_speed_gate=None must be a number"),
+    ({"rls_forgetting": "x"}, r"rls_forgetting='x' must be a number"),
+    ({"odometry_slip": True}, r"odometry_slip=True must be a number"),
+    ({"steady_state": "yes"}, r"steady_state='yes' must be True or False"),
+])
+def test_an_estimator_option_of_the_wrong_type_or_out_of_range_is_refused_by_name(options, message):
+    """Every numeric EstimatorConfig field is checked at gym.make, naming it: a NaN, infinite or
+    negative rolling resistance (an estimate of NaN or 1e30 N forces, hidden in the observation
+    as 0 or clipped), an infinite initial cornering stiffness (NaN lateral forces), or a string
+    that failed in a comparison, at the first step, or after the world was built."""
+    with pytest.raises(ValueError, match=message):
+        gym.make("RVAS-v0", estimator=options)
+
+
+@pytest.mark.parametrize("value, weight, message", [
+    (np.array(True), 1.0, r"reward term 'mine' returned array\(True\) at step 0"),
+    (np.array([False]), 1.0, r"reward term 'mine' returned array\(\[False\]\) at step 0"),
+    (1e308, 2.0, r"reward term 'mine' returned 1e\+308 at step 0 \(the step was undone\): times its weight 2.0"),
+])
+def test_a_user_term_returning_a_bool_array_or_overflowing_its_weight_is_refused(value, weight, message):
+    """A bool is no reward in any wrapping (``True`` and ``np.True_`` were refused, a 0-d bool array
+    passed as 1.0), and a finite value that its weight makes infinite is refused, not paid."""
+    env = gym.make("RVAS-v0", terrain="flat", reward_terms={"mine": lambda s: value}, reward_weights={"mine": weight})
+    env.reset(seed=0)
+    with pytest.raises(RewardTermError, match=message):
+        env.step(np.zeros(6))
+    assert env.unwrapped.steps == 0
+    env.close()
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(terrain={"kind": "flat", "size": (10.0,)}), r"terrain size must be \(length, width\), two numbers in m, got \(10.0,\)"),
+    (dict(terrain={"kind": "flat", "size": ("a", "b")}), r"terrain size must be \(length, width\).*got \('a', 'b'\)"),
+    (dict(terrain={"kind": "flat", "resolution": "1"}), r"terrain resolution must be a number of m, got '1'"),
+    (dict(terrain={"kind": "flat", "resolution": True}), r"terrain resolution must be a number of m, got True"),
+    (dict(sensor_faults={"accel": {"stuck_at": np.array([1.0, 2.0, 3.0])}}),
+     r"sensor_faults\['accel'\]: ChannelFault.stuck_at=array\(\[1., 2., 3.\]\) must be None, 'hold' or a finite number"),
+])
+def test_a_malformed_terrain_size_resolution_or_stuck_value_is_refused_by_name(kwargs, message):
+    """A size that is not two numbers (it failed unpacking or converting, unnamed), a resolution
+    that is a string or a bool (both were taken), and an array as the stuck-at value (NumPy's
+    ambiguous truth value, unnamed) are refused naming the argument."""
     with pytest.raises(ValueError, match=message):
         gym.make("RVAS-v0", **kwargs)
