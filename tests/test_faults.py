@@ -296,3 +296,26 @@ def test_hold_without_an_earlier_sample_reports_nothing_in_its_window(launch):
         else:
             np.testing.assert_array_equal(h.motor_current, c.motor_current)
     assert suite.faults.counts[CHANNELS.index("motor_current")] == 6 * 50
+
+
+def test_with_the_encoders_lost_a_relock_still_follows_once_an_imu_fault_ends():
+    """Encoders absent (the wheels have no say: none has read for 0.1 s) and the accelerometer
+    biased by 1 m/s^2 from 2 s to 6 s, in closed loop on RVAS-Traction-v0 under an alternating
+    torque: the bias drives the filter off and its ground-speed samples are rejected; once the
+    bias is over, the IMU agrees with the samples again, the relock follows them, and from 8 s to
+    the end the v_x error stays within 0.25 m/s (it stayed 6.3 m/s off when the wheels, reading as
+    standing, vetoed every relock and the IMU compared against the run's first sample)."""
+    faults = {"encoder_counts": {"absent": True}, "accel": {"bias": (1.0, 0.0, 0.0), "start": 2.0, "duration": 4.0}}
+    env = gym.make("RVAS-Traction-v0", sensor_faults=faults)
+    try:
+        env.reset(seed=10_000)
+        errs = []
+        for k in range(700):
+            _, _, term, trunc, info = env.step(np.full(6, 0.35 if (k // 150) % 2 == 0 else 0.05))
+            errs.append(abs(info["estimate"]["velocity"][0] - info["truth"]["velocity"][0]))
+            assert not (term or trunc)
+        bv = env.unwrapped.estimator.body_velocity
+        assert bv.relocks >= 1
+        assert max(errs[400:]) < 0.25, f"worst {max(errs[400:]):.2f} m/s after 8 s"
+    finally:
+        env.close()

@@ -62,7 +62,7 @@ import numpy as np
 
 from rvas_gym.estimation import forces
 from rvas_gym.estimation.kalman import TaylorKalmanFilter
-from rvas_gym.estimation.pipeline import GYRO_RANGE, Estimator, EstimatorConfig
+from rvas_gym.estimation.pipeline import ENCODER_STALE, GYRO_RANGE, Estimator, EstimatorConfig
 from rvas_gym.models.tire import slip_angle, slip_ratio
 from rvas_gym.sensors import BatchReading, SensorConfig
 from rvas_gym.state import EstimatedState
@@ -176,6 +176,7 @@ class BatchEstimator:
         n = self.n
         self._started = np.zeros(n, bool)
         self._last_counts = np.full((n, N_WHEELS), np.nan)   # speed mode: NaN = no count yet
+        self._enc_age = np.zeros((n, N_WHEELS), dtype=np.int64)  # samples since each encoder last read
         self._rpy = np.zeros((n, 3))
         self._bv_x = np.zeros((n, 4))
         self._bv_P = np.broadcast_to(self._bv_P0, (n, 4, 4)).copy()
@@ -231,6 +232,7 @@ class BatchEstimator:
         self._reset_kf_rows(self.arm_kf, rows, np.tile(self._arm_x0, (self.n, 1))[rows], self._arm_p0)
         self._started[sel] = False
         self._last_counts[sel] = np.nan
+        self._enc_age[sel] = 0
         self._rpy[sel] = 0.0
         self._bv_x[sel] = 0.0
         self._bv_P[sel] = self._bv_P0
@@ -263,7 +265,7 @@ class BatchEstimator:
         self._fz_prev = np.where(sel[:, None], self._fz0, self._fz_prev)
         self.imu_skipped[sel] = 0
 
-    _ROW_STATE = ("_started", "_last_counts", "_rpy", "_bv_x", "_bv_P", "_bv_F", "body_velocity_skipped",
+    _ROW_STATE = ("_started", "_last_counts", "_enc_age", "_rpy", "_bv_x", "_bv_P", "_bv_F", "body_velocity_skipped",
                   "ground_speed_rejected", "odometry_updates", "ground_speed_relocks", "_bv_reject_run", "_bv_since",
                   "ground_speed_relocks_refused", "_bv_imu_v", "_bv_run_z0", "_bv_run_imu0", "_bv_run_time",
                   "_accel_last", "_gyro_last",
@@ -382,6 +384,7 @@ class BatchEstimator:
         speed measurements)."""
         n, kf = self.n, self.wheel_kf
         angle = r.encoder_counts * self._lsb
+        self._enc_age = np.where(np.isfinite(angle), 0, self._enc_age + 1)
         if not self._started.all():
             new = ~self._started
             x0 = np.zeros((n, N_WHEELS, self.config.kalman_order))
@@ -436,17 +439,30 @@ class BatchEstimator:
         oz = -self.params.l_arm * np.sin(arm)
         piv = self._piv
         rot_x = gyro_f[:, 1:2] * (piv[:, 2] + oz) - gyro_f[:, 2:3] * piv[:, 1] + arm_rate * oz
-        return np.median(rolling - rot_x, axis=1), np.abs(np.median(np.abs(rolling), axis=1))
+        fresh = self._enc_age <= ENCODER_STALE
+        if fresh.all():
+            return np.median(rolling - rot_x, axis=1), np.abs(np.median(np.abs(rolling), axis=1))
+        # the wheels whose encoders read (Estimator._wheel_odometry); none: NaN, no say
+        v = np.full(self.n, np.nan)
+        roll = np.full(self.n, np.nan)
+        for i in np.nonzero(fresh.any(axis=1))[0]:
+            f = fresh[i]
+            v[i] = np.median((rolling[i] - rot_x[i])[f])
+            roll[i] = np.median(np.abs(rolling[i][f]))
+        return v, np.abs(roll)
 
-    def _confirms_relock(self, z, wheels) -> np.ndarray:
+    def _confirms_relock(self, z, wheels, due) -> np.ndarray:
         """Per vehicle, whether the wheels and the IMU agree with the sample ``z``
         (:meth:`~rvas_gym.estimation.kinematics.BodyVelocityFilter.confirms_relock`, batched)."""
-        v_odo, rolling = wheels()
         with np.errstate(invalid="ignore"):
-            wheel_ok = np.abs(z[:, 0] - v_odo) <= self._bv_odo_floor + self._bv_relock_slip * np.maximum(
-                rolling, np.abs(z[:, 0]))
             drift = (z - self._bv_run_z0) - (self._bv_imu_v - self._bv_run_imu0)
             imu_ok = np.hypot(drift[:, 0], drift[:, 1]) <= self._bv_relock_noise + self._bv_model_accel * self._bv_run_time * self.h
+        if not (imu_ok & due).any():
+            return imu_ok & due
+        v_odo, rolling = wheels()
+        with np.errstate(invalid="ignore"):
+            wheel_ok = ~np.isfinite(v_odo) | (np.abs(z[:, 0] - v_odo) <= self._bv_odo_floor + self._bv_relock_slip * np.maximum(
+                rolling, np.abs(z[:, 0])))
         return wheel_ok & imu_ok
 
     def _gate_ground_speed(self, z, wheels):
@@ -477,7 +493,7 @@ class BatchEstimator:
         due = over & (self._bv_reject_run >= self._bv_relock)
         reject = over & ~due
         if due.any():
-            refused = due & ~self._confirms_relock(z, wheels)
+            refused = due & ~self._confirms_relock(z, wheels, due)
             self.ground_speed_relocks_refused += refused
             reject = reject | refused
         accept = fin & ~reject

@@ -122,9 +122,11 @@ class BodyVelocityFilter:
     wheel slipping by less than ``relock_slip``, 50%, still tells the speed), and with the IMU when
     its change since the run's first rejected sample matches the accelerometer's integral over the
     same time within ``3 sqrt(2) speed_noise + model_accel T`` (the sensor's noise on two samples,
-    the model's acceleration error over the run's duration ``T``). A relock refused is one more
+    the model's acceleration error over the run's duration ``T``, so that a fault of the IMU's own,
+    once over, is outgrown). Where no wheel's encoder reads (its samples lost for more than 0.1 s)
+    the wheels have no say and the IMU decides alone. A relock refused is one more
     rejection; while the samples stay rejected the ground speed turns stale and the wheel odometry
-    corrects the velocity.
+    (of the wheels that read) corrects the velocity.
 
     **Without the ground speed** (the sensor absent, or no accepted sample for ``stale`` IMU
     samples) the update is wheel odometry: each wheel says ``v_x = R omega_i - (omega_body x r_i)_x``
@@ -194,19 +196,21 @@ class BodyVelocityFilter:
         return self._since > self.stale
 
     def confirms_relock(self, z, wheels) -> bool:
-        """Whether the wheels (``wheels = (v_x, |R omega|)``, the odometry's median wheel, or a
-        function that returns it; ``None``: no opinion, refused) and the IMU agree with the sample
-        ``z`` (class docstring)."""
-        if callable(wheels):
-            wheels = wheels()
-        if wheels is None or self._run_start is None or not math.isfinite(wheels[0]):
-            return False
-        v_odo, rolling = wheels
-        if abs(z[0] - v_odo) > self.odometry_floor + self.relock_slip * max(abs(rolling), abs(z[0])):
+        """Whether the IMU and the wheels (``wheels = (v_x, |R omega|)``, the odometry's median wheel,
+        or a function that returns it; ``None`` or NaN: no wheel reads, and the IMU decides alone)
+        agree with the sample ``z`` (class docstring)."""
+        if self._run_start is None:
             return False
         z0, imu0 = self._run_start
         drift = (z - z0) - (self._imu_v - imu0)
-        return bool(math.hypot(drift[0], drift[1]) <= self.relock_noise + self.model_accel * self._run_time * self.h)
+        if math.hypot(drift[0], drift[1]) > self.relock_noise + self.model_accel * self._run_time * self.h:
+            return False
+        if callable(wheels):
+            wheels = wheels()
+        if wheels is None or not math.isfinite(wheels[0]):
+            return True  # no wheel reads (encoders lost): the IMU's agreement decides
+        v_odo, rolling = wheels
+        return bool(abs(z[0] - v_odo) <= self.odometry_floor + self.relock_slip * max(abs(rolling), abs(z[0])))
 
     def gate(self, ground_speed, wheels=None) -> np.ndarray:
         """The ground-speed sample if it passes the innovation gate (or is accepted to relock, which

@@ -51,6 +51,10 @@ from rvas_gym.vehicle import GRAVITY, DCMotorParams, N_WHEELS, VehicleParams, ge
 
 
 _ZERO3 = np.zeros(3)
+ENCODER_STALE = 10
+"""Samples (0.1 s at 100 Hz) after which a wheel whose encoder has not read has no say in the
+wheel odometry (its filter then only predicts)."""
+
 ADAPTIVE_TAU = 0.3
 """The wheel filter's adaptation time constant with ``EstimatorConfig(adaptive_noise=True)``, s."""
 
@@ -264,6 +268,7 @@ class Estimator:
         self._a_motion = np.zeros(3)
         self._last_counts = None
         self._started = False
+        self._enc_age = np.zeros(N_WHEELS, dtype=np.int64)  # samples since each encoder last read
         self.imu_skipped = 0
         self._accel_last = np.array([0.0, 0.0, GRAVITY])  # what a missing axis holds (level, at rest) ...
         self._gyro_last = np.zeros(3)                     # ... until a first sample of it arrives
@@ -330,6 +335,7 @@ class Estimator:
         The first sample starts the filter at the measured angle."""
         cfg = self.config
         angle = reading.encoder_counts * (2 * math.pi / self.sensors.counts_per_rev)
+        self._enc_age = np.where(np.isfinite(angle), 0, self._enc_age + 1)
         if not self._started:
             x0 = np.zeros((N_WHEELS, cfg.kalman_order))
             x0[:, 0] = np.where(np.isfinite(angle), angle, 0.0) if cfg.measurement == "angle" else 0.0
@@ -371,14 +377,21 @@ class Estimator:
         return gyro, self._gyro_last, accel
 
     def _wheel_odometry(self, wheel_rate, gyro_f, arm, arm_rate):
-        """The wheels' say on the body speed, ``(v_x, |R omega|)`` (``None`` if no wheel reads): the
-        median over the wheels of each one's rolling speed ``R omega`` less the body rotation's part
-        of its centre velocity (eq. 3), and the median rolling speed (the scale of the odometry's
-        slip-bound deviation; :class:`BodyVelocityFilter`)."""
+        """The wheels' say on the body speed, ``(v_x, |R omega|)`` (``None`` if no wheel reads: each
+        encoder silent for more than :data:`ENCODER_STALE` samples): the median over the wheels that
+        read of each one's rolling speed ``R omega`` less the body rotation's part of its centre
+        velocity (eq. 3), and the median rolling speed (the scale of the odometry's slip-bound
+        deviation; :class:`BodyVelocityFilter`)."""
+        fresh = self._enc_age <= ENCODER_STALE
+        if not fresh.any():
+            return None
         rolling = self.params.R * (wheel_rate + gyro_f[1] + arm_rate)
         rot_x, _ = wheel_centre_velocity(self.params, _ZERO3, gyro_f, arm, arm_rate)
-        v = float(np.median(rolling - rot_x))
-        return (v, float(np.median(np.abs(rolling)))) if math.isfinite(v) else None
+        if fresh.all():
+            v, roll = float(np.median(rolling - rot_x)), float(np.median(np.abs(rolling)))
+        else:
+            v, roll = float(np.median((rolling - rot_x)[fresh])), float(np.median(np.abs(rolling[fresh])))
+        return (v, roll) if math.isfinite(v) else None
 
     def _odometry(self, gs, wheel_rate, gyro_f, arm, arm_rate):
         """The wheel odometry (:meth:`_wheel_odometry`) as the body-velocity filter's measurement
