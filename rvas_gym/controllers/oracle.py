@@ -41,7 +41,7 @@ import numpy as np
 
 from rvas_gym.control import FrictionCircleAllocator
 from rvas_gym.envs import tasks as task_mod
-from rvas_gym.sim.world import World, new_client, step_shared
+from rvas_gym.sim.world import World, disconnect, new_client, step_shared
 
 
 class SamplingMPCOracle:
@@ -136,12 +136,8 @@ class SamplingMPCOracle:
         for w in self._worlds:
             w.close()
         self._worlds = []
-        if self._client is not None:
-            try:
-                self._client.disconnect()
-            except Exception:  # noqa: BLE001 - already gone
-                pass
-            self._client = None
+        disconnect(self._client)
+        self._client = None
 
     def __del__(self):  # pragma: no cover - best effort
         try:

@@ -55,7 +55,7 @@ from rvas_gym.envs import tasks as task_mod
 from rvas_gym.envs.rvas_env import RVASEnv
 from rvas_gym.estimation.batch import BatchEstimator, BatchReading
 from rvas_gym.sensors import sample_batch
-from rvas_gym.sim.world import new_client, step_shared
+from rvas_gym.sim.world import disconnect, new_client, step_shared
 
 MAX_ENVS = 16
 """Sub-environments per vector env (one collision-filter pair each); run several vector envs in
@@ -332,12 +332,8 @@ class RVASVectorEnv(VectorEnv):
             env.close()
         if getattr(self, "_settler_env", None) is not None:
             self._settler_env.close()
-        if self._client is not None:
-            try:
-                self._client.disconnect()
-            except Exception:  # noqa: BLE001 - already gone
-                pass
-            self._client = None
+        disconnect(self._client)
+        self._client = None
         self._closed = True
 
     # ------------------------------------------------------------------ helpers

@@ -123,6 +123,16 @@ def new_client(physics_dt: float, gui: bool = False) -> bullet_client.BulletClie
     c.setGravity(0, 0, -GRAVITY)
     c.setPhysicsEngineParameter(fixedTimeStep=physics_dt, numSubSteps=0, deterministicOverlappingPairs=1)
     return c
+def disconnect(client: bullet_client.BulletClient | None) -> None:
+    """Disconnect a client of :func:`new_client` (``None``, or one already gone: nothing to do)."""
+    if client is None:
+        return
+    try:
+        client.disconnect()
+    except Exception:  # noqa: BLE001 - already gone
+        pass
+
+
 _WORLD_FRAME = pb.WORLD_FRAME
 _TORQUE_CONTROL = pb.TORQUE_CONTROL
 
