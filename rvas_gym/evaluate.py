@@ -225,7 +225,7 @@ def normalised_score(returns, heuristic, oracle, n_boot: int = 2000, seed: int =
         return (r[idx].mean() - h[idx].mean()) / gap if gap > 0 else math.nan
 
     mean = score(np.arange(len(r)))
-    if len(r) < 2:
+    if len(r) < 2 or not math.isfinite(mean):
         return mean, math.nan, math.nan
     rng = np.random.default_rng(seed)
     boot = np.array([score(rng.integers(0, len(r), len(r))) for _ in range(n_boot)])
@@ -255,7 +255,10 @@ def markdown_table(results: dict, env_id: str, episodes: int, max_steps: int | N
         if scored:
             m, lo, hi = normalised_score(res["return"], results["friction_circle"]["return"],
                                          results["oracle"]["return"])
-            row += (f" {m:.2f} [{lo:.2f}, {hi:.2f}] |" if math.isfinite(lo) else f" {m:.2f} |")
+            if not math.isfinite(m):
+                row += " - (the oracle's mean return is not above the heuristic's) |"
+            else:
+                row += f" {m:.2f} [{lo:.2f}, {hi:.2f}] |" if math.isfinite(lo) else f" {m:.2f} |"
         lines.append(row)
     if scored:
         lines += ["", "Normalised score: (R - R_heuristic) / (R_oracle - R_heuristic) of the mean returns, 95% "
