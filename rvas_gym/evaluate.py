@@ -207,8 +207,13 @@ def evaluate(controllers: list[str], env_id: str = "RVAS-v0", episodes: int = 5,
 def _pays_progress(env_id: str) -> bool:
     from rvas_gym.envs import tasks
 
-    spec = gym.spec(env_id)
-    task = tasks.TASKS[(spec.kwargs or {}).get("task", "general")]
+    try:
+        spec = gym.spec(env_id)
+    except gym.error.Error:
+        return False
+    task = tasks.TASKS.get((spec.kwargs or {}).get("task", "general"))
+    if task is None:
+        return False
     return dict(task.reward_weights).get("progress", tasks.REWARD_WEIGHTS["progress"]) != 0.0
 
 
@@ -384,7 +389,7 @@ def evaluate_shipped(episodes: int = 3, max_steps: int | None = 500, out: Path |
         names = [f"agent:{algo}", "friction_circle", "equal_torque", "slip_pi"]
         found[env_id] = evaluate(names, env_id, episodes, max_steps, None if out is None else out / env_id,
                                  progress=progress)
-        print(markdown_table(found[env_id], env_id, episodes, max_steps), flush=True)
+        print(markdown_table(found[env_id], env_id, episodes, max_steps, _pays_progress(env_id)), flush=True)
     return found
 
 
@@ -441,7 +446,7 @@ def main(argv=None) -> int:
         res = evaluate(args.controllers, args.env, args.episodes, args.max_steps, args.out, video=args.video)
     except ValueError as e:
         ap.error(str(e))
-    print(markdown_table(res, args.env, args.episodes, args.max_steps))
+    print(markdown_table(res, args.env, args.episodes, args.max_steps, _pays_progress(args.env)))
     print(f"wrote {args.out / 'evaluation.md'} and plots")
     return 0
 
