@@ -78,7 +78,7 @@ def run_job(env_id: str, name: str, seed: int, max_steps: int | None, env_kwargs
         if hasattr(ctrl, "plans"):
             res["plans"], res["rollout_steps"] = ctrl.plans, ctrl.rollout_steps
             res["oracle"] = {k: getattr(ctrl, k) for k in ("horizon", "samples", "iterations", "elites", "replan",
-                                                            "knots", "sigma0")}
+                                                            "knots", "sigma0", "tail")}
             ctrl.close()
     finally:
         env.close()

@@ -96,3 +96,27 @@ def test_the_guided_candidate_is_the_truth_fed_heuristic_closed_loop():
         oracle.close()
     finally:
         env.close()
+
+
+def test_a_tail_values_a_launch_that_pays_only_beyond_the_horizon():
+    """RVAS-Traction-v0 from the first launch (the command jumps to about 5.6 m/s): over a 0.5 s
+    horizon alone no candidate reaches the speed kernel, so the best plan barely moves the
+    vehicle; with a 1 s tail of the truth-fed heuristic after it, the plan launches: over the
+    next 0.5 s the vehicle gains more than ten times the speed."""
+    env = gym.make("RVAS-Traction-v0")
+    try:
+        speeds = {}
+        for tail in (0, 50):
+            _, info = env.reset(seed=10_000)
+            u = env.unwrapped
+            while info["command"][0] == 0.0:  # the stop before the first launch
+                *_, info = env.step(np.zeros(6))
+            oracle = SamplingMPCOracle(env, tail=tail, iterations=1)
+            v0 = u.world.truth().velocity[0]
+            for _ in range(25):
+                env.step(oracle.act())
+            speeds[tail] = u.world.truth().velocity[0] - v0
+            oracle.close()
+    finally:
+        env.close()
+    assert speeds[50] > 0.5 and speeds[50] > 10 * max(speeds[0], 0.01), speeds

@@ -516,16 +516,24 @@ def make_controller(name: str, env, **kwargs) -> Controller:
     """A controller by name (``friction_circle``, ``equal_torque``, ``slip_pi``, ``sb3:PATH``, or
     ``agent`` / ``agent:ALGO`` for the shipped agent of the env's id; ``<name>:truth`` for a
     heuristic fed the ground truth, ``oracle=True``; ``oracle`` for the sampling-MPC upper bound,
-    :class:`~rvas_gym.controllers.oracle.SamplingMPCOracle`); ``kwargs`` go to its constructor
+    :class:`~rvas_gym.controllers.oracle.SamplingMPCOracle`, ``oracle:tail=N`` with an N-step tail
+    of the truth-fed heuristic after its horizon); ``kwargs`` go to its constructor
     (for ``sb3:``: ``algo=``, ``normalizer=``, see :class:`SB3PolicyController`)."""
     if name.startswith("sb3:"):
         return SB3PolicyController.for_env(env, path=name[4:], **kwargs)
     if name == "agent" or name.startswith("agent:"):
         return load_agent(env, name[6:] or "ppo")
-    if name == "oracle":
+    if name == "oracle" or name.startswith("oracle:tail="):
         from rvas_gym.controllers.oracle import SamplingMPCOracle
 
-        return SamplingMPCOracle(env, **kwargs)
+        if name != "oracle":
+            try:
+                kwargs["tail"] = int(name.split("=", 1)[1])
+            except ValueError:
+                raise ValueError(f"controller {name!r}: the tail is a whole number of steps (oracle:tail=50)") from None
+        ctrl = SamplingMPCOracle(env, **kwargs)
+        ctrl.name = name
+        return ctrl
     if name.endswith(":truth") and name[:-6] in CONTROLLERS:
         ctrl = CONTROLLERS[name[:-6]].for_env(env, oracle=True, **kwargs)
         ctrl.name = name

@@ -64,6 +64,13 @@ class SamplingMPCOracle:
         episode): a plan then never scores below that heuristic's over the horizon either, and the
         short horizon's greed (a torque pattern that pays progress now and rolls the vehicle over
         later) has a competent alternative at every plan.
+    :param tail: control steps after the horizon over which every candidate is driven on by the
+        truth-fed heuristic (the base policy of a rollout algorithm, Bertsekas): its return there is
+        the value of the state the candidate's sequence ends in, so a payoff beyond the horizon
+        counts (a launch from standstill on a tracking task pays only after a second or more);
+        0 (the default): the horizon's return alone, which suits a dense reward such as the
+        climbing task's progress. Each candidate's heuristic follows its own trajectory over the
+        horizon, so its integrators are its own when the tail begins.
     :param seed: seed of the sampling.
     """
 
@@ -71,7 +78,7 @@ class SamplingMPCOracle:
 
     def __init__(self, env, horizon: int = 25, samples: int = 16, iterations: int = 2, elites: int = 4,
                  replan: int = 5, knots: int = 5, sigma: float = 0.4, anchors=(0.3, 0.6, 1.0), guide: bool = True,
-                 seed: int = 0):
+                 tail: int = 0, seed: int = 0):
         u = env.unwrapped
         if u.action_mode != "torque":
             raise ValueError("SamplingMPCOracle plans torque commands: use action_mode='torque'")
@@ -88,6 +95,9 @@ class SamplingMPCOracle:
                              "the guide)")
         self.anchors = anchors
         self.guide = bool(guide)
+        if isinstance(tail, bool) or not isinstance(tail, (int, np.integer)) or not 0 <= tail <= 500:
+            raise ValueError(f"tail={tail!r} must be an integer in [0, 500]")
+        self.tail = int(tail)
         self.env = u
         self.horizon, self.samples, self.iterations = int(horizon), int(samples), int(iterations)
         self.elites, self.replan, self.knots, self.sigma0 = int(elites), int(replan), int(knots), float(sigma)
@@ -102,7 +112,7 @@ class SamplingMPCOracle:
         """A new episode: the plan and the sampling stream start over (the candidate worlds are
         kept and take the env's terrain at the next plan)."""
         self.rng = np.random.default_rng(self.seed)
-        self._guide = FrictionCircleAllocator(self.env.params, self.env.dt) if self.guide else None
+        self._guide = FrictionCircleAllocator(self.env.params, self.env.dt) if self.guide or self.tail else None
         self.guide_chosen = 0
         self._mean = np.zeros((self.knots, 6))
         self._plan: np.ndarray | None = None
@@ -184,18 +194,23 @@ class SamplingMPCOracle:
         prev = np.tile(env.prev_action, (n, 1))
         now = env.world.truth()
         pos = np.tile(now.position[:2], (n, 1))
-        guide = copy.deepcopy(self._guide_before) if guided is not None else None
-        guide_truth = now
-        for h in range(self.horizon):
+        # the heuristic fed each candidate's truth: it drives the guided candidate, and with a tail
+        # it follows every candidate over the horizon and then drives it over the tail
+        followed = list(range(n)) if self.tail else ([guided] if guided is not None else [])
+        allocs = {i: copy.deepcopy(self._guide_before) for i in followed}
+        rows = {i: now for i in followed}
+        for h in range(self.horizon + self.tail):
             t = (env.steps + h) * dt
             v_cmd, r_cmd = task_mod.command_at(env.schedule, t)
-            if guide is not None:
-                seqs[guided, h] = self._heuristic(guide, guide_truth, v_cmd, r_cmd)
-            acts = seqs[:, h]
+            acts = seqs[:, h] if h < self.horizon else np.zeros((n, 6))
+            for i in followed:
+                a = self._heuristic(allocs[i], rows[i], v_cmd, r_cmd)
+                if h >= self.horizon or i == guided:
+                    acts[i] = a
             truth = step_shared(worlds, acts, 1)[-1]
             self.rollout_steps += n
-            if guide is not None:
-                guide_truth = truth.row(guided)
+            for i in followed:
+                rows[i] = truth.row(i)
             rolled = task_mod.rolled_over(truth.rpy)
             off = np.array([not w.terrain.contains(x, y, margin=env.params.body_size[0])
                             for w, (x, y) in zip(worlds, truth.position[:, :2].tolist())])
@@ -221,7 +236,7 @@ class SamplingMPCOracle:
         self._best_guided = False
         for it in range(self.iterations):
             seqs, knots = self._sequences(mean, std, anchored=it == 0)
-            guided = 1 + len(self.anchors) if it == 0 and self._guide is not None else None
+            guided = 1 + len(self.anchors) if it == 0 and self.guide else None
             ret = self._rollout(snap, seqs, guided)
             order = np.argsort(-ret)
             if ret[order[0]] > best_ret:
