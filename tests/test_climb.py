@@ -174,3 +174,25 @@ def test_the_preview_is_seeded_noisy_and_refused_when_malformed():
         gym.make("RVAS-Climb-v0", terrain_preview={"range": 2.0})
     with pytest.raises(ValueError, match=r"terrain_preview\['distances'\]=\(0.0,\) must be 1 to 16 distances"):
         gym.make("RVAS-Climb-v0", terrain_preview={"distances": (0.0,)})
+
+
+def test_the_prototype_climbs_a_course_at_its_own_scale_and_a_curriculum_lowers_the_obstacles():
+    """The task's heights are the full-size vehicle's wheel radii: for the prototype (scale 0.1)
+    they scale with it, so its obstacles stay within 0.1-1.0 of its own wheel radius (unscaled, the
+    largest would be ten of its radii); at difficulty 0.5 they are half as high."""
+    from rvas_gym.vehicle import PROTOTYPE
+
+    env = gym.make("RVAS-Climb-v0", vehicle="prototype")
+    try:
+        for seed in range(10_000, 10_005):
+            env.reset(seed=seed)
+            h = float(np.abs(env.unwrapped.world.terrain.heights).max())
+            assert 0.1 * 0.31 * 0.1 - 1e-12 <= h <= 0.31 * 0.1 + 1e-12 and h <= 1.0 * PROTOTYPE.R
+        env.unwrapped.set_difficulty(0.5)
+        env.reset(seed=10_000)
+        half = float(np.abs(env.unwrapped.world.terrain.heights).max())
+        env.unwrapped.set_difficulty(1.0)
+        env.reset(seed=10_000)
+        assert half == pytest.approx(0.5 * float(np.abs(env.unwrapped.world.terrain.heights).max()))
+    finally:
+        env.close()

@@ -123,8 +123,8 @@ EASY_MU = 0.8
 def ease_terrain(kind: str, params: dict[str, float], difficulty: float) -> dict[str, float]:
     """A terrain's parameters at ``difficulty`` in ``[0, 1]`` (1: as given; 0: the easiest): every
     friction coefficient moves toward :data:`EASY_MU` (``mu_eff = 0.8 + d (mu - 0.8)``, so a split
-    loses its contrast), a grade scales by ``d``, and off-road ground's roughness and mud-patch share
-    scale by ``d``. A terrain curriculum (``rvas-train --curriculum``) raises ``d`` as the policy
+    loses its contrast), a grade and an obstacle's height (``height``, ``step_height``) scale by
+    ``d``, and off-road ground's roughness and mud-patch share scale by ``d``. A terrain curriculum (``rvas-train --curriculum``) raises ``d`` as the policy
     succeeds. Milder ground is not easier for every task: the heuristic earns 2.315 per step on
     skid steering's terrain at ``d`` 0 against 2.322 at 1 (higher friction resists the turn), while
     on traction it earns 1.18 against 1.01."""
@@ -133,7 +133,8 @@ def ease_terrain(kind: str, params: dict[str, float], difficulty: float) -> dict
         return dict(params)
     out = {}
     for k, v in params.items():
-        out[k] = EASY_MU + d * (v - EASY_MU) if k.startswith("mu") else (d * v if k == "grade" else v)
+        out[k] = EASY_MU + d * (v - EASY_MU) if k.startswith("mu") else (
+            d * v if k in ("grade", "height", "step_height") else v)
     if kind == "offroad":
         from rvas_gym.sim.terrain import default_params
 
@@ -147,10 +148,15 @@ def terrain_for(task: Task, rng: np.random.Generator, scale: float, difficulty: 
     """The episode's terrain: a kind drawn from the task's, its parameters from their choices
     (eased by :func:`ease_terrain` below ``difficulty`` 1), on a shared grid so that the PyBullet
     heightfield can be refilled in place between episodes of the same kind."""
+    from rvas_gym.sim.terrain import PARAM_BOUNDS
+
     kind, choices = task.terrains[int(rng.integers(len(task.terrains)))]
     size = (task.length * scale, task.width * scale)
     res = {"offroad": 0.2, "rough": 0.2, "course": 0.05, "steps": 0.05}.get(kind, 1.0) * scale
-    params = ease_terrain(kind, {k: float(rng.choice(v)) for k, v in sorted(choices.items())}, difficulty)
+    # the choices' lengths and heights are the full-size vehicle's: a given parameter is taken as
+    # it is (TerrainSpec.param), so they are scaled here, as the kinds' defaults are there
+    drawn = {k: float(rng.choice(v)) * (scale if PARAM_BOUNDS[k][3] else 1.0) for k, v in sorted(choices.items())}
+    params = ease_terrain(kind, drawn, difficulty)
     return TerrainSpec(kind, size=size, resolution=res, params=params, scale=scale)
 
 
@@ -470,6 +476,18 @@ def user_values_batch(inputs: RewardInputs, weights: dict[str, float], terms: di
     n = len(inputs.truth)
     rows = [user_term_values(inputs.row(i), weights, terms, f" in sub-environment {i}{where}") for i in range(n)]
     return {k: np.array([r[k] for r in rows]) for k in names}
+
+
+def terminations(truth, terrains, margin: float) -> np.ndarray:
+    """Each of ``N`` vehicles' ``"rollover"``, ``"off_terrain"`` (its c.g. within ``margin`` of its
+    terrain's edge) or ``None``, an object array of ``N``, from a batch of truths (a
+    :class:`~rvas_gym.state.BatchTruth`) and each vehicle's terrain."""
+    xy = truth.position[:, :2].tolist()
+    off = np.array([not t.contains(x, y, margin=margin) for t, (x, y) in zip(terrains, xy)])
+    out = np.full(len(xy), None, dtype=object)
+    out[off] = "off_terrain"
+    out[rolled_over(truth.rpy)] = "rollover"
+    return out
 
 
 def rolled_over(rpy, limit: float = 1.0):
