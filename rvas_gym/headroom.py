@@ -138,7 +138,7 @@ def headroom(env_id: str, episodes: int = 10, controllers=DEFAULT_CONTROLLERS, o
                for name in controllers}
     if out is not None:
         out = Path(out)
-        table = markdown_table({k: v for k, v in results.items()}, env_id, episodes, max_steps, progress=True)
+        table = markdown_table(results, env_id, episodes, max_steps, progress=True)
         cost = ""
         if "oracle" in controllers:
             o = [done[("oracle", EVAL_SEED_BASE + k)] for k in range(episodes)]

@@ -255,7 +255,7 @@ class FaultInjector:
     def __init__(self, faults: SensorFaults, rate_hz: float, seed):
         self.faults = faults.as_dict()
         self.rate_hz = rate_hz
-        self.rng = np.random.default_rng(None if seed is None else [int(seed), 0xFA]) 
+        self.rng = np.random.default_rng(None if seed is None else [int(seed), 0xFA])
         self.counts = np.zeros(len(CHANNELS), dtype=np.int64)
         self._t0: float | None = None
         self._held: dict[str, np.ndarray] = {}
@@ -283,7 +283,7 @@ class FaultInjector:
                         arr[taken] = f.stuck_at
                 else:
                     arr[taken] = arr[taken] + np.broadcast_to(np.asarray(f.bias, float), arr.shape)[taken]
-            elif not active and t < f.start and taken.all():
+            elif t < f.start and taken.all():
                 self._held[name] = arr.copy()  # what "hold" freezes
             if f.latency > 0:
                 q = self._queues[name]
@@ -431,7 +431,7 @@ class SensorSuite:
             command=np.full(N_WHEELS, np.nan) if command is None else np.asarray(command, float).copy(),
         )
         if c.dropout > 0:
-            for name in ("encoder_counts", "motor_current", "accel", "gyro", "arm_angle", "ground_speed"):
+            for name in CHANNELS:
                 arr = getattr(reading, name)
                 lost = rng.random(arr.shape) < c.dropout
                 self.dropouts += int(np.count_nonzero(lost & ~np.isnan(arr)))
@@ -560,7 +560,7 @@ def sample_batch(suites: list[SensorSuite], truth, commands):
         s._last_time = float(time_[i])
         s._n += 1
         if c.dropout > 0:
-            for name in ("encoder_counts", "motor_current", "accel", "gyro", "arm_angle", "ground_speed"):
+            for name in CHANNELS:
                 arr = getattr(out, name)[i]
                 lost = s.rng.random(arr.shape) < c.dropout
                 s.dropouts += int(np.count_nonzero(lost & ~np.isnan(arr)))

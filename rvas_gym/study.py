@@ -79,6 +79,7 @@ from typing import Any
 import numpy as np
 
 from rvas_gym.evaluate import EVAL_SEED_BASE, METRICS, bootstrap_ci
+from rvas_gym.sensors import CHANNELS
 
 TASKS = ("RVAS-Traction-v0", "RVAS-SkidSteer-v0")
 CONFIGS: dict[str, dict[str, Any]] = {
@@ -97,8 +98,7 @@ SCENARIOS: dict[str, dict[str, Any]] = {
     "nominal": {},
     "noise_x2": {"sensor_noise": 2.0},
     "mismatch": {"domain_randomization": {"mass": (1.2, 1.2), "mu": (0.8, 0.8)}},
-    "faults": {"sensor_faults": {c: {"dropout": 0.1} for c in
-                                 ("encoder_counts", "motor_current", "accel", "gyro", "arm_angle", "ground_speed")}
+    "faults": {"sensor_faults": {c: {"dropout": 0.1} for c in CHANNELS}
                | {"ground_speed": {"dropout": 0.1, "bias": (5.0, 0.0), "start": 6.0, "duration": 0.6}}},
 }
 """Test conditions: ``nominal``; row 5's doubled sensor noise, a vehicle 20% heavier on 20% less

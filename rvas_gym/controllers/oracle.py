@@ -104,7 +104,6 @@ class SamplingMPCOracle:
         self.seed = seed
         self._client = None
         self._worlds: list[World] = []
-        self._terrain = None
         self.reset()
 
     # ------------------------------------------------------------------ controller interface
@@ -131,11 +130,13 @@ class SamplingMPCOracle:
 
     def act(self, obs=None, info=None) -> np.ndarray:
         """The next torque command (the observation and ``info`` are not read)."""
+        due = self._plan is None or self._k >= self.replan
         if self._guide is not None:  # the guide's integrators follow the episode
             env = self.env
-            self._guide_before = copy.deepcopy(self._guide)
+            if due:  # the guide as it stands before this step: each plan's candidates start from it
+                self._guide_before = copy.deepcopy(self._guide)
             self._heuristic(self._guide, env.world.truth(), *task_mod.command_at(env.schedule, env.steps * env.dt))
-        if self._plan is None or self._k >= self.replan:
+        if due:
             self._plan = self._make_plan()
             self._k = 0
         a = self._plan[self._k]
@@ -211,12 +212,7 @@ class SamplingMPCOracle:
             self.rollout_steps += n
             for i in followed:
                 rows[i] = truth.row(i)
-            rolled = task_mod.rolled_over(truth.rpy)
-            off = np.array([not w.terrain.contains(x, y, margin=env.params.body_size[0])
-                            for w, (x, y) in zip(worlds, truth.position[:, :2].tolist())])
-            ended = np.full(n, None, dtype=object)
-            ended[off] = "off_terrain"
-            ended[rolled] = "rollover"
+            ended = task_mod.terminations(truth, [w.terrain for w in worlds], env.params.body_size[0])
             inputs = task_mod.RewardInputs(truth, np.tile([v_cmd, r_cmd], (n, 1)), acts, prev, env.params,
                                            env.speed_sigma, ended, truth.position[:, :2] - pos, dt)
             r, _ = task_mod.compute_rewards(inputs, env.reward_weights, env.reward_terms, env.only_positive_rewards)
@@ -232,8 +228,7 @@ class SamplingMPCOracle:
         mean = np.concatenate([self._mean[shift:], np.repeat(self._mean[-1:], shift, axis=0)])
         std = np.full((self.knots, 6), self.sigma0)
         best, best_ret = None, -math.inf
-        guided = None
-        self._best_guided = False
+        best_guided = False
         for it in range(self.iterations):
             seqs, knots = self._sequences(mean, std, anchored=it == 0)
             guided = 1 + len(self.anchors) if it == 0 and self.guide else None
@@ -245,12 +240,12 @@ class SamplingMPCOracle:
                     # the guide's knots: its commands averaged over each piece (a warm start for the next plan)
                     idx = np.minimum((np.arange(self.horizon) * self.knots) // self.horizon, self.knots - 1)
                     best_knots = np.stack([best[idx == k].mean(axis=0) for k in range(self.knots)])
-                self._best_guided = order[0] == guided
+                best_guided = order[0] == guided
             elite = knots[order[:self.elites]]
             mean = elite.mean(axis=0)
             std = np.maximum(elite.std(axis=0), 0.05)
         self._mean = best_knots
-        self.guide_chosen += bool(getattr(self, "_best_guided", False))
+        self.guide_chosen += best_guided
         self.plans += 1
         self.last_plan_return = best_ret
         self.plan_seconds += time.perf_counter() - t0

@@ -385,7 +385,6 @@ class RVASEnv(gym.Env):
             policy_space = spaces.Box(np.concatenate([policy_space.low, np.full(n, -obs_mod.OBS_CLIP, np.float32)]),
                                       np.concatenate([policy_space.high, np.full(n, obs_mod.OBS_CLIP, np.float32)]),
                                       dtype=np.float32)
-        self._policy_space = policy_space
         if self.privileged:
             self.observation_space = spaces.Dict({"policy": policy_space, "critic": self._critic.space()})
         else:
@@ -575,17 +574,18 @@ class RVASEnv(gym.Env):
 
     def _guard(self):
         """What undoes a step whose user reward term fails (:meth:`_user_rewards`): the world's
-        snapshot and the heuristic's state before the step; ``None`` (nothing to undo, nothing
-        paid) without user terms."""
+        snapshot and, in residual mode (where the step runs it), the heuristic's state before the
+        step; ``None`` (nothing to undo, nothing paid) without user terms."""
         if not self._user_terms or self._closed or self._needs_reset:
             return None
-        return self.world.snapshot(), copy.deepcopy(self.heuristic)
+        return self.world.snapshot(), copy.deepcopy(self.heuristic) if self.action_mode == "residual" else None
 
     def _undo(self, guard) -> None:
         """Put the world and the heuristic back as :meth:`_guard` found them."""
         snap, heuristic = guard
         self.world.restore(snap)
-        self.heuristic = heuristic
+        if heuristic is not None:
+            self.heuristic = heuristic
 
     def _displacement(self, truth) -> np.ndarray:
         """The c.g.'s move in the world's ``(x, y)`` since the previous step's end (the reward's

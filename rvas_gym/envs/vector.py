@@ -220,14 +220,7 @@ class RVASVectorEnv(VectorEnv):
 
     def _termination(self, truth) -> np.ndarray:
         """Each vehicle's ``"rollover"``, ``"off_terrain"`` or ``None`` (an object array of N)."""
-        envs = self.envs
-        rolled = task_mod.rolled_over(truth.rpy)
-        xy = truth.position[:, :2].tolist()
-        off = np.array([not e.world.terrain.contains(x, y, margin=e.params.body_size[0]) for e, (x, y) in zip(envs, xy)])
-        terminated_by = np.full(self.num_envs, None, dtype=object)
-        terminated_by[off] = "off_terrain"
-        terminated_by[rolled] = "rollover"
-        return terminated_by
+        return task_mod.terminations(truth, [e.world.terrain for e in self.envs], self.envs[0].params.body_size[0])
 
     def _user_rewards(self, truth, begun, guards):
         """The user's reward terms of every vehicle, right after the physics (as

@@ -614,8 +614,8 @@ class BatchEstimator:
         dv[:, 0] = h * (a0 - bx + yaw * vy)
         dv[:, 1] = h * (a1 - by - yaw * vx)
         x_pred[:, :2] += dv
-        self._bv_imu_v = self._bv_imu_v + dv
-        self._bv_run_time = self._bv_run_time + 1
+        self._bv_imu_v += dv
+        self._bv_run_time += 1
         P_pred = F @ P @ F.transpose(0, 2, 1)
         x, P = x_pred, P_pred
         if self._imu_all:
