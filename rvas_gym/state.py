@@ -89,6 +89,8 @@ class TruthState(VehicleState):
         gets: ``min(mu, F_max / F_z)``, the soil's shear strength, :mod:`rvas_gym.models.soil`).
     :ivar contact: whether the tire touches the ground.
     :ivar motor_current: current the motor's current sensor reads, A.
+    :ivar sinkage: how deep the wheel has sunk into a soil with ``"slip"`` sinkage, m, per wheel
+        (:func:`rvas_gym.models.soil.sinkage_step`; zero elsewhere and off the ground).
     :ivar position: c.g. position in the world, m, shape (3,).
     :ivar orientation: quaternion ``(x, y, z, w)``, world from body.
     """
@@ -100,6 +102,7 @@ class TruthState(VehicleState):
     motor_current: np.ndarray
     position: np.ndarray
     orientation: np.ndarray
+    sinkage: np.ndarray
 
 
 @dataclass

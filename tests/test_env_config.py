@@ -28,7 +28,7 @@ def _truth(**fields) -> TruthState:
     base.update(time=0.0, rpy=np.zeros(3), velocity=np.zeros(3), acceleration=np.zeros(3),
                 angular_velocity=np.zeros(3), aligning_torque=np.zeros(6), rolling_resistance_torque=np.zeros(6),
                 mu=np.full(6, 0.8), contact=np.ones(6, bool), motor_current=np.zeros(6), position=np.zeros(3),
-                orientation=np.array([0.0, 0.0, 0.0, 1.0]))
+                orientation=np.array([0.0, 0.0, 0.0, 1.0]), sinkage=np.zeros(6))
     base.update(fields)
     return TruthState(**base)
 
@@ -318,7 +318,7 @@ def test_the_sensor_kit_is_a_field_of_the_vehicle_not_its_name():
 
 def test_truth_and_estimate_share_their_common_fields_by_construction():
     truth_only = {"aligning_torque", "rolling_resistance_torque", "mu", "contact", "motor_current", "position",
-                  "orientation"}
+                  "orientation", "sinkage"}
     est_only = {"cornering_stiffness", "low_slip", "skipped"}
     import dataclasses
 

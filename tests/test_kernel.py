@@ -69,44 +69,52 @@ def _random_case(rng, params):
     pykernel.set_grid(P, x0, y0, res, nx, ny)
     if rng.random() < 0.5:  # half the cases on a soil, its shear modulus from a tire's patch to a full-size one's
         soil = SOILS[str(rng.choice(sorted(SOILS)))]
-        pykernel.set_soil(P, dataclasses.replace(soil, shear_modulus=float(rng.uniform(0.001, 0.03))), params)
+        # half of those with slip-sinkage and ruts, the ruts up to a quarter radius deep
+        pykernel.set_soil(P, dataclasses.replace(soil, shear_modulus=float(rng.uniform(0.001, 0.03))), params,
+                          "slip" if rng.random() < 0.5 else "static")
     h = array("d", heights.ravel())
     mu = array("d", rng.uniform(0.1, 1.0, nx * ny))
     rr = array("d", rng.uniform(0.0, 0.05, nx * ny))
     S = array("d", rng.normal(0, 100, 6 * pykernel.S_STRIDE))
     for i in range(6):
         S[i * pykernel.S_STRIDE + pykernel.S_CONTACT] = float(rng.random() < 0.7)
-    return tuple(states), joints, cmd, P, S, h, mu, rr
+        S[i * pykernel.S_STRIDE + pykernel.S_SINK] = float(rng.uniform(0.0, 0.2 * params.R) * rng.choice([0.0, 1.0]))
+    rut = array("d", rng.uniform(0.0, 0.25 * params.R, nx * ny) * rng.choice([0.0, 1.0], nx * ny))
+    return tuple(states), joints, cmd, P, S, h, mu, rr, rut
 
 
 @needs_c
 @pytest.mark.parametrize("params", [RVAS, PROTOTYPE, RVAS.replace(drive_reaction="arm")], ids=["rvas", "prototype", "arm"])
 def test_c_kernel_is_the_python_kernel_on_random_inputs(params):
     rng = np.random.default_rng(7)
-    contacts = on_soil = 0
+    contacts = on_soil = rutted = 0
     for _ in range(400):
-        states, joints, cmd, P, S, h, mu, rr = _random_case(rng, params)
+        states, joints, cmd, P, S, h, mu, rr, rut = _random_case(rng, params)
         S_py, S_c = array("d", S), array("d", S)
-        r_py = pykernel.contact_math(states, joints, cmd, P, S_py, h, mu, rr)
-        r_c = _c.contact_math(states, joints, cmd, P, S_c, h, mu, rr)
+        rut_py, rut_c = array("d", rut), array("d", rut)
+        r_py = pykernel.contact_math(states, joints, cmd, P, S_py, h, mu, rr, rut_py)
+        r_c = _c.contact_math(states, joints, cmd, P, S_c, h, mu, rr, rut_c)
         assert r_py == r_c
         assert S_py.tolist() == S_c.tolist()
+        assert rut_py.tolist() == rut_c.tolist()
         wheels = len({entry[0] for entry in r_py[1]})
         contacts += wheels
         on_soil += len(r_py[1]) - wheels  # a wheel on a soil adds its compaction resistance's entry
+        rutted += rut_py.tolist() != rut.tolist()
     assert 300 < contacts < 2300  # both branches (in contact, airborne) were exercised
     assert on_soil > 100  # and the soil's
+    assert rutted > 20  # and the ruts'
 
 
 @needs_c
-@pytest.mark.parametrize("soil", [None, "sandy_loam"])
+@pytest.mark.parametrize("soil, sinkage", [(None, "static"), ("sandy_loam", "static"), ("dry_sand", "slip")])
 @pytest.mark.parametrize("vehicle", ["rvas", "prototype"])
-def test_c_and_python_kernels_give_bit_identical_trajectories(vehicle, soil):
+def test_c_and_python_kernels_give_bit_identical_trajectories(vehicle, soil, sinkage):
     terrain = ROUGH if vehicle == "rvas" else ROUGH.replace(size=(4.0, 1.2), resolution=0.02,
                                                             params={"amplitude": 0.005, "wavelength": 0.8,
                                                                     "patch_scale": 1.2})
-    terrain = terrain.replace(soil=soil)
-    runs = []
+    terrain = terrain.replace(soil=soil, sinkage=sinkage)
+    runs, ruts = [], []
     for name in ("c", "python"):
         with World(vehicle, terrain, seed=2, kernel=name) as w:
             assert w.kernel == name
@@ -117,7 +125,10 @@ def test_c_and_python_kernels_give_bit_identical_trajectories(vehicle, soil):
                 rows.append(np.concatenate([tr.position, tr.orientation, tr.omega, tr.longitudinal_force,
                                             tr.lateral_force, tr.vertical_force, tr.motor_torque, tr.slip_ratio]))
             runs.append(np.array(rows))
+            ruts.append(np.frombuffer(w._rut).copy())
     np.testing.assert_array_equal(runs[0], runs[1])
+    np.testing.assert_array_equal(ruts[0], ruts[1])
+    assert (ruts[0].max() > 0.0) == (sinkage == "slip")  # the slip-sinkage runs left ruts
 
 
 @pytest.mark.parametrize("impl", ["python", "c"])
@@ -126,11 +137,11 @@ def test_non_finite_state_raises_instead_of_reaching_pybullet(impl):
         pytest.skip("the C kernel was not built: no C compiler on this machine")
     fn = pykernel.contact_math if impl == "python" else _c.contact_math
     rng = np.random.default_rng(0)
-    states, joints, cmd, P, S, h, mu, rr = _random_case(rng, RVAS)
+    states, joints, cmd, P, S, h, mu, rr, rut = _random_case(rng, RVAS)
     bad = list(joints)
     bad[2] = (float("nan"),) + tuple(bad[2][1:])
     with pytest.raises(FloatingPointError, match="non-finite"):
-        fn(states, tuple(bad), cmd, P, S, h, mu, rr)
+        fn(states, tuple(bad), cmd, P, S, h, mu, rr, rut)
     # a NaN velocity on a wheel in contact
     st = list(states)
     for i in range(6):
@@ -139,7 +150,7 @@ def test_non_finite_state_raises_instead_of_reaching_pybullet(impl):
         c[6] = (float("nan"), 0.0, 0.0)
         st[i] = tuple(c)
     with pytest.raises(FloatingPointError, match="non-finite"):
-        fn(tuple(st), joints, cmd, P, S, h, mu, rr)
+        fn(tuple(st), joints, cmd, P, S, h, mu, rr, rut)
 
 
 @needs_c
@@ -148,11 +159,14 @@ def test_c_kernel_rejects_malformed_input():
     pykernel.set_grid(P, -1.0, -1.0, 1.0, 3, 3)
     grid = array("d", [0.0] * 9)
     with pytest.raises(TypeError, match="tuples PyBullet returns"):
-        _c.contact_math([], (), [0.0] * 6, P, pykernel.new_record(), grid, grid, grid)
+        _c.contact_math([], (), [0.0] * 6, P, pykernel.new_record(), grid, grid, grid, grid)
     with pytest.raises(ValueError, match="too short"):
-        _c.contact_math((), (), [0.0] * 6, P[:3], pykernel.new_record(), grid, grid, grid)
+        _c.contact_math((), (), [0.0] * 6, P[:3], pykernel.new_record(), grid, grid, grid, grid)
     with pytest.raises(ValueError, match="smaller than the grid"):
-        _c.contact_math((), (), [0.0] * 6, P, pykernel.new_record(), grid[:4], grid, grid)
+        _c.contact_math((), (), [0.0] * 6, P, pykernel.new_record(), grid[:4], grid, grid, grid)
+    pykernel.set_soil(P, SOILS["dry_sand"], RVAS, "slip")
+    with pytest.raises(ValueError, match="rut map smaller than the grid"):
+        _c.contact_math((), (), [0.0] * 6, P, pykernel.new_record(), grid, grid, grid, grid[:1])
 
 
 @pytest.mark.parametrize("params", [RVAS, PROTOTYPE], ids=["rvas", "prototype"])
@@ -194,12 +208,12 @@ def test_kernel_rolling_resistance_is_the_tires_law(params):
     impls = [pykernel.contact_math] + ([_c.contact_math] if _c is not None else [])
     checked = 0
     for _ in range(100):
-        states, joints, cmd, P, S, h, mu, rr = _random_case(rng, params)
+        states, joints, cmd, P, S, h, mu, rr, rut = _random_case(rng, params)
         f_rr = float(rng.uniform(0.0, 0.08))
         rr = array("d", [f_rr] * len(rr))
         for fn in impls:
             rec = array("d", S)
-            fn(states, joints, cmd, P, rec, h, mu, rr)
+            fn(states, joints, cmd, P, rec, h, mu, rr, rut)
             r = np.asarray(rec).reshape(6, pykernel.S_STRIDE)
             on = r[:, pykernel.S_CONTACT] == 1.0
             law = rolling_resistance_moment(r[on, pykernel.S_FZ], r[on, pykernel.S_OMEGA], R, f_rr, weps)

@@ -27,7 +27,7 @@ def _truth(slip, torque, rate, v, r):
              angular_velocity=np.array([0.0, 0.0, r]), slip_ratio=slip, motor_torque=torque, wheel_rate=rate,
              aligning_torque=np.zeros(6), rolling_resistance_torque=np.zeros(6), mu=np.full(6, 0.8),
              contact=np.ones(6, bool), motor_current=np.zeros(6), position=np.zeros(3),
-             orientation=np.array([0.0, 0.0, 0.0, 1.0]))
+             orientation=np.array([0.0, 0.0, 0.0, 1.0]), sinkage=np.zeros(6))
     return TruthState(**f)
 
 

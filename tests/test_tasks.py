@@ -29,7 +29,7 @@ def _turning(r, slip):
              angular_velocity=np.array([0.0, 0.0, r]), slip_ratio=np.full(6, slip), motor_torque=np.zeros(6),
              wheel_rate=np.zeros(6), aligning_torque=np.zeros(6), rolling_resistance_torque=np.zeros(6),
              mu=np.full(6, 0.8), contact=np.ones(6, bool), motor_current=np.zeros(6), position=np.zeros(3),
-             orientation=np.array([0.0, 0.0, 0.0, 1.0]))
+             orientation=np.array([0.0, 0.0, 0.0, 1.0]), sinkage=np.zeros(6))
     return TruthState(**f)
 
 

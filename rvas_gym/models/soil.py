@@ -142,3 +142,91 @@ def series_stiffness(c_tire: float, c_soil: float) -> float:
     """The carcass and the soil in series: ``C C_soil / (C + C_soil)`` (``C`` where there is no soil
     stiffness to add, ``c_soil <= 0``)."""
     return c_tire if c_soil <= 0.0 else c_tire * c_soil / (c_tire + c_soil)
+
+
+# ---------------------------------------------------------------------------- slip-sinkage, ruts
+SINKAGE_MODELS = ("static", "slip")
+"""How a wheel sinks (``TerrainSpec(sinkage=...)``): ``"static"``, Bekker's static sinkage ``z_0`` at
+the wheel's load, whatever it does (the model above); ``"slip"``, sinkage that grows with slip (Lyasko)
+and ruts that the following wheels run in (multi-pass), below."""
+
+
+def lyasko_sinkage(z0: float, slip: float) -> float:
+    """Slip-sinkage after Lyasko (2010, *J. Terramechanics* 47, "LSA model for sinkage predictions"):
+    ``z = z_0 (1 + i) / (1 - 0.5 i)`` for a driven wheel at slip ratio ``i``, clipped to ``[0, 1]``:
+    a free-rolling wheel sinks ``z_0``, one spinning in place ``4 z_0`` (a braked wheel, ``i < 0``, is
+    taken at ``z_0``). Ding et al. (2011) measured the same rise of sinkage with slip for planetary-rover
+    wheels in sand: the soil the grousers shear away under the wheel lets it dig down."""
+    i = 0.0 if not slip > 0.0 else (1.0 if slip > 1.0 else slip)
+    return z0 * (1.0 + i) / (1.0 - 0.5 * i)
+
+
+def sinkage_step(z: float, z0: float, slip: float, v_x: float, s_x: float, length: float, dt: float) -> float:
+    """A wheel's sinkage after a physics substep of ``dt`` (``"slip"`` sinkage).
+
+    The load sinks the wheel at once: ``z >= z_0``. Toward the slip-sinkage of
+    :func:`lyasko_sinkage` the wheel digs as soil passes under it, by travel and by slip: the gap
+    closes at the rate ``(|v_x| + |s_x|) / L`` (``s_x = R_e omega - v_x`` the slip velocity, ``L`` the
+    contact length), so a wheel spinning in place digs itself in within a few contact lengths of
+    slip. Out of a hole it climbs only by travelling (rate ``|v_x| / L``): a wheel that stops spinning
+    stays as deep as it dug until it rolls onto fresh soil.
+    """
+    if z < z0:
+        z = z0
+    target = lyasko_sinkage(z0, slip)
+    av = v_x if v_x > 0.0 else -v_x
+    if target > z:
+        rate = av + (s_x if s_x > 0.0 else -s_x)
+    else:
+        rate = av
+    k = rate * dt / length
+    if k > 1.0:
+        k = 1.0
+    return z + k * (target - z)
+
+
+def contact_length(radius: float, half_length: float, z: float) -> float:
+    """``L = max(2 a, sqrt(2 R z))``: the tire's own patch or the sunk arc, the longer."""
+    length = math.sqrt(2.0 * radius * z)
+    return length if length > 2.0 * half_length else 2.0 * half_length
+
+
+def wheel_in_rut(constants, fz: float, radius: float, half_length: float, z: float,
+                 z_rut: float) -> tuple[float, float, float]:
+    """``(R_c, F_max, C_soil)`` of a wheel sunk by ``z`` into soil that a wheel ahead already pressed
+    down by ``z_rut`` (multi-pass: the middle and rear wheels run in the front wheel's rut).
+
+    The compaction resistance is the work of pressing the soil from ``z_rut`` on down to ``z``,
+    ``R_c = b k (z^(n+1) - z_rut^(n+1)) / (n + 1)`` (zero inside a rut as deep as the wheel sinks:
+    Wong's multi-pass observation that the following wheels of a column roll on the soil the first one
+    compacted); the shear strength ``F_max`` and the slip stiffness take the contact length of the
+    sunk wheel. All zero for an unloaded wheel."""
+    _, _, rc, n1, cb, tan_phi, inv_2k = constants
+    if not fz > 0.0:
+        return 0.0, 0.0, 0.0
+    length = contact_length(radius, half_length, z)
+    f_max = cb * length + fz * tan_phi
+    r_c = rc * (_pow(z, n1) - _pow(z_rut, n1)) if z > z_rut else 0.0
+    return r_c, f_max, f_max * length * inv_2k
+
+
+def static_sinkage(constants, fz: float) -> float:
+    """Bekker's static sinkage ``z_0`` at load ``fz`` (zero for an unloaded wheel)."""
+    if not fz > 0.0:
+        return 0.0
+    return _pow(constants[0] * fz, constants[1])
+
+
+def drawbar_pull(soil: Soil, width: float, radius: float, half_length: float, fz: float, slip: float,
+                 z_rut: float = 0.0) -> float:
+    """Steady drawbar pull of one wheel at slip ``slip`` under ``"slip"`` sinkage: the Janosi-Hanamoto
+    thrust at the slip-sunk contact length minus the compaction resistance below ``z_rut`` (N). Its
+    maximum lies at a slip well above zero on the weaker soils: more slip buys thrust and costs sinkage.
+    """
+    c = soil_constants(soil, width, radius)
+    z = lyasko_sinkage(static_sinkage(c, fz), slip)
+    r_c, f_max, _ = wheel_in_rut(c, fz, radius, half_length, z, z_rut)
+    length = contact_length(radius, half_length, z)
+    x = slip * length / soil.shear_modulus
+    thrust = f_max * (1.0 - (1.0 - math.exp(-x)) / x) if x > 0.0 else 0.0
+    return thrust - r_c

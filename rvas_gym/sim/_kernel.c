@@ -262,17 +262,29 @@ static int append_apply(PyObject *applies, long i, double fx, double fy, double 
     return rc;
 }
 
+/* kernel.surface_cell: the grid node nearest (x, y), clamped to the grid (Python's int() truncates
+   toward zero, as does the C cast) */
+static long grid_cell(double x, double y, double x0, double y0, double inv_res, long gnx, long gny) {
+    long ci = (long)((x - x0) * inv_res + 0.5);
+    long cj = (long)((y - y0) * inv_res + 0.5);
+    ci = ci < 0 ? 0 : (ci >= gnx ? gnx - 1 : ci);
+    cj = cj < 0 ? 0 : (cj >= gny ? gny - 1 : cj);
+    return cj * gnx + ci;
+}
+
 static PyObject *contact_math(PyObject *self, PyObject *args) {
-    PyObject *states, *joints, *cmd_obj, *P_obj, *S_obj, *h_obj, *mu_obj, *rr_obj;
-    if (!PyArg_ParseTuple(args, "OOOOOOOO", &states, &joints, &cmd_obj, &P_obj, &S_obj, &h_obj, &mu_obj, &rr_obj))
+    PyObject *states, *joints, *cmd_obj, *P_obj, *S_obj, *h_obj, *mu_obj, *rr_obj, *rut_obj;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOO", &states, &joints, &cmd_obj, &P_obj, &S_obj, &h_obj, &mu_obj, &rr_obj,
+                          &rut_obj))
         return NULL;
-    Py_buffer Pb = {0}, Sb = {0}, hb = {0}, mub = {0}, rrb = {0};
+    Py_buffer Pb = {0}, Sb = {0}, hb = {0}, mub = {0}, rrb = {0}, rutb = {0};
     PyObject *forces = NULL, *applies = NULL, *result = NULL;
     if (PyObject_GetBuffer(P_obj, &Pb, PyBUF_SIMPLE) < 0) goto done;
     if (PyObject_GetBuffer(S_obj, &Sb, PyBUF_WRITABLE) < 0) goto done;
     if (PyObject_GetBuffer(h_obj, &hb, PyBUF_SIMPLE) < 0) goto done;
     if (PyObject_GetBuffer(mu_obj, &mub, PyBUF_SIMPLE) < 0) goto done;
     if (PyObject_GetBuffer(rr_obj, &rrb, PyBUF_SIMPLE) < 0) goto done;
+    if (PyObject_GetBuffer(rut_obj, &rutb, PyBUF_WRITABLE) < 0) goto done;
     if (Pb.len < (Py_ssize_t)(P_SIZE * sizeof(double)) || Sb.len < (Py_ssize_t)(6 * S_STRIDE * sizeof(double))) {
         PyErr_SetString(PyExc_ValueError, "contact_math: parameter or record array too short");
         goto done;
@@ -295,6 +307,9 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
     int dc = (int)P[P_MOTOR] == 1;
     const double *mp = P + P_MOTOR_PARAMS;
     const double *soil = P + P_SOIL; /* rvas_gym.models.soil.soil_constants; soil[0] == 0: rigid ground */
+    int ruts = soil[0] > 0.0 && P[P_SINKAGE] != 0.0; /* kernel.in_rut: slip-sinkage, ruts */
+    double *rut = (double *)rutb.buf;
+    double bw = P[P_WIDTH];
     double rroll = P[P_RROLL];
     double lim2 = R * R;
     double cmd[6];
@@ -313,6 +328,10 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
     }
     if (gnx < 2 || gny < 2 || (long)n_cells < gnx * gny) {
         PyErr_SetString(PyExc_ValueError, "contact_math: terrain maps smaller than the grid");
+        goto done;
+    }
+    if (ruts && rutb.len / (Py_ssize_t)sizeof(double) < (Py_ssize_t)(gnx * gny)) {
+        PyErr_SetString(PyExc_ValueError, "contact_math: rut map smaller than the grid");
         goto done;
     }
 
@@ -371,7 +390,7 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
         double best = profile_contact(cx, cy, cz, ax, ay, az, R, h_map, x0, y0, inv_res, gnx, gny, &qx, &qy, &qz);
         if (best >= lim2) {
             Sw[S_FX] = Sw[S_FY] = Sw[S_FZ] = Sw[S_MZ] = Sw[S_MRR] = 0.0;
-            Sw[S_SLIP] = Sw[S_TAN_ALPHA] = Sw[S_VX] = Sw[S_VY] = Sw[S_CONTACT] = 0.0;
+            Sw[S_SLIP] = Sw[S_TAN_ALPHA] = Sw[S_VX] = Sw[S_VY] = Sw[S_CONTACT] = Sw[S_SINK] = 0.0;
             if (damping > 0.0) torque -= damping * dt * torque / (j_w + damping * dt);
             if (!isfinite(torque)) {
                 PyErr_Format(PyExc_FloatingPointError, "contact_math: non-finite motor torque at wheel %d", i);
@@ -416,8 +435,66 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
         long cell = cj * gnx + ci;
         double mu = mu_map[cell];
         double mu_fz = mu * fz;
+        double fade = omega / weps;
+        fade = fade > 1.0 ? 1.0 : (fade < -1.0 ? -1.0 : fade);
+        double e = rr_map[cell] * R * fade;
+        double m_rr = -e * fz;
+        double r_omega = rroll * omega;
+        double s_x = r_omega - v_x;
+        double ar = r_omega > 0.0 ? r_omega : -r_omega;
+        double av = v_x > 0.0 ? v_x : -v_x;
+        double den_x = ar > av ? ar : av;
+        if (den_x < veps) den_x = veps;
+        double den_y = av > veps ? av : veps;
         double c_s = csl, c_a = cal, f_c = 0.0;
-        if (soil[0] > 0.0) { /* kernel.on_soil */
+        if (ruts) { /* kernel.in_rut */
+            double z = Sw[S_SINK];
+            double length = sqrt(2.0 * R * z); /* models.soil.contact_length */
+            if (!(length > 2.0 * a_len)) length = 2.0 * a_len;
+            if (fz > 0.0) { /* models.soil.sinkage_step */
+                double z0 = pow(soil[0] * fz, soil[1]);
+                double slip = s_x / den_x;
+                double ii = !(slip > 0.0) ? 0.0 : (slip > 1.0 ? 1.0 : slip);
+                if (z < z0) z = z0;
+                double target = z0 * (1.0 + ii) / (1.0 - 0.5 * ii);
+                double rate = av;
+                if (target > z) rate = av + (s_x > 0.0 ? s_x : -s_x);
+                double kk = rate * dt / length;
+                if (kk > 1.0) kk = 1.0;
+                z = z + kk * (target - z);
+            }
+            Sw[S_SINK] = z;
+            length = sqrt(2.0 * R * z);
+            if (!(length > 2.0 * a_len)) length = 2.0 * a_len;
+            /* kernel.rut_cells */
+            double res = 1.0 / inv_res;
+            double d = 0.5 * length;
+            if (d < 1.5 * res) d = 1.5 * res;
+            if (v_x < 0.0) d = -d;
+            long fcell = grid_cell(px + d * hx_, py + d * hy_, x0, y0, inv_res, gnx, gny);
+            double z_rut = rut[fcell];
+            double r_c = 0.0, f_max = 0.0, c_soil = 0.0;
+            if (fz > 0.0) { /* models.soil.wheel_in_rut */
+                f_max = soil[4] * length + fz * soil[5];
+                r_c = z > z_rut ? soil[2] * (pow(z, soil[3]) - pow(z_rut, soil[3])) : 0.0;
+                c_soil = f_max * length * soil[6];
+                long m = (long)(0.5 * bw * inv_res);
+                double bx = px - d * hx_, by = py - d * hy_;
+                for (long k = -m; k <= m; k++) {
+                    long c = grid_cell(bx + ((double)k * res) * lx, by + ((double)k * res) * ly, x0, y0, inv_res, gnx, gny);
+                    if (rut[c] < z) rut[c] = z;
+                }
+            }
+            double sfade = v_x / veps;
+            sfade = sfade > 1.0 ? 1.0 : (sfade < -1.0 ? -1.0 : sfade);
+            if (!(mu_fz < f_max)) mu_fz = f_max;
+            if (c_soil > 0.0) {
+                c_s = csl * c_soil / (csl + c_soil);
+                c_a = cal * c_soil / (cal + c_soil);
+            }
+            f_c = r_c * sfade;
+            if (fz > 0.0) mu = mu_fz / fz;
+        } else if (soil[0] > 0.0) { /* kernel.on_soil */
             double z0 = 0.0, r_c = 0.0, f_max = 0.0, c_soil = 0.0;
             if (fz > 0.0) {
                 z0 = pow(soil[0] * fz, soil[1]);
@@ -437,17 +514,6 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
             f_c = r_c * sfade;
             if (fz > 0.0) mu = mu_fz / fz;
         }
-        double fade = omega / weps;
-        fade = fade > 1.0 ? 1.0 : (fade < -1.0 ? -1.0 : fade);
-        double e = rr_map[cell] * R * fade;
-        double m_rr = -e * fz;
-        double r_omega = rroll * omega;
-        double s_x = r_omega - v_x;
-        double ar = r_omega > 0.0 ? r_omega : -r_omega;
-        double av = v_x > 0.0 ? v_x : -v_x;
-        double den_x = ar > av ? ar : av;
-        if (den_x < veps) den_x = veps;
-        double den_y = av > veps ? av : veps;
         double k_x, k_y, trail;
         brush_secant(s_x, v_y, den_x, den_y, mu_fz, c_s, c_a, a_len, &k_x, &k_y, &trail);
         double a_x, a_y;
@@ -517,6 +583,7 @@ done:
     if (hb.obj) PyBuffer_Release(&hb);
     if (mub.obj) PyBuffer_Release(&mub);
     if (rrb.obj) PyBuffer_Release(&rrb);
+    if (rutb.obj) PyBuffer_Release(&rutb);
     return result;
 }
 
@@ -536,7 +603,7 @@ static int world_substep(PyObject *w) {
     PyObject *wheel_links = PyTuple_GET_ITEM(w, 9), *frame = PyTuple_GET_ITEM(w, 10), *cid_kw = PyTuple_GET_ITEM(w, 11);
     PyObject *apply_torque = PyTuple_GET_ITEM(w, 12), *torque_head = PyTuple_GET_ITEM(w, 13);
     PyObject *set_motors = PyTuple_GET_ITEM(w, 14), *motors_args = PyTuple_GET_ITEM(w, 15), *motors_kw = PyTuple_GET_ITEM(w, 16);
-    if (!PyTuple_Check(tail) || PyTuple_GET_SIZE(tail) != 6 || !PyTuple_Check(wheel_links) ||
+    if (!PyTuple_Check(tail) || PyTuple_GET_SIZE(tail) != 7 || !PyTuple_Check(wheel_links) ||
         PyTuple_GET_SIZE(wheel_links) != 6 || !PyTuple_Check(torque_head) || PyTuple_GET_SIZE(torque_head) != 2 ||
         !PyDict_Check(motors_kw)) {
         PyErr_SetString(PyExc_TypeError, "substeps: malformed world plan");
@@ -548,8 +615,9 @@ static int world_substep(PyObject *w) {
     if (!states) goto out;
     joints = PyObject_Call(get_joints, joints_args, joints_kw);
     if (!joints) goto out;
-    kargs = PyTuple_Pack(8, states, joints, PyTuple_GET_ITEM(tail, 0), PyTuple_GET_ITEM(tail, 1), PyTuple_GET_ITEM(tail, 2),
-                         PyTuple_GET_ITEM(tail, 3), PyTuple_GET_ITEM(tail, 4), PyTuple_GET_ITEM(tail, 5));
+    kargs = PyTuple_Pack(9, states, joints, PyTuple_GET_ITEM(tail, 0), PyTuple_GET_ITEM(tail, 1), PyTuple_GET_ITEM(tail, 2),
+                         PyTuple_GET_ITEM(tail, 3), PyTuple_GET_ITEM(tail, 4), PyTuple_GET_ITEM(tail, 5),
+                         PyTuple_GET_ITEM(tail, 6));
     if (!kargs) goto out;
     res = contact_math(NULL, kargs);
     if (!res) goto out;
@@ -620,7 +688,7 @@ static PyObject *substeps(PyObject *self, PyObject *args) {
 
 static PyMethodDef methods[] = {
     {"contact_math", contact_math, METH_VARARGS,
-     "contact_math(states, joints, cmd, P, S, h_map, mu_map, rr_map) -> (joint_torques, applies, chassis_torque)\n\n"
+     "contact_math(states, joints, cmd, P, S, h_map, mu_map, rr_map, rut_map) -> (joint_torques, applies, chassis_torque)\n\n"
      "C implementation of rvas_gym.sim.kernel.contact_math (bit-identical)."},
     {"substeps", substeps, METH_VARARGS,
      "substeps(plans, step_simulation, step_kwargs, count) -> None\n\n"

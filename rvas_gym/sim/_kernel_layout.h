@@ -14,7 +14,8 @@
 #define S_CONTACT 10
 #define S_TORQUE 11
 #define S_OMEGA 12
-#define S_STRIDE 13
+#define S_SINK 13
+#define S_STRIDE 14
 
 #define P_R 0
 #define P_KT 1
@@ -43,7 +44,9 @@
 #define P_MOTOR_PARAMS 29
 #define P_RROLL 36
 #define P_SOIL 37
-#define P_SIZE 44
+#define P_WIDTH 44
+#define P_SINKAGE 45
+#define P_SIZE 46
 
 #define MOTOR_IDEAL 0
 #define MOTOR_DC 1

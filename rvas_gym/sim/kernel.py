@@ -21,13 +21,14 @@ import math
 from array import array
 
 from rvas_gym.models.motor import DCMotor, IdealMotor
-from rvas_gym.models.soil import Soil, series_stiffness, soil_constants, wheel_on_soil
+from rvas_gym.models.soil import (Soil, contact_length, series_stiffness, sinkage_step, soil_constants, static_sinkage,
+                                  wheel_in_rut, wheel_on_soil)
 from rvas_gym.models.tire import implicit_contact_force
 from rvas_gym.vehicle import DCMotorParams, IdealMotorParams, VehicleParams
 
 # per-wheel record S
-S_FX, S_FY, S_FZ, S_MZ, S_MRR, S_SLIP, S_TAN_ALPHA, S_VX, S_VY, S_MU, S_CONTACT, S_TORQUE, S_OMEGA = range(13)
-S_STRIDE = 13
+S_FX, S_FY, S_FZ, S_MZ, S_MRR, S_SLIP, S_TAN_ALPHA, S_VX, S_VY, S_MU, S_CONTACT, S_TORQUE, S_OMEGA, S_SINK = range(14)
+S_STRIDE = 14
 
 # parameters P
 (P_R, P_KT, P_CT, P_CS, P_CA, P_A, P_VEPS, P_WEPS, P_MEX, P_MEY, P_DT, P_ROJ, P_JW, P_INV_MSHARE,
@@ -37,7 +38,9 @@ P_MOTOR = 28  # 0 ideal, 1 DC
 P_MOTOR_PARAMS = 29  # seven values
 P_RROLL = 36  # the tire's effective rolling radius, m
 P_SOIL = 37  # seven values (rvas_gym.models.soil.soil_constants); all zero: rigid ground
-P_SIZE = 44
+P_WIDTH = 44  # the wheel's width, m (the width of the rut it leaves)
+P_SINKAGE = 45  # 0: static sinkage; 1: slip-sinkage and ruts (rvas_gym.models.soil.SINKAGE_MODELS)
+P_SIZE = 46
 
 MOTOR_IDEAL, MOTOR_DC = 0, 1
 
@@ -67,6 +70,7 @@ def pack_params(params: VehicleParams, physics_dt: float) -> array:
     P = array("d", [0.0] * P_SIZE)
     P[P_R] = p.R
     P[P_RROLL] = p.R * tp.rolling_radius_ratio
+    P[P_WIDTH] = p.wheel_width
     P[P_KT] = tp.vertical_stiffness_n_m
     P[P_CT] = tp.vertical_damping_n_s_m
     P[P_CS] = tp.slip_stiffness_n
@@ -99,12 +103,15 @@ def pack_params(params: VehicleParams, physics_dt: float) -> array:
     return P
 
 
-def set_soil(P: array, soil: Soil | None, params: VehicleParams) -> None:
+def set_soil(P: array, soil: Soil | None, params: VehicleParams, sinkage: str = "static") -> None:
     """Store a terrain's soil (:mod:`rvas_gym.models.soil`) for the wheels of ``params`` in ``P``;
-    ``None``: rigid ground (the soil entries zero, the substep skips them)."""
+    ``None``: rigid ground (the soil entries zero, the substep skips them). ``sinkage``: ``"static"``
+    or ``"slip"`` (:data:`~rvas_gym.models.soil.SINKAGE_MODELS`; the latter reads and writes the
+    rut map that :func:`contact_math` is given)."""
     vals = (0.0,) * 7 if soil is None else soil_constants(soil, params.wheel_width, params.R)
     for i, v in enumerate(vals):
         P[P_SOIL + i] = float(v)
+    P[P_SINKAGE] = 1.0 if (soil is not None and sinkage == "slip") else 0.0
 
 
 def set_grid(P: array, x0: float, y0: float, resolution: float, nx: int, ny: int) -> None:
@@ -368,7 +375,7 @@ def tire_forces(P, s_x, v_y, torque, m_rr, den_x, den_y, mu_fz, hub_accel, c_s, 
 def airborne_wheel(P, S, o: int, i: int, torque: float, damping: float) -> float:
     """A wheel off the ground: no tire force (its record at ``S[o:]`` zeroed), the motor torque
     integrated against the wheel's inertia alone. Returns the wheel joint's torque."""
-    for k in (S_FX, S_FY, S_FZ, S_MZ, S_MRR, S_SLIP, S_TAN_ALPHA, S_VX, S_VY, S_CONTACT):
+    for k in (S_FX, S_FY, S_FZ, S_MZ, S_MRR, S_SLIP, S_TAN_ALPHA, S_VX, S_VY, S_CONTACT, S_SINK):
         S[o + k] = 0.0
     torque = implicit_motor_torque(P, torque, damping, torque)
     if not math.isfinite(torque):
@@ -386,7 +393,53 @@ def on_soil(P, fz: float, mu_fz: float, v_x: float) -> tuple[float, float, float
             r_c * _ramp(v_x / P[P_VEPS]))
 
 
-def wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping, closest, mu_map, rr_map):
+def rut_cells(P, point, heading, lateral, v_x: float, length: float) -> tuple[int, list[int]]:
+    """The rut map's cells a wheel on soil reads and writes (``"slip"`` sinkage): the node at the
+    front of its contact (``d = max(L / 2, 1.5 res)`` ahead along its travel: the soil it is about to
+    press, untouched or a rut), and the nodes across its width at the rear of its contact (``d``
+    behind, one per cell over ``+-b / 2``: the rut it leaves). The front and rear nodes lie at least
+    three cells apart, so a wheel never reads its own rut."""
+    inv_res = P[P_INV_RES]
+    res = 1.0 / inv_res
+    d = 0.5 * length
+    if d < 1.5 * res:
+        d = 1.5 * res
+    if v_x < 0.0:
+        d = -d
+    px, py = point[0], point[1]
+    hx, hy = heading[0], heading[1]
+    lx, ly = lateral[0], lateral[1]
+    front = surface_cell(P, (px + d * hx, py + d * hy))
+    m = int(0.5 * P[P_WIDTH] * inv_res)
+    bx, by = px - d * hx, py - d * hy
+    rear = [surface_cell(P, (bx + (k * res) * lx, by + (k * res) * ly)) for k in range(-m, m + 1)]
+    return front, rear
+
+
+def in_rut(P, S, o, fz: float, mu_fz: float, v_x: float, s_x: float, den_x: float, heading, lateral, point,
+           rut) -> tuple[float, float, float, float]:
+    """A contact on soil with ``"slip"`` sinkage: the wheel's sinkage ``S[o + S_SINK]`` advanced
+    (:func:`~rvas_gym.models.soil.sinkage_step`), the compaction below the rut ahead of it
+    (:func:`~rvas_gym.models.soil.wheel_in_rut`) and its own rut left behind (:func:`rut_cells`);
+    returns ``(mu_fz, c_s, c_a, f_c)`` as :func:`on_soil`."""
+    soil = P[P_SOIL:P_SOIL + 7]
+    R, a = P[P_R], P[P_A]
+    z = S[o + S_SINK]
+    if fz > 0.0:
+        z = sinkage_step(z, static_sinkage(soil, fz), s_x / den_x, v_x, s_x, contact_length(R, a, z), P[P_DT])
+    S[o + S_SINK] = z
+    length = contact_length(R, a, z)
+    front, rear = rut_cells(P, point, heading, lateral, v_x, length)
+    r_c, f_max, c_soil = wheel_in_rut(soil, fz, R, a, z, rut[front])
+    if fz > 0.0:
+        for c in rear:
+            if rut[c] < z:
+                rut[c] = z
+    return (mu_fz if mu_fz < f_max else f_max, series_stiffness(P[P_CS], c_soil), series_stiffness(P[P_CA], c_soil),
+            r_c * _ramp(v_x / P[P_VEPS]))
+
+
+def wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping, closest, mu_map, rr_map, rut_map):
     """A wheel touching the terrain, in stages: contact frame, normal force, surface at the contact
     point, rolling resistance, slip, tire forces, motor torque; its record at ``S[o:]`` updated.
 
@@ -407,7 +460,10 @@ def wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping, closest, m
     hub_accel = hub_acceleration(P, S, o, v_x, v_y)
     mu_fz, c_s, c_a, f_c = mu * fz, P[P_CS], P[P_CA], 0.0
     if P[P_SOIL] > 0.0:
-        mu_fz, c_s, c_a, f_c = on_soil(P, fz, mu_fz, v_x)
+        if P[P_SINKAGE] != 0.0:
+            mu_fz, c_s, c_a, f_c = in_rut(P, S, o, fz, mu_fz, v_x, s_x, den_x, heading, lateral, (px, py), rut_map)
+        else:
+            mu_fz, c_s, c_a, f_c = on_soil(P, fz, mu_fz, v_x)
         if fz > 0.0:
             mu = mu_fz / fz  # the grip the tire gets: the soil's strength may be below the surface's mu
     f_x, f_y, mz = tire_forces(P, s_x, v_y, torque, m_rr, den_x, den_y, mu_fz, hub_accel, c_s, c_a)
@@ -427,7 +483,7 @@ def wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping, closest, m
     return torque, (i, force, point), normal, mz, soil
 
 
-def contact_math(states, joints, cmd, P, S, h_map, mu_map, rr_map):
+def contact_math(states, joints, cmd, P, S, h_map, mu_map, rr_map, rut_map):
     """One substep's model arithmetic (see :mod:`rvas_gym.sim.world` for the model).
 
     Per wheel: its spin about the axle (:func:`wheel_axle`), the motor's torque, the terrain's
@@ -440,6 +496,8 @@ def contact_math(states, joints, cmd, P, S, h_map, mu_map, rr_map):
     :param joints: ``getJointStates`` of the six arm joints then the six wheel joints.
     :param cmd: six normalised motor commands.
     :param h_map: the terrain's heights, row-major ``(ny, nx)``, world z.
+    :param rut_map: the depth of the ruts the wheels left, m, row-major ``(ny, nx)``, read and
+        written with ``"slip"`` sinkage (:func:`in_rut`); unused otherwise (any array).
     :returns: ``(joint_torques, applies, chassis_torque)``: twelve joint torques (arms, then
         wheels); ``(wheel, force, point)`` for each wheel in contact, world frame; the chassis's
         external torque, world frame.
@@ -466,7 +524,7 @@ def contact_math(states, joints, cmd, P, S, h_map, mu_map, rr_map):
             forces.append(airborne_wheel(P, S, o, i, torque, damping))
             continue
         torque, apply, (nx, ny, nz), mz, soil = wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping,
-                                                                 closest, mu_map, rr_map)
+                                                                 closest, mu_map, rr_map, rut_map)
         forces.append(torque)
         applies.append(apply)
         if soil is not None:

@@ -56,7 +56,7 @@ from typing import Any, Callable
 import numpy as np
 from scipy import ndimage, sparse
 
-from rvas_gym.models.soil import Soil, as_soil
+from rvas_gym.models.soil import SINKAGE_MODELS, Soil, as_soil
 
 SURFACES: dict[str, tuple[float, float]] = {
     "pavement": (0.8, 0.015),
@@ -143,6 +143,10 @@ class TerrainSpec:
         :data:`rvas_gym.models.soil.SOILS` (``"dry_sand"``, ``"sandy_loam"``, ...) or a
         :class:`~rvas_gym.models.soil.Soil`: Bekker sinkage and compaction resistance and the soil's
         shear in series with the tire (:mod:`rvas_gym.models.soil`).
+    :param sinkage: how a wheel sinks into the soil (:data:`rvas_gym.models.soil.SINKAGE_MODELS`):
+        ``"static"`` (the default), Bekker's sinkage at the wheel's load; ``"slip"``, sinkage that
+        grows with slip (Lyasko) and ruts that the following wheels run in, compacted (multi-pass).
+        ``"slip"`` needs a ``soil``.
     """
 
     kind: str = "flat"
@@ -151,9 +155,15 @@ class TerrainSpec:
     params: dict[str, float] = field(default_factory=dict)
     scale: float = 1.0
     soil: Any = None
+    sinkage: str = "static"
 
     def __post_init__(self) -> None:
         as_soil(self.soil)  # ValueError on an unknown soil
+        if self.sinkage not in SINKAGE_MODELS:
+            raise ValueError(f"unknown sinkage {self.sinkage!r}; choose one of {list(SINKAGE_MODELS)}")
+        if self.sinkage == "slip" and self.soil is None:
+            raise ValueError("sinkage='slip' needs a soil (TerrainSpec(soil='dry_sand', sinkage='slip')); "
+                             "rigid ground does not sink")
         if self.kind not in TERRAIN_KINDS:
             raise ValueError(f"unknown terrain {self.kind!r}; choose one of {sorted(TERRAIN_KINDS)}")
         unknown = set(self.params) - set(_DEFAULT_PARAMS[self.kind])

@@ -352,6 +352,7 @@ class World:
         p = self.params
         self._P = kernel.pack_params(p, self.physics_dt)
         self._S = kernel.new_record()
+        self._rut = array("d", [0.0])
         self._command = [0.0] * N_WHEELS
         self._base_vel_prev = (0.0, 0.0, 0.0)
 
@@ -438,7 +439,8 @@ class World:
         self.terrain = t
         ny, nx = t.mu.shape
         kernel.set_grid(self._P, t.x0, t.y0, t.resolution, nx, ny)
-        kernel.set_soil(self._P, t.soil, self.params)
+        kernel.set_soil(self._P, t.soil, self.params, t.spec.sinkage)
+        self._rut = _new_ruts(t)
         self._h_map = _as_doubles(t.heights)
         self._mu_map = _as_doubles(t.mu)
         self.friction_scale = 1.0
@@ -553,6 +555,8 @@ class World:
             c.resetJointState(self.body, j, 0.0, 0.0)
         self._S = kernel.new_record()
         self._base_vel_prev = (0.0, 0.0, 0.0)
+        if len(self._rut) > 1:  # placed afresh: on undisturbed soil
+            self._rut = _new_ruts(self.terrain)
         self._refill_patch(x, y)
 
     # ------------------------------------------------------------------ stepping
@@ -599,7 +603,7 @@ class World:
         return (pb.getLinkStates, (self.body, self.wheel_joints),
                 {"computeLinkVelocity": 1, "computeForwardKinematics": 1, "physicsClientId": cid},
                 pb.getJointStates, (self.body, self._joints), kw,
-                (self._command, self._P, self._S, self._h_map, self._mu_map, self._rr_map),
+                (self._command, self._P, self._S, self._h_map, self._mu_map, self._rr_map, self._rut),
                 pb.applyExternalForce, self.body, tuple(self.wheel_joints), _WORLD_FRAME, kw,
                 pb.applyExternalTorque, (self.body, -1),
                 pb.setJointMotorControlArray, (self.body, self._joints, _TORQUE_CONTROL), dict(kw))
@@ -614,7 +618,7 @@ class World:
                                 physicsClientId=cid)
         joints = pb.getJointStates(body, self._joints, physicsClientId=cid)
         forces, applies, torque = self._contact_math(states, joints, self._command, self._P, self._S,
-                                                     self._h_map, self._mu_map, self._rr_map)
+                                                     self._h_map, self._mu_map, self._rr_map, self._rut)
         links = self.wheel_joints
         for i, f, p in applies:
             pb.applyExternalForce(body, links[i], f, p, _WORLD_FRAME, physicsClientId=cid)
@@ -645,7 +649,7 @@ class World:
         P = kernel.pack_params(params, self.physics_dt)
         t = self.terrain
         kernel.set_grid(P, t.x0, t.y0, t.resolution, t.mu.shape[1], t.mu.shape[0])
-        kernel.set_soil(P, t.soil, params)
+        kernel.set_soil(P, t.soil, params, t.spec.sinkage)
         self._P = P
         self._client.changeDynamics(self.body, -1, mass=params.m_s,
                                     localInertiaDiagonal=[params.I_x, params.I_y, params.I_z])
@@ -662,6 +666,7 @@ class World:
         joints = [(q, qd) for q, qd, _, _ in c.getJointStates(self.body, self._joints)]
         return {"params": self.params, "terrain": self.terrain, "maps": (self._h_map, self._mu_map, self._rr_map),
                 "pose": (pos, orn), "velocity": (lin, ang), "joints": joints, "S": array("d", self._S),
+                "ruts": array("d", self._rut),
                 "base_vel_prev": tuple(self._base_vel_prev), "command": list(self._command), "time": self.time,
                 "friction_scale": self.friction_scale,
                 "seed": self.seed}
@@ -678,8 +683,9 @@ class World:
         self.terrain = t
         ny, nx = t.mu.shape
         kernel.set_grid(self._P, t.x0, t.y0, t.resolution, nx, ny)
-        kernel.set_soil(self._P, t.soil, self.params)
+        kernel.set_soil(self._P, t.soil, self.params, t.spec.sinkage)
         self._h_map, self._mu_map, self._rr_map = snap["maps"]
+        self._rut = array("d", snap["ruts"])
         self.friction_scale = snap.get("friction_scale", 1.0)
         c = self._client
         pos, orn = snap["pose"]
@@ -863,6 +869,14 @@ class World:
             pass
 
 
+def _new_ruts(t: terrain_mod.Terrain) -> array:
+    """A terrain's rut map, m, as the kernel reads it (row-major, zero: undisturbed soil); one
+    unused entry where the wheels leave no rut (rigid ground or static sinkage)."""
+    if t.soil is None or t.spec.sinkage != "slip":
+        return array("d", [0.0])
+    return array("d", bytes(8 * t.mu.size))
+
+
 def _as_doubles(grid: np.ndarray) -> array:
     """A grid as the flat ``array('d')`` the kernel reads (row-major, x fastest), copied as bytes."""
     out = array("d")
@@ -1025,5 +1039,5 @@ def batch_truth_arrays(worlds: Sequence[World]) -> BatchTruth:
         contact=rec[:, :, kernel.S_CONTACT] != 0.0, arm_angle=theta + q[:, :6], arm_rate=qd[:, :6],
         motor_torque=torque, motor_current=current, time=np.array([float(w.time) for w in worlds]),
         position=np.array(pos), orientation=np.array(orn), rpy=np.array(rpy), velocity=vel_b, acceleration=acc_b,
-        angular_velocity=ang_b,
+        angular_velocity=ang_b, sinkage=rec[:, :, kernel.S_SINK].copy(),
     )
