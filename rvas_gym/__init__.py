@@ -2,7 +2,8 @@
 six-wheeled in-wheel-motor vehicle with articulated suspension (RVAS).
 
 ``import rvas_gym`` registers the Gymnasium ids ``RVAS-v0``, ``RVAS-Traction-v0``,
-``RVAS-SkidSteer-v0`` and ``RVAS-Climb-v0`` (:class:`rvas_gym.envs.RVASEnv` documents them).
+``RVAS-SkidSteer-v0``, ``RVAS-Climb-v0`` and ``RVAS-SoftSoil-v0`` (:class:`rvas_gym.envs.RVASEnv` documents
+them).
 """
 
 from gymnasium.envs.registration import register, registry
@@ -14,6 +15,7 @@ _IDS = {
     "RVAS-Traction-v0": ("traction", 1000),
     "RVAS-SkidSteer-v0": ("skid_steer", 750),
     "RVAS-Climb-v0": ("climb", 750),
+    "RVAS-SoftSoil-v0": ("soft_soil", 750),
 }
 
 for _id, (_task, _steps) in _IDS.items():

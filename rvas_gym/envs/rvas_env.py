@@ -108,6 +108,7 @@ class RVASEnv(gym.Env):
     | ``RVAS-Traction-v0`` | launches from standstill and holds, straight ahead | flat at mu 0.2-0.4, ``split_mu`` (0.8 / 0.1-0.3), ``slope`` (10-20% at mu 0.4-0.6) or ``offroad``, drawn per episode | 1,000 steps (20 s) |
     | ``RVAS-SkidSteer-v0`` | yaw-rate commands of 0.3-1.2 rad/s at low speed, half in place | flat, mu 0.8, 0.5 or 0.3, drawn per episode | 750 steps (15 s) |
     | ``RVAS-Climb-v0`` | one low speed command (15-35% of top speed), straight ahead; paid for progress | a ``course`` of blocks, ledges, ditches and one-sided rocks of 0.1-1.0 wheel radius every 5 m, mu 0.3, 0.5 or 0.8, drawn per episode; 120 x 16 m | 750 steps (15 s) |
+    | ``RVAS-SoftSoil-v0`` | one low speed command (15-35% of top speed), straight up the grade; paid for progress | a ``slope`` of soft soil with slip-sinkage and ruts: dry sand at 0-10%, sandy loam or clayey soil at 0-30%, drawn per episode; 120 x 16 m at 0.1 m | 750 steps (15 s) |
 
     What each task stresses (``rvas_gym.envs.tasks.TASKS[name].stresses``):
 
@@ -132,6 +133,12 @@ class RVASEnv(gym.Env):
       pays progress and charges energy, not tracking: the heuristic's assumptions (a Coulomb
       circle on a flat contact, quasi-static loads) break here, and what the controller knows
       matters (fed the truth, the heuristic climbs further).
+    * ``soft_soil``: climbing grades of soft soil (Wong's dry sand, sandy loam, clayey soil) whose
+      sinkage grows with slip (Lyasko's ``z = z_0 (1 + i) / (1 - 0.5 i)``) and in whose ruts the
+      wheels behind the front pair run on compacted soil (:mod:`rvas_gym.models.soil`). Drawbar
+      pull peaks at a slip well above zero: too little slip gives too little thrust, too much digs
+      the wheel in, and a wheel that dug itself in climbs out only by rolling. The heuristic's
+      friction circle of a Coulomb mu, and its slip limited toward zero, cannot express that curve.
 
     ## Action space
 

@@ -25,7 +25,9 @@ class Task:
     :param yaw_range: range of commanded yaw rates, rad/s (symmetric about 0).
     :param turn_in_place: probability that a segment is a turn in place (speed 0).
     :param terrains: the terrains drawn per episode, one of ``(kind, {parameter: choices})`` with
-        equal probability, each parameter then drawn from its choices.
+        equal probability, each parameter then drawn from its choices; an entry may add a third
+        element, fields of the :class:`TerrainSpec` as given (``{"soil": "dry_sand", "sinkage":
+        "slip"}``).
     :param stop_s: with a range, every moving segment follows a stop (speed and yaw rate 0) of
         that many seconds, the episode starting with one: each segment is a launch from standstill
         (a hill start on a slope), and each stop asks the vehicle to hold still.
@@ -113,6 +115,21 @@ TASKS = {
         reward_weights=(("progress", 1.0), ("speed", 0.0), ("yaw_rate", 0.0), ("slip", 0.0), ("energy", 0.2),
                         ("action_rate", 0.05)),
         width=16.0, length=120.0),
+    "soft_soil": Task(
+        "soft_soil", 15.0, (30.0, 30.0), (0.15, 0.35), (0.0, 0.0), 0.0,
+        tuple(("slope", {"grade": grades, "mu": (0.8,)}, {"soil": soil, "sinkage": "slip"})
+              for soil, grades in (("dry_sand", (0.0, 0.05, 0.1)), ("sandy_loam", (0.0, 0.1, 0.2, 0.3)),
+                                   ("clayey_soil", (0.0, 0.1, 0.2, 0.3)))),
+        stresses="grades of 0-30% of soft soil (dry sand up to 10%, sandy loam and clayey soil up to 30%; Wong's "
+                 "Bekker values) whose sinkage grows with slip (Lyasko) and whose ruts the middle and rear wheels "
+                 "run in (multi-pass), at a low speed command (15-35% of top speed) held for the whole episode: "
+                 "drawbar pull peaks at a slip well above zero, a wheel pushed past it digs itself in, and the "
+                 "front wheels, which compact fresh soil, need less slip than those behind them. Paid for "
+                 "progress along the grade and charged for energy",
+        # as the climbing task: progress along +x pays 1 a step at the commanded speed
+        reward_weights=(("progress", 1.0), ("speed", 0.0), ("yaw_rate", 0.0), ("slip", 0.0), ("energy", 0.2),
+                        ("action_rate", 0.05)),
+        width=16.0, length=120.0),
 }
 
 
@@ -150,14 +167,22 @@ def terrain_for(task: Task, rng: np.random.Generator, scale: float, difficulty: 
     heightfield can be refilled in place between episodes of the same kind."""
     from rvas_gym.sim.terrain import PARAM_BOUNDS
 
-    kind, choices = task.terrains[int(rng.integers(len(task.terrains)))]
+    kind, choices, *extra = task.terrains[int(rng.integers(len(task.terrains)))]
+    fields = dict(extra[0]) if extra else {}
     size = (task.length * scale, task.width * scale)
     res = {"offroad": 0.2, "rough": 0.2, "course": 0.05, "steps": 0.05}.get(kind, 1.0) * scale
+    if fields.get("sinkage") == "slip":
+        res = SLIP_SINKAGE_RESOLUTION * scale  # the ruts live on the terrain's grid
     # the choices' lengths and heights are the full-size vehicle's: a given parameter is taken as
     # it is (TerrainSpec.param), so they are scaled here, as the kinds' defaults are there
     drawn = {k: float(rng.choice(v)) * (scale if PARAM_BOUNDS[k][3] else 1.0) for k, v in sorted(choices.items())}
     params = ease_terrain(kind, drawn, difficulty)
-    return TerrainSpec(kind, size=size, resolution=res, params=params, scale=scale)
+    return TerrainSpec(kind, size=size, resolution=res, params=params, scale=scale, **fields)
+
+
+SLIP_SINKAGE_RESOLUTION = 0.1
+"""m (times the vehicle's scale): the grid of a task's terrain with ``"slip"`` sinkage, fine enough
+for the ruts of wheels 0.25 m wide to lie in three cells across."""
 
 
 def command_schedule(task: Task, rng: np.random.Generator, v_top: float, seconds: float | None = None):
