@@ -193,3 +193,116 @@ def test_soil_fields_accept_numpy_numbers_and_refuse_strings_with_a_value_error(
     for bad in ("1", True):
         with pytest.raises(ValueError, match="Soil.n"):
             dataclasses.replace(SOILS["sandy_loam"], n=bad)
+
+
+# ---------------------------------------------------------------------------- slip-sinkage and ruts
+from rvas_gym.models.soil import (drawbar_pull, lyasko_sinkage, sinkage_step, static_sinkage,  # noqa: E402
+                                  wheel_in_rut)
+
+
+@settings(max_examples=200, deadline=None)
+@given(z0=st.floats(1e-6, 0.5), i=st.floats(0.0, 1.0), j=st.floats(0.0, 1.0))
+def test_lyasko_sinkage_grows_with_slip_from_the_static_to_four_times_it(z0, i, j):
+    """Lyasko: z = z_0 (1 + i) / (1 - 0.5 i): z_0 at i = 0, 4 z_0 spinning in place (i = 1), 2 z_0 at
+    i = 0.5 (the closed form at three points), increasing in between; braking slip and slip beyond 1
+    are clipped."""
+    assert lyasko_sinkage(z0, 0.0) == z0 and lyasko_sinkage(z0, -0.7) == z0
+    assert lyasko_sinkage(z0, 1.0) == pytest.approx(4 * z0) and lyasko_sinkage(z0, 3.0) == pytest.approx(4 * z0)
+    assert lyasko_sinkage(z0, 0.5) == pytest.approx(2 * z0)
+    lo, hi = sorted((i, j))
+    assert lyasko_sinkage(z0, lo) <= lyasko_sinkage(z0, hi)
+
+
+def test_a_wheel_spinning_in_place_digs_in_and_climbs_out_only_by_rolling():
+    """sinkage_step: a loaded wheel sinks z_0 at once; spinning in place (v = 0, slip 1, 1 m/s of
+    slip velocity) it reaches Lyasko's 4 z_0 within a few contact lengths of slip; stopped, it stays
+    as deep; rolling on without slip it rises back to z_0 within a few contact lengths of travel."""
+    z0, length, dt = 0.05, 0.2, 0.002
+    z = sinkage_step(0.0, z0, 0.0, 0.0, 0.0, length, dt)
+    assert z == z0
+    for _ in range(500):  # 1 s: 1 m of slip, five contact lengths
+        z = sinkage_step(z, z0, 1.0, 0.0, 1.0, length, dt)
+    assert z == pytest.approx(4 * z0, rel=0.01)
+    dug = z
+    for _ in range(500):
+        z = sinkage_step(z, z0, 0.0, 0.0, 0.0, length, dt)
+    assert z == dug
+    for _ in range(500):  # 1 m of travel at 1 m/s
+        z = sinkage_step(z, z0, 0.0, 1.0, 0.0, length, dt)
+    assert z == pytest.approx(z0, rel=0.02)
+
+
+def test_a_wheel_in_a_rut_as_deep_as_it_sinks_compacts_nothing():
+    """Multi-pass: the compaction resistance is the work below the rut, b k (z^(n+1) - z_r^(n+1)) / (n + 1)
+    (by quadrature of Bekker's pressure from z_r to z), zero in a rut as deep as the wheel sinks."""
+    soil, (b, r, a) = SOILS["dry_sand"], WHEELS[1]
+    c = soil_constants(soil, b, r)
+    z, z_r = 0.09, 0.06
+    work, _ = integrate.quad(lambda q: soil.modulus(b) * q**soil.n, z_r, z, epsrel=1e-11)
+    assert wheel_in_rut(c, 2400.0, r, a, z, z_r)[0] == pytest.approx(b * work, rel=1e-8)
+    assert wheel_in_rut(c, 2400.0, r, a, z, z)[0] == 0.0 and wheel_in_rut(c, 2400.0, r, a, z, 0.2)[0] == 0.0
+
+
+@pytest.mark.parametrize("name", ["dry_sand", "sandy_loam", "clayey_soil"])
+def test_drawbar_pull_peaks_at_a_slip_well_above_zero(name):
+    """With slip-sinkage a wheel on fresh soil at its static load pulls most at a slip between 0.1
+    and 0.45 (more slip buys Janosi-Hanamoto thrust and costs sinkage), and past it pulls less; at
+    the peak slip, a wheel running in the rut of one ahead pulls more."""
+    soil, (b, r, a) = SOILS[name], WHEELS[1]
+    fz = RVAS.static_wheel_loads().mean()
+    slips = np.linspace(0.01, 1.0, 100)
+    pull = np.array([drawbar_pull(soil, b, r, a, fz, i) for i in slips])
+    peak = slips[pull.argmax()]
+    assert 0.1 <= peak <= 0.45
+    assert pull[-1] < pull.max() - 0.1 * fz
+    z_rut = static_sinkage(soil_constants(soil, b, r), fz)
+    assert drawbar_pull(soil, b, r, a, fz, peak, z_rut) > pull.max()
+
+
+def _flat_soil_drive(soil, level, seconds=12.0, average=2.0):
+    rows = []
+    t = TerrainSpec("flat", size=(80.0, 12.0), resolution=0.1, soil=soil, sinkage="slip")
+    with World("rvas", t, seed=1) as w:
+        for _ in range(int(seconds / 0.02)):
+            tr = w.step(np.full(6, level))
+            if tr.time > seconds - average:
+                rows.append(tr)
+    return rows
+
+
+@pytest.mark.parametrize("name, level", [("dry_sand", 0.2), ("clayey_soil", 0.15)])
+def test_in_the_simulator_sinkage_is_lyaskos_and_the_ruts_save_the_following_wheels_work(name, level):
+    """The full-size vehicle driving straight on level soil at a constant torque, over the last 2 s of
+    12 s: (1) each wheel's sinkage is Lyasko's at its load and slip, to 0.5% (the sinkage is a state
+    that follows its target within a contact length of travel); (2) Newton along the heading: the six
+    tires' thrust minus the vehicle's mass times its acceleration is the multi-pass compaction
+    resistance, each wheel pressing the soil only below the deepest rut ahead of it on its side (the
+    front pair's on fresh soil), to 0.5%; (3) that is less than 60% of what six wheels on fresh soil
+    would compact."""
+    rows = _flat_soil_drive(name, level)
+    c = soil_constants(SOILS[name], RVAS.wheel_width, RVAS.R)
+    z = np.array([tr.sinkage for tr in rows])
+    target = np.array([[lyasko_sinkage(static_sinkage(c, f), s) for f, s in zip(tr.vertical_force, tr.slip_ratio)]
+                       for tr in rows])
+    np.testing.assert_allclose(z.mean(0), target.mean(0), rtol=5e-3)
+    thrust = np.mean([tr.longitudinal_force.sum() - RVAS.m_total * tr.acceleration[0] for tr in rows])
+    rc, n1 = c[2], c[3]
+    multipass = fresh = 0.0
+    for side in (0, 1):
+        rut = 0.0
+        for zz in z.mean(0)[[side, 2 + side, 4 + side]]:  # FL/FR, ML/MR, RL/RR
+            multipass += rc * (zz**n1 - rut**n1) if zz > rut else 0.0
+            fresh += rc * zz**n1
+            rut = max(rut, zz)
+    assert np.mean([tr.velocity[0] for tr in rows]) > 1.0  # moving, not dug in
+    assert thrust == pytest.approx(multipass, rel=5e-3)
+    assert multipass < 0.6 * fresh
+
+
+def test_slip_sinkage_needs_a_soil_and_a_grid_fine_enough_for_ruts():
+    with pytest.raises(ValueError, match="sinkage='slip' needs a soil"):
+        TerrainSpec("flat", sinkage="slip")
+    with pytest.raises(ValueError, match="unknown sinkage 'deep'"):
+        TerrainSpec("flat", soil="dry_sand", sinkage="deep")
+    with pytest.raises(ValueError, match="coarser than the wheels"):
+        World("rvas", TerrainSpec("slope", soil="dry_sand", sinkage="slip"), seed=0)

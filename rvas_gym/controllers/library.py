@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -142,6 +143,33 @@ class SlipPIController(EqualTorqueController):
         s = self._state(obs, info)
         base = command_from_torques(self.params, self._equal_torques(s))
         return self.limiter(base, s["slip_ratio"], s["omega"] * self.params.R, s["velocity"][0]).astype(np.float32)
+
+
+class ConstantTorqueController(Controller):
+    """Every wheel at one constant command ``level`` in ``[-1, 1]`` (a fraction of the motor's peak
+    torque, or the PWM duty), whatever the vehicle does: the open-loop baseline of a task that pays
+    progress, where the best level over a grid is the cheap bound beside the oracle
+    (``constant:0.4`` by name; ``docs/tasks.md``). It reads nothing, so it runs in any
+    observation mode."""
+
+    name = "constant"
+
+    def __init__(self, params, dt, oracle=False, level: float = 0.5):
+        super().__init__(params, dt, oracle)
+        if isinstance(level, bool) or not (isinstance(level, (int, float, np.integer, np.floating))
+                                           and math.isfinite(level) and -1.0 <= level <= 1.0):
+            raise ValueError(f"constant torque level={level!r} must be a number in [-1, 1]")
+        self.level = float(level)
+
+    @classmethod
+    def for_env(cls, env, **kwargs) -> "ConstantTorqueController":
+        u = env.unwrapped
+        if u.action_mode != "torque":
+            raise ValueError("ConstantTorqueController outputs torque commands: use action_mode='torque'")
+        return cls(u.params, u.dt, **kwargs)
+
+    def act(self, obs, info) -> np.ndarray:
+        return np.full(6, self.level, dtype=np.float32)
 
 
 _TRAIN_EXTRA = 'pip install "rvas-gym[train]"'
@@ -445,7 +473,8 @@ class SB3PolicyController(Controller):
         return np.asarray(action, dtype=np.float32)
 
 
-CONTROLLERS = {c.name: c for c in (FrictionCircleController, EqualTorqueController, SlipPIController)}
+CONTROLLERS = {c.name: c for c in (FrictionCircleController, EqualTorqueController, SlipPIController,
+                                    ConstantTorqueController)}
 
 
 AGENTS_DIR = Path(__file__).resolve().parent.parent.parent / "agents"
@@ -513,7 +542,7 @@ def controller_modes(name: str, env_id: str) -> dict:
 
 
 def make_controller(name: str, env, **kwargs) -> Controller:
-    """A controller by name (``friction_circle``, ``equal_torque``, ``slip_pi``, ``sb3:PATH``, or
+    """A controller by name (``friction_circle``, ``equal_torque``, ``slip_pi``, ``constant:LEVEL``, ``sb3:PATH``, or
     ``agent`` / ``agent:ALGO`` for the shipped agent of the env's id; ``<name>:truth`` for a
     heuristic fed the ground truth, ``oracle=True``; ``oracle`` for the sampling-MPC upper bound,
     :class:`~rvas_gym.controllers.oracle.SamplingMPCOracle`, ``oracle:tail=N`` with an N-step tail
@@ -532,6 +561,14 @@ def make_controller(name: str, env, **kwargs) -> Controller:
             except ValueError:
                 raise ValueError(f"controller {name!r}: the tail is a whole number of steps (oracle:tail=50)") from None
         ctrl = SamplingMPCOracle(env, **kwargs)
+        ctrl.name = name
+        return ctrl
+    if name.startswith("constant:"):
+        try:
+            level = float(name.split(":", 1)[1])
+        except ValueError:
+            raise ValueError(f"controller {name!r}: the level is a number in [-1, 1] (constant:0.4)") from None
+        ctrl = ConstantTorqueController.for_env(env, level=level, **kwargs)
         ctrl.name = name
         return ctrl
     if name.endswith(":truth") and name[:-6] in CONTROLLERS:
