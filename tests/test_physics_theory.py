@@ -7,6 +7,8 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.optimize import brentq
 
 import rvas_gym  # noqa: F401  (registers the ids)
@@ -260,3 +262,68 @@ def test_random_episodes_on_every_kind_and_vehicle_stay_finite_and_in_bounds():
     r = reliability(episodes=24, steps=30, num_envs=2)
     assert r["episodes"] == 24
     assert r["non_finite_episodes"] == 0 and r["out_of_bounds_episodes"] == 0, r["examples"]
+
+
+def _wheel_at_a_step_edge(h_ratio, mu, command, params=None):
+    """The kernel's forces on the front-left wheel of the full-size vehicle resting against the edge
+    of a step ``h_ratio * R`` high, its centre ``R`` plus 1 mm above the lower ground (so only the
+    edge touches), pressed 1 mm into the edge; the other wheels in the air. At rest: no speed, no
+    spin, an empty record."""
+    from array import array
+
+    params = params or RVAS
+    R = params.R
+    h = h_ratio * R
+    res, nx, ny = 0.01, 200, 60
+    x0, y0 = -1.0, -0.3
+    xs = x0 + res * np.arange(nx)
+    heights = np.where(xs >= 0.0, h, 0.0)[None, :].repeat(ny, axis=0)  # the edge at x = 0
+    cz = R + 1e-3
+    cx = -math.sqrt((R - 1e-3) ** 2 - (cz - h) ** 2)  # 1 mm from the edge's corner
+    up = (0.0, 0.0, 0.0, 1.0)
+    far = ((0.0, 0.0, 5.0), up, (0, 0, 0), (0, 0, 0, 1), (0.0, 0.0, 5.0), up, (0, 0, 0), (0, 0, 0))
+    wheel = ((cx, 0.0, cz), up, (0, 0, 0), (0, 0, 0, 1), (cx, 0.0, cz), up, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    states = (wheel,) + (far,) * 5
+    joints = tuple((0.0, 0.0, (0,) * 6, 0.0) for _ in range(12))
+    P = kernel.pack_params(params, 0.002)
+    kernel.set_grid(P, x0, y0, res, nx, ny)
+    grid = array("d", heights.ravel())
+    mu_map = array("d", [mu] * (nx * ny))
+    rr = array("d", [0.0] * (nx * ny))
+    S = kernel.new_record()
+    _, applies, _ = kernel.contact_math(states, joints, [command] + [0.0] * 5, P, S, grid, mu_map, rr,
+                                        array("d", [0.0]))
+    (i, force, _), = applies
+    assert i == 0
+    theta = math.acos((cz - h) / (R - 1e-3))  # the contact normal's tilt from vertical, edge to centre
+    return np.array(force), theta, S
+
+
+@settings(max_examples=60, deadline=None)
+@given(h_ratio=st.floats(0.05, 0.95))
+def test_a_wheel_pushed_against_a_step_needs_its_load_times_tan_theta(h_ratio):
+    """Quasi-static climbing force of a wheel at a step of height h (Bekker; Wong, *Theory of Ground
+    Vehicles*, the wheel-obstacle problem): the edge's reaction passes through the axle, tilted from
+    vertical by theta, cos(theta) = (R - h) / R, so a wheel carrying W is held back by W tan(theta),
+    the push it needs to be lifted onto the step. The kernel's force on an undriven wheel at rest
+    against an edge points from the corner to the centre: its horizontal part over its vertical part
+    is -tan(theta), to rounding."""
+    force, theta, _ = _wheel_at_a_step_edge(h_ratio, 0.8, 0.0)
+    assert force[2] > 0.0
+    assert force[0] / force[2] == pytest.approx(-math.tan(theta), rel=1e-9)
+    assert abs(force[1]) < 1e-9 * force[2]
+
+
+@pytest.mark.parametrize("h_ratio", [0.1, 0.25, 0.5])
+def test_a_driven_wheel_climbs_a_step_alone_only_where_mu_exceeds_tan_theta(h_ratio):
+    """A driven wheel at a step edge with nothing pushing it: its tire force, tangent to the rim at
+    the corner, must carry the whole horizontal balance, f_t cos(theta) >= N sin(theta), and the
+    tire holds at most f_t = mu N: it can pull itself onto the step only if mu >= tan(theta). At
+    full torque the kernel's resultant points forward (a net pull up the edge) for mu 5% above
+    tan(theta) and backward for mu 5% below."""
+    _, theta, _ = _wheel_at_a_step_edge(h_ratio, 0.8, 0.0)
+    need = math.tan(theta)
+    above, _, S = _wheel_at_a_step_edge(h_ratio, 1.05 * need, 1.0)
+    below, _, _ = _wheel_at_a_step_edge(h_ratio, 0.95 * need, 1.0)
+    assert abs(S[kernel.S_FX]) == pytest.approx(1.05 * need * S[kernel.S_FZ], rel=1e-9)  # at the friction cap
+    assert above[0] > 0.0 > below[0]
