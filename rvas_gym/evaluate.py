@@ -50,9 +50,18 @@ METRICS = [
 
 PROGRESS_METRICS = [
     ("progress_m", "progress along x (m)", "{:.1f}"),
+    ("success", "success rate", "{:.2f}"),
+    ("time_to_goal_s", "time to goal (s)", "{:.1f}"),
 ]
-"""Reported beside :data:`METRICS` on a task that pays progress (``RVAS-Climb-v0``): how far along
-the course the vehicle got."""
+"""Reported beside :data:`METRICS` on a task that pays progress (``RVAS-Climb-v0``,
+``RVAS-SoftSoil-v0``): how far along the course the vehicle got; whether it got at least
+:data:`GOAL_FRACTION` of the distance its speed commands asked for in the episode (success, 1 or 0);
+and when it first got there (an episode that never does counts its whole length, so that the mean
+is a lower bound where some episodes fail)."""
+
+GOAL_FRACTION = 0.5
+"""The share of the commanded distance (the speed command integrated over the episode) that counts
+as getting there."""
 
 
 def run_episode(env, controller, seed: int, max_steps: int | None = None, record: bool = False) -> dict:
@@ -66,6 +75,7 @@ def run_episode(env, controller, seed: int, max_steps: int | None = None, record
     dt = env.unwrapped.dt
     rolled = False
     k = 0
+    advance, commanded = [], 0.0
     while True:
         action = controller.act(obs, info)
         obs, reward, terminated, truncated, info = env.step(action)
@@ -76,6 +86,8 @@ def run_episode(env, controller, seed: int, max_steps: int | None = None, record
         ev.append(tr["velocity"][0] - v_cmd)
         er.append(tr["angular_velocity"][2] - r_cmd)
         slip.append(np.abs(tr["slip_ratio"]).mean())
+        advance.append(float(tr["position"][0] - start[0]))
+        commanded += abs(v_cmd) * dt
         energy += info["drive_power"] * dt  # rvas_gym.envs.tasks.drive_power, the energy reward's too
         if record:
             trace["t"].append(k * dt)
@@ -92,8 +104,12 @@ def run_episode(env, controller, seed: int, max_steps: int | None = None, record
             break
     end = np.asarray(tr["position"])[:2]
     distance = float(np.linalg.norm(end - start))
+    goal = GOAL_FRACTION * commanded
+    reached = np.flatnonzero(np.asarray(advance) >= goal) if goal > 0.0 else np.array([], int)
     out = {
         "progress_m": float(end[0] - start[0]),
+        "success": float(reached.size > 0),
+        "time_to_goal_s": float((reached[0] + 1) * dt if reached.size else k * dt),
         "return": ret,
         "speed_rmse": float(np.sqrt(np.mean(np.square(ev)))),
         "yaw_rmse": float(np.sqrt(np.mean(np.square(er)))),

@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import rvas_gym  # noqa: F401
 
-IDS = ["RVAS-v0", "RVAS-Traction-v0", "RVAS-SkidSteer-v0", "RVAS-Climb-v0"]
+IDS = ["RVAS-v0", "RVAS-Traction-v0", "RVAS-SkidSteer-v0", "RVAS-Climb-v0", "RVAS-SoftSoil-v0"]
 SMALL = {"kind": "rough", "size": (40.0, 12.0), "resolution": 0.2, "params": {"amplitude": 0.03}}
 
 

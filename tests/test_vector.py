@@ -326,3 +326,39 @@ def test_subprocess_env_method_reaches_every_sub_environment_and_raises_their_er
         assert obs.shape[0] == 2 and np.all(np.isfinite(rew))
     finally:
         v.close()
+
+
+def test_soft_soil_runs_vectorised_as_its_single_env_does_ruts_included():
+    """RVAS-SoftSoil-v0 in the vector env (its worlds settled alone, then restored into the shared
+    client, ruts and sinkage with them) follows the single env of the same seed: positions to 1e-9 m
+    and sinkage to 1e-12 m over 150 steps of forward torques (the rounding bound of the test above),
+    and its ruts are each world's own: after a reset they are those of a single env reset with the
+    same seed (what settling on its wheels pressed), the drive's gone."""
+    n, seed = 2, 10_000
+    venv = gym.make_vec("RVAS-SoftSoil-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    singles = [gym.make("RVAS-SoftSoil-v0") for _ in range(n)]
+    try:
+        venv.reset(seed=seed)
+        for i, s in enumerate(singles):
+            s.reset(seed=seed + i)
+        rng = np.random.default_rng(1)
+        for _ in range(150):
+            a = rng.uniform(0.0, 1.0, (n, 6)).astype(np.float32)
+            _, _, _, _, info = venv.step(a)
+            for i, s in enumerate(singles):
+                _, _, _, _, si = s.step(a[i])
+                np.testing.assert_allclose(info["truth"]["position"][i], si["truth"]["position"], rtol=0, atol=1e-9)
+                np.testing.assert_allclose(info["truth"]["sinkage"][i], si["truth"]["sinkage"], rtol=0, atol=1e-12)
+        worlds = venv.unwrapped.worlds
+        assert all(max(w._rut) > 0.0 for w in worlds)  # the drive left ruts
+        driven = [np.frombuffer(w._rut).copy() for w in worlds]
+        venv.reset(seed=seed)
+        for i, s in enumerate(singles):
+            s.reset(seed=seed + i)
+            fresh = np.frombuffer(s.unwrapped.world._rut)
+            np.testing.assert_array_equal(np.frombuffer(venv.unwrapped.worlds[i]._rut), fresh)
+            assert np.count_nonzero(fresh) < np.count_nonzero(driven[i])  # the drive's ruts are gone
+    finally:
+        venv.close()
+        for s in singles:
+            s.close()
