@@ -100,14 +100,16 @@ def headroom(env_id: str, episodes: int = 10, controllers=DEFAULT_CONTROLLERS, o
     jobs_dir = None if out is None else Path(out) / "jobs"
     if jobs_dir is not None:
         jobs_dir.mkdir(parents=True, exist_ok=True)
+    metrics = [m for m, _, _ in METRICS + PROGRESS_METRICS]
     todo, done = [], {}
     for name in controllers:
         for k in range(episodes):
             key = (name, EVAL_SEED_BASE + k)
             path = None if jobs_dir is None else jobs_dir / f"{name.replace(':', '_')}-{key[1]}.json"
-            if path is not None and path.is_file():
-                done[key] = json.loads(path.read_text())
-            else:
+            record = json.loads(path.read_text()) if path is not None and path.is_file() else {}
+            if all(m in record for m in metrics):
+                done[key] = record
+            else:  # not run yet, or recorded before a metric was added: run it
                 todo.append((key, path))
     bar = None
     if progress and sys.stderr.isatty():
@@ -133,7 +135,6 @@ def headroom(env_id: str, episodes: int = 10, controllers=DEFAULT_CONTROLLERS, o
                     bar.update(1)
     if bar is not None:
         bar.close()
-    metrics = [m for m, _, _ in METRICS + PROGRESS_METRICS]
     results = {name: {m: [done[(name, EVAL_SEED_BASE + k)][m] for k in range(episodes)] for m in metrics + ["wall_s"]}
                for name in controllers}
     if out is not None:

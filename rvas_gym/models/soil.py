@@ -25,6 +25,26 @@ vehicle through the soil therefore slips: the thrust it needs is ``R_c`` on ever
 slip stiffness far below the carcass's. Sinkage itself is not modelled as geometry (the wheel
 rides on the heightfield); ``z_0`` only sets the contact length and the resistance.
 
+That is ``TerrainSpec(sinkage="static")``, the default. With ``sinkage="slip"`` (the soft-soil task,
+``RVAS-SoftSoil-v0``) two effects of real soft ground are added:
+
+- **Slip-sinkage** (Lyasko 2010; Ding et al. 2011 measured it on rover wheels): the sinkage a driven
+  wheel settles at grows with its slip ratio ``i``, ``z = z_0 (1 + i) / (1 - 0.5 i)``, up to ``4 z_0``
+  spinning in place (:func:`lyasko_sinkage`). Each wheel's sinkage is a state of the simulation
+  (``TruthState.sinkage``): it digs toward that value as soil passes under it, by travel and by slip,
+  and climbs out of a hole only by travelling (:func:`sinkage_step`). The contact length, the
+  shear strength and the compaction resistance follow the sunk depth.
+- **Multi-pass** (Wong, section 2.5): each wheel leaves a rut as deep as it sank, laid on the
+  terrain's grid (the kernel's rut map, as wide as the wheel), and a wheel that runs in a rut pays
+  only for compacting the soil below it, ``R_c = b k (z^(n+1) - z_rut^(n+1)) / (n + 1)``
+  (:func:`wheel_in_rut`). Driving straight, the middle and rear wheels run in the front wheels'
+  ruts: the front pair compact fresh soil, the others little more.
+
+Together they give a drawbar pull that peaks at a slip well above zero (:func:`drawbar_pull`):
+more slip buys Janosi-Hanamoto thrust and costs sinkage, and a wheel pushed past the peak digs
+itself in. ``tests/test_soil.py`` holds the simulator to these laws (the sinkage to Lyasko's at
+each wheel's load and slip, Newton along a straight drive to the multi-pass resistance).
+
 :data:`SOILS` holds Wong's measured Bekker and Mohr-Coulomb values (his table of terrain values)
 for a few soils; their shear moduli ``K`` are assumed, typical of each class (about 2.5 cm for
 sand and loam, 0.6 cm for clay at its densest).
