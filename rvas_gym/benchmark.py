@@ -525,7 +525,8 @@ def suite_env(repeats: int = 3, substeps: int = 0, kernel: str = "auto", steps: 
 def suite_oracle(repeats: int = 1, substeps: int = 0, kernel: str = "auto", steps: int = 50) -> dict:
     """The oracle's cost (:class:`~rvas_gym.controllers.oracle.SamplingMPCOracle` at its defaults)
     on one short ``RVAS-Climb-v0`` episode against the heuristic's on the same episode, and the
-    task's env steps against ``RVAS-v0``'s in the same run (a new task must run no slower per step):
+    new tasks' env steps (``RVAS-Climb-v0``, ``RVAS-SoftSoil-v0``) against ``RVAS-v0``'s in the same
+    run (a new task must run no slower per step):
     seconds per control step of each, and their ratios."""
     import gymnasium as gym
 
@@ -554,12 +555,14 @@ def suite_oracle(repeats: int = 1, substeps: int = 0, kernel: str = "auto", step
     oracle_s, oracle = per_step("RVAS-Climb-v0", "oracle")
     heur_s, _ = per_step("RVAS-Climb-v0", "friction_circle")
     climb_s = min(per_step("RVAS-Climb-v0", None)[0] for _ in range(max(repeats, 1)))
+    soil_s = min(per_step("RVAS-SoftSoil-v0", None)[0] for _ in range(max(repeats, 1)))
     base_s = min(per_step("RVAS-v0", None)[0] for _ in range(max(repeats, 1)))
     out.update({
         "oracle_s_per_step": oracle_s, "heuristic_s_per_step": heur_s, "oracle_over_heuristic": oracle_s / heur_s,
         "oracle_vehicle_steps_per_step": oracle.rollout_steps / steps,
         "oracle_s_per_750_step_episode": 750 * oracle_s,
         "climb_env_s_per_step": climb_s, "rvas_v0_env_s_per_step": base_s, "climb_over_rvas_v0": climb_s / base_s,
+        "soft_soil_env_s_per_step": soil_s, "soft_soil_over_rvas_v0": soil_s / base_s,
     })
     return out
 

@@ -294,9 +294,9 @@ class FrictionCircleAllocator:
 
     def __init__(self, params: VehicleParams, dt: float, mu_nominal: float = 0.8, online_mu: bool = False,
                  mu_margin: float = 1.3, slip_limit: bool = True, turn_integral: bool = True,
-                 tau_v: float = TAU_V, tau_r: float = TAU_R):
+                 tau_v: float = TAU_V, tau_r: float = TAU_R, slip_speed: float = 5.0):
         self.mu_margin = float(mu_margin)
-        self.slip_limiter = SlipLimiter(dt, 5 * params.tire.v_eps_m_s) if slip_limit else None
+        self.slip_limiter = SlipLimiter(dt, slip_speed * params.tire.v_eps_m_s) if slip_limit else None
         self.params = params
         self.dt = dt
         self.mu_nominal = float(mu_nominal)

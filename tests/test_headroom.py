@@ -120,3 +120,35 @@ def test_a_tail_values_a_launch_that_pays_only_beyond_the_horizon():
     finally:
         env.close()
     assert speeds[50] > 0.5 and speeds[50] > 10 * max(speeds[0], 0.01), speeds
+
+
+def test_a_heuristic_fed_part_of_the_truth_reads_that_part_from_the_truth_and_the_rest_estimated():
+    """``friction_circle:truth=loads+slip`` works from the true vertical forces and slip ratios and
+    from the estimate of everything else; with every group it acts exactly as ``:truth``; unknown
+    names are refused, naming the choices."""
+    from rvas_gym.controllers import make_controller
+    from rvas_gym.controllers.library import TRUTH_GROUPS, truth_fields
+    from rvas_gym.envs.observations import decode
+
+    env = gym.make("RVAS-SoftSoil-v0")
+    try:
+        obs, info = env.reset(seed=10_001)
+        for _ in range(20):
+            obs, _, _, _, info = env.step(np.full(6, 0.4, np.float32))
+        part = make_controller("friction_circle:truth=loads+slip", env)
+        s = part._state(obs, info)
+        est = decode(obs, env.unwrapped.params)
+        np.testing.assert_array_equal(s["vertical_force"], info["truth"]["vertical_force"])
+        np.testing.assert_array_equal(s["slip_ratio"], info["truth"]["slip_ratio"])
+        np.testing.assert_array_equal(s["longitudinal_force"], est["longitudinal_force"])
+        np.testing.assert_array_equal(s["velocity"], est["velocity"])
+        assert not np.allclose(est["vertical_force"], info["truth"]["vertical_force"])  # the two differ here
+        every = make_controller("friction_circle:truth=" + "+".join(TRUTH_GROUPS), env)
+        full = make_controller("friction_circle:truth", env)
+        np.testing.assert_array_equal(every.act(obs, info), full.act(obs, info))
+        with pytest.raises(ValueError, match="unknown truth quantity 'mass'.*groups"):
+            make_controller("friction_circle:truth=mass", env)
+        with pytest.raises(ValueError, match="True, False or a collection"):
+            truth_fields("loads")
+    finally:
+        env.close()

@@ -14,12 +14,56 @@ from rvas_gym.envs.observations import decode
 from rvas_gym.vehicle import VehicleParams, get_vehicle
 
 
+TRUTH_QUANTITIES = {
+    "velocity": lambda t: np.asarray(t["velocity"])[:2], "angular_velocity": lambda t: np.asarray(t["angular_velocity"]),
+    "slip_ratio": lambda t: np.asarray(t["slip_ratio"]), "longitudinal_force": lambda t: np.asarray(t["longitudinal_force"]),
+    "lateral_force": lambda t: np.asarray(t["lateral_force"]), "vertical_force": lambda t: np.asarray(t["vertical_force"]),
+    "omega_dot": lambda t: np.asarray(t["omega_dot"]), "omega": lambda t: np.asarray(t["omega"]),
+    "friction_estimate": lambda t: np.asarray(t["mu"]), "attitude": lambda t: np.asarray(t["rpy"])[:2],
+}
+"""What a controller fed the ground truth reads from ``info["truth"]`` in place of each estimate it
+works from (the observation's names, :func:`rvas_gym.envs.observations.decode`)."""
+
+TRUTH_GROUPS = {
+    "loads": ("vertical_force",),
+    "slip": ("slip_ratio",),
+    "grip": ("friction_estimate",),
+    "speed": ("velocity", "angular_velocity"),
+    "forces": ("longitudinal_force", "lateral_force"),
+    "wheels": ("omega", "omega_dot"),
+    "attitude": ("attitude",),
+}
+"""Groups of :data:`TRUTH_QUANTITIES` for feeding a controller the truth one kind of knowledge at a time
+(``friction_circle:truth=loads``, ``friction_circle:truth=slip+loads``): which knowledge buys what."""
+
+
+def truth_fields(oracle) -> tuple[str, ...]:
+    """The quantities a controller reads from the truth: ``oracle=True`` all of
+    :data:`TRUTH_QUANTITIES`, ``False`` none, or a collection of their names and of
+    :data:`TRUTH_GROUPS`' names."""
+    if isinstance(oracle, (bool, np.bool_)):
+        return tuple(TRUTH_QUANTITIES) if oracle else ()
+    if isinstance(oracle, str) or not hasattr(oracle, "__iter__"):
+        raise ValueError(f"oracle={oracle!r}: True, False or a collection of the names of {sorted(TRUTH_QUANTITIES)} "
+                         f"and {sorted(TRUTH_GROUPS)}")
+    out: list[str] = []
+    for name in oracle:
+        got = TRUTH_GROUPS.get(name, (name,) if name in TRUTH_QUANTITIES else None)
+        if got is None:
+            raise ValueError(f"unknown truth quantity {name!r}; choose from {sorted(TRUTH_QUANTITIES)} or the groups "
+                             f"{sorted(TRUTH_GROUPS)}")
+        out += [g for g in got if g not in out]
+    return tuple(out)
+
+
 class Controller:
     """Base class: ``act(obs, info) -> action`` in ``[-1, 1]^6`` and ``reset()``.
 
     :param params: the vehicle the controller assumes.
     :param dt: control period, s.
-    :param oracle: read the ground truth (``info["truth"]``) instead of the observation.
+    :param oracle: read the ground truth (``info["truth"]``) instead of the observation: ``True``
+        for every quantity, or a collection of names of :data:`TRUTH_QUANTITIES` and
+        :data:`TRUTH_GROUPS` for those alone (the rest from the observation).
 
     The heuristic and the two baselines share :class:`rvas_gym.control.UpperLayer`; each takes its
     time constants ``tau_v`` and ``tau_r`` (s; defaults :data:`rvas_gym.control.TAU_V` and
@@ -29,18 +73,20 @@ class Controller:
 
     name = "controller"
 
-    def __init__(self, params: VehicleParams, dt: float, oracle: bool = False):
+    def __init__(self, params: VehicleParams, dt: float, oracle=False):
         self.params = params
         self.dt = float(dt)
-        self.oracle = bool(oracle)
+        self.truth_fields = truth_fields(oracle)
+        self.oracle = bool(self.truth_fields)
 
     @classmethod
     def for_env(cls, env, **kwargs) -> "Controller":
         """A controller for a (possibly wrapped) :class:`~rvas_gym.envs.RVASEnv`."""
         u = env.unwrapped
-        if u.obs_mode == "raw_sensors" and not kwargs.get("oracle", False):
+        fields = truth_fields(kwargs.get("oracle", False))
+        if u.obs_mode == "raw_sensors" and set(fields) != set(TRUTH_QUANTITIES):
             raise ValueError(f"{cls.__name__} needs obs_mode 'estimated' or 'ground_truth' (it reads the estimates)")
-        if kwargs.get("oracle", False) and getattr(u, "info_level", "full") != "full":
+        if fields and getattr(u, "info_level", "full") != "full":
             raise ValueError(f"{cls.__name__}(oracle=True) reads info['truth']: use info_level='full'")
         if u.action_mode != "torque":
             raise ValueError(f"{cls.__name__} outputs torque commands: use action_mode='torque'")
@@ -50,16 +96,19 @@ class Controller:
         pass
 
     def _state(self, obs, info) -> dict:
-        """Named quantities the controller works from: decoded observation, or truth if oracle."""
-        if self.oracle:
+        """Named quantities the controller works from: the decoded observation, with the quantities
+        of :attr:`truth_fields` taken from the ground truth instead (all of them: ``oracle=True``)."""
+        fields = self.truth_fields
+        if len(fields) == len(TRUTH_QUANTITIES):
+            s = {"command": np.asarray(info["command"])}
+        else:
+            o = obs["policy"] if isinstance(obs, dict) else obs
+            s = decode(o, self.params)
+        if fields:
             t = info["truth"]
-            return {"velocity": t["velocity"][:2], "angular_velocity": t["angular_velocity"],
-                    "slip_ratio": t["slip_ratio"], "longitudinal_force": t["longitudinal_force"],
-                    "lateral_force": t["lateral_force"], "vertical_force": t["vertical_force"],
-                    "omega_dot": t["omega_dot"], "command": np.asarray(info["command"]), "omega": t["omega"],
-                    "friction_estimate": t["mu"], "attitude": np.asarray(t["rpy"])[:2]}
-        o = obs["policy"] if isinstance(obs, dict) else obs
-        return decode(o, self.params)
+            for name in fields:
+                s[name] = TRUTH_QUANTITIES[name](t)
+        return s
 
     def act(self, obs, info) -> np.ndarray:  # pragma: no cover - interface
         raise NotImplementedError
@@ -81,10 +130,10 @@ class FrictionCircleController(Controller):
     name = "friction_circle"
 
     def __init__(self, params, dt, oracle=False, mu_nominal: float = 0.8, online_mu: bool = False,
-                 turn_integral: bool = True, tau_v: float = TAU_V, tau_r: float = TAU_R):
+                 turn_integral: bool = True, tau_v: float = TAU_V, tau_r: float = TAU_R, slip_speed: float = 5.0):
         super().__init__(params, dt, oracle)
         self.allocator = FrictionCircleAllocator(params, dt, mu_nominal, online_mu, turn_integral=turn_integral,
-                                                 tau_v=tau_v, tau_r=tau_r)
+                                                 tau_v=tau_v, tau_r=tau_r, slip_speed=slip_speed)
 
     def reset(self) -> None:
         self.allocator.reset()
@@ -544,7 +593,8 @@ def controller_modes(name: str, env_id: str) -> dict:
 def make_controller(name: str, env, **kwargs) -> Controller:
     """A controller by name (``friction_circle``, ``equal_torque``, ``slip_pi``, ``constant:LEVEL``, ``sb3:PATH``, or
     ``agent`` / ``agent:ALGO`` for the shipped agent of the env's id; ``<name>:truth`` for a
-    heuristic fed the ground truth, ``oracle=True``; ``oracle`` for the sampling-MPC upper bound,
+    heuristic fed the ground truth, ``oracle=True``; ``<name>:truth=loads+slip`` for one fed the
+    truth of some quantities only (:data:`TRUTH_GROUPS`); ``oracle`` for the sampling-MPC upper bound,
     :class:`~rvas_gym.controllers.oracle.SamplingMPCOracle`, ``oracle:tail=N`` with an N-step tail
     of the truth-fed heuristic after its horizon); ``kwargs`` go to its constructor
     (for ``sb3:``: ``algo=``, ``normalizer=``, see :class:`SB3PolicyController`)."""
@@ -569,6 +619,11 @@ def make_controller(name: str, env, **kwargs) -> Controller:
         except ValueError:
             raise ValueError(f"controller {name!r}: the level is a number in [-1, 1] (constant:0.4)") from None
         ctrl = ConstantTorqueController.for_env(env, level=level, **kwargs)
+        ctrl.name = name
+        return ctrl
+    if ":truth=" in name and name.split(":truth=")[0] in CONTROLLERS:
+        base, groups = name.split(":truth=", 1)
+        ctrl = CONTROLLERS[base].for_env(env, oracle=tuple(g for g in groups.split("+") if g), **kwargs)
         ctrl.name = name
         return ctrl
     if name.endswith(":truth") and name[:-6] in CONTROLLERS:
