@@ -99,6 +99,33 @@ def test_controllers_never_read_the_truth_unless_oracle(name):
         env.close()
 
 
+def test_a_heuristic_built_apart_from_its_env_refuses_other_modes_on_its_first_act():
+    """Built from a vehicle and a period alone, the friction-circle controller refuses a residual
+    env's reset (its torques would be read as residuals) and a raw-sensor observation (whose layout
+    it would misread), naming the mode; in a torque env it acts."""
+    from rvas_gym.controllers import FrictionCircleController
+
+    ctrl = FrictionCircleController(RVAS, 0.02)
+    for kw, message in (({"action_mode": "residual"}, "outputs torque commands.*action_mode='residual'"),
+                        ({"obs_mode": "raw_sensors"}, "needs obs_mode 'estimated' or 'ground_truth'")):
+        env = gym.make("RVAS-v0", terrain=FLAT, **kw)
+        try:
+            obs, info = env.reset(seed=0)
+            with pytest.raises(ValueError, match=message):
+                ctrl.act(obs, info)
+            if "obs_mode" in kw:  # without the reset's info, the layout still does not fit
+                with pytest.raises(ValueError, match=r"at least 63 entries, got one of shape \(34,\)"):
+                    ctrl.act(obs, {"command": info["command"]})
+        finally:
+            env.close()
+    env = gym.make("RVAS-v0", terrain=FLAT)
+    try:
+        obs, info = env.reset(seed=0)
+        assert ctrl.act(obs, info).shape == (6,)
+    finally:
+        env.close()
+
+
 def test_unknown_controller_and_bad_modes():
     env = gym.make("RVAS-v0", terrain={"kind": "flat", "size": (60.0, 20.0)}, obs_mode="raw_sensors")
     try:
@@ -395,6 +422,62 @@ def test_the_upper_layer_refuses_a_time_constant_that_is_not_a_positive_number(k
     name = next(iter(kw))
     with pytest.raises(ValueError, match=f"{name} must be a positive time constant"):
         UpperLayer(RVAS, 0.02, **kw)
+
+
+def test_an_agent_loaded_by_id_refuses_an_env_of_other_modes_on_its_first_act(sb3):
+    """The shipped traction agent (trained as a residual on estimated observations), loaded by id
+    and handed the reset of ``gym.make("RVAS-Traction-v0")`` (torque commands), refuses before it
+    acts, naming both action modes and the ``gym.make(id, **agent.env_kwargs)`` that makes its
+    env; another observation mode is named too, and without the reset's info another observation's
+    shape is refused in words, not deep in NumPy."""
+    from rvas_gym.controllers import load_agent
+
+    agent = load_agent("RVAS-Traction-v0")
+    assert agent.env_kwargs == {"obs_mode": "estimated", "action_mode": "residual"}
+    env = gym.make("RVAS-Traction-v0", terrain=FLAT)
+    try:
+        obs, info = env.reset(seed=0)
+        with pytest.raises(ValueError, match=r"trained with action_mode='residual', the env has action_mode='torque'"
+                                             r".*gym.make\('RVAS-Traction-v0', \*\*agent.env_kwargs\)"):
+            agent.act(obs, info)
+    finally:
+        env.close()
+    for kw, message in (({"obs_mode": "raw_sensors"}, r"trained with obs_mode='estimated', the env has "
+                                                      r"obs_mode='raw_sensors'"),
+                        ({"obs_mode": "ground_truth", "privileged": True},
+                         r"trained with obs_mode='estimated', privileged=False, the env has "
+                         r"obs_mode='ground_truth', privileged=True")):
+        env = gym.make("RVAS-Traction-v0", terrain=FLAT, action_mode="residual", **kw)
+        try:
+            obs, info = env.reset(seed=0)
+            with pytest.raises(ValueError, match=message):
+                agent.act(obs, info)
+            agent.reset()
+            shape = r"an array of shape \(34,\)" if "privileged" not in kw else r"a dict with keys \['critic', 'policy'\]"
+            with pytest.raises(ValueError, match=r"observes Box\(63,\), got " + shape + ".*obs_mode"):
+                agent.act(obs, {})
+        finally:
+            env.close()
+
+
+def test_an_agent_loaded_by_id_drives_the_env_of_its_modes_as_when_checked_against_it(sb3):
+    """In ``gym.make(id, **agent.env_kwargs)`` the agent loaded by id acts, step after step, exactly
+    as the one ``load_agent(env)`` checked against that env at load."""
+    from rvas_gym.controllers import load_agent
+
+    by_id = load_agent("RVAS-Traction-v0")
+    env = gym.make("RVAS-Traction-v0", terrain=FLAT, **by_id.env_kwargs)
+    try:
+        checked = load_agent(env)
+        obs, info = env.reset(seed=0)
+        for _ in range(5):
+            a = by_id.act(obs, info)
+            assert a.shape == (6,) and a.dtype == np.float32 and np.all(np.isfinite(a))
+            np.testing.assert_array_equal(a, checked.act(obs, info))
+            obs, _, terminated, truncated, info = env.step(a)
+            assert not (terminated or truncated)
+    finally:
+        env.close()
 
 
 def test_load_agent_names_what_is_shipped_when_an_id_has_none():

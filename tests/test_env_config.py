@@ -341,6 +341,28 @@ def test_minimal_info_leaves_out_the_state_dicts_and_nothing_else():
         gym.make("RVAS-v0", info_level="some")
 
 
+def test_the_env_says_its_modes_on_itself_and_in_the_reset_info():
+    """``env.unwrapped.modes`` is what ``gym.make`` was given (defaults filled in); a reset's info
+    carries the same (a step's does not); the vector env says its modes on itself, its infos stay
+    without them."""
+    from rvas_gym.envs import MODE_KEYS, RVASVectorEnv
+
+    env = gym.make("RVAS-v0", terrain=SMALL, action_mode="residual", privileged=True)
+    venv = RVASVectorEnv(num_envs=2, terrain=SMALL, obs_mode="ground_truth")
+    try:
+        want = {"obs_mode": "estimated", "action_mode": "residual", "privileged": True}
+        assert tuple(want) == MODE_KEYS and env.unwrapped.modes == want
+        _, info = env.reset(seed=0)
+        assert info["modes"] == want
+        _, _, _, _, info = env.step(np.zeros(6, np.float32))
+        assert "modes" not in info
+        assert venv.modes == {"obs_mode": "ground_truth", "action_mode": "torque", "privileged": False}
+        _, info = venv.reset(seed=0)
+        assert "modes" not in info
+    finally:
+        env.close(), venv.close()
+
+
 def test_terrain_difficulty_eases_friction_grade_and_roughness_and_leaves_the_full_task_unchanged():
     """ease_terrain at 1 is the identity (the registered tasks' terrains are the same draw as
     before); at 0 every friction is 0.8, a grade is level and off-road ground smooth and without

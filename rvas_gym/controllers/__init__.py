@@ -13,8 +13,8 @@ ground truth in ``info``, unless built with ``oracle=True`` (for ablations).
 
 from rvas_gym.controllers.library import (CONTROLLERS, Controller, EqualTorqueController,
                                           FrictionCircleController, SB3PolicyController, SlipPIController,
-                                          agent_path, controller_modes, load_agent, make_controller)
+                                          agent_path, controller_modes, env_modes, load_agent, make_controller)
 
 __all__ = ["Controller", "FrictionCircleController", "EqualTorqueController", "SlipPIController",
            "SB3PolicyController", "CONTROLLERS", "make_controller", "load_agent", "agent_path",
-           "controller_modes"]
+           "controller_modes", "env_modes"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,23 @@ import numpy as np
 from rvas_gym.control import (TAU_R, TAU_V, FrictionCircleAllocator, SlipLimiter, UpperLayer,  # noqa: F401
                               command_from_torques, equal_side_forces, torques_from_forces)
 from rvas_gym.envs.observations import decode
+from rvas_gym.envs.rvas_env import MODE_KEYS, default_config_dict
 from rvas_gym.vehicle import VehicleParams, get_vehicle
+
+
+def env_modes(env) -> dict:
+    """The :data:`~rvas_gym.envs.rvas_env.MODE_KEYS` of ``env`` (a possibly wrapped env: its
+    unwrapped env's ``modes``), or of a reset's ``info["modes"]`` (a mapping), each missing one at
+    the env's default."""
+    if isinstance(env, Mapping):
+        given = env
+    else:
+        u = getattr(env, "unwrapped", env)
+        given = getattr(u, "modes", None)
+        if given is None:
+            given = {k: getattr(u, k) for k in MODE_KEYS if hasattr(u, k)}
+    defaults = default_config_dict()
+    return {k: given.get(k, defaults[k]) for k in MODE_KEYS}
 
 
 class Controller:
@@ -19,6 +36,11 @@ class Controller:
     :param params: the vehicle the controller assumes.
     :param dt: control period, s.
     :param oracle: read the ground truth (``info["truth"]``) instead of the observation.
+
+    A controller knows the env modes it works in (:meth:`check_modes`): :meth:`for_env` refuses an
+    env of other modes, and ``act`` refuses on the reset's ``info["modes"]`` (the env's
+    :attr:`~rvas_gym.envs.RVASEnv.modes`), so that a controller built apart from its env does not
+    drive one of other modes either.
 
     The heuristic and the two baselines share :class:`rvas_gym.control.UpperLayer`; each takes its
     time constants ``tau_v`` and ``tau_r`` (s; defaults :data:`rvas_gym.control.TAU_V` and
@@ -35,21 +57,42 @@ class Controller:
 
     @classmethod
     def for_env(cls, env, **kwargs) -> "Controller":
-        """A controller for a (possibly wrapped) :class:`~rvas_gym.envs.RVASEnv`."""
+        """A controller for a (possibly wrapped) :class:`~rvas_gym.envs.RVASEnv`; ``ValueError``
+        for an env of modes it does not work in (:meth:`check_modes`)."""
         u = env.unwrapped
-        if u.obs_mode == "raw_sensors" and not kwargs.get("oracle", False):
-            raise ValueError(f"{cls.__name__} needs obs_mode 'estimated' or 'ground_truth' (it reads the estimates)")
+        refusal = cls._mode_refusal(env_modes(u), kwargs.get("oracle", False))
+        if refusal:
+            raise ValueError(refusal)
         if kwargs.get("oracle", False) and getattr(u, "info_level", "full") != "full":
             raise ValueError(f"{cls.__name__}(oracle=True) reads info['truth']: use info_level='full'")
-        if u.action_mode != "torque":
-            raise ValueError(f"{cls.__name__} outputs torque commands: use action_mode='torque'")
         return cls(u.params, u.dt, **kwargs)
+
+    @classmethod
+    def _mode_refusal(cls, modes: dict, oracle: bool) -> str | None:
+        """Why a hand-written controller cannot work in an env of ``modes`` (``None`` if it can):
+        it decodes the estimated or ground-truth layout (unless fed the truth) and commands torques."""
+        if modes["obs_mode"] == "raw_sensors" and not oracle:
+            return f"{cls.__name__} needs obs_mode 'estimated' or 'ground_truth' (it reads the estimates)"
+        if modes["action_mode"] != "torque":
+            return (f"{cls.__name__} outputs torque commands: use action_mode='torque' (the env has "
+                    f"action_mode={modes['action_mode']!r})")
+        return None
+
+    def check_modes(self, env) -> None:
+        """``ValueError`` unless this controller works in the modes of ``env`` (an env, or a reset's
+        ``info["modes"]``)."""
+        refusal = self._mode_refusal(env_modes(env), self.oracle)
+        if refusal:
+            raise ValueError(refusal)
 
     def reset(self) -> None:
         pass
 
     def _state(self, obs, info) -> dict:
-        """Named quantities the controller works from: decoded observation, or truth if oracle."""
+        """Named quantities the controller works from: decoded observation, or truth if oracle
+        (after :meth:`check_modes` on a reset's ``info["modes"]``)."""
+        if isinstance(info, Mapping) and "modes" in info:
+            self.check_modes(info["modes"])
         if self.oracle:
             t = info["truth"]
             return {"velocity": t["velocity"][:2], "angular_velocity": t["angular_velocity"],
@@ -230,6 +273,30 @@ def _describe(space) -> str:
     return repr(space)
 
 
+def _observation_difference(space, obs) -> str | None:
+    """How ``obs`` (one observation or a batch) does not fit ``space`` (``None`` if it does): a
+    Dict's keys, each Box's shape."""
+    from gymnasium import spaces
+
+    if isinstance(space, spaces.Dict):
+        if not isinstance(obs, Mapping):
+            return f"an array of shape {np.shape(obs)}, not a dict"
+        if set(obs) != set(space.spaces):
+            return f"a dict with keys {sorted(obs)}"
+        for k, sub in space.spaces.items():
+            d = _observation_difference(sub, obs[k])
+            if d is not None:
+                return f"at key {k!r} {d}"
+        return None
+    if isinstance(obs, Mapping):
+        return f"a dict with keys {sorted(obs)}"
+    if isinstance(space, spaces.Box):
+        shape = np.shape(obs)
+        if shape[len(shape) - len(space.shape):] != space.shape or len(shape) - len(space.shape) not in (0, 1):
+            return f"an array of shape {shape}"
+    return None
+
+
 def _space_difference(saved, env_space, bounds: bool = False) -> str | None:
     """How ``env_space`` differs from the policy's ``saved`` space (``None`` if it does not):
     the kind of space, a Dict's keys, each Box's shape (and bounds, if ``bounds``)."""
@@ -293,8 +360,15 @@ class SB3PolicyController(Controller):
 
     The spaces cannot tell ``obs_mode="estimated"`` from ``"ground_truth"``, nor ``action_mode``
     ``"torque"`` from ``"residual"``: for a policy that ``rvas-train`` saved, the run's
-    ``config.json`` does (:meth:`check_modes`); for another, a policy trained on one loads in the
-    other.
+    ``config.json`` does (:meth:`check_modes`, naming every mode that differs and the
+    ``gym.make(id, **controller.env_kwargs)`` that makes the policy's env); for another, a policy
+    trained on one loads in the other.
+
+    **When it checks.** :meth:`for_env` (and ``make_controller``, ``load_agent(env)``) checks the
+    spaces and the modes before anything acts. A controller built without its env (``load_agent(env_id)``)
+    checks on ``act``: the modes on each reset's ``info["modes"]``, and the observation's shape
+    against the policy's space on an episode's first ``act`` (:meth:`check_observation`), so that
+    neither a residual policy driven as torques nor another mode's observation goes through.
 
     ``oracle=True`` is refused: a policy reads its observation, never ``info["truth"]`` (train it
     with ``obs_mode="ground_truth"`` instead). Without ``stable_baselines3`` it raises
@@ -324,6 +398,7 @@ class SB3PolicyController(Controller):
         self.algo = _algo_class(algo).__name__ if algo is not None else _infer_algo(self.path)
         self.model = _algo_class(self.algo).load(str(self.path), device=device)
         self.normalizer = self._load_normalizer(self.normalizer_path) if self.normalizer_path else None
+        self._config = self.training_config()
         # the agents layout stores every policy as <env id>/<algo>/model.zip: name it by its folders
         self.name = (f"sb3:{self.path.parent.parent.name}/{self.path.parent.name}" if self.path.stem == "model"
                      else f"sb3:{self.path.stem}")
@@ -359,23 +434,45 @@ class SB3PolicyController(Controller):
     def env_kwargs(self) -> dict:
         """The env modes this policy was trained in (``obs_mode``, ``action_mode``, ``privileged``,
         from its run's ``config.json``): ``gym.make(id, **policy.env_kwargs)`` makes its env."""
-        trained = (self.training_config() or {}).get("env_kwargs", {})
+        trained = (self._config or {}).get("env_kwargs", {})
         return {k: trained[k] for k in MODE_KEYS if k in trained}
 
     def check_modes(self, env) -> None:
         """``ValueError`` when the training run's ``config.json`` says the policy was trained with
-        another ``obs_mode``, ``action_mode`` or ``privileged`` than ``env`` has: what the spaces
-        cannot tell (estimated and ground-truth observations, torque and residual actions share
-        theirs). Without a ``config.json`` there is nothing to check."""
-        cfg = self.training_config()
-        if not cfg:
+        another ``obs_mode``, ``action_mode`` or ``privileged`` than ``env`` (an env, or a reset's
+        ``info["modes"]``) has: what the spaces cannot tell (estimated and ground-truth
+        observations, torque and residual actions share theirs). The message names every mode that
+        differs and the ``gym.make`` call that makes the policy's env. Without a ``config.json``
+        there is nothing to check."""
+        if not self._config:
             return
-        trained = cfg.get("env_kwargs", {})
-        for key, default in (("obs_mode", "estimated"), ("action_mode", "torque"), ("privileged", False)):
-            want, have = trained.get(key, default), getattr(env, key, default)
-            if want != have:
-                raise ValueError(f"{self.path} was trained with {key}={want!r}, the env has {key}={have!r} "
-                                 f"(make the env with {key}={want!r})")
+        trained, have = env_modes(self._config.get("env_kwargs", {})), env_modes(env)
+        differ = [k for k in MODE_KEYS if trained[k] != have[k]]
+        if not differ:
+            return
+        raise ValueError(f"{self.path} was trained with {', '.join(f'{k}={trained[k]!r}' for k in differ)}, "
+                         f"the env has {', '.join(f'{k}={have[k]!r}' for k in differ)}: a policy acts only in "
+                         f"the modes it was trained in. {self._make_hint()}")
+
+    def check_observation(self, obs) -> None:
+        """``ValueError`` unless ``obs`` (one observation, or a batch of them) fits the policy's
+        observation space: a Dict's keys, each array's shape; what another ``obs_mode``,
+        ``privileged`` or ``terrain_preview`` than the policy's training gives otherwise fails deep
+        inside NumPy or torch."""
+        d = _observation_difference(self.model.observation_space, obs)
+        if d is not None:
+            raise ValueError(f"{self.path} observes {_describe(self.model.observation_space)}, got {d}: the env's "
+                             f"obs_mode, privileged or terrain_preview differ from the policy's training. "
+                             f"{self._make_hint()}")
+
+    def _make_hint(self) -> str:
+        """How to make the env this policy acts in: ``gym.make(id, **agent.env_kwargs)``, spelt out."""
+        if not self._config:  # no training record: the modes are the user's to know
+            return "Make its env with gym.make(id, ...) in the modes the policy was trained in"
+        env_id = repr(self._config.get("env_id", "<env id>"))
+        kwargs = "".join(f", {k}={v!r}" for k, v in self.env_kwargs.items())
+        return (f"Make its env with gym.make({env_id}, **agent.env_kwargs) (agent: this controller; here "
+                f"gym.make({env_id}{kwargs}))")
 
     def check_spaces(self, observation_space, action_space) -> None:
         """``ValueError`` unless the policy was trained on these spaces (see the class docstring)."""
@@ -439,6 +536,11 @@ class SB3PolicyController(Controller):
         return obs if self.normalizer is None else self.normalizer.normalize_obs(obs)
 
     def act(self, obs, info) -> np.ndarray:
+        modes = info.get("modes") if isinstance(info, Mapping) else None
+        if modes is not None:  # a reset's info: the env's modes
+            self.check_modes(modes)
+        if modes is not None or self._episode_start[0]:
+            self.check_observation(obs)
         action, self._hidden = self.model.predict(self.normalize(obs), state=self._hidden,
                                                   episode_start=self._episode_start, deterministic=True)
         self._episode_start = np.zeros((1,), dtype=bool)
@@ -472,6 +574,10 @@ def load_agent(env, algo: str = "ppo") -> SB3PolicyController:
 
         agent = load_agent("RVAS-Traction-v0")
         env = gym.make("RVAS-Traction-v0", **agent.env_kwargs)
+
+    An agent loaded by id and driven in an env of other modes (``gym.make("RVAS-Traction-v0")``
+    alone commands torques; the agent was trained as a residual) refuses on its first ``act``,
+    from the reset's ``info["modes"]``, with a ``ValueError`` naming the modes that differ.
     """
     if isinstance(env, str):
         path = agent_path(env, algo)
@@ -483,10 +589,6 @@ def load_agent(env, algo: str = "ppo") -> SB3PolicyController:
     if spec is None:
         raise ValueError("load_agent needs an env made with gym.make(id), or an env id (it picks the agent by the id)")
     return SB3PolicyController.for_env(env, path=agent_path(spec.id, algo))
-
-
-MODE_KEYS = ("obs_mode", "action_mode", "privileged")
-"""The env options a trained policy is bound to (its spaces cannot tell them all apart)."""
 
 
 def controller_modes(name: str, env_id: str) -> dict:

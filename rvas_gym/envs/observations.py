@@ -270,9 +270,13 @@ def observation_type(mode) -> type[ObservationType]:
 
 def decode(obs, params: VehicleParams, raw: bool = False) -> dict[str, np.ndarray]:
     """Named, unscaled entries of a ``estimated``/``ground_truth`` (or ``raw_sensors``) observation.
-    (Entries clipped at ``+-10`` scales stay clipped.)"""
+    (Entries clipped at ``+-10`` scales stay clipped.) ``ValueError`` for an observation shorter
+    than its layout (another mode's, or a Dict's entry not picked)."""
     o = np.asarray(obs, float)
-    layout, slices = (RAW_LAYOUT, RAW_SLICES) if raw else (STATE_LAYOUT, STATE_SLICES)
+    layout, slices, size = (RAW_LAYOUT, RAW_SLICES, RAW_SIZE) if raw else (STATE_LAYOUT, STATE_SLICES, STATE_SIZE)
+    if o.ndim == 0 or o.shape[-1] < size:
+        raise ValueError(f"an observation of the {'raw_sensors' if raw else 'estimated and ground_truth'} layout "
+                         f"has at least {size} entries, got one of shape {o.shape}")
     sc = scales(params)
     out = {}
     for name, _ in layout:

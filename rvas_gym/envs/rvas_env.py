@@ -70,6 +70,12 @@ nominal (the suspension carries twice the sprung mass on its springs: static loa
 friction scale allows (0.05-3); sensor noise from ideal sensors to ten times the nominal."""
 
 
+MODE_KEYS = ("obs_mode", "action_mode", "privileged")
+"""The options a trained policy is bound to: what its observation means and what its action does
+(its spaces cannot tell them all apart: estimated and ground-truth observations, torque and
+residual actions share theirs). :attr:`RVASEnv.modes` holds the env's."""
+
+
 def default_config_dict() -> dict[str, Any]:
     """Every constructor argument and its default, in one place (HighwayEnv's ``default_config``)."""
     return dict(_DEFAULTS)
@@ -275,7 +281,9 @@ class RVASEnv(gym.Env):
     ``truth`` and ``estimate`` (dicts of arrays with the ``TruthState`` / ``EstimatedState`` field
     names), every ``reward_*`` term, ``drive_power`` (W), ``command`` (speed, yaw rate: the one the next step is judged by, as in the
     observation), ``command_applied`` (the one this step was judged by), ``clipped_actions``,
-    ``terminated_by`` (``"rollover"``, ``"off_terrain"`` or ``None``), ``step``.
+    ``terminated_by`` (``"rollover"``, ``"off_terrain"`` or ``None``), ``step``. A reset's info
+    also holds ``modes`` (:attr:`RVASEnv.modes`), so that a controller handed only observations
+    and infos can tell whether the env observes and acts as it was made for.
 
     ## Vector form
 
@@ -410,6 +418,13 @@ class RVASEnv(gym.Env):
         self._preview_rng = np.random.default_rng(0)
         self._needs_reset = True
         self._closed = False
+
+    @property
+    def modes(self) -> dict[str, Any]:
+        """The env's :data:`MODE_KEYS` (``obs_mode``, ``action_mode``, ``privileged``): what a
+        trained policy is bound to, as ``gym.make`` takes them (a fresh dict on each read; also in
+        a reset's ``info["modes"]``)."""
+        return {k: getattr(self, k) for k in MODE_KEYS}
 
     # ------------------------------------------------------------------ helpers
     def _parse_preview(self, preview) -> dict | None:
@@ -563,7 +578,9 @@ class RVASEnv(gym.Env):
         self._readings = (reading,)
         self._needs_reset = False
         command = np.array(task_mod.command_at(self.schedule, 0.0))
-        return self._observation(command), self._info(command, {}, 0)
+        info = self._info(command, {}, 0)
+        info["modes"] = self.modes
+        return self._observation(command), info
 
     def step(self, action):
         guard = self._guard()

@@ -34,7 +34,8 @@ Semantics (Gymnasium 1.x):
   option is checked (non-negative integers, a boolean mask, no other option) before any
   sub-environment is touched;
 * ``info`` is Gymnasium's vector form: each key an array over sub-environments with a boolean
-  ``_key`` mask;
+  ``_key`` mask; the single env's ``info["modes"]`` at reset is left out (every sub-environment
+  has the same: :attr:`RVASVectorEnv.modes`);
 * truncation at ``max_episode_steps`` (the registration's, or the keyword), as Gymnasium's
   ``TimeLimit`` does it (``truncated`` is also true when the episode terminated on that step);
 * a bad action (wrong shape, NaN) raises ``ValueError`` naming the sub-environment, before any
@@ -125,6 +126,12 @@ class RVASVectorEnv(VectorEnv):
         self._batched_obs = first._obs.batched and (not first.privileged or first._critic.batched)
         self._needs_reset = True
         self._closed = False
+
+    @property
+    def modes(self) -> dict[str, Any]:
+        """The sub-environments' modes (:attr:`RVASEnv.modes <rvas_gym.envs.RVASEnv.modes>`, the
+        same for all): ``obs_mode``, ``action_mode``, ``privileged``."""
+        return self.envs[0].modes
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
@@ -335,6 +342,7 @@ class RVASVectorEnv(VectorEnv):
         row ``i`` of the shared estimator."""
         env = self.envs[i]
         obs, info = env.reset(seed=seed, options=options)
+        del info["modes"]  # the vector env's own (self.modes), not a per-row entry
         self._warm.reset()
         for r in env._warmup_readings:
             self._warm.update(BatchReading.stack([r]), at_rest=True)
