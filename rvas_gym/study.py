@@ -589,7 +589,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-steps", type=int, help="cut test episodes at this many steps")
     ap.add_argument("--eval-freq", type=int, default=30_000, help="steps between validation evaluations")
     ap.add_argument("--eval-episodes", type=int, default=6, help="validation episodes per evaluation")
-    ap.add_argument("--num-processes", type=int, default=2, help="environment worker processes per trial")
+    ap.add_argument("--num-processes", type=int, default=2,
+                    help="environment worker processes per trial (1: the envs in the trial's own process)")
+    ap.add_argument("--num-envs", type=int,
+                    help="sub-environments per training run (default: the hyperparameters' n_envs, 32)")
     ap.add_argument("--cpus-per-trial", type=int, default=2, help="CPUs Ray reserves per trial (default 2)")
     ap.add_argument("--address", help="Ray cluster address ('auto' for the local cluster); default: a local Ray")
     ap.add_argument("--report-path", type=Path, default=Path("docs/results.md"), help="the report (default docs/results.md)")
@@ -602,7 +605,7 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         specs = trial_specs(out, args.tasks, args.rows, args.seeds, args.timesteps, args.episodes,
                             args.robustness_episodes, args.eval_freq, args.eval_episodes, args.max_steps,
-                            args.num_processes)
+                            args.num_processes, args.num_envs)
         run_study(specs, out, args.address, args.cpus_per_trial, args.report_path, args.name)
     except (ValueError, RuntimeError) as e:
         print(f"rvas-study: {e}", file=sys.stderr)

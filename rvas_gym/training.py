@@ -13,8 +13,10 @@ What a run does:
 
 * **Environments**: ``num_envs`` sub-environments (the hyperparameters' ``n_envs``) as
   :class:`~rvas_gym.envs.RVASVectorEnv` vector envs, split over ``--num-processes`` worker
-  processes (:func:`~rvas_gym.envs.make_sb3_vec_env`; default 2, one per core here), wrapped in
-  ``VecMonitor`` and, with ``normalize`` in the hyperparameters, ``VecNormalize``.
+  processes (:func:`~rvas_gym.envs.make_sb3_vec_env`; default 2, one per core here; 1 keeps them
+  in this process), each process's share in vector envs of at most 16 vehicles (32 envs in one
+  process are two vector envs), wrapped in ``VecMonitor`` and, with ``normalize`` in the
+  hyperparameters, ``VecNormalize``.
 * **Privileged observations** (``--privileged``): the env observes ``Dict(policy, critic)`` and PPO
   trains :class:`rvas_gym.policies.AsymmetricActorCriticPolicy`: the actor sees the ``policy`` entry
   only, the value network the ground-truth ``critic`` vector too.

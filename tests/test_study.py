@@ -94,3 +94,26 @@ def test_the_report_of_an_empty_study_says_so_and_keeps_its_reading_across_rewri
     assert "No trial has finished yet." in text
     report.write_text(text.replace("(No reading of the results yet.)", "The policy ties the heuristic."))
     assert "The policy ties the heuristic." in study.write_report(tmp_path / "none", report).read_text()
+
+
+def test_a_trial_trains_more_envs_than_a_vector_env_holds_in_one_process(tmp_path, monkeypatch):
+    """``rvas-study --num-processes 1`` with hyperparameters of more envs than one vector env holds
+    (17 here, 32 shipped) trains its trials in one process and evaluates them; ``--num-envs``
+    reaches every policy trial."""
+    hp = tmp_path / "ppo.yml"
+    hp.write_text(TINY.replace("n_envs: 2", "n_envs: 17"))
+    (spec,) = [s for s in study.trial_specs(tmp_path / "out", tasks=["RVAS-v0"], rows=(1,), seeds=1, timesteps=256,
+                                            episodes=1, max_steps=20, eval_freq=10_000, eval_episodes=1,
+                                            num_processes=1, hyperparams=str(hp),
+                                            env_kwargs={"terrain": SMALL, "max_episode_steps": 40})
+               if s["kind"] == "policy"]
+    metrics = study.run_trial(spec)
+    cfg = json.loads((tmp_path / "out" / "RVAS-v0" / "ppo-estimated-residual-s0" / "config.json").read_text())
+    assert cfg["n_envs"] == 17 and cfg["num_processes"] == 1 and np.isfinite(metrics["test_return"])
+
+    seen = []
+    monkeypatch.setattr(study, "run_study", lambda specs, *a, **k: seen.extend(specs))
+    assert study.main(["--num-processes", "1", "--num-envs", "16", "--out", str(tmp_path / "cli"),
+                       "--report-path", str(tmp_path / "r.md")]) == 0
+    policies = [s for s in seen if s["kind"] == "policy"]
+    assert policies and all(s["num_processes"] == 1 and s["num_envs"] == 16 for s in policies)

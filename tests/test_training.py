@@ -77,6 +77,14 @@ def test_a_trained_run_saves_what_evaluation_reloads(tmp_path):
         env.close()
 
 
+def test_more_envs_than_a_vector_env_holds_train_in_one_process(tmp_path):
+    """17 sub-environments (one more than a vector env holds) train in one process: one rollout of
+    17 x 32 steps, recorded as 17 envs in 1 process."""
+    out = _tiny(tmp_path, num_envs=17, eval_freq=10_000, checkpoint_freq=10_000)
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["n_envs"] == 17 and cfg["num_processes"] == 1 and cfg["timesteps_done"] == 17 * 32
+
+
 def test_resume_continues_the_step_counter_and_the_curve(tmp_path):
     out = _tiny(tmp_path)
     out2 = _tiny(tmp_path, resume=True, total_timesteps=512)

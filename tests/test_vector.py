@@ -187,10 +187,47 @@ def test_bad_seeds_and_splits_are_refused_with_what_is_wrong():
     pytest.importorskip("stable_baselines3", reason="the SB3 adapters need the train extra")
     from rvas_gym.envs import make_sb3_vec_env
 
-    with pytest.raises(ValueError, match="exceeds the 16 vehicles.*num_processes >= 3"):
-        make_sb3_vec_env("RVAS-v0", num_envs=40, num_processes=2)
+    with pytest.raises(ValueError, match="num_envs=5 must split evenly over num_processes=2"):
+        make_sb3_vec_env("RVAS-v0", num_envs=5, num_processes=2)
     with pytest.raises(ValueError, match="num_processes must be an integer >= 1"):
         make_sb3_vec_env("RVAS-v0", num_envs=4, num_processes=0)
+
+
+def test_more_envs_than_a_vector_env_holds_run_in_one_process_as_several_vector_envs():
+    """18 sub-environments in one process are two vector envs of 9; sub-environment 17 (the second
+    one's last), seeded s + 17, gives the single env's observations and rewards to rounding, its
+    episode end is SB3's like the first one's, and attribute calls reach every sub-environment."""
+    pytest.importorskip("stable_baselines3", reason="the SB3 adapters need the train extra")
+    from rvas_gym.envs import SB3VecEnv, make_sb3_vec_env
+    from rvas_gym.envs.sb3 import chunk_sizes
+
+    assert chunk_sizes(16) == [16] and chunk_sizes(32) == [16, 16] and chunk_sizes(18) == [9, 9]
+    assert chunk_sizes(33) == [11, 11, 11] and chunk_sizes(20) == [10, 10]
+    venv = make_sb3_vec_env("RVAS-v0", num_envs=18, num_processes=1, terrain=SMALL, max_episode_steps=6)
+    single = gym.make("RVAS-v0", terrain=SMALL, max_episode_steps=6)
+    try:
+        assert isinstance(venv, SB3VecEnv) and [v.num_envs for v in venv.venvs] == [9, 9]
+        assert venv.num_envs == 18 and len(venv.get_attr("difficulty")) == 18
+        venv.seed(30)
+        obs = venv.reset()
+        o1, _ = single.reset(seed=47)
+        assert obs.shape == (18, 63)
+        np.testing.assert_allclose(obs[17], o1, rtol=0, atol=1e-5)
+        rng = np.random.default_rng(2)
+        for k in range(6):
+            a = rng.uniform(-1, 1, (18, 6)).astype(np.float32)
+            venv.step_async(a)
+            obs, rew, dones, infos = venv.step_wait()
+            o1, r1, _, trunc, _ = single.step(a[17])
+            assert rew.shape == dones.shape == (18,) and len(infos) == 18
+            assert rew[17] == pytest.approx(r1, abs=1e-6)
+            if k < 5:
+                np.testing.assert_allclose(obs[17], o1, rtol=0, atol=1e-5)
+        assert trunc and dones.all() and all(i["TimeLimit.truncated"] for i in (infos[0], infos[17]))
+        np.testing.assert_allclose(infos[17]["terminal_observation"], o1, rtol=0, atol=1e-5)
+    finally:
+        venv.close()
+        single.close()
 
 
 # ---------------------------------------------------------------------- the batched laws

@@ -9,6 +9,11 @@ several in processes of their own (one per core) behind one ``VecEnv``, and
     venv = make_sb3_vec_env("RVAS-v0", num_envs=16, num_processes=2)   # 2 x 8 vehicles
     PPO("MlpPolicy", venv).learn(100_000)
 
+A vector env holds at most :data:`~rvas_gym.envs.vector.MAX_ENVS` (16) vehicles (one PyBullet
+client, a collision-filter pair each); more sub-environments than that in one process go into as
+few further vector envs as hold them, in that process, stepped in turn (:func:`chunk_sizes`): 32
+envs in one process are two vector envs of 16.
+
 What SB3 gets per sub-environment: the observation, the reward, ``done = terminated or
 truncated``, and an info dict with ``terminal_observation`` and ``TimeLimit.truncated`` when an
 episode ends (SB3's conventions, which match the vector env's ``SAME_STEP`` autoreset), plus the
@@ -59,31 +64,72 @@ def _info_list(infos: dict, n: int, keys: Sequence[str]) -> list[dict]:
     return out
 
 
+def chunk_sizes(num_envs: int) -> list[int]:
+    """The sizes of the vector envs that hold ``num_envs`` sub-environments in one process: as
+    few as :data:`~rvas_gym.envs.vector.MAX_ENVS` vehicles each allow, as even as can be (32: two
+    of 16; 20: two of 10)."""
+    from rvas_gym.envs.vector import MAX_ENVS
+
+    k = -(-num_envs // MAX_ENVS)
+    base, extra = divmod(num_envs, k)
+    return [base + 1] * extra + [base] * (k - extra)
+
+
+def _concat(parts):
+    """The observations of consecutive sub-environments, one array (or one per Dict key)."""
+    if len(parts) == 1:
+        return parts[0]
+    if isinstance(parts[0], dict):
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    return np.concatenate(parts)
+
+
 class SB3VecEnv(VecEnv):
-    """SB3's ``VecEnv`` over one Gymnasium vector env of this package (or a ``gym.make_vec`` id).
+    """SB3's ``VecEnv`` over Gymnasium vector envs of this package (``gym.make_vec`` of an id), one
+    or several in a row: sub-environment ``i`` of the second follows the last of the first.
 
     :param venv: an :class:`~rvas_gym.envs.vector.RVASVectorEnv` (or any Gymnasium ``VectorEnv``
-        with ``SAME_STEP`` autoreset).
+        with ``SAME_STEP`` autoreset), or a list of them with the same spaces (for more
+        sub-environments than one holds: :func:`chunk_sizes`).
     :param info_keys: scalar info entries passed on to SB3 each step.
     """
 
-    def __init__(self, venv: gym.vector.VectorEnv, info_keys: Sequence[str] = DEFAULT_INFO_KEYS):
+    def __init__(self, venv: gym.vector.VectorEnv | Sequence[gym.vector.VectorEnv],
+                 info_keys: Sequence[str] = DEFAULT_INFO_KEYS):
         from gymnasium.vector import AutoresetMode
 
-        if venv.metadata.get("autoreset_mode") != AutoresetMode.SAME_STEP:
+        venvs = list(venv) if isinstance(venv, (list, tuple)) else [venv]
+        if not venvs:
+            raise ValueError("SB3VecEnv needs at least one vector env")
+        if any(v.metadata.get("autoreset_mode") != AutoresetMode.SAME_STEP for v in venvs):
             raise ValueError("SB3VecEnv needs a vector env with SAME_STEP autoreset (SB3's convention)")
-        self.venv = venv
+        first = venvs[0]
+        if any(v.single_observation_space != first.single_observation_space
+               or v.single_action_space != first.single_action_space for v in venvs[1:]):
+            raise ValueError("SB3VecEnv's vector envs must share their observation and action spaces")
+        self.venvs = venvs
+        ends = np.cumsum([v.num_envs for v in venvs])
+        self._spans = list(zip([0, *ends[:-1].tolist()], ends.tolist()))
         self.info_keys = tuple(info_keys)
-        self._seeds: list[int | None] = [None] * venv.num_envs
+        self._seeds: list[int | None] = [None] * int(ends[-1])
         self._actions = None
-        super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+        super().__init__(int(ends[-1]), first.single_observation_space, first.single_action_space)
 
     def reset(self):
-        seeds = self._seeds
-        obs, _ = self.venv.reset(seed=None if all(s is None for s in seeds) else seeds)
+        obs = self._reset(self._seeds)
         self._seeds = [None] * self.num_envs
         self._reset_infos = [{} for _ in range(self.num_envs)]
         return obs
+
+    def _reset(self, seeds: Sequence[int | None] | None):
+        """Reset every vector env, sub-environment ``i`` with ``seeds[i]`` (all ``None``, or no
+        ``seeds``: unseeded); the observations."""
+        parts = []
+        for v, (a, b) in zip(self.venvs, self._spans):
+            s = None if seeds is None else list(seeds[a:b])
+            obs, _ = v.reset(seed=None if s is None or all(x is None for x in s) else s)
+            parts.append(obs)
+        return _concat(parts)
 
     def seed(self, seed: int | None = None):
         self._seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
@@ -93,18 +139,27 @@ class SB3VecEnv(VecEnv):
         self._actions = actions
 
     def step_wait(self):
-        obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
-        dones = terminated | truncated
-        return obs, rewards.astype(np.float32), dones, _info_list(infos, self.num_envs, self.info_keys)
+        obs, rewards, dones, infos = [], [], [], []
+        for v, (a, b) in zip(self.venvs, self._spans):
+            o, r, terminated, truncated, info = v.step(self._actions[a:b])
+            obs.append(o)
+            rewards.append(r)
+            dones.append(terminated | truncated)
+            infos += _info_list(info, b - a, self.info_keys)
+        return _concat(obs), np.concatenate(rewards).astype(np.float32), np.concatenate(dones), infos
 
     def close(self) -> None:
-        self.venv.close()
+        for v in self.venvs:
+            v.close()
 
     # attributes of the sub-environments (SB3's VecEnv interface)
     def _targets(self, indices):
-        envs = getattr(self.venv, "envs", None)
-        if envs is None:
-            raise AttributeError("the wrapped vector env exposes no sub-environments")
+        envs = []
+        for v in self.venvs:
+            sub = getattr(v, "envs", None)
+            if sub is None:
+                raise AttributeError("the wrapped vector env exposes no sub-environments")
+            envs += list(sub)
         return [envs[i] for i in self._get_indices(indices)]
 
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
@@ -121,11 +176,25 @@ class SB3VecEnv(VecEnv):
         return [False for _ in self._get_indices(indices)]
 
 
+def _vector_envs(env_id: str, num_envs: int, kwargs: dict) -> list[gym.vector.VectorEnv]:
+    """``num_envs`` sub-environments of ``env_id`` as vector envs of :func:`chunk_sizes` (those
+    already built are closed if a later one fails)."""
+    venvs: list[gym.vector.VectorEnv] = []
+    try:
+        for n in chunk_sizes(num_envs):
+            venvs.append(gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs))
+    except BaseException:
+        for v in venvs:
+            v.close()
+        raise
+    return venvs
+
+
 def _worker(remote, env_id: str, num_envs: int, kwargs: dict, info_keys: tuple) -> None:
     import rvas_gym  # noqa: F401  (registers the ids in a fresh interpreter)
 
     try:
-        venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+        venv = SB3VecEnv(_vector_envs(env_id, num_envs, kwargs), info_keys)
     except BaseException as e:  # noqa: BLE001 - reported to the parent
         remote.send(("error", repr(e)))
         remote.close()
@@ -135,15 +204,14 @@ def _worker(remote, env_id: str, num_envs: int, kwargs: dict, info_keys: tuple) 
         while True:
             cmd, data = remote.recv()
             if cmd == "step":
-                obs, rew, term, trunc, infos = venv.step(data)
-                remote.send((obs, rew, term | trunc, _info_list(infos, num_envs, info_keys)))
+                venv.step_async(data)
+                remote.send(venv.step_wait())
             elif cmd == "reset":
-                obs, _ = venv.reset(seed=data)
-                remote.send(obs)
+                remote.send(venv._reset(data))
             elif cmd == "env_method":
                 name, args, kwargs_, local = data
                 try:
-                    remote.send(("ok", [getattr(venv.envs[i], name)(*args, **kwargs_) for i in local]))
+                    remote.send(("ok", venv.env_method(name, *args, indices=local, **kwargs_)))
                 except Exception as e:  # noqa: BLE001 - raised again in the parent
                     remote.send(("error", e))
             elif cmd == "close":
@@ -161,7 +229,9 @@ class SubprocSB3VecEnv(VecEnv):
     PyBullet and torch threads stay out of each other's way).
 
     :param env_id: a registered id.
-    :param num_envs: sub-environments in all; split evenly over ``num_processes``.
+    :param num_envs: sub-environments in all; split evenly over ``num_processes`` (a process with
+        more than :data:`~rvas_gym.envs.vector.MAX_ENVS` holds several vector envs:
+        :func:`chunk_sizes`).
     :param num_processes: worker processes (use the cores you have).
     :param kwargs: ``gym.make`` keyword arguments for every sub-environment.
     """
@@ -201,7 +271,7 @@ class SubprocSB3VecEnv(VecEnv):
             r.send(("reset", None if all(s is None for s in seeds) else seeds))
         self._seeds = [None] * self.num_envs
         self._reset_infos = [{} for _ in range(self.num_envs)]
-        return self._stack([r.recv() for r in self.remotes])
+        return _concat([r.recv() for r in self.remotes])
 
     def seed(self, seed: int | None = None):
         self._seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
@@ -214,17 +284,11 @@ class SubprocSB3VecEnv(VecEnv):
 
     def step_wait(self):
         results = [r.recv() for r in self.remotes]
-        obs = self._stack([o for o, _, _, _ in results])
+        obs = _concat([o for o, _, _, _ in results])
         rew = np.concatenate([x for _, x, _, _ in results]).astype(np.float32)
         dones = np.concatenate([d for _, _, d, _ in results])
         infos = [i for _, _, _, inf in results for i in inf]
         return obs, rew, dones, infos
-
-    @staticmethod
-    def _stack(parts):
-        if isinstance(parts[0], dict):
-            return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-        return np.concatenate(parts)
 
     def close(self) -> None:
         if getattr(self, "_closed", True) and not getattr(self, "processes", None):
@@ -277,25 +341,21 @@ class SubprocSB3VecEnv(VecEnv):
 
 
 def _check_split(num_envs, num_processes) -> None:
-    from rvas_gym.envs.vector import MAX_ENVS
-
     if isinstance(num_processes, bool) or not (isinstance(num_processes, int) and num_processes >= 1):
         raise ValueError(f"num_processes must be an integer >= 1, got {num_processes!r}")
     if isinstance(num_envs, bool) or not (isinstance(num_envs, int) and num_envs >= 1):
         raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
     if num_envs % num_processes:
         raise ValueError(f"num_envs={num_envs} must split evenly over num_processes={num_processes}")
-    if num_envs // num_processes > MAX_ENVS:
-        raise ValueError(f"num_envs / num_processes = {num_envs // num_processes} exceeds the {MAX_ENVS} vehicles "
-                         f"one vector env (one process) holds: use num_processes >= {-(-num_envs // MAX_ENVS)}")
 
 
 def make_sb3_vec_env(env_id: str = "RVAS-v0", num_envs: int = 8, num_processes: int = 1, **kwargs) -> VecEnv:
-    """An SB3 ``VecEnv`` of ``num_envs`` sub-environments of ``env_id``: one vector env in this
-    process (``num_processes=1``) or ``num_processes`` of them in worker processes. ``kwargs`` go to
-    every sub-environment (``info_level="minimal"`` unless given: SB3 reads no truth dicts)."""
+    """An SB3 ``VecEnv`` of ``num_envs`` sub-environments of ``env_id``: vector envs in this process
+    (``num_processes=1``) or in ``num_processes`` worker processes, each process's share in as few
+    vector envs as hold it (:func:`chunk_sizes`: 16 vehicles each at most). ``kwargs`` go to every
+    sub-environment (``info_level="minimal"`` unless given: SB3 reads no truth dicts)."""
     _check_split(num_envs, num_processes)
     kwargs.setdefault("info_level", "minimal")  # SB3 reads no truth or estimate dicts
     if num_processes == 1:
-        return SB3VecEnv(gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs))
+        return SB3VecEnv(_vector_envs(env_id, num_envs, kwargs))
     return SubprocSB3VecEnv(env_id, num_envs, num_processes, **kwargs)

@@ -59,8 +59,9 @@ from rvas_gym.sensors import sample_batch
 from rvas_gym.sim.world import disconnect, new_client, step_shared
 
 MAX_ENVS = 16
-"""Sub-environments per vector env (one collision-filter pair each); run several vector envs in
-processes of their own for more."""
+"""Sub-environments per vector env (one collision-filter pair each); for more, several vector
+envs (:func:`rvas_gym.envs.make_sb3_vec_env` builds as many as it needs, in one process or
+several)."""
 
 
 class RVASVectorEnv(VectorEnv):
