@@ -781,7 +781,7 @@ def suite_rates(repeats: int = 1, substeps: int = 0, kernel: str = "auto", secon
 
 def suite_train(repeats: int = 1, substeps: int = 0, kernel: str = "auto", timesteps: int = 16384,
                 num_envs: int | None = None, num_processes: int = 2, env_id: str = "RVAS-v0") -> dict:
-    """SB3 PPO as ``rvas-train`` runs it (the hyperparameters of ``agents/hyperparams/ppo.yml``,
+    """SB3 PPO as ``rvas-train`` runs it (the hyperparameters of ``rvas_gym/agents/hyperparams/ppo.yml``,
     ``VecNormalize``, ``num_processes`` worker processes of the vector env, one torch thread in
     this process): environment steps per second including the policy updates, and the shares of
     the wall time spent collecting rollouts and updating."""

@@ -370,7 +370,8 @@ def side_by_side(videos: list[Path], out: Path, seconds: float | None = None) ->
 
 
 def shipped_agents() -> list[tuple[str, str]]:
-    """``(env id, algo)`` of every agent shipped in ``agents/`` (:data:`rvas_gym.controllers.library.AGENTS_DIR`)."""
+    """``(env id, algo)`` of every agent shipped in ``rvas_gym/agents/``
+    (:data:`rvas_gym.controllers.library.AGENTS_DIR`)."""
     from rvas_gym.controllers.library import AGENTS_DIR
 
     return sorted((p.parent.parent.name, p.parent.name) for p in AGENTS_DIR.glob("RVAS-*/*/model.zip"))
@@ -383,7 +384,7 @@ def evaluate_shipped(episodes: int = 3, max_steps: int | None = 500, out: Path |
     ``out``, writes one folder of tables and plots per env id."""
     agents = shipped_agents()
     if not agents:
-        raise ValueError("no agent is shipped in agents/ (see agents/README.md)")
+        raise ValueError("no agent is shipped in rvas_gym/agents/ (see rvas_gym/agents/README.md)")
     found = {}
     for env_id, algo in agents:
         names = [f"agent:{algo}", "friction_circle", "equal_torque", "slip_pi"]
@@ -426,7 +427,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("out/evaluation"))
     ap.add_argument("--video", type=Path, help="write each controller's first episode as an MP4 into this folder")
     ap.add_argument("--shipped", action="store_true",
-                    help="every shipped agent (agents/) against the three controllers on its own env (make demo)")
+                    help="every shipped agent (rvas_gym/agents/) against the three controllers on its own env "
+                         "(make demo)")
     ap.add_argument("--shipped-videos", type=Path, metavar="DIR",
                     help="write each shipped agent and the heuristic side by side as DIR/<env id>-agent-vs-heuristic.mp4 "
                          "(--max-steps long, default 400; make videos)")

@@ -8,7 +8,8 @@ estimator's output against the friction-circle heuristic, run as Ray Tune trials
     rvas-study --address auto                    # on a running Ray cluster (ray start --head ...)
     rvas-study --report                          # only rewrite docs/results.md from what has finished
 
-**Rows** (each a set of configurations; every policy is SB3 PPO with ``agents/hyperparams/ppo.yml``):
+**Rows** (each a set of configurations; every policy is SB3 PPO with
+``rvas_gym/agents/hyperparams/ppo.yml``):
 
 1. ``residual``: PPO on estimated observations, acting as a residual on the friction-circle
    heuristic (``action_mode="residual"``), against the heuristic itself, equal torque and slip PI
@@ -518,8 +519,8 @@ def write_report(out: Path, report: Path) -> Path:
              "Written by `rvas-study` (`rvas_gym/study.py`) from the finished trials; rerun `rvas-study --report` "
              "to refresh it. Every number below is measured on held-out test episodes (seeds from "
              f"{EVAL_SEED_BASE}, disjoint from the training seeds and from the validation seeds that picked "
-             "each run's best model). Policies: SB3 PPO, `agents/hyperparams/ppo.yml`, 32 envs in 2 worker "
-             "processes; each policy is its run's best validation checkpoint.", "",
+             "each run's best model). Policies: SB3 PPO, `rvas_gym/agents/hyperparams/ppo.yml`, 32 envs in 2 "
+             "worker processes; each policy is its run's best validation checkpoint.", "",
              "Intervals are 95% bootstrap percentile intervals: over the episodes for a controller, and over "
              "training seeds then episodes (two-level) for a policy, so they hold the spread between training "
              "seeds. 'Improvement' is the relative drop of a lower-is-better metric against the heuristic.", "",

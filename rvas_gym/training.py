@@ -2,7 +2,7 @@
 
 ::
 
-    rvas-train --env RVAS-Traction-v0                       # PPO, the hyperparameters of agents/hyperparams/ppo.yml
+    rvas-train --env RVAS-Traction-v0                       # PPO, rvas_gym/agents/hyperparams/ppo.yml
     rvas-train --env RVAS-Traction-v0 --action-mode residual --seed 1 --total-timesteps 300000
     rvas-train --env RVAS-v0 --algo sac --num-processes 1
     rvas-train --env RVAS-Traction-v0 --action-mode residual --privileged   # asymmetric critic
@@ -45,10 +45,10 @@ What a run does:
   loads), ``config.json`` (the exact configuration, hyperparameters and package versions, and the
   run's throughput), TensorBoard logs in ``tb/`` (``tensorboard --logdir OUT/tb``).
 
-Hyperparameters live in ``agents/hyperparams/<algo>.yml`` in rl-baselines3-zoo's format, keyed by
-env id, so that ``python -m rl_zoo3.train --algo ppo --env RVAS-v0 --gym-packages rvas_gym
---conf-file agents/hyperparams/ppo.yml`` trains from the same file (on the zoo's own vectorisation
-of single envs).
+Hyperparameters live in ``rvas_gym/agents/hyperparams/<algo>.yml`` (package data, installed with
+``rvas_gym``) in rl-baselines3-zoo's format, keyed by env id, so that ``python -m rl_zoo3.train
+--algo ppo --env RVAS-v0 --gym-packages rvas_gym --conf-file rvas_gym/agents/hyperparams/ppo.yml``
+trains from the same file (on the zoo's own vectorisation of single envs).
 """
 
 from __future__ import annotations
@@ -73,14 +73,15 @@ VALIDATION_SEED_BASE = EVAL_SEED_BASE + 50_000
 MAX_TRAINING_SEED = EVAL_SEED_BASE // 1_000
 """Training seeds are ``0 .. MAX_TRAINING_SEED - 1``; sub-environment ``i`` of seed ``s`` starts from
 seed ``1000 s + i``, below every evaluation seed."""
-HYPERPARAMS_DIR = Path(__file__).resolve().parent.parent / "agents" / "hyperparams"
+HYPERPARAMS_DIR = Path(__file__).resolve().parent / "agents" / "hyperparams"
+"""The shipped hyperparameter files (``rvas_gym/agents/hyperparams/<algo>.yml``, package data)."""
 
 _ENV_OPTIONS = ("obs_mode", "action_mode", "vehicle", "physics_hz", "privileged")
 
 
 def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> dict[str, Any]:
     """The hyperparameters of ``algo`` for ``env_id`` from an rl-baselines3-zoo YAML file
-    (default ``agents/hyperparams/<algo>.yml``): the env id's entry, else the file's ``default``
+    (default ``rvas_gym/agents/hyperparams/<algo>.yml``): the env id's entry, else the file's ``default``
     entry; ``ValueError`` when there is neither."""
     import yaml
 
@@ -419,7 +420,7 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
     env_kwargs = {k: v for k, v in env_kwargs.items() if v is not None}
     out = Path(out) if out is not None else default_out(env_id, algo, seed, env_kwargs)
     hp_source = Path(hyperparams or HYPERPARAMS_DIR / f"{algo}.yml").resolve()
-    root = HYPERPARAMS_DIR.parent.parent
+    root = HYPERPARAMS_DIR.parents[2]  # the folder holding rvas_gym: a checkout, or site-packages
     hp_source = str(hp_source.relative_to(root) if hp_source.is_relative_to(root) else hp_source)
     hp = load_hyperparams(algo, env_id, hyperparams)
     if curriculum and not (0.0 <= curriculum_start <= 1.0 and 0.0 < curriculum_step <= 1.0):
@@ -552,7 +553,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="asymmetric actor-critic: the value network also sees the ground truth, the policy does not")
     ap.add_argument("--vehicle", help="vehicle preset (rvas, prototype)")
     ap.add_argument("--physics-hz", type=float, help="physics rate (default 500; 200 trains faster, see the rates benchmark)")
-    ap.add_argument("--hyperparams", help="rl-zoo YAML file (default agents/hyperparams/<algo>.yml)")
+    ap.add_argument("--hyperparams", help="rl-zoo YAML file (default rvas_gym/agents/hyperparams/<algo>.yml)")
     ap.add_argument("--eval-freq", type=int, default=50_000, help="steps between held-out evaluations")
     ap.add_argument("--eval-episodes", type=int, default=4, help="held-out episodes per evaluation")
     ap.add_argument("--checkpoint-freq", type=int, default=50_000, help="steps between checkpoints")

@@ -5,7 +5,7 @@
 ``RUN`` is an ``rvas-train`` (or ``rvas-study`` trial) folder. Copies its best validation model
 (``best/model.zip`` and ``best/vecnormalize.pkl``; the final model where the run kept no best) with
 its ``config.json``, ``learning_curve.json`` and ``learning_curve.png`` into
-``agents/<env id>/<algo>/``, where ``rvas_gym.controllers.load_agent(env_id)`` finds them. The
+``rvas_gym/agents/<env id>/<algo>/``, where ``rvas_gym.controllers.load_agent(env_id)`` finds them. The
 run's ``test.json`` (the held-out test suite, seeds from ``rvas_gym.evaluate.EVAL_SEED_BASE``) is
 copied too; a run without one (a plain ``rvas-train`` run) is first evaluated on ``--episodes``
 test episodes, as ``rvas-study`` evaluates its trials. Prints the shipped agent's test return, to

@@ -256,7 +256,7 @@ def test_sb3_policy_normalises_with_the_saved_vecnormalize(sb3, make_env, tmp_pa
     assert np.abs(venv.obs_rms.mean).max() > 0.1 and np.abs(venv.obs_rms.var - 1).max() > 0.1  # non-trivial
     model.save(tmp_path / "model.zip")
     venv.save(tmp_path / "vecnormalize.pkl")
-    ctrl = make_controller(f"sb3:{tmp_path}", env)  # the agents/<env id>/<algo>/ folder layout
+    ctrl = make_controller(f"sb3:{tmp_path}", env)  # the rvas_gym/agents/<env id>/<algo>/ folder layout
     assert ctrl.normalizer_path == tmp_path / "vecnormalize.pkl"
     assert not ctrl.normalizer.training and not ctrl.normalizer.norm_reward
     seen = _acts_as(ctrl, env, lambda o: model.predict(venv.normalize_obs(o), deterministic=True)[0])

@@ -296,7 +296,7 @@ def test_evaluate_drives_a_trained_policy_in_the_modes_it_was_trained_in():
 
 def test_make_demo_evaluates_every_shipped_agent_against_the_three_controllers(tmp_path):
     """What `make demo` runs (`rvas-evaluate --shipped`), cut to one 10-step episode: every agent in
-    agents/ gets a row beside the heuristic and the two baselines, on its own env id."""
+    rvas_gym/agents/ gets a row beside the heuristic and the two baselines, on its own env id."""
     from rvas_gym.evaluate import evaluate_shipped, shipped_agents
 
     agents = shipped_agents()

@@ -109,7 +109,7 @@ def test_bad_training_arguments_say_what_is_wrong(tmp_path):
 
 
 def test_rl_zoo_trains_from_the_shipped_hyperparameters_and_its_policy_loads(tmp_path):
-    """`python -m rl_zoo3.train --conf-file agents/hyperparams/ppo.yml` trains on RVAS-v0 (one PPO
+    """`python -m rl_zoo3.train --conf-file rvas_gym/agents/hyperparams/ppo.yml` trains on RVAS-v0 (one PPO
     rollout of the file's 16 envs), and the SB3 controller loads what it saved, normaliser included
     (the zoo's <stem>/vecnormalize.pkl)."""
     import subprocess
@@ -158,7 +158,7 @@ and +2.15."""
 
 @pytest.mark.parametrize("env_id", sorted(SHIPPED_RETURNS))
 def test_a_shipped_agent_loads_with_its_normaliser_and_keeps_its_return(env_id):
-    """agents/<id>/ppo loads by env id with its normaliser and training modes (in one call), refuses
+    """rvas_gym/agents/<id>/ppo loads by env id with its normaliser and training modes (in one call), refuses
     an env of another action mode, and on two fixed held-out 400-step episodes repeats the mean
     return measured when it was shipped, to the 0.05 of its one-decimal record. The deterministic
     policy on fixed seeds repeats its return exactly, and the closed loop is not chaotic: observations

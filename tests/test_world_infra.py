@@ -216,9 +216,11 @@ def test_memory_stays_flat_across_terrain_kinds():
         env.close()
 
 
-def test_the_wheel_installs_only_the_rvas_gym_package(tmp_path):
+def test_the_wheel_installs_only_the_rvas_gym_package_with_its_agents(tmp_path):
     """A top-level module such as ``agents`` would collide with other distributions (pip does not
-    catch overlapping files); the built wheel holds ``rvas_gym`` and its metadata, nothing else."""
+    catch overlapping files); the built wheel holds ``rvas_gym`` and its metadata, nothing else, and
+    inside ``rvas_gym`` every file of the shipped agents and hyperparameters (a non-editable
+    install has no checkout to read them from)."""
     import subprocess
     import sys
     import zipfile
@@ -229,8 +231,15 @@ def test_the_wheel_installs_only_the_rvas_gym_package(tmp_path):
                         "-w", str(tmp_path), str(root)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     (wheel,) = tmp_path.glob("rvas_gym-*.whl")
-    tops = {name.split("/")[0] for name in zipfile.ZipFile(wheel).namelist()}
+    names = set(zipfile.ZipFile(wheel).namelist())
+    tops = {name.split("/")[0] for name in names}
     assert {t for t in tops if not t.endswith(".dist-info")} == {"rvas_gym"}
+    from rvas_gym.controllers.library import AGENTS_DIR
+
+    shipped = {f"rvas_gym/{p.relative_to(AGENTS_DIR.parent).as_posix()}" for p in AGENTS_DIR.rglob("*")
+               if p.is_file() and "__pycache__" not in p.parts}
+    assert {"rvas_gym/agents/RVAS-Traction-v0/ppo/model.zip", "rvas_gym/agents/hyperparams/ppo.yml"} <= shipped
+    assert shipped <= names, sorted(shipped - names)
 
 
 @pytest.mark.parametrize("slot", [0, 15])

@@ -8,7 +8,7 @@ ground truth in ``info``, unless built with ``oracle=True`` (for ablations).
 * :class:`EqualTorqueController`: the same upper layer, equal torque per side.
 * :class:`SlipPIController`: equal torque per side with a per-wheel slip-ratio PI limiter.
 * :class:`SB3PolicyController`: a saved Stable-Baselines3 policy; :func:`load_agent` the shipped
-  one of an env's id (``agents/<env id>/<algo>/``).
+  one of an env's id (``rvas_gym/agents/<env id>/<algo>/``).
 """
 
 from rvas_gym.controllers.library import (CONTROLLERS, Controller, EqualTorqueController,

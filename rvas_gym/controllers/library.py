@@ -243,7 +243,7 @@ def _saved_data(path: Path) -> dict:
 def _infer_algo(path: Path) -> str:
     """The algorithm that saved ``path``, from the module of its ``policy_class`` (and, where
     algorithms share a policy, from the hyperparameters only one of them saves); then, for the
-    ``agents/<env id>/<algo>/model.zip`` layout, the folder's name. ``ValueError`` if neither tells."""
+    ``rvas_gym/agents/<env id>/<algo>/model.zip`` layout, the folder's name. ``ValueError`` if neither tells."""
     data = _saved_data(path)
     pc = data.get("policy_class")
     module = pc.get("__module__", "") if isinstance(pc, dict) else ""
@@ -335,7 +335,7 @@ class SB3PolicyController(Controller):
     **What it loads.**
 
     * ``PATH``: the ``.zip`` that ``model.save`` wrote. ``PATH`` may omit the ``.zip``, or be a
-      folder holding ``model.zip`` (the ``agents/<env id>/<algo>/`` layout).
+      folder holding ``model.zip`` (the ``rvas_gym/agents/<env id>/<algo>/`` layout).
     * The algorithm: PPO, A2C, SAC, TD3, DDPG, and, if ``sb3-contrib`` is installed, TQC,
       RecurrentPPO and TRPO. By default it is read from the zip: the ``data`` JSON's
       ``policy_class`` names its module (``stable_baselines3.sac.policies`` is SAC, ...); where
@@ -550,9 +550,9 @@ class SB3PolicyController(Controller):
 CONTROLLERS = {c.name: c for c in (FrictionCircleController, EqualTorqueController, SlipPIController)}
 
 
-AGENTS_DIR = Path(__file__).resolve().parent.parent.parent / "agents"
-"""The shipped agents: ``agents/<env id>/<algo>/model.zip`` with its ``vecnormalize.pkl`` and
-``config.json`` (a source checkout's folder; ``agents/README.md``)."""
+AGENTS_DIR = Path(__file__).resolve().parent.parent / "agents"
+"""The shipped agents: ``rvas_gym/agents/<env id>/<algo>/model.zip`` with its ``vecnormalize.pkl``
+and ``config.json``, package data installed with ``rvas_gym`` (``rvas_gym/agents/README.md``)."""
 
 
 def agent_path(env_id: str, algo: str = "ppo") -> Path:

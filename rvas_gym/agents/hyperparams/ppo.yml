@@ -1,7 +1,7 @@
 # PPO hyperparameters for the RVAS environments, in rl-baselines3-zoo's format (keyed by env id).
 # rvas-train reads this file (its vector envs: n_envs sub-environments split over --num-processes
 # worker processes); `python -m rl_zoo3.train --algo ppo --env <id> --gym-packages rvas_gym
-# --conf-file agents/hyperparams/ppo.yml` trains from it too.
+# --conf-file rvas_gym/agents/hyperparams/ppo.yml` trains from it too.
 #
 # Sizing for a 2-core machine: 32 envs (two worker processes of 16 vehicles: a vector env costs less
 # per vehicle at 16 than at 8, and the policy's per-step work is shared by more steps) x 64 steps =
