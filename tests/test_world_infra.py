@@ -220,13 +220,18 @@ def test_the_wheel_installs_only_the_rvas_gym_package_with_its_agents(tmp_path):
     """A top-level module such as ``agents`` would collide with other distributions (pip does not
     catch overlapping files); the built wheel holds ``rvas_gym`` and its metadata, nothing else, and
     inside ``rvas_gym`` every file of the shipped agents and hyperparameters (a non-editable
-    install has no checkout to read them from)."""
+    install has no checkout to read them from). Built from a copy of the checkout without its build
+    folders, whose files from an earlier build would otherwise go into the wheel."""
+    import shutil
     import subprocess
     import sys
     import zipfile
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
+    root = tmp_path / "src"
+    shutil.copytree(Path(__file__).resolve().parents[1], root,
+                    ignore=shutil.ignore_patterns(".git", ".venv", "build", "dist", "*.egg-info", "__pycache__",
+                                                  ".pytest_cache", ".hypothesis", "runs", "out"))
     r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
                         "-w", str(tmp_path), str(root)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
