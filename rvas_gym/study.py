@@ -8,7 +8,8 @@ estimator's output against the friction-circle heuristic, run as Ray Tune trials
     rvas-study --address auto                    # on a running Ray cluster (ray start --head ...)
     rvas-study --report                          # only rewrite docs/results.md from what has finished
 
-**Rows** (each a set of configurations; every policy is SB3 PPO with ``agents/hyperparams/ppo.yml``):
+**Rows** (each a set of configurations; every policy is SB3 PPO with
+``rvas_gym/agents/hyperparams/ppo.yml``):
 
 1. ``residual``: PPO on estimated observations, acting as a residual on the friction-circle
    heuristic (``action_mode="residual"``), against the heuristic itself, equal torque and slip PI
@@ -518,8 +519,8 @@ def write_report(out: Path, report: Path) -> Path:
              "Written by `rvas-study` (`rvas_gym/study.py`) from the finished trials; rerun `rvas-study --report` "
              "to refresh it. Every number below is measured on held-out test episodes (seeds from "
              f"{EVAL_SEED_BASE}, disjoint from the training seeds and from the validation seeds that picked "
-             "each run's best model). Policies: SB3 PPO, `agents/hyperparams/ppo.yml`, 32 envs in 2 worker "
-             "processes; each policy is its run's best validation checkpoint.", "",
+             "each run's best model). Policies: SB3 PPO, `rvas_gym/agents/hyperparams/ppo.yml`, 32 envs in 2 "
+             "worker processes; each policy is its run's best validation checkpoint.", "",
              "Intervals are 95% bootstrap percentile intervals: over the episodes for a controller, and over "
              "training seeds then episodes (two-level) for a policy, so they hold the spread between training "
              "seeds. 'Improvement' is the relative drop of a lower-is-better metric against the heuristic.", "",
@@ -589,7 +590,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-steps", type=int, help="cut test episodes at this many steps")
     ap.add_argument("--eval-freq", type=int, default=30_000, help="steps between validation evaluations")
     ap.add_argument("--eval-episodes", type=int, default=6, help="validation episodes per evaluation")
-    ap.add_argument("--num-processes", type=int, default=2, help="environment worker processes per trial")
+    ap.add_argument("--num-processes", type=int, default=2,
+                    help="environment worker processes per trial (1: the envs in the trial's own process)")
+    ap.add_argument("--num-envs", type=int,
+                    help="sub-environments per training run (default: the hyperparameters' n_envs, 32)")
     ap.add_argument("--cpus-per-trial", type=int, default=2, help="CPUs Ray reserves per trial (default 2)")
     ap.add_argument("--address", help="Ray cluster address ('auto' for the local cluster); default: a local Ray")
     ap.add_argument("--report-path", type=Path, default=Path("docs/results.md"), help="the report (default docs/results.md)")
@@ -602,7 +606,7 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         specs = trial_specs(out, args.tasks, args.rows, args.seeds, args.timesteps, args.episodes,
                             args.robustness_episodes, args.eval_freq, args.eval_episodes, args.max_steps,
-                            args.num_processes)
+                            args.num_processes, args.num_envs)
         run_study(specs, out, args.address, args.cpus_per_trial, args.report_path, args.name)
     except (ValueError, RuntimeError) as e:
         print(f"rvas-study: {e}", file=sys.stderr)
