@@ -366,6 +366,27 @@ def test_estimator_report_writes_a_plot_per_quantity(tmp_path):
         assert all(np.isfinite(s["rmse"]) and s["truth_rms"] > 0 for s in res[name].values())
 
 
+def test_the_task_error_budget_compares_what_the_controllers_read_with_the_truth(tmp_path):
+    """estimator_report on a task: every quantity's error is estimate minus truth at the same step
+    (the statistics recomputed from the recorded arrays), the truth's grip is the soil's, and a plot
+    per quantity is written."""
+    from rvas_gym import estimator_report
+    from rvas_gym.estimation.metrics import error_stats
+
+    d = estimator_report.task_drive("RVAS-SoftSoil-v0", episodes=1, max_steps=80)
+    res = estimator_report.task_figures(d)
+    late = d["time"] > 1.0
+    assert late.sum() == 30
+    for q in estimator_report.TASK_QUANTITIES:
+        assert d["truth"][q].shape == d["estimate"][q].shape == (80, 6)
+        assert res[q]["rmse"] == pytest.approx(error_stats((d["estimate"][q] - d["truth"][q])[late])["rmse"])
+        assert res[q]["rmse"] > 0.0  # an estimate, not the truth copied
+    assert res["vertical_force"]["rmse_over_static_load"] == pytest.approx(res["vertical_force"]["rmse"] / d["static_load"])
+    assert np.all(d["truth"]["friction"] < 0.8)  # the soil's strength caps the grip below the surface's mu
+    paths = estimator_report.task_plot(d, res, tmp_path)
+    assert {p.stem for p in paths} == set(estimator_report.TASK_QUANTITIES) and all(p.stat().st_size > 0 for p in paths)
+
+
 def test_oracle_suite_reports_the_oracles_cost_against_the_heuristic():
     """The oracle simulates ``samples x iterations x horizon / replan`` vehicle-steps per control
     step (160 at its defaults) and costs more per step than the heuristic; the climbing task's env
