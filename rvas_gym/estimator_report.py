@@ -93,31 +93,37 @@ def figures(d: dict) -> dict:
 
 
 def plot(d: dict, res: dict, out: Path) -> list[Path]:
+    t = d["time"]
+    paths = []
+    for q, (label, unit) in QUANTITIES.items():
+        lines = [(d["default"][q][:, 0], "tab:blue", f"estimate (RMSE {res['default'][q]['rmse']:.3g} {unit})")]
+        if q in ("slip_angle", "lateral_force"):
+            lines.append((d["yaw"][q][:, 0], "tab:orange",
+                          f"cornering_method='yaw' (RMSE {res['yaw'][q]['rmse']:.3g} {unit})"))
+        title = f"{label}, front-left wheel, rough terrain (truth RMS {res['default'][q]['truth_rms']:.3g} {unit})"
+        paths.append(_figure(t, d["truth"][q][:, 0], lines, f"{label} ({unit})", title, out / f"{q}.png"))
+    return paths
+
+
+def _figure(t, truth, lines, ylabel: str, title: str, path: Path, title_size: float | None = None) -> Path:
+    """One estimate-against-truth figure: the truth in black, then ``(values, colour, label)`` lines."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    t = d["time"]
-    paths = []
-    for q, (label, unit) in QUANTITIES.items():
-        fig, ax = plt.subplots(figsize=(8, 3.2))
-        ax.plot(t, d["truth"][q][:, 0], "k", lw=1.0, label="truth")
-        ax.plot(t, d["default"][q][:, 0], "tab:blue", lw=0.7, alpha=0.8,
-                label=f"estimate (RMSE {res['default'][q]['rmse']:.3g} {unit})")
-        if q in ("slip_angle", "lateral_force"):
-            ax.plot(t, d["yaw"][q][:, 0], "tab:orange", lw=0.7, alpha=0.8,
-                    label=f"cornering_method='yaw' (RMSE {res['yaw'][q]['rmse']:.3g} {unit})")
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel(f"{label} ({unit})")
-        ax.set_title(f"{label}, front-left wheel, rough terrain (truth RMS {res['default'][q]['truth_rms']:.3g} {unit})")
-        ax.legend(fontsize=8, loc="upper right")
-        fig.tight_layout()
-        p = out / f"{q}.png"
-        fig.savefig(p, dpi=90)
-        plt.close(fig)
-        paths.append(p)
-    return paths
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    ax.plot(t, truth, "k", lw=1.0, label="truth")
+    for values, colour, label in lines:
+        ax.plot(t, values, colour, lw=0.7, alpha=0.8, label=label)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=title_size)
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
 
 
 TASK_QUANTITIES = {**QUANTITIES, "speed": ("body speed v_x", "m/s"), "friction": ("friction estimate", "-")}
@@ -191,28 +197,13 @@ def task_figures(d: dict) -> dict:
 
 def task_plot(d: dict, res: dict, out: Path, episode: int = 0) -> list[Path]:
     """One figure per quantity: estimate against truth of the front-left wheel through ``episode``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     rows = d["episode"] == episode
     t = d["time"][rows]
     paths = []
     for q, (label, unit) in TASK_QUANTITIES.items():
-        fig, ax = plt.subplots(figsize=(8, 3.2))
-        ax.plot(t, d["truth"][q][rows, 0], "k", lw=1.0, label="truth")
-        ax.plot(t, d["estimate"][q][rows, 0], "tab:blue", lw=0.7, alpha=0.8,
-                label=f"estimate (RMSE over all episodes {res[q]['rmse']:.3g} {unit})")
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel(f"{label} ({unit})")
-        ax.set_title(f"{label}, front-left wheel, {d['env']} episode {10_000 + episode}, {d['controller']}", fontsize=9)
-        ax.legend(fontsize=8, loc="upper right")
-        fig.tight_layout()
-        p = out / f"{q}.png"
-        fig.savefig(p, dpi=90)
-        plt.close(fig)
-        paths.append(p)
+        lines = [(d["estimate"][q][rows, 0], "tab:blue", f"estimate (RMSE over all episodes {res[q]['rmse']:.3g} {unit})")]
+        title = f"{label}, front-left wheel, {d['env']} episode {10_000 + episode}, {d['controller']}"
+        paths.append(_figure(t, d["truth"][q][rows, 0], lines, f"{label} ({unit})", title, out / f"{q}.png", 9))
     return paths
 
 

@@ -57,6 +57,13 @@ class Task:
     length: float = 210.0
 
 
+PROGRESS_WEIGHTS = (("progress", 1.0), ("speed", 0.0), ("yaw_rate", 0.0), ("slip", 0.0), ("energy", 0.2),
+                    ("action_rate", 0.05))
+"""The reward weights of the tasks that pay for getting there (``climb``, ``soft_soil``): progress
+along +x pays 1 a step at the commanded speed (no more for going faster, and driving back costs),
+energy is charged as elsewhere, slip only through the two."""
+
+
 TASKS = {
     "general": Task(
         "general", 20.0, (3.0, 6.0), (0.1, 0.75), (0.0, 0.4), 0.2, (("offroad", {}),),
@@ -110,10 +117,7 @@ TASKS = {
                  "episode: a wheel at a step needs more torque than one on the flat, the others less; the "
                  "suspension's articulation and the torque distribution decide whether the vehicle gets over. "
                  "Paid for progress along the course and charged for energy",
-        # Progress along +x pays 1 a step at the commanded speed (no more for going faster, and
-        # driving back costs), energy is charged as elsewhere, slip only through the two.
-        reward_weights=(("progress", 1.0), ("speed", 0.0), ("yaw_rate", 0.0), ("slip", 0.0), ("energy", 0.2),
-                        ("action_rate", 0.05)),
+        reward_weights=PROGRESS_WEIGHTS,
         width=16.0, length=120.0),
     "soft_soil": Task(
         "soft_soil", 15.0, (30.0, 30.0), (0.15, 0.35), (0.0, 0.0), 0.0,
@@ -126,9 +130,7 @@ TASKS = {
                  "drawbar pull peaks at a slip well above zero, a wheel pushed past it digs itself in, and the "
                  "front wheels, which compact fresh soil, need less slip than those behind them. Paid for "
                  "progress along the grade and charged for energy",
-        # as the climbing task: progress along +x pays 1 a step at the commanded speed
-        reward_weights=(("progress", 1.0), ("speed", 0.0), ("yaw_rate", 0.0), ("slip", 0.0), ("energy", 0.2),
-                        ("action_rate", 0.05)),
+        reward_weights=PROGRESS_WEIGHTS,
         width=16.0, length=120.0),
 }
 

@@ -447,57 +447,47 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
         if (den_x < veps) den_x = veps;
         double den_y = av > veps ? av : veps;
         double c_s = csl, c_a = cal, f_c = 0.0;
-        if (ruts) { /* kernel.in_rut */
-            double z = Sw[S_SINK];
-            double length = sqrt(2.0 * R * z); /* models.soil.contact_length */
-            if (!(length > 2.0 * a_len)) length = 2.0 * a_len;
-            if (fz > 0.0) { /* models.soil.sinkage_step */
-                double z0 = pow(soil[0] * fz, soil[1]);
-                double slip = s_x / den_x;
-                double ii = !(slip > 0.0) ? 0.0 : (slip > 1.0 ? 1.0 : slip);
-                if (z < z0) z = z0;
-                double target = z0 * (1.0 + ii) / (1.0 - 0.5 * ii);
-                double rate = av;
-                if (target > z) rate = av + (s_x > 0.0 ? s_x : -s_x);
-                double kk = rate * dt / length;
-                if (kk > 1.0) kk = 1.0;
-                z = z + kk * (target - z);
-            }
-            Sw[S_SINK] = z;
-            length = sqrt(2.0 * R * z);
-            if (!(length > 2.0 * a_len)) length = 2.0 * a_len;
-            /* kernel.rut_cells */
-            double res = 1.0 / inv_res;
-            double d = 0.5 * length;
-            if (d < 1.5 * res) d = 1.5 * res;
-            if (v_x < 0.0) d = -d;
-            long fcell = grid_cell(px + d * hx_, py + d * hy_, x0, y0, inv_res, gnx, gny);
-            double z_rut = rut[fcell];
+        if (soil[0] > 0.0) { /* kernel.in_rut or kernel.on_soil */
             double r_c = 0.0, f_max = 0.0, c_soil = 0.0;
-            if (fz > 0.0) { /* models.soil.wheel_in_rut */
-                f_max = soil[4] * length + fz * soil[5];
-                r_c = z > z_rut ? soil[2] * (pow(z, soil[3]) - pow(z_rut, soil[3])) : 0.0;
-                c_soil = f_max * length * soil[6];
-                long m = (long)(0.5 * bw * inv_res);
-                double bx = px - d * hx_, by = py - d * hy_;
-                for (long k = -m; k <= m; k++) {
-                    long c = grid_cell(bx + ((double)k * res) * lx, by + ((double)k * res) * ly, x0, y0, inv_res, gnx, gny);
-                    if (rut[c] < z) rut[c] = z;
+            if (ruts) { /* kernel.in_rut */
+                double z = Sw[S_SINK];
+                double length = sqrt(2.0 * R * z); /* models.soil.contact_length */
+                if (!(length > 2.0 * a_len)) length = 2.0 * a_len;
+                if (fz > 0.0) { /* models.soil.sinkage_step */
+                    double z0 = pow(soil[0] * fz, soil[1]);
+                    double slip = s_x / den_x;
+                    double ii = !(slip > 0.0) ? 0.0 : (slip > 1.0 ? 1.0 : slip);
+                    if (z < z0) z = z0;
+                    double target = z0 * (1.0 + ii) / (1.0 - 0.5 * ii);
+                    double rate = av;
+                    if (target > z) rate = av + (s_x > 0.0 ? s_x : -s_x);
+                    double kk = rate * dt / length;
+                    if (kk > 1.0) kk = 1.0;
+                    z = z + kk * (target - z);
                 }
-            }
-            double sfade = v_x / veps;
-            sfade = sfade > 1.0 ? 1.0 : (sfade < -1.0 ? -1.0 : sfade);
-            if (!(mu_fz < f_max)) mu_fz = f_max;
-            if (c_soil > 0.0) {
-                c_s = csl * c_soil / (csl + c_soil);
-                c_a = cal * c_soil / (cal + c_soil);
-            }
-            f_c = r_c * sfade;
-            if (fz > 0.0) mu = mu_fz / fz;
-        } else if (soil[0] > 0.0) { /* kernel.on_soil */
-            double z0 = 0.0, r_c = 0.0, f_max = 0.0, c_soil = 0.0;
-            if (fz > 0.0) {
-                z0 = pow(soil[0] * fz, soil[1]);
+                Sw[S_SINK] = z;
+                length = sqrt(2.0 * R * z);
+                if (!(length > 2.0 * a_len)) length = 2.0 * a_len;
+                /* kernel.rut_cells */
+                double res = 1.0 / inv_res;
+                double d = 0.5 * length;
+                if (d < 1.5 * res) d = 1.5 * res;
+                if (v_x < 0.0) d = -d;
+                double z_rut = rut[grid_cell(px + d * hx_, py + d * hy_, x0, y0, inv_res, gnx, gny)];
+                if (fz > 0.0) { /* models.soil.wheel_in_rut */
+                    f_max = soil[4] * length + fz * soil[5];
+                    r_c = z > z_rut ? soil[2] * (pow(z, soil[3]) - pow(z_rut, soil[3])) : 0.0;
+                    c_soil = f_max * length * soil[6];
+                    long m = (long)(0.5 * bw * inv_res);
+                    double bx = px - d * hx_, by = py - d * hy_;
+                    for (long k = -m; k <= m; k++) {
+                        long c = grid_cell(bx + ((double)k * res) * lx, by + ((double)k * res) * ly, x0, y0, inv_res,
+                                           gnx, gny);
+                        if (rut[c] < z) rut[c] = z;
+                    }
+                }
+            } else if (fz > 0.0) { /* models.soil.wheel_on_soil */
+                double z0 = pow(soil[0] * fz, soil[1]);
                 double length = sqrt(2.0 * R * z0);
                 if (length < 2.0 * a_len) length = 2.0 * a_len;
                 f_max = soil[4] * length + fz * soil[5];
