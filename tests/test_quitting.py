@@ -72,14 +72,15 @@ def _episode(env_id, policy, seed=10_001, rollover_at=None):
 
 
 def _level_seed(env_id, first=10_001):
-    """The first seed from ``first`` on whose terrain is not a slope: there zero torque is not
+    """The first seed from ``first`` on whose terrain is level (not a slope, or one of grade 0): there zero torque is not
     standing still (the vehicle rolls back off the low edge, which is quitting, not a baseline);
     the slope's own test is that a controller holds and climbs it (below)."""
     env = gym.make(env_id)
     try:
         for seed in range(first, first + 50):
             env.reset(seed=seed)
-            if env.unwrapped.world.terrain.spec.kind != "slope":
+            spec = env.unwrapped.world.terrain.spec
+            if spec.kind != "slope" or spec.params.get("grade", 0.1) == 0.0:  # a level "slope" of soft soil
                 return seed
     finally:
         env.close()
