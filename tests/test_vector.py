@@ -399,3 +399,28 @@ def test_soft_soil_runs_vectorised_as_its_single_env_does_ruts_included():
         venv.close()
         for s in singles:
             s.close()
+
+
+@pytest.mark.parametrize("task", ["climb", "soft_soil"])
+def test_sb3_trains_on_the_new_tasks_through_the_adapter(task):
+    """The SB3 adapter over the vector env of each new task: PPO collects and updates, the episode
+    ends reach its monitor, and the progress reward is in the infos."""
+    pytest.importorskip("stable_baselines3", reason="the SB3 adapter needs the train extra")
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from rvas_gym.envs import SB3VecEnv
+
+    torch.set_num_threads(1)
+    venv = SB3VecEnv(RVASVectorEnv(num_envs=2, max_episode_steps=20, task=task))
+    try:
+        model = PPO("MlpPolicy", VecMonitor(venv), n_steps=20, batch_size=40, n_epochs=1, device="cpu",
+                    policy_kwargs={"net_arch": [16]})
+        model.learn(80)
+        assert model.num_timesteps >= 80 and len(model.ep_info_buffer) >= 2
+        venv.step_async(np.zeros((2, 6), np.float32))
+        _, _, _, infos = venv.step_wait()
+        assert "reward_progress" in infos[0]
+    finally:
+        venv.close()

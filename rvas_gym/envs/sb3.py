@@ -37,8 +37,11 @@ try:
 except ImportError as e:  # pragma: no cover - depends on the install
     raise ImportError('rvas_gym.envs.sb3 needs stable-baselines3: pip install "rvas-gym[train]"') from e
 
-DEFAULT_INFO_KEYS = ("reward_speed", "reward_yaw_rate", "reward_slip", "reward_energy", "reward_action_rate",
-                     "reward_rollover", "reward_off_terrain", "terminated_by")
+from rvas_gym.envs.tasks import REWARD_TERMS  # noqa: E402
+
+DEFAULT_INFO_KEYS = tuple(f"reward_{name}" for name in REWARD_TERMS) + ("terminated_by",)
+"""Every reward term's per-step value (the progress tasks' ``reward_progress`` among them) and the
+termination's cause."""
 
 
 def _info_list(infos: dict, n: int, keys: Sequence[str]) -> list[dict]:
