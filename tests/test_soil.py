@@ -306,3 +306,35 @@ def test_slip_sinkage_needs_a_soil_and_a_grid_fine_enough_for_ruts():
         TerrainSpec("flat", soil="dry_sand", sinkage="deep")
     with pytest.raises(ValueError, match="coarser than the wheels"):
         World("rvas", TerrainSpec("slope", soil="dry_sand", sinkage="slip"), seed=0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(name=st.sampled_from(sorted(SOILS)), wheel=st.sampled_from(WHEELS), fz=st.floats(1e-9, 1e7),
+       slip=st.floats(0.0, 1.0), rut=st.floats(0.0, 1.0))
+def test_drawbar_pull_is_finite_and_continuous_at_zero_slip(name, wheel, fz, slip, rut):
+    """Drawbar pull is finite for every slip in [0, 1], load from a nanonewton to 10 MN and rut up to
+    a metre; at a slip too small to shear the soil (1e-20 to 1e-12) the Janosi-Hanamoto thrust
+    F_max x / 2 (x = i L / K) and the slip-sinkage's change of the compaction resistance (about
+    1.5 (n + 1) i R_c) are below 1e-9 of F_max + R_c, so the pull is the one at zero slip, -R_c, to that."""
+    soil, (b, r, a) = SOILS[name], wheel
+    assert math.isfinite(drawbar_pull(soil, b, r, a, fz, slip, rut * r))
+    c = soil_constants(soil, b, r)
+    r_c, f_max, _ = wheel_in_rut(c, fz, r, a, static_sinkage(c, fz), rut * r)
+    at_zero = drawbar_pull(soil, b, r, a, fz, 0.0, rut * r)
+    assert at_zero == -r_c
+    for tiny in (1e-20, 1e-17, 1e-15, 1e-12):
+        assert drawbar_pull(soil, b, r, a, fz, tiny, rut * r) == pytest.approx(at_zero, rel=0, abs=1e-9 * (f_max + r_c))
+
+
+@settings(max_examples=300, deadline=None)
+@given(name=st.sampled_from(sorted(SOILS)), wheel=st.sampled_from(WHEELS), fz=st.floats(1e-6, 1e6),
+       z=st.floats(0.0, 1.0), dz=st.floats(0.0, 1.0), z_rut=st.floats(0.0, 1.0))
+def test_compaction_below_a_rut_is_non_negative_and_grows_with_the_sinkage(name, wheel, fz, z, dz, z_rut):
+    """wheel_in_rut: the work of pressing soil from the rut's depth down to the sinkage is never
+    negative, never decreases as the wheel sinks deeper, and with F_max and C_soil is finite."""
+    soil, (b, r, a) = SOILS[name], wheel
+    c = soil_constants(soil, b, r)
+    lo, hi = wheel_in_rut(c, fz, r, a, z, z_rut), wheel_in_rut(c, fz, r, a, z + dz, z_rut)
+    assert all(math.isfinite(v) for v in lo + hi)
+    assert 0.0 <= lo[0] <= hi[0]
+

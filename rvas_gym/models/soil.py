@@ -248,5 +248,7 @@ def drawbar_pull(soil: Soil, width: float, radius: float, half_length: float, fz
     r_c, f_max, _ = wheel_in_rut(c, fz, radius, half_length, z, z_rut)
     length = contact_length(radius, half_length, z)
     x = slip * length / soil.shear_modulus
-    thrust = f_max * (1.0 - (1.0 - math.exp(-x)) / x) if x > 0.0 else 0.0
+    # 1 - (1 - e^-x) / x = (x + expm1(-x)) / x: written with expm1 so that a slip too small to shear
+    # the soil gives the thrust F_max x / 2, not the F_max that 1 - exp(-x) == 0 would round to
+    thrust = f_max * ((x + math.expm1(-x)) / x) if x > 0.0 else 0.0
     return thrust - r_c
