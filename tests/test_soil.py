@@ -338,3 +338,18 @@ def test_compaction_below_a_rut_is_non_negative_and_grows_with_the_sinkage(name,
     assert all(math.isfinite(v) for v in lo + hi)
     assert 0.0 <= lo[0] <= hi[0]
 
+
+def test_a_grid_too_coarse_for_ruts_is_refused_naming_its_cell_and_the_tasks_grid():
+    """The refusal of a grid coarser than the wheel names the cell as given (0.2500001 m is not
+    printed as 0.25, the wheel's width) and the grid RVAS-SoftSoil-v0 really uses for that vehicle
+    (0.1 m times its scale: 0.01 m for the prototype, 0.1 m for the full-size vehicle)."""
+    from rvas_gym.envs import tasks
+
+    with pytest.raises(ValueError, match=r"cells of 0\.2500001 m are coarser than the wheels \(0\.25 m wide\).*"
+                                         r"the soft-soil task uses 0\.1 m"):
+        World("rvas", TerrainSpec("flat", soil="dry_sand", sinkage="slip", resolution=0.2500001), seed=0)
+    with pytest.raises(ValueError, match=r"the soft-soil task uses 0\.01 m") as info:
+        World("prototype", TerrainSpec("flat", scale=0.1, soil="dry_sand", sinkage="slip"), seed=0)
+    assert tasks.terrain_for(tasks.TASKS["soft_soil"], np.random.default_rng(0), PROTOTYPE.terrain_scale).resolution \
+        == pytest.approx(0.01)
+    assert "0.0104" not in str(info.value)

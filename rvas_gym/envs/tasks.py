@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rvas_gym.sim.terrain import TerrainSpec
+from rvas_gym.sim.terrain import SLIP_SINKAGE_RESOLUTION, TerrainSpec
 from rvas_gym.state import TruthState
 from rvas_gym.vehicle import VehicleParams
 
@@ -181,10 +181,6 @@ def terrain_for(task: Task, rng: np.random.Generator, scale: float, difficulty: 
     params = ease_terrain(kind, drawn, difficulty)
     return TerrainSpec(kind, size=size, resolution=res, params=params, scale=scale, **fields)
 
-
-SLIP_SINKAGE_RESOLUTION = 0.1
-"""m (times the vehicle's scale): the grid of a task's terrain with ``"slip"`` sinkage, fine enough
-for the ruts of wheels 0.25 m wide to lie in three cells across."""
 
 
 def command_schedule(task: Task, rng: np.random.Generator, v_top: float, seconds: float | None = None):

@@ -123,6 +123,11 @@ wheel radii of the RVAS); whole octaves 1 to 12 (a 12th octave of an 8 m wavelen
 ``ValueError`` naming the parameter, its value and the range, before anything is generated."""
 
 
+SLIP_SINKAGE_RESOLUTION = 0.1
+"""m (times the vehicle's scale): the grid of a task's terrain with ``"slip"`` sinkage, fine enough
+for the ruts of wheels 0.25 m wide to lie in three cells across (``rvas_gym.envs.tasks.terrain_for``)."""
+
+
 def default_params(kind: str) -> dict[str, float]:
     """The parameters a terrain ``kind`` takes, with their defaults."""
     if kind not in _DEFAULT_PARAMS:

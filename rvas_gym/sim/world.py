@@ -436,9 +436,10 @@ class World:
             t = terrain_mod.generate(terrain, seed=seed)
         kernel.check_grid(self.params.R, t.resolution)
         if t.soil is not None and t.spec.sinkage == "slip" and t.resolution > self.params.wheel_width:
-            raise ValueError(f"sinkage='slip' lays its ruts on the terrain's grid: cells of {t.resolution:g} m are coarser "
-                             f"than the wheels ({self.params.wheel_width:g} m wide); pass a resolution of at most "
-                             f"{self.params.wheel_width:g} m (the soft-soil task uses {0.4 * self.params.wheel_width:g})")
+            task_res = terrain_mod.SLIP_SINKAGE_RESOLUTION * self.params.terrain_scale
+            raise ValueError(f"sinkage='slip' lays its ruts on the terrain's grid: cells of {t.resolution!r} m are coarser "
+                             f"than the wheels ({self.params.wheel_width!r} m wide); pass a resolution of at most "
+                             f"{self.params.wheel_width!r} m (the soft-soil task uses {task_res:.6g} m for this vehicle)")
         t0 = time.perf_counter()
         self.terrain = t
         ny, nx = t.mu.shape
