@@ -242,6 +242,12 @@ def drawbar_pull(soil: Soil, width: float, radius: float, half_length: float, fz
     """Steady drawbar pull of one wheel at slip ``slip`` under ``"slip"`` sinkage: the Janosi-Hanamoto
     thrust at the slip-sunk contact length minus the compaction resistance below ``z_rut`` (N). Its
     maximum lies at a slip well above zero on the weaker soils: more slip buys thrust and costs sinkage.
+
+    The soil's side alone: the simulator also caps the tire's grip at ``mu F_z`` and shears the carcass
+    in series with the soil (module docstring), which this leaves out. So where cohesion dominates it
+    exceeds what a tire can pull (1.65 ``F_z`` on heavy clay at the full-size wheel's load), and a
+    barely loaded wheel still pulls the cohesion over the tire's patch, ``c b 2 a`` times the
+    Janosi-Hanamoto factor (23 N on dry sand at slip 0.3).
     """
     c = soil_constants(soil, width, radius)
     z = lyasko_sinkage(static_sinkage(c, fz), slip)
