@@ -90,3 +90,77 @@ def test_standing_spinning_or_driving_off_earn_less_than_the_heuristic(seed):
     assert max(r for r, _ in others.values()) < h, (h, others)
     if dig is not None:
         assert dig_dx < h_dx / 3 and dig < h
+
+
+# ---------------------------------------------------------------------------- slip-sinkage and ruts in the simulator
+def _drive(resolution, seconds, command, physics_dt=0.002, size=(40.0, 10.0), pose=None, soil="dry_sand"):
+    """The full-size vehicle on level soil with slip-sinkage at ``resolution``: its truth every
+    control step under a constant ``command``, from the settled start on, and its wheels' centres
+    (x, y) at the end."""
+    from rvas_gym.sim.terrain import TerrainSpec
+    from rvas_gym.sim.world import World
+
+    spec = TerrainSpec("flat", size=size, resolution=resolution, soil=soil, sinkage="slip")
+    with World("rvas", spec, seed=1, physics_dt=physics_dt) as w:
+        if pose is not None:
+            w.reset(pose=pose)
+        rows = [w.truth()] + [w.step(np.asarray(command, float)) for _ in range(int(round(seconds / 0.02)))]
+        centres = [s[0][:2] for s in w._client.getLinkStates(w.body, w.wheel_joints)]
+        return rows, centres, w
+
+
+def test_the_distance_driven_on_slip_sinkage_soil_does_not_depend_on_the_rut_grid():
+    """Dry sand, 20% torque on every wheel for 8 s, from rest: on the task's 0.1 m grid the vehicle
+    covers the distance it covers on a 0.05 m grid to 10%, twice what the next halving of the cell
+    changes (2.46 m at 0.05 m, 2.35 m at 0.025 m): where the following wheels meet the front wheels'
+    ruts, which ends the crawl of the first pass, is a matter of the wheelbase and the contact
+    length, not of the cell size."""
+    dx = {}
+    for res in (0.05, 0.1):
+        rows, _, _ = _drive(res, 8.0, [0.2] * 6)
+        dx[res] = rows[-1].position[0] - rows[0].position[0]
+    assert dx[0.1] == pytest.approx(dx[0.05], rel=0.1), dx
+
+
+def test_the_ruts_hold_when_a_wheel_crosses_more_than_a_cell_per_substep():
+    """Dry sand, 40% torque, on a 1 cm grid with 10 ms substeps (the vehicle at about 2 m/s goes two
+    cells a substep): over the last 2 s of 6 s Newton along the heading still gives the
+    multi-pass compaction resistance, each side paying only for its deepest wheel, to 0.5% (as on
+    the task's grid; tests/test_soil.py), because every wheel's rut is continuous along its track."""
+    from rvas_gym.models.soil import SOILS, soil_constants
+    from rvas_gym.vehicle import RVAS
+
+    rows, _, _ = _drive(0.01, 6.0, [0.4] * 6, physics_dt=0.01, size=(24.0, 8.0))
+    rows = [tr for tr in rows if tr.time > 4.0]
+    assert np.mean([tr.velocity[0] for tr in rows]) * 0.01 > 0.01  # more than a cell per substep
+    c = soil_constants(SOILS["dry_sand"], RVAS.wheel_width, RVAS.R)
+    z = np.array([tr.sinkage for tr in rows]).mean(0)
+    resistance = np.mean([tr.longitudinal_force.sum() - RVAS.m_total * tr.acceleration[0] for tr in rows])
+    multipass = sum(c[2] * z[[side, 2 + side, 4 + side]].max() ** c[3] for side in (0, 1))
+    assert resistance == pytest.approx(multipass, rel=5e-3)
+
+
+def test_a_vehicle_that_has_only_stood_still_left_no_rut_ahead_of_its_wheels():
+    """After the settle at reset (1 s at rest, wheels braked) the soil ahead of every wheel is
+    untouched: the rut node each wheel reads to start forward (kernel.rut_cells, the soil it is
+    about to press) holds no rut, so a wheel never reads a rut of its own."""
+    from rvas_gym.sim import kernel
+
+    rows, centres, w = _drive(0.1, 0.0, [0.0] * 6)
+    for i, centre in enumerate(centres):
+        z = rows[-1].sinkage[i]
+        length = kernel.contact_length(w.params.R, w.params.tire.contact_half_length_m, z)
+        front, _ = kernel.rut_cells(w._P, centre, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), 1.0, length)
+        assert w._rut[front] == 0.0, (i, w._rut[front], z)
+
+
+def test_a_wheel_spinning_in_place_sinks_no_deeper_than_its_radius():
+    """Turning in place on dry sand (left wheels full forward, right full back) for 6 s the left
+    wheels dig in (slip about 1), but no wheel sinks past its own axle: the sinkage stays below the
+    wheel's radius, where the contact-length law sqrt(2 R z) still describes an arc of the rim."""
+    from rvas_gym.vehicle import RVAS
+
+    rows, _, _ = _drive(0.1, 6.0, [1.0, -1.0] * 3, size=(40.0, 40.0), pose=(0.0, 0.0, 0.0))
+    deepest = np.max([tr.sinkage for tr in rows], axis=0)
+    assert deepest[[0, 2, 4]].min() > 3.0 * np.max([tr.sinkage for tr in rows[:2]])  # they dug in
+    assert deepest.max() <= RVAS.R, deepest

@@ -339,6 +339,118 @@ def test_compaction_below_a_rut_is_non_negative_and_grows_with_the_sinkage(name,
     assert 0.0 <= lo[0] <= hi[0]
 
 
+@settings(max_examples=2000, deadline=None)
+@given(z0=st.floats(1e-5, 0.3), z_frac=st.floats(0.0, 6.0), slip=st.floats(-2.0, 2.0), v_x=st.floats(-100.0, 100.0),
+       s_x=st.floats(-100.0, 100.0), length=st.floats(1e-3, 1.0), dt=st.floats(1e-4, 0.1))
+def test_sinkage_step_stays_between_the_load_sinkage_and_lyaskos_target(z0, z_frac, slip, v_x, s_x, length, dt):
+    """sinkage_step over speeds up to 100 m/s and substeps up to 0.1 s (enough to close the gap in one
+    step): a loaded wheel's new sinkage is finite, never below the static sinkage z_0 of its load,
+    and lies between where it started (at least z_0) and Lyasko's target: the step never overshoots."""
+    z = z_frac * z0
+    out = sinkage_step(z, z0, slip, v_x, s_x, length, dt)
+    start, target = max(z, z0), lyasko_sinkage(z0, slip)
+    assert math.isfinite(out)
+    assert out >= z0
+    assert min(start, target) <= out <= max(start, target)
+
+
+# ---------------------------------------------------------------------------- the substep's sinkage, wheel by wheel
+from array import array  # noqa: E402
+
+from rvas_gym.sim import kernel as pykernel  # noqa: E402
+
+try:
+    from rvas_gym.sim import _kernel as _ckernel
+except ImportError:  # pragma: no cover - depends on the install
+    _ckernel = None
+KERNELS = [pytest.param(pykernel.contact_math, id="python"),
+           pytest.param(None if _ckernel is None else _ckernel.contact_math, id="c",
+                        marks=pytest.mark.skipif(_ckernel is None, reason="the C kernel was not built"))]
+_FZ = 2400.0  # N, about the full-size vehicle's static wheel load
+
+
+def _wheels_on_sand(contact_math, v_x, r_omega, substeps, S=None, rut=None, lift=0.0):
+    """``substeps`` calls of the substep kernel for six full-size wheels on level dry sand with
+    ``"slip"`` sinkage, each pressed in to carry ``_FZ``, moving at ``v_x`` along the heading (+x)
+    with rim speed ``r_omega`` (``R_e omega``), ``lift`` m above that (off the ground for more than
+    the deflection): the record and the rut map afterwards."""
+    n, res, p = 81, 0.1, RVAS
+    P = pykernel.pack_params(p, 0.002)
+    pykernel.set_grid(P, -4.0, -4.0, res, n, n)
+    pykernel.set_soil(P, SOILS["dry_sand"], p, "slip")
+    h, mu, rr = array("d", [0.0] * n * n), array("d", [0.8] * n * n), array("d", [0.0] * n * n)
+    S = pykernel.new_record() if S is None else S
+    rut = array("d", [0.0] * n * n) if rut is None else rut
+    z = p.R - _FZ / p.tire.vertical_stiffness_n_m + lift
+    omega = r_omega / (p.R * p.tire.rolling_radius_ratio)
+    states = []
+    for i in range(6):
+        centre = ((1 - i // 2) * 0.9, 0.66 if i % 2 == 0 else -0.66, z)
+        states.append((centre, (0, 0, 0, 1), (0, 0, 0), (0, 0, 0, 1), centre, (0, 0, 0, 1), (v_x, 0.0, 0.0),
+                       (0.0, omega, 0.0)))
+    joints = tuple((0.0, 0.0, (0.0,) * 6, 0.0) for _ in range(12))
+    for _ in range(substeps):
+        contact_math(tuple(states), joints, [0.0] * 6, P, S, h, mu, rr, rut)
+    return S, rut
+
+
+def _sinkage(S) -> np.ndarray:
+    return np.array([S[pykernel.S_STRIDE * i + pykernel.S_SINK] for i in range(6)])
+
+
+
+@settings(max_examples=500, deadline=None)
+@given(params=st.sampled_from([RVAS, PROTOTYPE]), cells_per_width=st.floats(1.0, 12.0), yaw=st.floats(-math.pi, math.pi),
+       length_frac=st.floats(0.0, 1.0), x=st.floats(-1.0, 1.0), y=st.floats(-1.0, 1.0), backward=st.booleans())
+def test_a_wheels_read_node_is_never_one_it_writes_in_the_same_substep(params, cells_per_width, yaw, length_frac, x, y,
+                                                                       backward):
+    """kernel.rut_cells for every heading (diagonals included), every cell from the wheel's width
+    (the coarsest allowed) down to a twelfth of it, every contact length from the tire's patch to
+    the wheel's diameter: the node ahead that the wheel reads is 2 max(L / 2, 1.5 res) >= 3 cells
+    from the line of nodes it writes behind, so it is never one of them."""
+    res = params.wheel_width / cells_per_width
+    P = pykernel.pack_params(params, 0.002)
+    pykernel.set_grid(P, -2.0, -2.0, res, int(4.0 / res) + 1, int(4.0 / res) + 1)
+    a = params.tire.contact_half_length_m
+    length = 2 * a + length_frac * (2 * params.R - 2 * a)
+    heading, lateral = (math.cos(yaw), math.sin(yaw), 0.0), (-math.sin(yaw), math.cos(yaw), 0.0)
+    front, rear = pykernel.rut_cells(P, (x, y), heading, lateral, -1.0 if backward else 1.0, length)
+    assert front not in rear
+
+@pytest.mark.parametrize("contact_math", KERNELS)
+def test_a_wheel_sinks_by_its_slip_whichever_way_it_travels(contact_math):
+    """Lyasko's slip-sinkage depends on how much the wheel slips, not on which way it goes: driven in
+    reverse (-0.5 m/s, rim at -0.6 m/s) a wheel digs exactly as deep as driven forward (+0.5, +0.6; slip
+    1/6, 0.4 s), and locked and sliding backward it stays at the static sinkage z_0 as it does sliding
+    forward (a braked wheel, whose slip the module takes as i < 0)."""
+    z0 = static_sinkage(soil_constants(SOILS["dry_sand"], RVAS.wheel_width, RVAS.R), _FZ)
+    forward = _sinkage(_wheels_on_sand(contact_math, 0.5, 0.6, 200)[0])
+    reverse = _sinkage(_wheels_on_sand(contact_math, -0.5, -0.6, 200)[0])
+    assert np.all(forward > 1.1 * z0)  # it dug
+    np.testing.assert_allclose(reverse, forward, rtol=1e-12)
+    locked_forward = _sinkage(_wheels_on_sand(contact_math, 0.5, 0.0, 200)[0])
+    locked_backward = _sinkage(_wheels_on_sand(contact_math, -0.5, 0.0, 200)[0])
+    np.testing.assert_allclose(locked_forward, z0, rtol=1e-9)
+    np.testing.assert_allclose(locked_backward, locked_forward, rtol=1e-12)
+
+
+@pytest.mark.parametrize("contact_math", KERNELS)
+def test_a_dug_in_wheel_lifted_for_one_substep_lands_in_its_hole(contact_math):
+    """A wheel spun in place for 1 s (1 m/s of slip) digs to nearly Lyasko's 4 z_0 and, stopped, stays
+    there; lifted 2 mm off the ground for one substep (2 ms) and set down where it stood, it has not
+    rolled onto fresh soil, so it is as deep as before (sinkage_step: out of a hole only by travelling);
+    only while it is off the ground does the truth's sinkage read zero."""
+    S, rut = _wheels_on_sand(contact_math, 0.0, 1.0, 500)
+    S, rut = _wheels_on_sand(contact_math, 0.0, 0.0, 10, S, rut)
+    dug = _sinkage(S)
+    z0 = static_sinkage(soil_constants(SOILS["dry_sand"], RVAS.wheel_width, RVAS.R), _FZ)
+    assert np.all(dug > 3.5 * z0)
+    S, rut = _wheels_on_sand(contact_math, 0.0, 0.0, 1, S, rut, lift=0.002 + _FZ / RVAS.tire.vertical_stiffness_n_m)
+    assert all(S[pykernel.S_STRIDE * i + pykernel.S_CONTACT] == 0.0 for i in range(6))
+    S, rut = _wheels_on_sand(contact_math, 0.0, 0.0, 1, S, rut)
+    np.testing.assert_allclose(_sinkage(S), dug, rtol=1e-12)
+
+
 def test_a_grid_too_coarse_for_ruts_is_refused_naming_its_cell_and_the_tasks_grid():
     """The refusal of a grid coarser than the wheel names the cell as given (0.2500001 m is not
     printed as 0.25, the wheel's width) and the grid RVAS-SoftSoil-v0 really uses for that vehicle
