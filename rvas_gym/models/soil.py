@@ -202,7 +202,11 @@ def sinkage_step(z: float, z0: float, slip: float, v_x: float, s_x: float, lengt
     k = rate * dt / length
     if k > 1.0:
         k = 1.0
-    return z + k * (target - z)
+    step = z + k * (target - z)
+    # rounding may carry one ulp past the target: the sinkage stays between where it was and its target
+    if target > z:
+        return step if step < target else target
+    return step if step > target else target
 
 
 def contact_length(radius: float, half_length: float, z: float) -> float:

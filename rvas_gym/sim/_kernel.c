@@ -390,7 +390,7 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
         double best = profile_contact(cx, cy, cz, ax, ay, az, R, h_map, x0, y0, inv_res, gnx, gny, &qx, &qy, &qz);
         if (best >= lim2) {
             Sw[S_FX] = Sw[S_FY] = Sw[S_FZ] = Sw[S_MZ] = Sw[S_MRR] = 0.0;
-            Sw[S_SLIP] = Sw[S_TAN_ALPHA] = Sw[S_VX] = Sw[S_VY] = Sw[S_CONTACT] = Sw[S_SINK] = 0.0;
+            Sw[S_SLIP] = Sw[S_TAN_ALPHA] = Sw[S_VX] = Sw[S_VY] = Sw[S_CONTACT] = 0.0; /* S_SINK kept */
             if (damping > 0.0) torque -= damping * dt * torque / (j_w + damping * dt);
             if (!isfinite(torque)) {
                 PyErr_Format(PyExc_FloatingPointError, "contact_math: non-finite motor torque at wheel %d", i);
@@ -456,6 +456,7 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
                 if (fz > 0.0) { /* models.soil.sinkage_step */
                     double z0 = pow(soil[0] * fz, soil[1]);
                     double slip = s_x / den_x;
+                    if (!(r_omega > 0.0)) slip = r_omega < 0.0 ? -slip : 0.0; /* the driving slip */
                     double ii = !(slip > 0.0) ? 0.0 : (slip > 1.0 ? 1.0 : slip);
                     if (z < z0) z = z0;
                     double target = z0 * (1.0 + ii) / (1.0 - 0.5 * ii);
@@ -463,7 +464,12 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
                     if (target > z) rate = av + (s_x > 0.0 ? s_x : -s_x);
                     double kk = rate * dt / length;
                     if (kk > 1.0) kk = 1.0;
-                    z = z + kk * (target - z);
+                    double step = z + kk * (target - z);
+                    if (target > z)
+                        z = step < target ? step : target;
+                    else
+                        z = step > target ? step : target;
+                    if (z > R) z = R;
                 }
                 Sw[S_SINK] = z;
                 length = sqrt(2.0 * R * z);
@@ -478,6 +484,8 @@ static PyObject *contact_math(PyObject *self, PyObject *args) {
                     f_max = soil[4] * length + fz * soil[5];
                     r_c = z > z_rut ? soil[2] * (pow(z, soil[3]) - pow(z_rut, soil[3])) : 0.0;
                     c_soil = f_max * length * soil[6];
+                }
+                if (fz > 0.0 && av > RUT_SPEED * veps) {
                     long m = (long)(0.5 * bw * inv_res);
                     double bx = px - d * hx_, by = py - d * hy_;
                     for (long k = -m; k <= m; k++) {

@@ -51,3 +51,4 @@
 #define MOTOR_IDEAL 0
 #define MOTOR_DC 1
 #define MAX_BREAKPOINTS 512
+#define RUT_SPEED 0.05

@@ -58,7 +58,7 @@ def layout_header() -> str:
         for name in sorted((n for n in g if n.startswith(prefix) and isinstance(g[n], int)), key=lambda n: (g[n], n)):
             lines.append(f"#define {name} {g[name]}")
         lines.append("")
-    for name in ("MOTOR_IDEAL", "MOTOR_DC", "MAX_BREAKPOINTS"):
+    for name in ("MOTOR_IDEAL", "MOTOR_DC", "MAX_BREAKPOINTS", "RUT_SPEED"):
         lines.append(f"#define {name} {g[name]}")
     return "\n".join(lines) + "\n"
 
@@ -375,7 +375,7 @@ def tire_forces(P, s_x, v_y, torque, m_rr, den_x, den_y, mu_fz, hub_accel, c_s, 
 def airborne_wheel(P, S, o: int, i: int, torque: float, damping: float) -> float:
     """A wheel off the ground: no tire force (its record at ``S[o:]`` zeroed), the motor torque
     integrated against the wheel's inertia alone. Returns the wheel joint's torque."""
-    for k in (S_FX, S_FY, S_FZ, S_MZ, S_MRR, S_SLIP, S_TAN_ALPHA, S_VX, S_VY, S_CONTACT, S_SINK):
+    for k in (S_FX, S_FY, S_FZ, S_MZ, S_MRR, S_SLIP, S_TAN_ALPHA, S_VX, S_VY, S_CONTACT):  # S_SINK kept: the hole stays
         S[o + k] = 0.0
     torque = implicit_motor_torque(P, torque, damping, torque)
     if not math.isfinite(torque):
@@ -416,22 +416,35 @@ def rut_cells(P, point, heading, lateral, v_x: float, length: float) -> tuple[in
     return front, rear
 
 
-def in_rut(P, S, o, fz: float, mu_fz: float, v_x: float, s_x: float, den_x: float, heading, lateral, point,
-           rut) -> tuple[float, float, float, float]:
+RUT_SPEED = 0.05
+"""Fraction of the tire's ``v_eps``: a wheel leaves a rut only while it travels over the soil faster
+than this (at rest its heading speed only flickers about zero, and a rut written on both sides of a
+standing wheel would be read as soil already pressed)."""
+
+
+def in_rut(P, S, o, fz: float, mu_fz: float, v_x: float, s_x: float, den_x: float, r_omega: float, heading,
+           lateral, point, rut) -> tuple[float, float, float, float]:
     """A contact on soil with ``"slip"`` sinkage: the wheel's sinkage ``S[o + S_SINK]`` advanced
-    (:func:`~rvas_gym.models.soil.sinkage_step`), the compaction below the rut ahead of it
-    (:func:`~rvas_gym.models.soil.wheel_in_rut`) and its own rut left behind (:func:`rut_cells`);
-    returns ``(mu_fz, c_s, c_a, f_c)`` as :func:`on_soil`."""
+    (:func:`~rvas_gym.models.soil.sinkage_step`, at the driving slip in the sense the wheel turns:
+    a wheel spinning backward sinks as one spinning forward, a locked one sliding does not; no deeper
+    than the wheel's radius), the compaction below the rut ahead of it
+    (:func:`~rvas_gym.models.soil.wheel_in_rut`) and its own rut left behind (:func:`rut_cells`;
+    only while it travels, :data:`RUT_SPEED`); returns ``(mu_fz, c_s, c_a, f_c)`` as :func:`on_soil`."""
     soil = P[P_SOIL:P_SOIL + 7]
     R, a = P[P_R], P[P_A]
     z = S[o + S_SINK]
     if fz > 0.0:
-        z = sinkage_step(z, static_sinkage(soil, fz), s_x / den_x, v_x, s_x, contact_length(R, a, z), P[P_DT])
+        slip = s_x / den_x
+        if not r_omega > 0.0:
+            slip = -slip if r_omega < 0.0 else 0.0
+        z = sinkage_step(z, static_sinkage(soil, fz), slip, v_x, s_x, contact_length(R, a, z), P[P_DT])
+        if z > R:
+            z = R
     S[o + S_SINK] = z
     length = contact_length(R, a, z)
     front, rear = rut_cells(P, point, heading, lateral, v_x, length)
     r_c, f_max, c_soil = wheel_in_rut(soil, fz, R, a, z, rut[front])
-    if fz > 0.0:
+    if fz > 0.0 and (v_x if v_x > 0.0 else -v_x) > RUT_SPEED * P[P_VEPS]:
         for c in rear:
             if rut[c] < z:
                 rut[c] = z
@@ -461,7 +474,8 @@ def wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping, closest, m
     mu_fz, c_s, c_a, f_c = mu * fz, P[P_CS], P[P_CA], 0.0
     if P[P_SOIL] > 0.0:
         if P[P_SINKAGE] != 0.0:
-            mu_fz, c_s, c_a, f_c = in_rut(P, S, o, fz, mu_fz, v_x, s_x, den_x, heading, lateral, (px, py), rut_map)
+            mu_fz, c_s, c_a, f_c = in_rut(P, S, o, fz, mu_fz, v_x, s_x, den_x, P[P_RROLL] * omega, heading, lateral,
+                                          (px, py), rut_map)
         else:
             mu_fz, c_s, c_a, f_c = on_soil(P, fz, mu_fz, v_x)
         if fz > 0.0:

@@ -1044,5 +1044,7 @@ def batch_truth_arrays(worlds: Sequence[World]) -> BatchTruth:
         contact=rec[:, :, kernel.S_CONTACT] != 0.0, arm_angle=theta + q[:, :6], arm_rate=qd[:, :6],
         motor_torque=torque, motor_current=current, time=np.array([float(w.time) for w in worlds]),
         position=np.array(pos), orientation=np.array(orn), rpy=np.array(rpy), velocity=vel_b, acceleration=acc_b,
-        angular_velocity=ang_b, sinkage=rec[:, :, kernel.S_SINK].copy(),
+        angular_velocity=ang_b,
+        # a wheel off the ground keeps its hole in the record (it lands in it), the truth reads none
+        sinkage=np.where(rec[:, :, kernel.S_CONTACT] != 0.0, rec[:, :, kernel.S_SINK], 0.0),
     )
