@@ -389,6 +389,13 @@ def on_soil(P, fz: float, mu_fz: float, v_x: float) -> tuple[float, float, float
     the grip capped at the soil's strength, the tire's stiffnesses in series with the soil's, and
     the compaction resistance's force against the travel (faded in over ``|v_x| <= v_eps``)."""
     _, r_c, f_max, c_soil = wheel_on_soil(P[P_SOIL:P_SOIL + 7], fz, P[P_R], P[P_A])
+    return _soil_contact(P, mu_fz, v_x, r_c, f_max, c_soil)
+
+
+def _soil_contact(P, mu_fz: float, v_x: float, r_c: float, f_max: float, c_soil: float) -> tuple[float, ...]:
+    """``(mu_fz, c_s, c_a, f_c)`` of a contact on soil from the soil's resistance, strength and
+    stiffness, whichever sinkage model gave them: the grip capped at the strength, the tire's
+    stiffnesses in series with the soil's, the resistance faded in over ``|v_x| <= v_eps``."""
     return (mu_fz if mu_fz < f_max else f_max, series_stiffness(P[P_CS], c_soil), series_stiffness(P[P_CA], c_soil),
             r_c * _ramp(v_x / P[P_VEPS]))
 
@@ -448,8 +455,7 @@ def in_rut(P, S, o, fz: float, mu_fz: float, v_x: float, s_x: float, den_x: floa
         for c in rear:
             if rut[c] < z:
                 rut[c] = z
-    return (mu_fz if mu_fz < f_max else f_max, series_stiffness(P[P_CS], c_soil), series_stiffness(P[P_CA], c_soil),
-            r_c * _ramp(v_x / P[P_VEPS]))
+    return _soil_contact(P, mu_fz, v_x, r_c, f_max, c_soil)
 
 
 def wheel_in_contact(P, S, o, i, state, axle, omega, torque, damping, closest, mu_map, rr_map, rut_map):
