@@ -42,6 +42,9 @@ class VehicleState:
         ``v_z`` is 0).
     :ivar acceleration: c.g. acceleration in the body frame, m/s^2.
     :ivar angular_velocity: body rates ``(phi_dot, theta_dot, psi_dot)`` about the body axes, rad/s.
+    :ivar contact: whether the tire touches the ground, per wheel, bool (the estimate's:
+        ``EstimatorConfig.contact_load``). Off the ground the slip ratio, the slip angle and the
+        lateral force are 0 in both.
     """
 
     time: float
@@ -63,6 +66,7 @@ class VehicleState:
     velocity: np.ndarray
     acceleration: np.ndarray
     angular_velocity: np.ndarray
+    contact: np.ndarray
 
     def as_dict(self) -> dict:
         """The fields as a plain dict (copies)."""
@@ -87,7 +91,6 @@ class TruthState(VehicleState):
     :ivar rolling_resistance_torque: rolling-resistance moment about the spin axis, N m, per wheel.
     :ivar mu: friction coefficient of the terrain under the wheel (on a soft soil, the grip the tire
         gets: ``min(mu, F_max / F_z)``, the soil's shear strength, :mod:`rvas_gym.models.soil`).
-    :ivar contact: whether the tire touches the ground.
     :ivar motor_current: current the motor's current sensor reads, A.
     :ivar sinkage: how deep the wheel has sunk into a soil with ``"slip"`` sinkage, m, per wheel
         (:func:`rvas_gym.models.soil.sinkage_step`; zero elsewhere and off the ground).
@@ -98,7 +101,6 @@ class TruthState(VehicleState):
     aligning_torque: np.ndarray
     rolling_resistance_torque: np.ndarray
     mu: np.ndarray
-    contact: np.ndarray
     motor_current: np.ndarray
     position: np.ndarray
     orientation: np.ndarray

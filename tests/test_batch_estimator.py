@@ -105,7 +105,7 @@ def _scale(params):
         "wheel_velocity_x": 1.0, "wheel_velocity_y": 1.0, "arm_angle": 1.0, "arm_rate": 1.0,
         "motor_torque": float(make_motor(params.motor).max_torque),
         "rpy": 1.0, "velocity": 1.0, "acceleration": 10.0, "angular_velocity": 1.0,
-        "cornering_stiffness": float(params.tire.cornering_stiffness_n_rad),
+        "cornering_stiffness": float(params.tire.cornering_stiffness_n_rad), "contact": 1.0,
     }
 
 

@@ -317,7 +317,7 @@ def test_the_sensor_kit_is_a_field_of_the_vehicle_not_its_name():
 
 
 def test_truth_and_estimate_share_their_common_fields_by_construction():
-    truth_only = {"aligning_torque", "rolling_resistance_torque", "mu", "contact", "motor_current", "position",
+    truth_only = {"aligning_torque", "rolling_resistance_torque", "mu", "motor_current", "position",
                   "orientation", "sinkage"}
     est_only = {"cornering_stiffness", "low_slip", "skipped"}
     import dataclasses

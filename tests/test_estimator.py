@@ -233,6 +233,11 @@ def test_offline_input_errors():
     (dict(vertical_method="x"), "vertical_method must be 'arm' or 'averaged', got 'x'"),
     (dict(kalman_order=2, measurement="angle"), "kalman_order must be >= 3 with angle measurements"),
     (dict(rls_forgetting=0.0), "rls_forgetting must lie in (0, 1], got 0.0"),
+    (dict(contact_load=1.0), "contact_load=1.0 must lie in [0, 1)"),
+    (dict(contact_load=-0.1), "contact_load=-0.1 must lie in [0, 1)"),
+    (dict(contact_load=math.nan), "contact_load=nan must lie in [0, 1)"),
+    (dict(contact_load="high"), "contact_load='high' must be a number"),
+    (dict(force_balance="yes"), "force_balance='yes' must be True or False"),
 ])
 def test_bad_estimator_config_raises(change, message):
     """Each bad setting is refused by its own rule, with that rule's message (``kalman_order=1``

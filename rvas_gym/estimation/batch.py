@@ -349,6 +349,7 @@ class BatchEstimator:
         lam, alpha = self._slip(omega, v_tx, v_ty)
         f_z = self._vertical_force(arm, arm_rate, arm_acc, f_x, accel_f, torque)
         c_alpha, f_y, alpha = self._lateral_force(a_body, alpha, accel_f, f_x, gyro, gyro_f, arm, v, v_tx, v_ty)
+        contact, lam, alpha, f_y = forces.wheel_contact(f_z, self._fz_static, self.config.contact_load, lam, alpha, f_y)
         n = self.n
         return BatchEstimate(
             time=readings.time.copy(),
@@ -375,6 +376,7 @@ class BatchEstimator:
             skipped={"wheel": self.wheel_kf.skipped.reshape(n, N_WHEELS).sum(axis=1),
                      "arm": self.arm_kf.skipped.reshape(n, N_WHEELS).sum(axis=1),
                      "imu": self.imu_skipped.copy()},
+            contact=contact,
         )
 
     def _wheel_state(self, r: BatchReading):
@@ -706,6 +708,8 @@ class BatchEstimator:
         a = accel_f.T[:, :, None]  # (3, N, 1): forces' a[0], a[2] become per-vehicle columns
         if self.config.vertical_method == "arm":
             f_z = forces.vertical_force_arm(p, arm, arm_rate, arm_acc, f_x, a, torque)
+            if self.config.force_balance:
+                f_z = forces.force_balance_loads(p, f_z, arm, f_x, accel_f[:, 0], accel_f[:, 2])
         else:
             steady = forces.vertical_force_arm(p, arm, arm_rate, np.zeros(6), f_x, a, torque)
             d = steady - self._dev_static

@@ -93,6 +93,63 @@ def vertical_force_arm(params: VehicleParams, theta, theta_dot, theta_ddot, f_x,
     return num / lever
 
 
+def force_balance_loads(params: VehicleParams, z_arm, theta, f_x, specific_x, specific_z):
+    """Eq. (19)'s vertical forces corrected by the whole vehicle's force balance, N (not an
+    equation of the paper; ``EstimatorConfig(force_balance=True)``, the default).
+
+    Eq. (19) takes the horizontal force on each hub to be the tire's ``F_x`` of eq. (16), which
+    the wheel's torque balance gives. Whatever else pushes a wheel back along the body's ``x`` is
+    missing from it: a soft soil's compaction resistance on the hub, a step's edge. Call it ``r_i``,
+    so the hub's horizontal force is ``F_x,i - r_i``; the arm's moment balance then gives
+    ``F_z,i = F_z,arm,i + k_i r_i`` with ``k_i = l sin(theta_i) / (l cos(theta_i))`` (the levers of
+    :func:`vertical_force_arm`: +1 for a leading arm at 45 degrees, -1 for a trailing one). The
+    accelerometer's specific force ``f`` closes the vehicle's balance along both body axes
+    (the tires' and the ground's forces are all the forces but gravity)::
+
+        sum_i (F_x,i - r_i) = m f_x          sum_i F_z,i = m f_z
+
+    Of the ``r`` that satisfy both, this takes the one nearest an equal share, ``R / n`` with
+    ``R = sum_i F_x,i - m f_x``::
+
+        r_i = R / n + mu (k_i - k_mean),   mu = (m f_z - sum_i F_z,arm,i - R k_mean) / sum_i (k_i - k_mean)^2
+
+    On soft soil that is the compaction resistance shared among the wheels; at a step the edge
+    pushes one axle, which the two sums cannot place (the docs' error budget says how much remains).
+
+    :param z_arm: eq. (19)'s vertical forces, ``(..., 6)`` (:func:`vertical_force_arm`, not floored).
+    :param theta: arm angles, ``(..., 6)``.
+    :param f_x: eq. (16)'s longitudinal tire forces, ``(..., 6)``.
+    :param specific_x: the accelerometer's specific force along the body's ``x``, m/s^2, ``(...)``.
+    :param specific_z: the same along the body's ``z``, m/s^2, ``(...)``.
+    """
+    _, lever, lever_v, _ = _arm_terms(params, theta)
+    k = lever_v / lever
+    z = np.asarray(z_arm, float)
+    fx = np.asarray(f_x, float)
+    m = params.m_total
+    r_tot = np.sum(fx, axis=-1) - m * np.asarray(specific_x, float)
+    k_mean = np.mean(k, axis=-1)
+    dk = k - k_mean[..., None]
+    den = np.sum(dk * dk, axis=-1)
+    # arms that all lean alike (every k_i equal) cannot move load between wheels: the equal share alone
+    den_ok = den > 1e-9
+    mu = np.where(den_ok, m * np.asarray(specific_z, float) - np.sum(z, axis=-1) - r_tot * k_mean, 0.0) / np.where(
+        den_ok, den, 1.0)
+    return z + k * (r_tot[..., None] / z.shape[-1] + mu[..., None] * dk)
+
+
+def wheel_contact(f_z, static_load, contact_load: float, *per_wheel):
+    """Whether each wheel touches the ground, and ``per_wheel``'s arrays with the wheels off it
+    zeroed: a wheel is in contact while its estimated vertical force is at least ``contact_load``
+    of its static load (``EstimatorConfig.contact_load``). Off the ground a wheel's slip ratio, slip
+    angle and lateral force are 0, the simulator's convention (a free wheel's spin is no slip).
+    Returns ``(contact, *zeroed)``; any shape, ``static_load`` broadcast against ``f_z``."""
+    contact = np.asarray(f_z) >= contact_load * np.asarray(static_load)
+    if contact.all():
+        return (contact, *per_wheel)
+    return (contact, *(np.where(contact, q, 0.0) for q in per_wheel))
+
+
 def vertical_force_deviation(params: VehicleParams, theta, theta_dot, f_x, accel, drive_torque=None):
     """Eq. (18) in this convention: the steady-state change of the vertical force from its static
     value (the arm-moment balance without the arm's inertia, about the static stance), N."""

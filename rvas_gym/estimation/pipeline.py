@@ -22,9 +22,15 @@ part 3 runs before part 2, whose spin rate needs the body's pitch rate):
    388 N (eq. 19) against 638 N (eq. 17-18) on ``rough`` and 378 against 630 on ``offroad``, where
    the arm's own dynamics matter; on ``flat`` the averaged form wins, 26 N against 156 N (there
    the arm hardly moves and eq. 19's arm-acceleration term is mostly noise). The default follows
-   the rough terrain the tasks drive on.
+   the rough terrain the tasks drive on. With ``force_balance`` (the default) eq. (19) is
+   corrected by the whole vehicle's force balance on the accelerometer
+   (:func:`~rvas_gym.estimation.forces.force_balance_loads`): on the soft-soil task it errs by 8%
+   of the static load instead of 14% (``docs/estimator.md``).
 6. **Lateral force** (eq. 20-23): cornering stiffness by recursive least squares, then
    ``F_y = C_alpha alpha``; :attr:`EstimatedState.low_slip` flags eq. (20)'s regime.
+7. **Contact**: a wheel whose vertical force reads below ``contact_load`` (0.2) of its static load
+   is off the ground (:attr:`EstimatedState.contact`); its slip ratio, slip angle and lateral force
+   read 0, as the truth's do, instead of its free spin read as slip.
 
 No PyBullet here: :func:`estimate_offline` runs the same pipeline on arrays or on a CSV file of
 timestamped sensor samples (:func:`read_csv`, :func:`write_csv`).
@@ -117,6 +123,14 @@ class EstimatorConfig:
         stale (``False``: the accelerometer's integral alone, as before there was any).
     :param odometry_slip: the slip bound of the wheel odometry that corrects the body velocity while
         the ground speed is absent or stale (more than 2.5 of its periods without an accepted sample).
+    :param force_balance: correct eq. (19)'s vertical forces by the whole vehicle's force balance on
+        the accelerometer (:func:`~rvas_gym.estimation.forces.force_balance_loads`: what pushes the
+        hubs back besides the tires, a soft soil's compaction resistance or a step's edge, shared
+        among the wheels). Only with ``vertical_method="arm"``. ``False``: eq. (19) alone, as before.
+    :param contact_load: a wheel whose estimated vertical force is below this fraction of its static
+        load is taken to be off the ground (:attr:`EstimatedState.contact`): its slip ratio, slip
+        angle and lateral force read 0, as the simulator's truth does for a wheel in the air, instead
+        of the free wheel's spin read as slip. 0 turns the test off (every wheel in contact).
     """
 
     kalman_order: int = 4
@@ -137,6 +151,8 @@ class EstimatorConfig:
     method: str = "paper"
     adaptive_noise: bool = False
     odometry_slip: float = 0.2
+    force_balance: bool = True
+    contact_load: float = 0.2
 
     def __post_init__(self) -> None:
         def number(v) -> bool:
@@ -144,7 +160,8 @@ class EstimatorConfig:
 
         # the numeric fields' types first, so that a string or None is refused by name, not by a
         # comparison's TypeError (or, for the fields used only once the estimator runs, not at all)
-        for name in ("ground_speed_gate", "odometry_slip", "rls_forgetting", "arm_process_noise", "rolling_resistance"):
+        for name in ("ground_speed_gate", "odometry_slip", "rls_forgetting", "arm_process_noise", "rolling_resistance",
+                     "contact_load"):
             if not number(getattr(self, name)):
                 raise ValueError(f"{name}={getattr(self, name)!r} must be a number")
         for name in ("process_noise", "cornering_stiffness0"):
@@ -191,6 +208,11 @@ class EstimatorConfig:
         if not (math.isfinite(self.odometry_slip) and 0 <= self.odometry_slip <= 1):
             raise ValueError(f"odometry_slip={self.odometry_slip!r} must lie in [0, 1] (a bound on the wheels' "
                              "slip ratio)")
+        if not isinstance(self.force_balance, (bool, np.bool_)):
+            raise ValueError(f"force_balance={self.force_balance!r} must be True or False")
+        if not (math.isfinite(self.contact_load) and 0 <= self.contact_load < 1):
+            raise ValueError(f"contact_load={self.contact_load!r} must lie in [0, 1) (a fraction of the static load; "
+                             "0: every wheel in contact)")
         if not (0 < self.rls_forgetting <= 1):
             raise ValueError(f"rls_forgetting must lie in (0, 1], got {self.rls_forgetting!r}")
 
@@ -264,6 +286,7 @@ class Estimator:
         self._k_yaw = self.h / (0.1 + self.h)  # the yaw acceleration's low-pass, 0.1 s
         self._torque_prev = np.zeros(N_WHEELS)
         self._fz_prev = p.static_wheel_loads()
+        self._fz_static = p.static_wheel_loads()
         self._gs_last = None
         self._a_motion = np.zeros(3)
         self._last_counts = None
@@ -281,7 +304,7 @@ class Estimator:
 
         The steps run in this order (each a method below): wheel and arm states, IMU, attitude,
         body velocity, wheel spin and wheel-centre velocities, longitudinal force, motor torque,
-        slip, vertical force, lateral force. The longitudinal force uses the *previous* sample's
+        slip, vertical force, lateral force, contact. The longitudinal force uses the *previous* sample's
         torque and vertical force (eq. 16's ``T(k-1)``), so it runs before those are replaced.
         """
         wheel_angle, wheel_rate, wheel_acc = self._wheel_state(reading)
@@ -302,6 +325,8 @@ class Estimator:
         lam, alpha = self._slip(omega, v_tx, v_ty)
         f_z = self._vertical_force(arm, arm_rate, arm_acc, f_x, accel_f, torque)
         c_alpha, f_y, alpha = self._lateral_force(a_body, alpha, accel_f, f_x, gyro, gyro_f, arm, v, v_tx, v_ty)
+        # part 7: a wheel off the ground has no slip
+        contact, lam, alpha, f_y = forces.wheel_contact(f_z, self._fz_static, self.config.contact_load, lam, alpha, f_y)
         return EstimatedState(
             time=float(reading.time),
             slip_ratio=lam,
@@ -326,6 +351,7 @@ class Estimator:
             low_slip=bool(self.rls.low_slip),
             skipped={"wheel": int(self.wheel_kf.skipped.sum()), "arm": int(self.arm_kf.skipped.sum()),
                      "imu": int(self.imu_skipped)},
+            contact=contact,
         )
 
     def _wheel_state(self, reading: SensorReading):
@@ -475,10 +501,14 @@ class Estimator:
         return slip_ratio(omega, self.params.R, v_tx, veps), slip_angle(v_tx, v_ty, veps)
 
     def _vertical_force(self, arm, arm_rate, arm_acc, f_x, accel_f, torque):
-        """Part 5: eq. (19) (``vertical_method="arm"``) or eq. (17)-(18) (``"averaged"``), floored
-        at 0 and kept for the next sample's rolling resistance."""
+        """Part 5: eq. (19) (``vertical_method="arm"``; with ``force_balance`` corrected by the
+        vehicle's force balance, :func:`~rvas_gym.estimation.forces.force_balance_loads`) or
+        eq. (17)-(18) (``"averaged"``), floored at 0 and kept for the next sample's rolling
+        resistance."""
         if self.config.vertical_method == "arm":
             f_z = forces.vertical_force_arm(self.params, arm, arm_rate, arm_acc, f_x, accel_f, torque)
+            if self.config.force_balance:
+                f_z = forces.force_balance_loads(self.params, f_z, arm, f_x, accel_f[0], accel_f[2])
         else:
             f_z = self.averaged_fz.update(arm, arm_rate, f_x, accel_f, torque)
         f_z = np.maximum(f_z, 0.0)
