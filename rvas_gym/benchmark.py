@@ -211,7 +211,9 @@ def _estimator_drive(world: World, seconds: float, seed: int = 0, sensors=None, 
 def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seconds: float = 20.0) -> dict:
     """Estimation accuracy against ground truth on flat, rough and offroad drives, the wheel filter's
     consistency, its lag against the moving average, and the estimator's cost per control step; the
-    same errors (``ukf``) and cost for the unscented Kalman filter (``EstimatorConfig(method="ukf")``)."""
+    same errors (``ukf``) and cost for the unscented Kalman filter (``EstimatorConfig(method="ukf")``),
+    and for the peer without the force balance and the contact test
+    (``without_force_balance_and_contact``: ``EstimatorConfig(force_balance=False, contact_load=0)``)."""
     from rvas_gym.estimation import Estimator, EstimatorConfig, MovingAverageDifferentiator, make_estimator
     from rvas_gym.estimation.metrics import error_stats, lag_seconds
     from rvas_gym.vehicle import RVAS
@@ -219,13 +221,16 @@ def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
     out = {"kernel": None, "seconds_per_drive": seconds,
            "static_wheel_load_mean_n": float(RVAS.static_wheel_loads().mean())}
     quantities = ["slip_ratio", "slip_angle", "longitudinal_force", "lateral_force", "vertical_force"]
-    est_time = phys_time = ukf_time = 0.0
+    est_time = phys_time = ukf_time = plain_time = 0.0
     n_samples = 0
     for terrain in ("flat", "rough", "offroad"):
         est = Estimator("rvas")
         # the other vertical-force form (eq. 17-18), for the choice of the default (eq. 19)
         est_avg = Estimator("rvas", config=EstimatorConfig(vertical_method="averaged"))
         fz_avg_err = []
+        # the peer without the force balance and the contact test (eq. 19 alone, as the paper has it)
+        est_plain = Estimator("rvas", config=EstimatorConfig(force_balance=False, contact_load=0.0))
+        plain_errs = {q: [] for q in quantities}
         # the alternative: the unscented Kalman filter on the body and wheel states
         est_ukf = make_estimator("rvas", config=EstimatorConfig(method="ukf"))
         ukf_errs = {q: [] for q in quantities + ["velocity"]}
@@ -243,6 +248,9 @@ def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
                 v_ma, _ = ma.update(reading.encoder_counts * 2 * np.pi / est.sensors.counts_per_rev)
                 e_avg = est_avg.update(reading)
                 t0 = time.perf_counter()
+                e_plain = est_plain.update(reading)
+                plain_time += time.perf_counter() - t0
+                t0 = time.perf_counter()
                 e_ukf = est_ukf.update(reading)
                 ukf_time += time.perf_counter() - t0
                 if tr.time < 1.0:
@@ -251,6 +259,8 @@ def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
                     ukf_errs[q].append(getattr(e_ukf, q) - getattr(tr, q))
                 ukf_errs["velocity"].append(np.linalg.norm(e_ukf.velocity[:2] - tr.velocity[:2]))
                 fz_avg_err.append(e_avg.vertical_force - tr.vertical_force)
+                for q in quantities:
+                    plain_errs[q].append(getattr(e_plain, q) - getattr(tr, q))
                 for q in quantities:
                     errs[q].append(getattr(e, q) - getattr(tr, q))
                 errs["velocity"].append(np.linalg.norm(e.velocity[:2] - tr.velocity[:2]))
@@ -263,6 +273,7 @@ def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
         res = {q: error_stats(v) for q, v in errs.items()}
         res["vertical_force_averaged_eq17"] = error_stats(fz_avg_err)
         res["ukf"] = {q: error_stats(v) for q, v in ukf_errs.items()}
+        res["without_force_balance_and_contact"] = {q: error_stats(v) for q, v in plain_errs.items()}
         nis = np.asarray(nis).ravel()
         nis = nis[np.isfinite(nis)]
         # chi-square with one degree of freedom: 95% of the NIS should fall in [0.00098, 5.024]
@@ -275,6 +286,7 @@ def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
     out["estimator_us_per_sample"] = est_time / n_samples * 1e6
     out["estimator_share_of_physics"] = est_time / phys_time
     out["ukf_us_per_sample"] = ukf_time / n_samples * 1e6
+    out["without_force_balance_and_contact_us_per_sample"] = plain_time / n_samples * 1e6
     return out
 
 

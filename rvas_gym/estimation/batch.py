@@ -707,9 +707,11 @@ class BatchEstimator:
         p = self.params
         a = accel_f.T[:, :, None]  # (3, N, 1): forces' a[0], a[2] become per-vehicle columns
         if self.config.vertical_method == "arm":
-            f_z = forces.vertical_force_arm(p, arm, arm_rate, arm_acc, f_x, a, torque)
             if self.config.force_balance:
-                f_z = forces.force_balance_loads(p, f_z, arm, f_x, accel_f[:, 0], accel_f[:, 2])
+                f_z = forces.balanced_vertical_force(p, arm, arm_rate, arm_acc, f_x, a, accel_f[:, 0], accel_f[:, 2],
+                                                     torque)
+            else:
+                f_z = forces.vertical_force_arm(p, arm, arm_rate, arm_acc, f_x, a, torque)
         else:
             steady = forces.vertical_force_arm(p, arm, arm_rate, np.zeros(6), f_x, a, torque)
             d = steady - self._dev_static

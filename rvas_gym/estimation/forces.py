@@ -81,6 +81,12 @@ def vertical_force_arm(params: VehicleParams, theta, theta_dot, theta_ddot, f_x,
     :param f_x: estimated longitudinal tire force, N (eq. 16).
     :param accel: accelerometer specific force ``(f_x, f_y, f_z)`` in the body frame, m/s^2.
     """
+    return _vertical_force_arm(params, theta, theta_dot, theta_ddot, f_x, accel, drive_torque)[0]
+
+
+def _vertical_force_arm(params: VehicleParams, theta, theta_dot, theta_ddot, f_x, accel, drive_torque=None):
+    """:func:`vertical_force_arm` and the arms' lever ratios ``k = l sin(theta) / (l cos(theta))``
+    (:func:`force_balance_loads`), from one evaluation of the levers."""
     th, lever, lever_v, m_e = _arm_terms(params, theta)
     a = np.asarray(accel, float)
     i_p = _static_terms(params)[3]
@@ -90,7 +96,17 @@ def vertical_force_arm(params: VehicleParams, theta, theta_dot, theta_ddot, f_x,
         if drive_torque is None:
             raise ValueError("drive_reaction='arm' needs the drive torque")
         num = num - np.asarray(drive_torque, float)
-    return num / lever
+    return num / lever, lever_v / lever
+
+
+def balanced_vertical_force(params: VehicleParams, theta, theta_dot, theta_ddot, f_x, accel, specific_x, specific_z,
+                            drive_torque=None):
+    """Eq. (19) (:func:`vertical_force_arm`) corrected by the vehicle's force balance
+    (:func:`force_balance_loads`), the levers evaluated once: what the estimator runs with
+    ``force_balance=True``. ``f_x`` an array; ``specific_x``, ``specific_z`` as
+    :func:`force_balance_loads` takes them."""
+    z, k = _vertical_force_arm(params, theta, theta_dot, theta_ddot, f_x, accel, drive_torque)
+    return _balance(z, k, f_x, specific_x, specific_z, params.m_total)
 
 
 def force_balance_loads(params: VehicleParams, z_arm, theta, f_x, specific_x, specific_z):
@@ -123,18 +139,31 @@ def force_balance_loads(params: VehicleParams, z_arm, theta, f_x, specific_x, sp
     :param specific_z: the same along the body's ``z``, m/s^2, ``(...)``.
     """
     _, lever, lever_v, _ = _arm_terms(params, theta)
-    k = lever_v / lever
-    z = np.asarray(z_arm, float)
-    fx = np.asarray(f_x, float)
-    m = params.m_total
-    r_tot = np.sum(fx, axis=-1) - m * np.asarray(specific_x, float)
-    k_mean = np.mean(k, axis=-1)
+    return _balance(np.asarray(z_arm, float), lever_v / lever, np.asarray(f_x, float), np.asarray(specific_x, float),
+                    np.asarray(specific_z, float), params.m_total)
+
+
+def _balance(z, k, fx, specific_x, specific_z, m: float):
+    """:func:`force_balance_loads` on arrays, given the lever ratios ``k`` (few NumPy calls: it runs
+    every sample)."""
+    if z.ndim == 1:  # one vehicle: six numbers, cheaper in Python floats than in NumPy calls
+        zl, kl = z.tolist(), k.tolist()
+        n = len(zl)
+        r_tot = sum(fx.tolist()) - m * float(specific_x)
+        k_mean = sum(kl) / n
+        dk = [ki - k_mean for ki in kl]
+        den = sum(d * d for d in dk)
+        mu = (m * float(specific_z) - sum(zl) - r_tot * k_mean) / den if den > 1e-9 else 0.0
+        share = r_tot / n
+        return np.array([zi + ki * (share + mu * di) for zi, ki, di in zip(zl, kl, dk)])
+    r_tot = fx.sum(axis=-1) - m * specific_x
+    k_mean = k.sum(axis=-1) / z.shape[-1]
     dk = k - k_mean[..., None]
-    den = np.sum(dk * dk, axis=-1)
+    den = (dk * dk).sum(axis=-1)
+    num = m * specific_z - z.sum(axis=-1) - r_tot * k_mean
     # arms that all lean alike (every k_i equal) cannot move load between wheels: the equal share alone
-    den_ok = den > 1e-9
-    mu = np.where(den_ok, m * np.asarray(specific_z, float) - np.sum(z, axis=-1) - r_tot * k_mean, 0.0) / np.where(
-        den_ok, den, 1.0)
+    ok = den > 1e-9
+    mu = np.where(ok, num, 0.0) / np.where(ok, den, 1.0)
     return z + k * (r_tot[..., None] / z.shape[-1] + mu[..., None] * dk)
 
 
@@ -233,7 +262,7 @@ class CorneringStiffnessRLS:
 
     def update(self, a_y: float, alphas) -> float:
         """One RLS step with the lateral acceleration ``a_y`` (m/s^2) and the six slip angles."""
-        phi = float(np.sum(alphas))
+        phi = float(np.asarray(alphas).sum())
         if not (np.isfinite(a_y) and np.isfinite(phi)):
             return self.c
         self.low_slip = abs(a_y) < self.A_Y_LIMIT

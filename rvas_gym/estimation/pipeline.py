@@ -506,9 +506,11 @@ class Estimator:
         eq. (17)-(18) (``"averaged"``), floored at 0 and kept for the next sample's rolling
         resistance."""
         if self.config.vertical_method == "arm":
-            f_z = forces.vertical_force_arm(self.params, arm, arm_rate, arm_acc, f_x, accel_f, torque)
             if self.config.force_balance:
-                f_z = forces.force_balance_loads(self.params, f_z, arm, f_x, accel_f[0], accel_f[2])
+                f_z = forces.balanced_vertical_force(self.params, arm, arm_rate, arm_acc, f_x, accel_f, accel_f[0],
+                                                     accel_f[2], torque)
+            else:
+                f_z = forces.vertical_force_arm(self.params, arm, arm_rate, arm_acc, f_x, accel_f, torque)
         else:
             f_z = self.averaged_fz.update(arm, arm_rate, f_x, accel_f, torque)
         f_z = np.maximum(f_z, 0.0)

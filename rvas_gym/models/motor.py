@@ -56,7 +56,7 @@ class IdealMotor:
         """Torque at the wheel, N m, for commands ``u`` in [-1, 1] and wheel speeds ``omega`` (rad/s):
         :meth:`torque_damping_scalar`'s torque, vectorised."""
         p = self.params
-        u = np.clip(np.asarray(command, float), -1.0, 1.0)
+        u = np.minimum(np.maximum(np.asarray(command, float), -1.0), 1.0)  # np.clip's value, without its overhead
         omega = np.asarray(omega, float)
         t = u * p.max_torque_nm
         a = np.abs(omega)

@@ -233,5 +233,5 @@ def implicit_contact_force(
 
 def rolling_resistance_moment(fz, omega, radius, coefficient, omega_eps):
     """Rolling-resistance moment about the spin axis, N m: ``-f_rr F_z R clip(omega/omega_eps, -1, 1)``."""
-    fade = np.clip(np.asarray(omega, float) / omega_eps, -1.0, 1.0)
+    fade = np.minimum(np.maximum(np.asarray(omega, float) / omega_eps, -1.0), 1.0)  # np.clip's, cheaper
     return -np.asarray(coefficient, float) * np.maximum(np.asarray(fz, float), 0.0) * radius * fade
