@@ -28,7 +28,7 @@ part 3 runs before part 2, whose spin rate needs the body's pitch rate):
    of the static load instead of 14% (``docs/estimator.md``).
 6. **Lateral force** (eq. 20-23): cornering stiffness by recursive least squares, then
    ``F_y = C_alpha alpha``; :attr:`EstimatedState.low_slip` flags eq. (20)'s regime.
-7. **Contact**: a wheel whose vertical force reads below ``contact_load`` (0.2) of its static load
+7. **Contact**: a wheel whose vertical force reads below ``contact_load`` (0.1) of its static load
    is off the ground (:attr:`EstimatedState.contact`); its slip ratio, slip angle and lateral force
    read 0, as the truth's do, instead of its free spin read as slip.
 
@@ -152,7 +152,7 @@ class EstimatorConfig:
     adaptive_noise: bool = False
     odometry_slip: float = 0.2
     force_balance: bool = True
-    contact_load: float = 0.2
+    contact_load: float = 0.1
 
     def __post_init__(self) -> None:
         def number(v) -> bool:
