@@ -42,7 +42,8 @@ What a run does:
   the last one with the step counter, optimizer and normaliser restored.
 * **Outputs** in ``--out`` (default ``runs/<env id>/<algo>-<obs mode>-<action mode>-s<seed>``):
   ``model.zip`` and ``vecnormalize.pkl`` (what ``rvas-evaluate --controllers sb3:OUT/model.zip``
-  loads), ``config.json`` (the exact configuration, hyperparameters and package versions, and the
+  loads), ``config.json`` (the exact configuration, hyperparameters and package versions, the code's
+  commit and hash and every seed (:func:`provenance`), and the
   run's throughput), TensorBoard logs in ``tb/`` (``tensorboard --logdir OUT/tb``).
 
 Hyperparameters live in ``rvas_gym/agents/hyperparams/<algo>.yml`` (package data, installed with
@@ -162,6 +163,56 @@ def _versions() -> dict[str, str]:
     return {"rvas_gym": rvas_gym.__version__, "stable_baselines3": stable_baselines3.__version__,
             "torch": torch.__version__, "gymnasium": gymnasium.__version__, "pybullet": version("pybullet"),
             "numpy": np.__version__, "python": platform.python_version()}
+
+
+SOURCE_SUFFIXES = (".py", ".c", ".h", ".urdf", ".yml")
+"""The files whose bytes :func:`provenance`'s ``source_sha256`` covers (the package's code, model
+and hyperparameters; not the shipped agents)."""
+
+
+def provenance(seed: int, n_envs: int, eval_episodes: int, torch_threads: int) -> dict:
+    """What a rerun needs besides the configuration, as ``config.json`` records it (``provenance``):
+
+    - ``code``: the package's git commit and whether its checkout had uncommitted changes (``None``
+      outside a git checkout, as in a wheel), and a SHA-256 over the package's source files
+      (:data:`SOURCE_SUFFIXES`; it tells two installs apart where there is no git). A run repeats
+      only on the same code: any change to the physics, the sensors or the estimator changes every
+      observation after it.
+    - ``seeds``: every random source and its seed. The model's (SB3's ``set_random_seed``: Python,
+      NumPy and torch) is ``seed``. Training sub-environment ``i`` first resets with ``1000 seed + i``,
+      which seeds its terrain, domain randomisation, sensor noise and command schedule; later
+      episodes draw from the sub-environment's own generator. Evaluation episode ``k`` resets with
+      ``VALIDATION_SEED_BASE + k``.
+    - ``torch_threads``: torch's intra-op threads. Its reductions may sum in another order on another
+      thread count, so a rerun that must repeat to the bit uses the same number.
+    """
+    import hashlib
+    import subprocess
+
+    import rvas_gym
+
+    pkg = Path(rvas_gym.__file__).resolve().parent
+    digest = hashlib.sha256()
+    for f in sorted(pkg.rglob("*")):
+        rel = f.relative_to(pkg)
+        if f.suffix in SOURCE_SUFFIXES and f.is_file() and "__pycache__" not in rel.parts and rel.parts[0] != "agents":
+            digest.update(rel.as_posix().encode() + b"\0" + f.read_bytes())
+    for f in sorted((pkg / "agents" / "hyperparams").glob("*.yml")):
+        digest.update(f.relative_to(pkg).as_posix().encode() + b"\0" + f.read_bytes())
+    commit = dirty = None
+    try:
+        r = subprocess.run(["git", "-C", str(pkg), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
+        if r.returncode == 0:
+            commit = r.stdout.strip()
+            d = subprocess.run(["git", "-C", str(pkg), "status", "--porcelain", "--untracked-files=no", "--", "."],
+                               capture_output=True, text=True, timeout=10)
+            dirty = bool(d.stdout.strip()) if d.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return {"code": {"git_commit": commit, "git_dirty": dirty, "source_sha256": digest.hexdigest()},
+            "seeds": {"model": seed, "training_envs_first_reset": [1000 * seed, 1000 * seed + n_envs - 1],
+                      "evaluation_episodes": [VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + eval_episodes - 1]},
+            "torch_threads": torch_threads}
 
 
 def default_out(env_id: str, algo: str, seed: int, env_kwargs: dict) -> Path:
@@ -498,6 +549,7 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
                         policy_kwargs=policy_kwargs or None, **algo_kwargs)
             venv.seed(1000 * seed)  # SB3's set_random_seed seeds the env with `seed`: ours is 1000 seed + i
         config["versions"] = _versions()
+        config["provenance"] = provenance(seed, n_envs, eval_episodes, threads)
         saved_ref = saved.get("reference") if resume else None
         config["reference"] = saved_ref or {"friction_circle": heuristic_level(env_id, eval_episodes, **env_kwargs)}
         (out / "config.json").write_text(json.dumps(config, indent=1, default=str))

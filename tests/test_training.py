@@ -2,6 +2,7 @@
 the shipped hyperparameter files."""
 
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -54,6 +55,8 @@ def test_a_trained_run_saves_what_evaluation_reloads(tmp_path):
     assert list((out / "checkpoints").glob("rl_model_*_steps.zip"))
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["timesteps_done"] == 256 and cfg["versions"]["stable_baselines3"] and cfg["env_kwargs"]["terrain"]
+    prov = cfg["provenance"]
+    assert len(prov["code"]["source_sha256"]) == 64 and prov["seeds"]["model"] == 0 and prov["torch_threads"] >= 1
     assert cfg["reference"]["friction_circle"] == pytest.approx(
         training.heuristic_level("RVAS-v0", 2, terrain=SMALL, max_episode_steps=40), rel=1e-12)
     curve = json.loads((out / "learning_curve.json").read_text())
@@ -278,3 +281,27 @@ def test_the_terrain_curriculum_holds_its_level_while_the_policy_trails_the_heur
         cur = json.loads((out / "curriculum.json").read_text())
         assert cur["heuristic"] == {"0.3": 100.0}
         assert [h["level"] for h in cur["history"]] == ([0.3, 1.0] if passes else [0.3]), got
+
+
+def test_provenance_names_the_code_and_every_seed(tmp_path, monkeypatch):
+    """config.json's provenance: the source hash changes with any source byte and only then; the
+    seeds are the ones the run uses (sub-environment i of seed s first resets with 1000 s + i)."""
+    import shutil
+
+    import rvas_gym
+
+    pkg = Path(rvas_gym.__file__).resolve().parent
+    a = training.provenance(3, 4, 2, 1)
+    assert a["seeds"] == {"model": 3, "training_envs_first_reset": [3000, 3003],
+                          "evaluation_episodes": [training.VALIDATION_SEED_BASE, training.VALIDATION_SEED_BASE + 1]}
+    assert training.provenance(5, 8, 3, 2)["code"] == a["code"], "the code's fingerprint depends on the seeds"
+    if a["code"]["git_commit"] is not None:
+        assert len(a["code"]["git_commit"]) == 40 and isinstance(a["code"]["git_dirty"], bool)
+    copy = tmp_path / "rvas_gym"
+    shutil.copytree(pkg, copy, ignore=shutil.ignore_patterns("__pycache__", "*.so", "agents"))
+    shutil.copytree(pkg / "agents" / "hyperparams", copy / "agents" / "hyperparams")
+    monkeypatch.setattr(rvas_gym, "__file__", str(copy / "__init__.py"))
+    same = training.provenance(3, 4, 2, 1)["code"]
+    assert same["source_sha256"] == a["code"]["source_sha256"] and same["git_commit"] is None
+    (copy / "sim" / "kernel.py").write_text((copy / "sim" / "kernel.py").read_text() + "\n# one byte more\n")
+    assert training.provenance(3, 4, 2, 1)["code"]["source_sha256"] != a["code"]["source_sha256"]
