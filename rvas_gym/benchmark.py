@@ -240,16 +240,21 @@ def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
         with World("rvas", terrain, seed=0, kernel=kernel) as world:
             out["kernel"] = world.kernel
             for tr, reading, phys in _estimator_drive(world, seconds):
+                # the default and its peer take turns at running first after the physics (the first
+                # to run meets the colder caches, a bias larger than their difference)
+                first, second = (est, est_plain) if n_samples % 2 == 0 else (est_plain, est)
                 t0 = time.perf_counter()
-                e = est.update(reading)
-                est_time += time.perf_counter() - t0
+                e_first = first.update(reading)
+                t1 = time.perf_counter()
+                e_second = second.update(reading)
+                t2 = time.perf_counter()
+                e, e_plain = (e_first, e_second) if first is est else (e_second, e_first)
+                est_time += (t1 - t0) if first is est else (t2 - t1)
+                plain_time += (t2 - t1) if first is est else (t1 - t0)
                 phys_time += phys
                 n_samples += 1
                 v_ma, _ = ma.update(reading.encoder_counts * 2 * np.pi / est.sensors.counts_per_rev)
                 e_avg = est_avg.update(reading)
-                t0 = time.perf_counter()
-                e_plain = est_plain.update(reading)
-                plain_time += time.perf_counter() - t0
                 t0 = time.perf_counter()
                 e_ukf = est_ukf.update(reading)
                 ukf_time += time.perf_counter() - t0
