@@ -8,6 +8,9 @@ and short episodes so that each run autoresets, and writes one ``.npz`` per case
 - from ``info``: the reward's terms and the truth's and the estimate's main fields (position,
   velocity, slip ratio, vertical force, contact), NaN on a step whose ``info`` lacks them.
 
+With them goes the paper's reproduction (``paper.npz``: the numbers of :mod:`rvas_gym.paper`'s
+sections 4, 5.1 and 5.2, :func:`record_paper`).
+
 ``python -m rvas_gym.recordings --compare DIR`` runs the same cases on the code as it is now. For
 each case and array it reports whether the new run is bit-identical to the recording or, if not,
 the largest difference. It exits non-zero when any array differs by more than ``--rtol`` /
@@ -104,8 +107,46 @@ def record_case(env_id: str, obs_mode: str, action_mode: str, kind: str, steps: 
     return {k: np.stack([row.get(k, np.full(shape, np.nan)) for row in rows]) for k, shape in shapes.items()}
 
 
+PAPER_CASE = ("paper",)
+"""The paper's reproduction (:mod:`rvas_gym.paper`, sections 4, 5.1 and 5.2): its results' numbers."""
+
+
+def _flatten(value, prefix: str, out: dict) -> None:
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _flatten(v, f"{prefix}.{k}" if prefix else str(k), out)
+        return
+    try:
+        arr = np.asarray(value, float)
+    except (TypeError, ValueError):
+        return  # text and other non-numbers are not recorded
+    out[prefix] = arr
+
+
+def record_paper(runs: int = 20) -> dict[str, np.ndarray]:
+    """The numbers of the paper's reproduction, as ``rvas-paper`` computes them (its figures go
+    to a temporary folder), keyed ``s4.<name>``, ``s51.<name>``, ``s52.<name>``."""
+    import tempfile
+
+    import matplotlib
+
+    from rvas_gym import paper
+
+    matplotlib.use("Agg")
+    out: dict[str, np.ndarray] = {}
+    with tempfile.TemporaryDirectory() as d:
+        for key, res in (("s4", paper.section4(Path(d))[1]), ("s51", paper.section51(Path(d))[1]),
+                         ("s52", paper.section52(Path(d), runs)[1])):
+            _flatten(res, key, out)
+    return out
+
+
 def case_name(case) -> str:
     return "__".join(case)
+
+
+def _record(case) -> dict[str, np.ndarray]:
+    return record_paper() if case == PAPER_CASE else record_case(*case)
 
 
 def compare_arrays(old: dict, new: dict, rtol: float = 0.0, atol: float = 0.0) -> list[tuple[str, str, float]]:
@@ -140,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--atol", type=float, default=0.0, help="absolute tolerance of --compare (default 0)")
     ap.add_argument("--only", default="", help="record or compare only the cases whose name contains this")
     args = ap.parse_args(argv)
-    todo = [c for c in cases() if args.only in case_name(c)]
+    todo = [c for c in cases() + [PAPER_CASE] if args.only in case_name(c)]
     if not todo:
         ap.error(f"no case matches --only {args.only!r}")
     try:
@@ -151,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         for case in it:
-            np.savez_compressed(args.out / f"{case_name(case)}.npz", **record_case(*case))
+            np.savez_compressed(args.out / f"{case_name(case)}.npz", **_record(case))
         print(f"wrote {len(todo)} recordings to {args.out}")
         return 0
     if not args.compare.is_dir():
@@ -165,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
             continue
         with np.load(path) as f:
             old = {k: f[k] for k in f.files}
-        rows = compare_arrays(old, record_case(*case), args.rtol, args.atol)
+        rows = compare_arrays(old, _record(case), args.rtol, args.atol)
         worst = [r for r in rows if r[1] != "identical"]
         bad += any(r[1] in ("differs", "missing") for r in rows)
         print(f"{case_name(case)}: " + ("identical" if not worst else

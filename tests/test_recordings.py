@@ -34,3 +34,11 @@ def test_the_command_records_and_compares(tmp_path, capsys):
     arrays["obs"] = arrays["obs"] * (1 + 1e-12)
     np.savez_compressed(f, **arrays)
     assert recordings.main(["--compare", str(tmp_path), "--only", "RVAS-v0__ground_truth__torque__single"]) == 1
+
+
+def test_the_papers_numbers_are_recorded_and_repeat():
+    """The paper's reproduction (two runs a surface here, to be quick) gives the same numbers twice:
+    its rise times and overshoots per filter size, and section 5.2's slips, among them."""
+    a, b = recordings.record_paper(runs=2), recordings.record_paper(runs=2)
+    assert {"s4.rise.3", "s4.overshoot.10"} <= set(a) and any(k.startswith("s52.") for k in a)
+    assert all(v == "identical" for _, v, _ in recordings.compare_arrays(a, b))
