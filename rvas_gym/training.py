@@ -219,7 +219,8 @@ def default_out(env_id: str, algo: str, seed: int, env_kwargs: dict) -> Path:
     obs = env_kwargs.get("obs_mode", "estimated")
     act = env_kwargs.get("action_mode", "torque")
     priv = "-privileged" if env_kwargs.get("privileged") else ""
-    return Path("runs") / env_id / f"{algo}-{obs}-{act}{priv}-s{seed}"
+    scale = f"-rs{env_kwargs['residual_scale']:g}" if env_kwargs.get("residual_scale") is not None else ""
+    return Path("runs") / env_id / f"{algo}-{obs}-{act}{scale}{priv}-s{seed}"
 
 
 def _latest_checkpoint(out: Path) -> tuple[Path, Path | None, int] | None:
@@ -603,6 +604,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--action-mode", choices=("torque", "residual"))
     ap.add_argument("--privileged", action="store_true",
                     help="asymmetric actor-critic: the value network also sees the ground truth, the policy does not")
+    ap.add_argument("--residual-scale", type=float,
+                    help="with --action-mode residual: the correction's scale on the heuristic's command "
+                         "(default 0.3, the env's; 0 to 2)")
     ap.add_argument("--vehicle", help="vehicle preset (rvas, prototype)")
     ap.add_argument("--physics-hz", type=float, help="physics rate (default 500; 200 trains faster, see the rates benchmark)")
     ap.add_argument("--hyperparams", help="rl-zoo YAML file (default rvas_gym/agents/hyperparams/<algo>.yml)")
@@ -619,7 +623,8 @@ def main(argv: list[str] | None = None) -> int:
               eval_episodes=args.eval_episodes, checkpoint_freq=args.checkpoint_freq, resume=args.resume,
               hyperparams=args.hyperparams, progress=not args.no_progress, obs_mode=args.obs_mode,
               action_mode=args.action_mode, vehicle=args.vehicle, physics_hz=args.physics_hz,
-              privileged=True if args.privileged else None, curriculum=args.curriculum)
+              privileged=True if args.privileged else None, curriculum=args.curriculum,
+              residual_scale=args.residual_scale)
     except ValueError as e:
         print(f"rvas-train: {e}", file=sys.stderr)
         return 2

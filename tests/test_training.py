@@ -305,3 +305,15 @@ def test_provenance_names_the_code_and_every_seed(tmp_path, monkeypatch):
     assert same["source_sha256"] == a["code"]["source_sha256"] and same["git_commit"] is None
     (copy / "sim" / "kernel.py").write_text((copy / "sim" / "kernel.py").read_text() + "\n# one byte more\n")
     assert training.provenance(3, 4, 2, 1)["code"]["source_sha256"] != a["code"]["source_sha256"]
+
+
+def test_a_residual_scale_names_its_run_folder_and_reaches_the_env(monkeypatch):
+    """``--residual-scale`` goes to the env as ``residual_scale`` and into the default run folder's
+    name, so the runs of a sweep over it do not overwrite each other."""
+    assert training.default_out("RVAS-Climb-v0", "ppo", 1, {"action_mode": "residual", "residual_scale": 0.6}).name \
+        == "ppo-estimated-residual-rs0.6-s1"
+    assert training.default_out("RVAS-Climb-v0", "ppo", 1, {"action_mode": "residual"}).name == "ppo-estimated-residual-s1"
+    seen = {}
+    monkeypatch.setattr(training, "train", lambda *a, **kw: seen.update(kw))
+    assert training.main(["--env", "RVAS-Climb-v0", "--action-mode", "residual", "--residual-scale", "0.6"]) == 0
+    assert seen["residual_scale"] == 0.6 and seen["action_mode"] == "residual"
