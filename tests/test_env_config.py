@@ -347,16 +347,17 @@ def test_the_env_says_its_modes_on_itself_and_in_the_reset_info():
     without them."""
     from rvas_gym.envs import MODE_KEYS, RVASVectorEnv
 
-    env = gym.make("RVAS-v0", terrain=SMALL, action_mode="residual", privileged=True)
+    env = gym.make("RVAS-v0", terrain=SMALL, action_mode="residual", privileged=True, residual_scale=0.6)
     venv = RVASVectorEnv(num_envs=2, terrain=SMALL, obs_mode="ground_truth")
     try:
-        want = {"obs_mode": "estimated", "action_mode": "residual", "privileged": True}
+        want = {"obs_mode": "estimated", "action_mode": "residual", "privileged": True, "residual_scale": 0.6}
         assert tuple(want) == MODE_KEYS and env.unwrapped.modes == want
         _, info = env.reset(seed=0)
         assert info["modes"] == want
         _, _, _, _, info = env.step(np.zeros(6, np.float32))
         assert "modes" not in info
-        assert venv.modes == {"obs_mode": "ground_truth", "action_mode": "torque", "privileged": False}
+        assert venv.modes == {"obs_mode": "ground_truth", "action_mode": "torque", "privileged": False,
+                              "residual_scale": 0.3}
         _, info = venv.reset(seed=0)
         assert "modes" not in info
     finally:

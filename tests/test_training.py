@@ -151,6 +151,36 @@ def test_the_controller_refuses_an_env_of_another_mode_than_the_policys_training
             env.close()
 
 
+def test_a_residual_policy_is_bound_to_its_residual_scale(tmp_path):
+    """A residual policy trained at ``residual_scale=0.6`` refuses an env at the default 0.3 (its
+    corrections would act at half their size), ``rvas-evaluate`` builds its env at 0.6, and a torque
+    policy is not bound to the scale it never reads."""
+    from rvas_gym.controllers import controller_modes
+    from rvas_gym.controllers.library import SB3PolicyController
+
+    out = _tiny(tmp_path, eval_freq=256, checkpoint_freq=256, action_mode="residual", residual_scale=0.6)
+    path = out / "best" / "model.zip"
+    env = gym.make("RVAS-v0", terrain=SMALL, action_mode="residual")
+    try:
+        with pytest.raises(ValueError, match="trained with residual_scale=0.6, the env has residual_scale=0.3"):
+            SB3PolicyController.for_env(env, path=path)
+    finally:
+        env.close()
+    assert controller_modes(f"sb3:{path}", "RVAS-v0")["residual_scale"] == 0.6
+    env = gym.make("RVAS-v0", terrain=SMALL, action_mode="residual", residual_scale=0.6)
+    try:
+        SB3PolicyController.for_env(env, path=path).check_modes(env)
+    finally:
+        env.close()
+    (tmp_path / "t").mkdir()
+    torque = _tiny(tmp_path / "t", eval_freq=256, checkpoint_freq=256)
+    env = gym.make("RVAS-v0", terrain=SMALL, residual_scale=1.0)
+    try:
+        SB3PolicyController.for_env(env, path=torque / "best" / "model.zip").check_modes(env)
+    finally:
+        env.close()
+
+
 SHIPPED_RETURNS = {"RVAS-Traction-v0": 473.6, "RVAS-SkidSteer-v0": 955.0, "RVAS-v0": 1073.9}
 """Each shipped agent's mean return on two fixed held-out 400-step episodes (seeds 10,000 and
 10,001) (``scripts/ship_agent.py`` prints it, to one decimal). Measured when shipped as 470.7,

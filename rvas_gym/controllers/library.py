@@ -517,7 +517,8 @@ class SB3PolicyController(Controller):
 
     def check_modes(self, env) -> None:
         """``ValueError`` when the training run's ``config.json`` says the policy was trained with
-        another ``obs_mode``, ``action_mode`` or ``privileged`` than ``env`` (an env, or a reset's
+        another ``obs_mode``, ``action_mode``, ``privileged`` or (a residual policy) ``residual_scale``
+        than ``env`` (an env, or a reset's
         ``info["modes"]``) has: what the spaces cannot tell (estimated and ground-truth
         observations, torque and residual actions share theirs). The message names every mode that
         differs and the ``gym.make`` call that makes the policy's env. Without a ``config.json``
@@ -525,7 +526,9 @@ class SB3PolicyController(Controller):
         if not self._config:
             return
         trained, have = env_modes(self._config.get("env_kwargs", {})), env_modes(env)
-        differ = [k for k in MODE_KEYS if trained[k] != have[k]]
+        # the residual's scale binds only a residual policy (a torque policy never reads it)
+        keys = [k for k in MODE_KEYS if k != "residual_scale" or trained["action_mode"] == "residual"]
+        differ = [k for k in keys if trained[k] != have[k]]
         if not differ:
             return
         raise ValueError(f"{self.path} was trained with {', '.join(f'{k}={trained[k]!r}' for k in differ)}, "

@@ -70,7 +70,9 @@ nominal (the suspension carries twice the sprung mass on its springs: static loa
 friction scale allows (0.05-3); sensor noise from ideal sensors to ten times the nominal."""
 
 
-MODE_KEYS = ("obs_mode", "action_mode", "privileged")
+MODE_KEYS = ("obs_mode", "action_mode", "privileged", "residual_scale")
+"""What a trained policy is bound to: its observation and action modes, whether its critic saw the truth,
+and (in residual mode) the scale its corrections were trained at."""
 """The options a trained policy is bound to: what its observation means and what its action does
 (its spaces cannot tell them all apart: estimated and ground-truth observations, torque and
 residual actions share theirs). :attr:`RVASEnv.modes` holds the env's."""
@@ -428,9 +430,9 @@ class RVASEnv(gym.Env):
 
     @property
     def modes(self) -> dict[str, Any]:
-        """The env's :data:`MODE_KEYS` (``obs_mode``, ``action_mode``, ``privileged``): what a
-        trained policy is bound to, as ``gym.make`` takes them (a fresh dict on each read; also in
-        a reset's ``info["modes"]``)."""
+        """The env's :data:`MODE_KEYS` (``obs_mode``, ``action_mode``, ``privileged``,
+        ``residual_scale``): what a trained policy is bound to, as ``gym.make`` takes them (a fresh
+        dict on each read; also in a reset's ``info["modes"]``)."""
         return {k: getattr(self, k) for k in MODE_KEYS}
 
     # ------------------------------------------------------------------ helpers
