@@ -242,15 +242,14 @@ def suite_estimator(repeats: int = 1, substeps: int = 0, kernel: str = "auto", s
             for tr, reading, phys in _estimator_drive(world, seconds):
                 # the default and its peer take turns at running first after the physics (the first
                 # to run meets the colder caches, a bias larger than their difference)
-                first, second = (est, est_plain) if n_samples % 2 == 0 else (est_plain, est)
-                t0 = time.perf_counter()
-                e_first = first.update(reading)
-                t1 = time.perf_counter()
-                e_second = second.update(reading)
-                t2 = time.perf_counter()
-                e, e_plain = (e_first, e_second) if first is est else (e_second, e_first)
-                est_time += (t1 - t0) if first is est else (t2 - t1)
-                plain_time += (t2 - t1) if first is est else (t1 - t0)
+                pair = {}
+                for name in (("default", "plain") if n_samples % 2 == 0 else ("plain", "default")):
+                    t0 = time.perf_counter()
+                    pair[name] = (est if name == "default" else est_plain).update(reading)
+                    pair[name + "_s"] = time.perf_counter() - t0
+                e, e_plain = pair["default"], pair["plain"]
+                est_time += pair["default_s"]
+                plain_time += pair["plain_s"]
                 phys_time += phys
                 n_samples += 1
                 v_ma, _ = ma.update(reading.encoder_counts * 2 * np.pi / est.sensors.counts_per_rev)

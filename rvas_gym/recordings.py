@@ -69,7 +69,7 @@ def _info_rows(info: dict, n: int) -> dict[str, np.ndarray]:
 def record_case(env_id: str, obs_mode: str, action_mode: str, kind: str, steps: int = STEPS,
                 episode_steps: int = EPISODE_STEPS, seed: int = SEED) -> dict[str, np.ndarray]:
     """One case's arrays, ``(steps, vehicles, ...)``: a single env is one vehicle and resets itself
-    when its episode ends; the vector env of two autoresets as Gymnasium's next-step mode does."""
+    when its episode ends; the vector env of two autoresets in the same step (its ``autoreset_mode``)."""
     import gymnasium as gym
 
     import rvas_gym  # noqa: F401
@@ -86,7 +86,7 @@ def record_case(env_id: str, obs_mode: str, action_mode: str, kind: str, steps: 
                            max_episode_steps=episode_steps, **kw)
         n = 2
     try:
-        obs, _ = env.reset(seed=seed)
+        env.reset(seed=seed)
         for _ in range(steps):
             action = rng.uniform(-1.0, 1.0, (n, 6)).astype(np.float32)
             obs, reward, term, trunc, info = env.step(action[0] if kind == "single" else action)

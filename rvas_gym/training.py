@@ -195,10 +195,9 @@ def provenance(seed: int, n_envs: int, eval_episodes: int, torch_threads: int) -
     digest = hashlib.sha256()
     for f in sorted(pkg.rglob("*")):
         rel = f.relative_to(pkg)
-        if f.suffix in SOURCE_SUFFIXES and f.is_file() and "__pycache__" not in rel.parts and rel.parts[0] != "agents":
+        shipped_agent = rel.parts[0] == "agents" and rel.parts[:2] != ("agents", "hyperparams")
+        if f.suffix in SOURCE_SUFFIXES and f.is_file() and "__pycache__" not in rel.parts and not shipped_agent:
             digest.update(rel.as_posix().encode() + b"\0" + f.read_bytes())
-    for f in sorted((pkg / "agents" / "hyperparams").glob("*.yml")):
-        digest.update(f.relative_to(pkg).as_posix().encode() + b"\0" + f.read_bytes())
     commit = dirty = None
     try:
         r = subprocess.run(["git", "-C", str(pkg), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)

@@ -17,7 +17,6 @@ from rvas_gym.sim.world import World
 from rvas_gym.vehicle import RVAS
 
 _FORCE = st.floats(-5e3, 5e3, allow_nan=False)
-_ANGLE = st.floats(0.2, 1.3)  # the arms' swing about 45 degrees (leading: FL, FR; trailing: the rest)
 
 
 def _k(theta):
@@ -174,8 +173,9 @@ def test_contact_load_zero_keeps_every_wheel_in_contact():
 
 
 def test_the_batch_estimator_finds_the_same_contacts():
-    """A BatchEstimator of two vehicles and two Estimators fed the same Climb readings agree on the
-    contact flags sample by sample (the rest of the fields: tests/test_batch_estimator.py)."""
+    """A BatchEstimator and an Estimator fed the same readings of a drive over 0.2 m steps, where
+    wheels leave the ground, agree sample by sample on the contact flags and on the slip they zero
+    (tests/test_batch_estimator.py compares every field, on drives that stay on the ground)."""
     from rvas_gym.estimation.batch import BatchReading
     spec = TerrainSpec("steps", size=(40.0, 8.0), resolution=0.05,
                        params={"step_height": 0.2, "spacing": 3.0, "first_step_x": 3.0, "mu": 0.6})
@@ -185,12 +185,11 @@ def test_the_batch_estimator_finds_the_same_contacts():
         for _ in range(200):
             for tr in w.step_sampled(np.ones(6), 2):
                 readings.append(suite.sample(tr, np.ones(6)))
-    batch, singles = BatchEstimator(2, "rvas"), [Estimator("rvas"), Estimator("rvas")]
+    batch, single = BatchEstimator(1, "rvas"), Estimator("rvas")
     flags = 0
     for r in readings:
-        out = batch.update(BatchReading.stack([r, r]))
-        for i, est in enumerate(singles):
-            e = est.update(r)
-            np.testing.assert_array_equal(out.contact[i], e.contact)
-        flags += int((~out.contact).sum())
+        out, e = batch.update(BatchReading.stack([r])), single.update(r)
+        np.testing.assert_array_equal(out.contact[0], e.contact)
+        np.testing.assert_allclose(out.slip_ratio[0], e.slip_ratio, rtol=1e-9, atol=1e-9)
+        flags += int((~e.contact).sum())
     assert flags > 0, "no wheel left the ground on the steps: the test checks nothing"

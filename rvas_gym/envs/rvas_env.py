@@ -71,11 +71,10 @@ friction scale allows (0.05-3); sensor noise from ideal sensors to ten times the
 
 
 MODE_KEYS = ("obs_mode", "action_mode", "privileged", "residual_scale")
-"""What a trained policy is bound to: its observation and action modes, whether its critic saw the truth,
-and (in residual mode) the scale its corrections were trained at."""
 """The options a trained policy is bound to: what its observation means and what its action does
 (its spaces cannot tell them all apart: estimated and ground-truth observations, torque and
-residual actions share theirs). :attr:`RVASEnv.modes` holds the env's."""
+residual actions share theirs, and a residual policy's corrections act at the scale it was
+trained at). :attr:`RVASEnv.modes` holds the env's."""
 
 
 def default_config_dict() -> dict[str, Any]:

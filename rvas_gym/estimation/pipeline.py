@@ -24,8 +24,8 @@ part 3 runs before part 2, whose spin rate needs the body's pitch rate):
    the arm hardly moves and eq. 19's arm-acceleration term is mostly noise). The default follows
    the rough terrain the tasks drive on. With ``force_balance`` (the default) eq. (19) is
    corrected by the whole vehicle's force balance on the accelerometer
-   (:func:`~rvas_gym.estimation.forces.force_balance_loads`): on the soft-soil task it errs by 8%
-   of the static load instead of 14% (``docs/estimator.md``).
+   (:func:`~rvas_gym.estimation.forces.force_balance_loads`): on the soft-soil task's held-out
+   episodes it errs by 10% of the static load instead of 25% (``docs/estimator.md``).
 6. **Lateral force** (eq. 20-23): cornering stiffness by recursive least squares, then
    ``F_y = C_alpha alpha``; :attr:`EstimatedState.low_slip` flags eq. (20)'s regime.
 7. **Contact**: a wheel whose vertical force reads below ``contact_load`` (0.1) of its static load
@@ -286,7 +286,6 @@ class Estimator:
         self._k_yaw = self.h / (0.1 + self.h)  # the yaw acceleration's low-pass, 0.1 s
         self._torque_prev = np.zeros(N_WHEELS)
         self._fz_prev = p.static_wheel_loads()
-        self._fz_static = p.static_wheel_loads()
         self._gs_last = None
         self._a_motion = np.zeros(3)
         self._last_counts = None
@@ -326,7 +325,8 @@ class Estimator:
         f_z = self._vertical_force(arm, arm_rate, arm_acc, f_x, accel_f, torque)
         c_alpha, f_y, alpha = self._lateral_force(a_body, alpha, accel_f, f_x, gyro, gyro_f, arm, v, v_tx, v_ty)
         # part 7: a wheel off the ground has no slip
-        contact, lam, alpha, f_y = forces.wheel_contact(f_z, self._fz_static, self.config.contact_load, lam, alpha, f_y)
+        contact, lam, alpha, f_y = forces.wheel_contact(f_z, self.averaged_fz.static, self.config.contact_load, lam, alpha,
+                                                        f_y)
         return EstimatedState(
             time=float(reading.time),
             slip_ratio=lam,

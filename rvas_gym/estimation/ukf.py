@@ -216,8 +216,9 @@ class UKFEstimator:
         veps = p.tire.v_eps_m_s
         lam, alpha = slip_ratio(omega, p.R, v_tx, veps), slip_angle(v_tx, v_ty, veps)
         f_y = self._lateral_force(alpha, e.vertical_force)
-        if not e.contact.all():  # a wheel off the ground has no slip (forces.wheel_contact)
-            lam, alpha, f_y = (np.where(e.contact, q, 0.0) for q in (lam, alpha, f_y))
+        # a wheel off the ground has no slip: the paper estimator's contact test on its loads
+        _, lam, alpha, f_y = forces.wheel_contact(e.vertical_force, self.paper.averaged_fz.static,
+                                                  self.config.contact_load, lam, alpha, f_y)
         self._torque_prev = e.motor_torque.copy()
         self._fz_prev = e.vertical_force.copy()
         m_rr = forces.rolling_resistance_nominal(e.vertical_force, omega, p, self.config.rolling_resistance)
