@@ -12,7 +12,7 @@ STAMP  := $(VENV)/.installed
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml setup.py rvas_gym/sim/_kernel.c rvas_gym/sim/_kernel_layout.h
+$(STAMP): pyproject.toml setup.py rvas_gym/sim/_kernel.c rvas_gym/sim/_kernel_layout.h rvas_gym/estimation/_estimator.c
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
 	$(PY) -c "import torch" 2>/dev/null || $(PIP) install --quiet "$(TORCH_SPEC)"

@@ -11,9 +11,12 @@ scalar ``math`` ones in the attitude filter and gravity, and the summation order
 stacked over N instead of one. Every float field is compared with ``rtol=1e-9`` and an ``atol`` of
 ``1e-9`` times the quantity's own scale (``_scale``: the size it takes in these drives, e.g. the
 mean static wheel load for forces, 100 rad/s^2 for omega_dot), so that quantities crossing zero
-are not judged relatively. Measured: every field of every variant is bit-identical except ``rpy``
-(worst 4e-18) and ``acceleration`` (6e-17, the gravity term), relative to ``|value| + scale``;
-run ``test_rvas_batch_equals_independent_estimators`` with ``-s`` to print it. The filters are
+are not judged relatively. Measured with the NumPy path alone: every field of every variant
+bit-identical except ``rpy`` (worst 4e-18) and ``acceleration`` (6e-17, the gravity term),
+relative to ``|value| + scale``. With the C path (the default where it applies; its own tests at
+the end of this module), whose filters sum their matrix products in another order: worst 7e-13
+(motor torque, longitudinal force, slip ratio); run
+``test_rvas_batch_equals_independent_estimators`` with ``-s`` to print it. The filters are
 contracting, so such last-bit differences do not grow, and 1e-9 is still far below what a real
 disagreement (a branch taken differently, a wrong index, a skipped reset) produces. Booleans
 (``low_slip``) and the skip counters must agree exactly.
@@ -384,3 +387,95 @@ def test_held_imu_samples_and_refused_relocks_batch_equals_independent_estimator
             (bv.rejected, bv.relocks, bv.odometry_updates, bv.relocks_refused, bv.skipped), f"vehicle {i}"
     assert singles[0].body_velocity.skipped > 0.2 * len(readings) and singles[1].body_velocity.skipped > 0
     assert singles[2].body_velocity.relocks_refused >= 1 and singles[2].body_velocity.relocks == 0
+
+
+# ---------------------------------------------------------------- the C path (rvas_gym.estimation._estimator)
+
+needs_c = pytest.mark.skipif(BatchEstimator(1).compiled_unsupported() is not None,
+                             reason="the C extension rvas_gym.estimation._estimator is not built")
+
+
+def _run_paths(readings, vehicle="rvas", config=None, at_rest=None):
+    """Feed the same readings to a BatchEstimator with its C path and to one without, compare every
+    field of every sample (the module's tolerance) and return both."""
+    n = len(readings[0])
+    rest = _at_rest(n, len(readings)) if at_rest is None else at_rest
+    c = BatchEstimator(n, vehicle, default_config(), config, compiled=True)
+    ref = BatchEstimator(n, vehicle, default_config(), config, compiled=False)
+    rec = _Recorder(_scale(c.params))
+    for k, sample in enumerate(readings):
+        r = BatchReading.stack(sample)
+        rec.add(c.update(r, at_rest=rest[k]), ref.update(r, at_rest=rest[k]).rows())
+    rec.check(f"C against NumPy, {config}")
+    return c, ref
+
+
+@needs_c
+@pytest.mark.parametrize("changes", [{}, {"adaptive_noise": True}, {"force_balance": False}, {"kalman_order": 3},
+                                     {"kalman_order": 10}, {"contact_load": 0.5}],
+                         ids=lambda c: ",".join(f"{k}={v}" for k, v in c.items()) or "defaults")
+def test_compiled_path_equals_numpy_path_on_complete_samples(rvas_readings, changes):
+    """The four vehicles whose sensors never drop a sample: every sample after each vehicle's first
+    (which starts its wheel filter, in NumPy) runs in C, and every field of every sample equals the
+    NumPy path's to the module's tolerance (the two differ only in the summation order of the
+    filters' matrix products). Measured worst, relative to each field's scale: 7e-13 (the motor
+    torque, longitudinal force and slip ratio, through the wheel filter's acceleration)."""
+    readings = [[s[i] for i in (0, 1, 2, 4)] for s in rvas_readings]
+    c, ref = _run_paths(readings, config=EstimatorConfig().replace(**changes))
+    assert c.compiled_samples == 4 * (len(readings) - 1) and ref.compiled_samples == 0
+
+
+@needs_c
+def test_compiled_path_leaves_uncommon_samples_to_numpy(rvas_readings):
+    """With vehicle 3's 5% dropout, a rejected ground-speed sample on vehicle 0, a ground speed 2 m/s
+    off (rejected, then relocked) on vehicle 2 and none at all on vehicle 4 (wheel odometry): those
+    samples run in NumPy, the others in C, and the result equals the NumPy path throughout (the two
+    share the state, so a hand-over in either direction shows)."""
+    readings = [[SensorReading(r.time, *(np.array(getattr(r, f)) for f in SensorReading.FIELDS)) for r in s]
+                for s in rvas_readings]
+    due = [k for k, s in enumerate(readings) if np.isfinite(s[0].ground_speed[0])]
+    readings[due[8]][0].ground_speed[0] = 100.0
+    for k in due[15:]:
+        readings[k][2].ground_speed[0] += 2.0
+    for s in readings[200:]:
+        s[4].ground_speed[:] = np.nan
+    c, ref = _run_paths(readings)
+    total = 5 * len(readings)
+    assert 0.1 * total < c.compiled_samples < 0.9 * total, c.compiled_samples
+    assert (c.ground_speed_rejected.tolist(), c.ground_speed_relocks.tolist(), c.odometry_updates.tolist()) == \
+        (ref.ground_speed_rejected.tolist(), ref.ground_speed_relocks.tolist(), ref.odometry_updates.tolist())
+    assert c.ground_speed_relocks[2] >= 1 and c.odometry_updates[4] > 100
+
+
+@needs_c
+def test_compiled_estimates_keep_their_values(rvas_readings):
+    """An estimate handed out keeps its values while the estimator goes on in place: the first
+    sample's estimate (NumPy; its wheel angles are views of the filter state) and a C sample's are
+    unchanged after 50 more C samples and a reset."""
+    readings = [[s[i] for i in (0, 1, 2, 4)] for s in rvas_readings]  # complete samples
+    b = BatchEstimator(4, "rvas", default_config())
+    first = b.update(BatchReading.stack(readings[0]), at_rest=True)
+    second = b.update(BatchReading.stack(readings[1]), at_rest=True)
+    assert b.compiled_samples == 4
+    kept = [{f: np.array(getattr(e, f)) for f in FLOAT_FIELDS} for e in (first, second)]
+    for k in range(2, 52):
+        b.update(BatchReading.stack(readings[k]), at_rest=True)
+    assert b.compiled_samples == 4 * 51
+    b.reset([1, 3])
+    for e, saved in zip((first, second), kept):
+        for f in FLOAT_FIELDS:
+            assert np.array_equal(np.asarray(getattr(e, f)), saved[f], equal_nan=True), f
+
+
+@needs_c
+def test_compiled_option():
+    """compiled=True refuses a configuration the C path does not cover, naming it; None (the
+    default) runs it in NumPy; anything but None, True or False is refused."""
+    with pytest.raises(ValueError, match="cornering_method='yaw'"):
+        BatchEstimator(2, config=EstimatorConfig(cornering_method="yaw"), compiled=True)
+    with pytest.raises(ValueError, match="a DC motor"):
+        BatchEstimator(2, "prototype", compiled=True)
+    assert not BatchEstimator(2, config=EstimatorConfig(measurement="speed")).compiled
+    assert BatchEstimator(2).compiled
+    with pytest.raises(ValueError, match="compiled must be"):
+        BatchEstimator(2, compiled="yes")

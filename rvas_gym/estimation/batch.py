@@ -45,11 +45,33 @@ branch of the single estimator becoming a per-vehicle mask:
 
 No Python loop over the vehicles runs per sample; the parameters (noise variances, gains,
 bounds) are read from a template :class:`Estimator` built with the same arguments, so the two
-cannot drift apart. Cost (measured once, median of 700 calls on a shared 2-core machine, RVAS on
-rough terrain): one :meth:`BatchEstimator.update` 0.67 ms for ``N = 1`` and 0.89 ms for
-``N = 16``, against 0.52 ms for one :meth:`Estimator.update` (8.4 ms for 16 of them). The growth
-with ``N`` is mostly the two Taylor filters' stacked ``n x n`` products; for ``N = 1`` the batch
-is slower than the single estimator, whose attitude filter and RLS are scalar Python arithmetic.
+cannot drift apart.
+
+**The C path.** At these sizes NumPy's cost is its per-call overhead, not arithmetic: about 80
+calls a sample, 0.44 ms for ``N = 1`` and 0.50 ms for ``N = 16``. So the common sample runs in C
+(:mod:`rvas_gym.estimation._estimator`, built with the package; ``compiled=`` chooses), on the same
+state arrays, updated in place. The common sample is every vehicle's sample complete (encoders,
+arms, IMU and commands finite, the gyro in range) and every ground-speed sample either missing or
+accepted by the gate, with no wheel odometry due; the configuration must be encoder angles, the
+time-varying wheel filter, eq. (19) with or without the force balance, the lateral RLS and an ideal
+motor (:meth:`BatchEstimator.compiled_unsupported`). Any other sample runs in NumPy, the
+reference, which also starts each vehicle's filters. The decision is all or nothing per call: one
+vehicle's dropout sends the whole sample to NumPy. The C statements follow the NumPy ones
+expression for expression; only the summation order of the filters' matrix products differs
+(OpenBLAS's against plain loops), so the two agree to rounding: worst 7e-13 of a field's scale on
+the tests' drives. Measured with the training paused (the median of 3 alternating rounds of 800
+samples, RVAS-v0 readings): 38.7 us for ``N = 1`` and 72.1 us for ``N = 16``, against NumPy's 435
+and 499 us and the single :class:`Estimator`'s 268 us. Most of the 38.7 us is the Python around
+the call (assembling the arrays, the estimate's dataclass).
+
+Why C and not numba (``scripts/compiled_choice.py``, ``docs/estimator/compiled-choice.json``):
+both were timed on the Taylor filter's update, against NumPy's 40-86 us. For one vehicle, C took
+1.35-1.8 us and numba 2.2-2.6 us (its dispatcher); for sixteen, C 9.5-14.8 us and numba 14-18.7 us.
+Numba also compiles each function on first call, 5.1 s for that one. Every fresh process would pay
+that: each test worker, each SB3 env worker, each Ray trial. And numba would be a 50 MB dependency.
+The package already builds a C extension held equal to a Python reference, the physics kernel, so
+C adds no new kind of build. Numba's one advantage, a single source, is lost anyway: the NumPy
+reference stays, for the samples C does not take and as the model a reader follows.
 """
 
 from __future__ import annotations
@@ -66,7 +88,12 @@ from rvas_gym.estimation.pipeline import ENCODER_STALE, GYRO_RANGE, Estimator, E
 from rvas_gym.models.tire import slip_angle, slip_ratio
 from rvas_gym.sensors import BatchReading, SensorConfig
 from rvas_gym.state import EstimatedState
-from rvas_gym.vehicle import GRAVITY, DCMotorParams, N_WHEELS, VehicleParams
+from rvas_gym.vehicle import GRAVITY, DCMotorParams, IdealMotorParams, N_WHEELS, VehicleParams
+
+try:
+    from rvas_gym.estimation import _estimator as _compiled
+except ImportError:  # built without a C compiler: every sample runs in NumPy
+    _compiled = None
 
 __all__ = ["BatchReading", "BatchEstimate", "BatchEstimator"]
 
@@ -119,7 +146,9 @@ class BatchEstimator:
     """
 
     def __init__(self, n: int, vehicle: str | VehicleParams = "rvas", sensors: SensorConfig | None = None,
-                 config: EstimatorConfig | None = None):
+                 config: EstimatorConfig | None = None, compiled: bool | None = None):
+        if compiled not in (None, True, False):
+            raise ValueError(f"compiled must be None (the C path where it applies), True or False, got {compiled!r}")
         if isinstance(n, bool) or not (isinstance(n, (int, np.integer)) and n >= 1):
             raise ValueError(f"n must be a positive integer, got {n!r}")
         self.n = int(n)
@@ -168,8 +197,76 @@ class BatchEstimator:
                                                      np.array([0.0, 0.0, GRAVITY]), np.zeros(6))
         self._fz0 = p.static_wheel_loads()
         self._piv = p.pivot_positions
+        why = self.compiled_unsupported()
+        if compiled and why:
+            raise ValueError(f"compiled=True: {why}")
+        self.compiled = compiled is not False and why is None
+        """Whether :meth:`update` runs its common-case samples in C (:mod:`rvas_gym.estimation._estimator`)."""
+        self._consts = self._compiled_constants() if self.compiled else None
+        self.compiled_samples = 0
+        self._c_owned = False
+        """Vehicle-samples :meth:`update` computed in C (the others ran in NumPy)."""
         self._allocate()
         self.reset()
+
+    def compiled_unsupported(self) -> str | None:
+        """Why this estimator's samples cannot run in C, or ``None`` where they can: the C path
+        covers encoder-angle measurements, the time-varying wheel filter, eq. (19) (with or without
+        the force balance), the lateral-acceleration RLS and an ideal motor; every other
+        configuration runs in NumPy."""
+        cfg = self.config
+        if _compiled is None:
+            return "the C extension rvas_gym.estimation._estimator is not built (a C compiler at install)"
+        for ok, what in ((cfg.measurement == "angle", f"measurement={cfg.measurement!r}"),
+                         (not cfg.steady_state, "steady_state=True"),
+                         (cfg.vertical_method == "arm", f"vertical_method={cfg.vertical_method!r}"),
+                         (cfg.cornering_method == "lateral", f"cornering_method={cfg.cornering_method!r}"),
+                         (isinstance(self.params.motor, IdealMotorParams), "a DC motor"),
+                         (cfg.kalman_order <= _compiled.MAX_ORDER, f"kalman_order={cfg.kalman_order}")):
+            if not ok:
+                return f"the C path does not cover {what}"
+        return None
+
+    def _compiled_constants(self) -> np.ndarray:
+        """The constants of the C path, packed as :data:`_estimator.CONSTS` names them, then the
+        pivots, the suspension's preload, stiffness, damping and static angles, the contact
+        thresholds and the two filters' ``A`` and ``Q``."""
+        p, cfg, w, a = self.params, self.config, self.wheel_kf, self.arm_kf
+        mp = self.params.motor
+        preload, _, _, i_p = forces._static_terms(p)
+        vals = {"h": self.h, "lsb": self._lsb, "k_rest": self._k_rest, "k_move": self._k_move,
+                "wheel_order": w.n, "wheel_r": w.r, "wheel_adapt": float(w.adaptive_tau is not None),
+                "wheel_k": self.h / w.adaptive_tau if w.adaptive_tau else 0.0, "wheel_lo": w.adaptive_bounds[0],
+                "wheel_hi": w.adaptive_bounds[1], "arm_r": a.r, "arm_adapt": float(a.adaptive_tau is not None),
+                "arm_k": self.h / a.adaptive_tau if a.adaptive_tau else 0.0, "arm_lo": a.adaptive_bounds[0],
+                "arm_hi": a.adaptive_bounds[1], "gyro_range": GYRO_RANGE, "accel_ok2": (0.5 * GRAVITY) ** 2,
+                "g": GRAVITY, "bv_qv": self._bv_qv, "bv_qb": self._bv_qb, "bv_r": self._bv_r, "bv_gate": self._bv_gate,
+                "bv_vmax": self._bv_vmax, "bv_stale": self._bv_stale, "odometry": float(cfg.odometry), "R": p.R,
+                "J_w": p.J_w, "l_arm": p.l_arm, "small_lever": 0.05 * p.l_arm, "m_e": p.m_w + 0.5 * p.m_arm, "I_p": i_p,
+                "m_total": p.m_total, "v_eps": p.tire.v_eps_m_s, "omega_eps": p.tire.omega_eps_rad_s,
+                "rolling_resistance": cfg.rolling_resistance, "max_torque": mp.max_torque_nm,
+                "max_power": mp.max_power_w, "max_speed": mp.max_speed_rad_s, "fade_width": 0.05 * mp.max_speed_rad_s,
+                "drive_reaction_arm": float(p.drive_reaction == "arm"), "force_balance": float(cfg.force_balance),
+                "rls_lo": self._rls_lo, "rls_hi": self._rls_hi, "rls_lam": self._rls_lam, "rls_min": self._rls_min,
+                "rls_P_max": self._rls_Pmax, "rls_ay_limit": self._rls_aylim, "rls_m": self._rls_m}
+        if set(vals) != set(_compiled.CONSTS):
+            raise RuntimeError(f"the C extension's constants differ from the estimator's: "
+                               f"{sorted(set(vals) ^ set(_compiled.CONSTS))} (rebuild it: pip install -e .)")
+        per_wheel = [np.asarray(self._piv, float).reshape(-1), np.asarray(preload, float),
+                     np.broadcast_to(np.asarray(p.k_s, float), (N_WHEELS,)), np.broadcast_to(np.asarray(p.c_d, float), (N_WHEELS,)),
+                     np.asarray(p.theta_static, float), self.config.contact_load * np.asarray(self._fz_static, float)]
+        mo = _compiled.MAX_ORDER
+        mats = []
+        for m_ in (w.A, w.Q):
+            buf = np.zeros(mo * mo)
+            buf[:m_.size] = m_.reshape(-1)
+            mats.append(buf)
+        mats += [a.A.reshape(-1), a.Q.reshape(-1)]
+        c = np.concatenate([[float(vals[k]) for k in _compiled.CONSTS], *per_wheel, *mats])
+        if c.shape != (_compiled.N_CONSTS,):
+            raise RuntimeError(f"the C extension expects {_compiled.N_CONSTS} constants, the estimator packs "
+                               f"{c.shape[0]} (rebuild it: pip install -e .)")
+        return c
 
     # ------------------------------------------------------------------ state
     def _allocate(self) -> None:
@@ -336,6 +433,11 @@ class BatchEstimator:
             if rest.shape not in ((), (self.n,)):
                 raise ValueError(f"at_rest must be a bool or have shape ({self.n},), got {rest.shape}")
             rest = bool(rest) if rest.ndim == 0 else rest
+        if self.compiled and self._started.all():
+            est = self._update_compiled(readings, rest)
+            if est is not None:
+                return est
+        self._c_owned = False
         wheel_angle, wheel_rate, wheel_acc = self._wheel_state(readings)
         arm, arm_rate, arm_acc = self._arm_state(readings)
         gyro, gyro_f, accel = self._imu(readings)
@@ -378,6 +480,50 @@ class BatchEstimator:
                      "imu": self.imu_skipped.copy()},
             contact=contact,
         )
+
+    _C_STATE = {"wheel_x": ("wheel_kf", "x"), "wheel_P": ("wheel_kf", "P"), "wheel_scale": ("wheel_kf", "noise_scale"),
+                "wheel_nis_mean": ("wheel_kf", "nis_mean"), "wheel_nis": ("wheel_kf", "nis"), "arm_x": ("arm_kf", "x"),
+                "arm_P": ("arm_kf", "P"), "arm_scale": ("arm_kf", "noise_scale"), "arm_nis_mean": ("arm_kf", "nis_mean"),
+                "arm_nis": ("arm_kf", "nis"), "enc_age": (None, "_enc_age"), "rpy": (None, "_rpy"),
+                "bv_x": (None, "_bv_x"), "bv_P": (None, "_bv_P"), "bv_imu_v": (None, "_bv_imu_v"),
+                "bv_run_time": (None, "_bv_run_time"), "bv_reject_run": (None, "_bv_reject_run"),
+                "bv_since": (None, "_bv_since"), "accel_last": (None, "_accel_last"), "gyro_last": (None, "_gyro_last"),
+                "gs_t": (None, "_gs_t"), "gs_v": (None, "_gs_v"), "a_motion": (None, "_a_motion"),
+                "rls_c": (None, "_rls_c"), "rls_P": (None, "_rls_P"), "low_slip": (None, "low_slip"),
+                "rls_updates": (None, "rls_updates"), "torque_prev": (None, "_torque_prev"),
+                "fz_prev": (None, "_fz_prev")}
+    """The state arrays the C path updates in place, by the names of ``_estimator.STATE``."""
+
+    def _update_compiled(self, readings: BatchReading, rest) -> BatchEstimate | None:
+        """One sample in C (:mod:`rvas_gym.estimation._estimator`), or ``None``, with nothing
+        changed, where a vehicle's sample is not of the common case the C code covers (a missing or
+        out-of-range reading, a ground speed the gate rejects, wheel odometry due): the NumPy steps
+        then run it. The estimate's arrays are fresh (the state is updated in place)."""
+        if not self._c_owned:
+            # the NumPy steps hand out views of their state (the wheel angles of the filter's x, the
+            # held gyro sample, the torque and the loads): C works on copies, so those keep their values
+            for owner, name in self._C_STATE.values():
+                o = self if owner is None else getattr(self, owner)
+                setattr(o, name, np.array(getattr(o, name), order="C"))
+            self._c_owned = True
+        state = tuple(getattr(self if o is None else getattr(self, o), a)
+                      for o, a in (self._C_STATE[k] for k in _compiled.STATE))
+        n, r = self.n, readings
+        wheel, vec3 = np.empty((len(_compiled.WHEEL_FIELDS), n, N_WHEELS)), np.empty((len(_compiled.VEC3_FIELDS), n, 3))
+        c_alpha, contact = np.empty(n), np.empty((n, N_WHEELS), bool)
+        rest_arr = np.full(n, rest) if isinstance(rest, bool) else np.ascontiguousarray(rest)
+        reading = tuple(np.ascontiguousarray(getattr(r, name)) for name in _compiled.READING)
+        if not _compiled.update(state, reading, (wheel, vec3, c_alpha, contact), self._consts, rest_arr):
+            return None
+        self.compiled_samples += n
+        fields = dict(zip(_compiled.WHEEL_FIELDS, wheel))
+        fields.update(zip(_compiled.VEC3_FIELDS, vec3))
+        return BatchEstimate(
+            time=r.time.copy(), cornering_stiffness=c_alpha, low_slip=self.low_slip.copy(), contact=contact,
+            skipped={"wheel": self.wheel_kf.skipped.reshape(n, N_WHEELS).sum(axis=1),
+                     "arm": self.arm_kf.skipped.reshape(n, N_WHEELS).sum(axis=1),
+                     "imu": self.imu_skipped.copy()},
+            **fields)
 
     def _wheel_state(self, r: BatchReading):
         """Part 1, eq. (14)-(15), for every wheel of every vehicle: the wheel joint's angle, rate and
