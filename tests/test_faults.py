@@ -314,8 +314,7 @@ def test_with_the_encoders_lost_a_relock_still_follows_once_an_imu_fault_ends():
             _, _, term, trunc, info = env.step(np.full(6, 0.35 if (k // 150) % 2 == 0 else 0.05))
             errs.append(abs(info["estimate"]["velocity"][0] - info["truth"]["velocity"][0]))
             assert not (term or trunc)
-        bv = env.unwrapped.estimator.body_velocity
-        assert bv.relocks >= 1
+        assert env.unwrapped.estimator.ground_speed_relocks[0] >= 1
         assert max(errs[400:]) < 0.25, f"worst {max(errs[400:]):.2f} m/s after 8 s"
     finally:
         env.close()

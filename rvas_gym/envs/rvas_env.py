@@ -15,6 +15,7 @@ from rvas_gym.control import FrictionCircleAllocator, FrictionEstimator, wheel_s
 from rvas_gym.envs import observations as obs_mod
 from rvas_gym.envs import tasks as task_mod
 from rvas_gym.estimation import EstimatorConfig, make_estimator
+from rvas_gym.estimation.batch import BatchEstimator
 from rvas_gym.sensors import CHANNELS, SensorConfig, SensorSuite, as_faults, default_config
 from rvas_gym.sim.terrain import TerrainSpec, as_spec
 from rvas_gym.sim.world import World
@@ -419,7 +420,7 @@ class RVASEnv(gym.Env):
                            client=_shared.get("client"), slot=_shared.get("slot", 0),
                            renderer="auto" if self.render_mode == "rgb_array" and not _shared else "tiny")
         self.sensors = SensorSuite(self.params, self._suite_config, seed=0)
-        self.estimator = make_estimator(self.params, self.sensor_config, self.estimator_config)
+        self._new_estimator()
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
         self.friction = FrictionEstimator(self.dt)
         self._wheel_xy = self.params.wheel_centres_static()[:, :2]
@@ -535,6 +536,18 @@ class RVASEnv(gym.Env):
             raise ValueError(f"difficulty must be a number in [0, 1], got {d!r}")
         return float(d)
 
+    def _new_estimator(self) -> None:
+        """The estimator of the env's vehicle, sensors and configuration: the paper's as a batch of
+        one vehicle (:class:`~rvas_gym.estimation.batch.BatchEstimator`, the implementation a vector
+        env runs over its vehicles, whose common samples run in C), another method by
+        :func:`~rvas_gym.estimation.make_estimator`; ``self._estimate(reading, at_rest)`` runs it."""
+        if self.estimator_config.method == "paper":
+            self.estimator = BatchEstimator(1, self.params, self.sensor_config, self.estimator_config)
+            self._estimate = self.estimator.update_one
+        else:
+            self.estimator = make_estimator(self.params, self.sensor_config, self.estimator_config)
+            self._estimate = self.estimator.update
+
     def set_difficulty(self, difficulty: float) -> None:
         """The terrain difficulty of the episodes from the next reset on (``difficulty`` option);
         a terrain passed as ``terrain=`` is used as given."""
@@ -564,7 +577,10 @@ class RVASEnv(gym.Env):
         self._fault_counts = np.zeros(len(CHANNELS), dtype=np.int64)
         # the estimator is tuned to the nominal sensors, as it would be on a real vehicle: the
         # randomised noise level is the truth's, like the randomised mass
-        self.estimator = make_estimator(self.params, self.sensor_config, self.estimator_config)
+        if isinstance(self.estimator, BatchEstimator):
+            self.estimator.reset()
+        else:
+            self._new_estimator()
         self._obs.reset()
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
         self.friction.reset()
@@ -581,7 +597,7 @@ class RVASEnv(gym.Env):
         for _ in range(max(int(round(0.5 / self.sensor_config.period)), self.samples_per_step)):
             reading = self.sensors.sample(truth, np.zeros(6))
             self._warmup_readings.append(reading)
-            est = self.estimator.update(reading, at_rest=True)
+            est = self._estimate(reading, True)
         self._truth, self._est, self._reading = truth, est, reading
         self._readings = (reading,)
         self._needs_reset = False
@@ -690,7 +706,7 @@ class RVASEnv(gym.Env):
             readings = self._sense(truths, cmd)
         if est is None:
             for reading in readings:
-                est = self.estimator.update(reading)
+                est = self._estimate(reading)
         truth = truths[-1]
         moved = self._displacement(truth)
         self._truth, self._est, self._reading, self._readings = truth, est, readings[-1], tuple(readings)

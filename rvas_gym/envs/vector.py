@@ -54,7 +54,7 @@ from rvas_gym.control import wheel_speed
 from rvas_gym.envs import observations as obs_mod
 from rvas_gym.envs import tasks as task_mod
 from rvas_gym.envs.rvas_env import RVASEnv
-from rvas_gym.estimation.batch import BatchEstimator, BatchReading
+from rvas_gym.estimation.batch import BatchEstimator
 from rvas_gym.sensors import sample_batch
 from rvas_gym.sim.world import disconnect, new_client, step_shared
 
@@ -111,11 +111,9 @@ class RVASVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.dt = first.dt
-        # one estimator for every vehicle (BatchEstimator), and one of a single vehicle in which a
-        # sub-environment's reset warms its estimate up before handing it over (copy_row)
-        est_args = (first.params, first.sensor_config, first.estimator_config)
-        self._batch = BatchEstimator(self.num_envs, *est_args)
-        self._warm = BatchEstimator(1, *est_args)
+        # one estimator for every vehicle; a sub-environment's reset warms its own (a BatchEstimator
+        # of one vehicle, the same implementation) up, whose state then goes into its row (copy_row)
+        self._batch = BatchEstimator(self.num_envs, first.params, first.sensor_config, first.estimator_config)
         self.metadata = {**type(self).metadata, "render_fps": first.metadata["render_fps"]}
         self._obs = create_empty_array(self.single_observation_space, n=self.num_envs, fn=np.zeros)
         self._env_obs: list = [None] * self.num_envs
@@ -339,15 +337,12 @@ class RVASVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ helpers
     def _reset_one(self, i: int, seed=None, options=None):
-        """Reset sub-environment ``i``; its estimate, warmed up on the vehicle standing, goes into
-        row ``i`` of the shared estimator."""
+        """Reset sub-environment ``i``; its estimator's state, warmed up on the vehicle standing
+        (the first observation comes from it), goes into row ``i`` of the shared estimator."""
         env = self.envs[i]
         obs, info = env.reset(seed=seed, options=options)
         del info["modes"]  # the vector env's own (self.modes), not a per-row entry
-        self._warm.reset()
-        for r in env._warmup_readings:
-            self._warm.update(BatchReading.stack([r]), at_rest=True)
-        self._batch.copy_row(i, self._warm)
+        self._batch.copy_row(i, env.estimator)
         return obs, info
 
     def _copy_obs(self):

@@ -86,7 +86,7 @@ from rvas_gym.estimation import forces
 from rvas_gym.estimation.kalman import TaylorKalmanFilter
 from rvas_gym.estimation.pipeline import ENCODER_STALE, GYRO_RANGE, Estimator, EstimatorConfig
 from rvas_gym.models.tire import slip_angle, slip_ratio
-from rvas_gym.sensors import BatchReading, SensorConfig
+from rvas_gym.sensors import BatchReading, SensorConfig, SensorReading
 from rvas_gym.state import EstimatedState
 from rvas_gym.vehicle import GRAVITY, DCMotorParams, IdealMotorParams, N_WHEELS, VehicleParams
 
@@ -96,6 +96,9 @@ except ImportError:  # built without a C compiler: every sample runs in NumPy
     _compiled = None
 
 __all__ = ["BatchReading", "BatchEstimate", "BatchEstimator"]
+
+_ROW_FIELDS = tuple(f.name for f in dataclasses.fields(EstimatedState)
+                    if f.name not in ("time", "cornering_stiffness", "low_slip", "skipped"))
 
 @dataclass
 class BatchEstimate(EstimatedState):
@@ -115,8 +118,7 @@ class BatchEstimate(EstimatedState):
         """Every vehicle's :meth:`row` at once: each field copied once for the batch, the rows views
         into the copies (cheaper than ``N`` calls of :meth:`row`, the same values)."""
         n = len(self)
-        arrays = {f.name: np.array(getattr(self, f.name)) for f in dataclasses.fields(EstimatedState)
-                  if f.name not in ("time", "cornering_stiffness", "low_slip", "skipped")}
+        arrays = {f: np.array(getattr(self, f)) for f in _ROW_FIELDS}
         t, c, lo = self.time.tolist(), self.cornering_stiffness.tolist(), self.low_slip.tolist()
         sk = {k: v.tolist() for k, v in self.skipped.items()}
         return [EstimatedState(time=float(t[i]), cornering_stiffness=float(c[i]), low_slip=bool(lo[i]),
@@ -126,8 +128,7 @@ class BatchEstimate(EstimatedState):
     def row(self, i: int) -> EstimatedState:
         """Vehicle ``i``'s estimate as an :class:`EstimatedState` (copies; scalars as Python
         ``float``, ``bool`` and ``int`` as :meth:`Estimator.update` returns them)."""
-        arrays = {f.name: np.array(getattr(self, f.name)[i]) for f in dataclasses.fields(EstimatedState)
-                  if f.name not in ("time", "cornering_stiffness", "low_slip", "skipped")}
+        arrays = {f: np.array(getattr(self, f)[i]) for f in _ROW_FIELDS}
         return EstimatedState(time=float(self.time[i]), cornering_stiffness=float(self.cornering_stiffness[i]),
                               low_slip=bool(self.low_slip[i]),
                               skipped={k: int(v[i]) for k, v in self.skipped.items()}, **arrays)
@@ -480,6 +481,26 @@ class BatchEstimator:
                      "imu": self.imu_skipped.copy()},
             contact=contact,
         )
+
+    def update_one(self, reading: SensorReading, at_rest: bool = False) -> EstimatedState:
+        """:meth:`update` for a batch of one vehicle (``n == 1``) on one :class:`SensorReading`,
+        returning its :class:`EstimatedState`, as :meth:`Estimator.update` does: how the single
+        environment runs the estimator (one implementation for one vehicle and for ``N``)."""
+        if self.n != 1:
+            raise ValueError(f"update_one is for an estimator of one vehicle, this one has {self.n}")
+        if not isinstance(reading, SensorReading):
+            raise ValueError(f"reading must be a SensorReading, got {type(reading).__name__}")
+        r = BatchReading(np.array([float(reading.time)]),
+                         *(np.asarray(getattr(reading, f), float)[None] for f in SensorReading.FIELDS))
+        done = self.compiled_samples
+        est = self.update(r, at_rest=bool(at_rest))
+        if self.compiled_samples == done:  # NumPy: its arrays may be views of the state
+            return est.row(0)
+        # C: every array is fresh, so the row is views of them
+        return EstimatedState(time=float(est.time[0]), cornering_stiffness=float(est.cornering_stiffness[0]),
+                              low_slip=bool(est.low_slip[0]),
+                              skipped={k: int(v[0]) for k, v in est.skipped.items()},
+                              **{f: getattr(est, f)[0] for f in _ROW_FIELDS})
 
     _C_STATE = {"wheel_x": ("wheel_kf", "x"), "wheel_P": ("wheel_kf", "P"), "wheel_scale": ("wheel_kf", "noise_scale"),
                 "wheel_nis_mean": ("wheel_kf", "nis_mean"), "wheel_nis": ("wheel_kf", "nis"), "arm_x": ("arm_kf", "x"),
