@@ -205,8 +205,9 @@ class BatchEstimator:
         """Whether :meth:`update` runs its common-case samples in C (:mod:`rvas_gym.estimation._estimator`)."""
         self._consts = self._compiled_constants() if self.compiled else None
         self.compiled_samples = 0
-        self._c_owned = False
         """Vehicle-samples :meth:`update` computed in C (the others ran in NumPy)."""
+        self._c_state = None  # the C path's state arrays (_compiled_state)
+        self._rest_one = {False: np.zeros(1, bool), True: np.ones(1, bool)}
         self._allocate()
         self.reset()
 
@@ -325,6 +326,7 @@ class BatchEstimator:
                 sel[a.astype(int).reshape(-1)] = True
         if not sel.any():
             return
+        self._c_state = None
         rows = np.repeat(sel, N_WHEELS)
         self._reset_kf_rows(self.wheel_kf, rows, 0.0, 1e2 * np.eye(self.config.kalman_order))
         self._reset_kf_rows(self.arm_kf, rows, np.tile(self._arm_x0, (self.n, 1))[rows], self._arm_p0)
@@ -380,6 +382,7 @@ class BatchEstimator:
             raise ValueError(f"rows {i} (of {self.n}) and {j} (of {src.n}) must exist")
         if (src.params, src.sensors, src.config) != (self.params, self.sensors, self.config):
             raise ValueError("copy_row needs estimators of the same vehicle, sensors and configuration")
+        self._c_state = None
         for name in self._ROW_STATE:
             dst = getattr(self, name).copy()  # fresh arrays: estimates handed out keep their values
             dst[i] = getattr(src, name)[j]
@@ -435,10 +438,15 @@ class BatchEstimator:
                 raise ValueError(f"at_rest must be a bool or have shape ({self.n},), got {rest.shape}")
             rest = bool(rest) if rest.ndim == 0 else rest
         if self.compiled and self._started.all():
-            est = self._update_compiled(readings, rest)
-            if est is not None:
-                return est
-        self._c_owned = False
+            out = self._run_compiled(tuple(np.ascontiguousarray(getattr(readings, f)) for f in _compiled.READING),
+                                     np.full(self.n, rest) if isinstance(rest, bool) else np.ascontiguousarray(rest))
+            if out is not None:
+                return self._compiled_estimate(readings.time.copy(), out)
+        return self._update_numpy(readings, rest)
+
+    def _update_numpy(self, readings: BatchReading, rest) -> BatchEstimate:
+        """:meth:`update`'s steps in NumPy (the reference; every sample the C path does not take)."""
+        self._c_state = None  # the steps rebind the state arrays and hand out views of some
         wheel_angle, wheel_rate, wheel_acc = self._wheel_state(readings)
         arm, arm_rate, arm_acc = self._arm_state(readings)
         gyro, gyro_f, accel = self._imu(readings)
@@ -490,17 +498,21 @@ class BatchEstimator:
             raise ValueError(f"update_one is for an estimator of one vehicle, this one has {self.n}")
         if not isinstance(reading, SensorReading):
             raise ValueError(f"reading must be a SensorReading, got {type(reading).__name__}")
+        if self.compiled and self._started[0]:
+            out = self._run_compiled((np.array([float(reading.time)]),
+                                      *(np.ascontiguousarray(getattr(reading, f), float)[None]
+                                        for f in _compiled.READING[1:])), self._rest_one[bool(at_rest)])
+            if out is not None:  # every array fresh: the row is views of them
+                wheel, vec3, c_alpha, contact = out
+                return EstimatedState(time=float(reading.time), cornering_stiffness=float(c_alpha[0]),
+                                      low_slip=bool(self.low_slip[0]), contact=contact[0],
+                                      skipped={"wheel": int(self.wheel_kf.skipped.sum()),
+                                               "arm": int(self.arm_kf.skipped.sum()), "imu": int(self.imu_skipped[0])},
+                                      **dict(zip(_compiled.WHEEL_FIELDS, wheel[:, 0])),
+                                      **dict(zip(_compiled.VEC3_FIELDS, vec3[:, 0])))
         r = BatchReading(np.array([float(reading.time)]),
                          *(np.asarray(getattr(reading, f), float)[None] for f in SensorReading.FIELDS))
-        done = self.compiled_samples
-        est = self.update(r, at_rest=bool(at_rest))
-        if self.compiled_samples == done:  # NumPy: its arrays may be views of the state
-            return est.row(0)
-        # C: every array is fresh, so the row is views of them
-        return EstimatedState(time=float(est.time[0]), cornering_stiffness=float(est.cornering_stiffness[0]),
-                              low_slip=bool(est.low_slip[0]),
-                              skipped={k: int(v[0]) for k, v in est.skipped.items()},
-                              **{f: getattr(est, f)[0] for f in _ROW_FIELDS})
+        return self._update_numpy(r, bool(at_rest)).row(0)  # row copies: NumPy's arrays may be views of the state
 
     _C_STATE = {"wheel_x": ("wheel_kf", "x"), "wheel_P": ("wheel_kf", "P"), "wheel_scale": ("wheel_kf", "noise_scale"),
                 "wheel_nis_mean": ("wheel_kf", "nis_mean"), "wheel_nis": ("wheel_kf", "nis"), "arm_x": ("arm_kf", "x"),
@@ -515,36 +527,43 @@ class BatchEstimator:
                 "fz_prev": (None, "_fz_prev")}
     """The state arrays the C path updates in place, by the names of ``_estimator.STATE``."""
 
-    def _update_compiled(self, readings: BatchReading, rest) -> BatchEstimate | None:
-        """One sample in C (:mod:`rvas_gym.estimation._estimator`), or ``None``, with nothing
-        changed, where a vehicle's sample is not of the common case the C code covers (a missing or
-        out-of-range reading, a ground speed the gate rejects, wheel odometry due): the NumPy steps
-        then run it. The estimate's arrays are fresh (the state is updated in place)."""
-        if not self._c_owned:
-            # the NumPy steps hand out views of their state (the wheel angles of the filter's x, the
-            # held gyro sample, the torque and the loads): C works on copies, so those keep their values
+    def _compiled_state(self) -> tuple:
+        """The C path's state arrays in ``_estimator.STATE``'s order. After the NumPy steps, a reset
+        or a :meth:`copy_row` (which rebind them, and after which an estimate handed out may hold
+        views of some: the wheel angles of the filter's ``x``, the held gyro sample, the torque, the
+        loads), they are first replaced by copies of their own; then the same arrays serve each C
+        sample until the next of those."""
+        if self._c_state is None:
             for owner, name in self._C_STATE.values():
                 o = self if owner is None else getattr(self, owner)
                 setattr(o, name, np.array(getattr(o, name), order="C"))
-            self._c_owned = True
-        state = tuple(getattr(self if o is None else getattr(self, o), a)
-                      for o, a in (self._C_STATE[k] for k in _compiled.STATE))
-        n, r = self.n, readings
-        wheel, vec3 = np.empty((len(_compiled.WHEEL_FIELDS), n, N_WHEELS)), np.empty((len(_compiled.VEC3_FIELDS), n, 3))
-        c_alpha, contact = np.empty(n), np.empty((n, N_WHEELS), bool)
-        rest_arr = np.full(n, rest) if isinstance(rest, bool) else np.ascontiguousarray(rest)
-        reading = tuple(np.ascontiguousarray(getattr(r, name)) for name in _compiled.READING)
-        if not _compiled.update(state, reading, (wheel, vec3, c_alpha, contact), self._consts, rest_arr):
+            self._c_state = tuple(getattr(self if o is None else getattr(self, o), a)
+                                  for o, a in (self._C_STATE[k] for k in _compiled.STATE))
+        return self._c_state
+
+    def _run_compiled(self, reading: tuple, rest: np.ndarray) -> tuple | None:
+        """One sample in C (:mod:`rvas_gym.estimation._estimator`): the fresh output arrays
+        ``(wheel, vec3, c_alpha, contact)``, or ``None``, with nothing changed, where a vehicle's
+        sample is not of the common case the C code covers (a missing or out-of-range reading, a
+        ground speed the gate rejects, wheel odometry due): the NumPy steps then run it."""
+        n = self.n
+        out = (np.empty((len(_compiled.WHEEL_FIELDS), n, N_WHEELS)), np.empty((len(_compiled.VEC3_FIELDS), n, 3)),
+               np.empty(n), np.empty((n, N_WHEELS), bool))
+        if not _compiled.update(self._compiled_state(), reading, out, self._consts, rest):
             return None
         self.compiled_samples += n
-        fields = dict(zip(_compiled.WHEEL_FIELDS, wheel))
-        fields.update(zip(_compiled.VEC3_FIELDS, vec3))
+        return out
+
+    def _compiled_estimate(self, time: np.ndarray, out: tuple) -> BatchEstimate:
+        """The :class:`BatchEstimate` of :meth:`_run_compiled`'s arrays."""
+        wheel, vec3, c_alpha, contact = out
+        n = self.n
         return BatchEstimate(
-            time=r.time.copy(), cornering_stiffness=c_alpha, low_slip=self.low_slip.copy(), contact=contact,
+            time=time, cornering_stiffness=c_alpha, low_slip=self.low_slip.copy(), contact=contact,
             skipped={"wheel": self.wheel_kf.skipped.reshape(n, N_WHEELS).sum(axis=1),
                      "arm": self.arm_kf.skipped.reshape(n, N_WHEELS).sum(axis=1),
                      "imu": self.imu_skipped.copy()},
-            **fields)
+            **dict(zip(_compiled.WHEEL_FIELDS, wheel)), **dict(zip(_compiled.VEC3_FIELDS, vec3)))
 
     def _wheel_state(self, r: BatchReading):
         """Part 1, eq. (14)-(15), for every wheel of every vehicle: the wheel joint's angle, rate and
