@@ -306,6 +306,41 @@ def test_the_truth_of_several_worlds_in_one_pass_is_each_worlds_alone_bit_for_bi
             client.disconnect()
 
 
+@pytest.mark.parametrize("vehicle", ["rvas", "prototype"])
+def test_the_truths_arithmetic_in_c_equals_numpys(vehicle):
+    """batch_truth_arrays' arithmetic in C (_kernel.truth) against its NumPy form on the same
+    PyBullet reads, three vehicles of one client driven by random commands for 80 steps (the
+    prototype's DC motors have their current filled in Python): every field equal, bit for bit,
+    except the spin rate omega and its derivative, whose matrix-vector product NumPy sums in
+    another order (measured: 2e-16 relative for omega, 2e-13 for omega_dot after the division by
+    the physics step). Bounds: 1e-14 of omega's scale (10 rad/s) and 1e-11 of omega_dot's (100 rad/s^2)."""
+    from rvas_gym.sim.world import batch_truth_arrays, new_client, step_shared
+    from rvas_gym.state import TRUTH_FIELDS
+
+    pytest.importorskip("rvas_gym.sim._kernel", reason="the C kernel is not built")
+    terrain = ROUGH if vehicle == "rvas" else {"kind": "rough", "size": (6.0, 1.6), "resolution": 0.02, "scale": 0.1}
+    client = new_client(0.002)
+    rng = np.random.default_rng(4)
+    try:
+        worlds = [World(vehicle, terrain, seed=k, client=client, slot=k) for k in range(3)]
+        for _ in range(80):
+            step_shared(worlds, rng.uniform(-1, 1, (3, 6)), 2)
+            c, ref = batch_truth_arrays(worlds, compiled=True), batch_truth_arrays(worlds, compiled=False)
+            for f in TRUTH_FIELDS:
+                a, b = np.asarray(getattr(c, f)), np.asarray(getattr(ref, f))
+                assert a.shape == b.shape and a.dtype == b.dtype, f
+                if f == "omega":
+                    np.testing.assert_allclose(a, b, rtol=0, atol=1e-14 * 10.0, err_msg=f)
+                elif f == "omega_dot":
+                    np.testing.assert_allclose(a, b, rtol=0, atol=1e-11 * 100.0, err_msg=f)
+                else:
+                    np.testing.assert_array_equal(a, b, err_msg=f)
+        for w in worlds:
+            w.close()
+    finally:
+        client.disconnect()
+
+
 def test_the_c_substep_loop_makes_the_python_loops_calls():
     """World.step with the C kernel runs its substeps in C (_kernel.substeps); a twin world stepped
     by the Python loop (apply_substep, then stepSimulation) with the same kernel follows it bit for

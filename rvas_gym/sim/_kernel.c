@@ -10,6 +10,7 @@
 #include <Python.h>
 #include <math.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "_kernel_layout.h"
 
@@ -684,6 +685,127 @@ static PyObject *substeps(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* ------------------------------------------------------------------ the ground truth's arithmetic
+ * truth(worlds, out): rvas_gym.sim.world.batch_truth_arrays' arithmetic for N worlds, after their
+ * PyBullet reads. worlds: per world (pos, orn, lin, ang, rot, rpy, links, joints, S, vel_prev, dt,
+ * time, theta_static, bus_voltage): the tuples PyBullet returned (getBasePositionAndOrientation,
+ * getBaseVelocity, getMatrixFromQuaternion, getEulerFromQuaternion; getLinkStates' of the six wheels
+ * and getJointStates' of the twelve joints), the world's substep record, the base velocity one
+ * substep before, the physics step, the time, the six static arm angles and the ideal motor's bus
+ * voltage (0 for a DC motor, whose current the caller fills in). out: (N, TRUTH_WIDTH) doubles, laid
+ * out as TRUTH_LAYOUT names. The matrix-vector products sum in the order k = 0, 1, 2 (NumPy's
+ * matmul may sum otherwise: equal to rounding). */
+enum { T_SLIP = 0, T_ALPHA = 6, T_FX = 12, T_FY = 18, T_FZ = 24, T_MZ = 30, T_MRR = 36, T_OMEGA = 42, T_OMEGA_DOT = 48,
+       T_WANGLE = 54, T_WRATE = 60, T_VX = 66, T_VY = 72, T_MU = 78, T_CONTACT = 84, T_ARM = 90, T_ARM_RATE = 96,
+       T_TORQUE = 102, T_CURRENT = 108, T_SINK = 114, T_TIME = 120, T_POS = 121, T_ORN = 124, T_RPY = 128,
+       T_VEL = 131, T_ACC = 134, T_ANG = 137, T_WIDTH = 140 };
+
+static int floats(PyObject *seq, int n, double *x) {
+    if (!PyTuple_Check(seq) || PyTuple_GET_SIZE(seq) < n) {
+        PyErr_SetString(PyExc_TypeError, "truth: expected the tuples PyBullet returns");
+        return -1;
+    }
+    for (int i = 0; i < n; i++) x[i] = PyFloat_AsDouble(PyTuple_GET_ITEM(seq, i));
+    return PyErr_Occurred() ? -1 : 0;
+}
+
+static PyObject *truth(PyObject *self, PyObject *args) {
+    PyObject *worlds, *out_obj;
+    if (!PyArg_ParseTuple(args, "O!O", &PyTuple_Type, &worlds, &out_obj)) return NULL;
+    Py_ssize_t n = PyTuple_GET_SIZE(worlds);
+    Py_buffer ob;
+    if (PyObject_GetBuffer(out_obj, &ob, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS) < 0) return NULL;
+    if (ob.len != (Py_ssize_t)sizeof(double) * n * T_WIDTH) {
+        PyBuffer_Release(&ob);
+        PyErr_Format(PyExc_ValueError, "truth: out must hold %zd x %d doubles", n, T_WIDTH);
+        return NULL;
+    }
+    double *out = ob.buf;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        PyObject *w = PyTuple_GET_ITEM(worlds, i);
+        if (!PyTuple_Check(w) || PyTuple_GET_SIZE(w) != 14) {
+            PyErr_SetString(PyExc_TypeError, "truth: each world is a 14-tuple");
+            goto fail;
+        }
+        double *o = out + i * T_WIDTH;
+        double lin[3], ang[3], R[9], vprev[3], th[6], wv[3], q[2];
+        if (floats(PyTuple_GET_ITEM(w, 0), 3, o + T_POS) < 0 || floats(PyTuple_GET_ITEM(w, 1), 4, o + T_ORN) < 0 ||
+            floats(PyTuple_GET_ITEM(w, 2), 3, lin) < 0 || floats(PyTuple_GET_ITEM(w, 3), 3, ang) < 0 ||
+            floats(PyTuple_GET_ITEM(w, 4), 9, R) < 0 || floats(PyTuple_GET_ITEM(w, 5), 3, o + T_RPY) < 0 ||
+            floats(PyTuple_GET_ITEM(w, 9), 3, vprev) < 0 || floats(PyTuple_GET_ITEM(w, 12), 6, th) < 0)
+            goto fail;
+        PyObject *links = PyTuple_GET_ITEM(w, 6), *joints = PyTuple_GET_ITEM(w, 7);
+        if (!PyTuple_Check(links) || PyTuple_GET_SIZE(links) != 6 || !PyTuple_Check(joints) ||
+            PyTuple_GET_SIZE(joints) != 12) {
+            PyErr_SetString(PyExc_TypeError, "truth: expected 6 link states and 12 joint states");
+            goto fail;
+        }
+        Py_buffer sb;
+        if (PyObject_GetBuffer(PyTuple_GET_ITEM(w, 8), &sb, PyBUF_SIMPLE) < 0) goto fail;
+        if (sb.len != (Py_ssize_t)sizeof(double) * 6 * S_STRIDE) {
+            PyBuffer_Release(&sb);
+            PyErr_SetString(PyExc_ValueError, "truth: a substep record holds 6 x S_STRIDE doubles");
+            goto fail;
+        }
+        double S[6 * S_STRIDE];
+        memcpy(S, sb.buf, sizeof S);
+        PyBuffer_Release(&sb);
+        double dt = PyFloat_AsDouble(PyTuple_GET_ITEM(w, 10)), t = PyFloat_AsDouble(PyTuple_GET_ITEM(w, 11));
+        double bus = PyFloat_AsDouble(PyTuple_GET_ITEM(w, 13));
+        if (PyErr_Occurred()) goto fail;
+        o[T_TIME] = t;
+        double aw[3];
+        for (int k = 0; k < 3; k++) aw[k] = (lin[k] - vprev[k]) / dt;
+        for (int r = 0; r < 3; r++) {  /* R^T v: R is world from body, row-major */
+            o[T_VEL + r] = R[r] * lin[0] + R[3 + r] * lin[1] + R[6 + r] * lin[2];
+            o[T_ACC + r] = R[r] * aw[0] + R[3 + r] * aw[1] + R[6 + r] * aw[2];
+            o[T_ANG + r] = R[r] * ang[0] + R[3 + r] * ang[1] + R[6 + r] * ang[2];
+        }
+        for (int k = 0; k < 6; k++) {
+            PyObject *st = PyTuple_GET_ITEM(links, k);
+            if (!PyTuple_Check(st) || PyTuple_GET_SIZE(st) < 8 || floats(PyTuple_GET_ITEM(st, 7), 3, wv) < 0) {
+                if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "truth: a link state without its velocity");
+                goto fail;
+            }
+            const double *s = S + k * S_STRIDE;
+            double omega = wv[0] * R[1] + wv[1] * R[4] + wv[2] * R[7];
+            o[T_OMEGA + k] = omega;
+            o[T_OMEGA_DOT + k] = (omega - s[S_OMEGA]) / dt;
+            o[T_SLIP + k] = s[S_SLIP];
+            o[T_ALPHA + k] = atan(s[S_TAN_ALPHA]);
+            o[T_FX + k] = s[S_FX];
+            o[T_FY + k] = s[S_FY];
+            o[T_FZ + k] = s[S_FZ];
+            o[T_MZ + k] = s[S_MZ];
+            o[T_MRR + k] = s[S_MRR];
+            o[T_VX + k] = s[S_VX];
+            o[T_VY + k] = s[S_VY];
+            o[T_MU + k] = s[S_MU];
+            int on = s[S_CONTACT] != 0.0;
+            o[T_CONTACT + k] = on ? 1.0 : 0.0;
+            o[T_SINK + k] = on ? s[S_SINK] : 0.0;
+            o[T_TORQUE + k] = s[S_TORQUE];
+        }
+        for (int k = 0; k < 12; k++) {
+            if (floats(PyTuple_GET_ITEM(joints, k), 2, q) < 0) goto fail;
+            if (k < 6) {
+                o[T_ARM + k] = th[k] + q[0];
+                o[T_ARM_RATE + k] = q[1];
+            } else {
+                o[T_WANGLE + k - 6] = q[0];
+                o[T_WRATE + k - 6] = q[1];
+            }
+        }
+        for (int k = 0; k < 6; k++)  /* the ideal motor's current: T omega / bus (World._motor_current) */
+            o[T_CURRENT + k] = bus > 0.0 ? o[T_TORQUE + k] * o[T_WRATE + k] / bus : 0.0;
+    }
+    PyBuffer_Release(&ob);
+    Py_RETURN_NONE;
+fail:
+    PyBuffer_Release(&ob);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
     {"contact_math", contact_math, METH_VARARGS,
      "contact_math(states, joints, cmd, P, S, h_map, mu_map, rr_map, rut_map) -> (joint_torques, applies, chassis_torque)\n\n"
@@ -693,9 +815,42 @@ static PyMethodDef methods[] = {
      "count physics substeps of the worlds whose plans (World._substep_plan) are given: per substep each world's\n"
      "World.apply_substep, then step_simulation(**step_kwargs) once; the same calls, with the same arguments, as\n"
      "the Python loop makes."},
+    {"truth", truth, METH_VARARGS,
+     "truth(worlds, out) -> None\n\n"
+     "batch_truth_arrays' arithmetic for N worlds after their PyBullet reads, into out (N, TRUTH_WIDTH) as\n"
+     "TRUTH_LAYOUT lays it out (equal to the NumPy form to rounding)."},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_kernel", "C kernel of the physics substep.", -1, methods};
 
-PyMODINIT_FUNC PyInit__kernel(void) { return PyModule_Create(&module); }
+PyMODINIT_FUNC PyInit__kernel(void) {
+    PyObject *mod = PyModule_Create(&module);
+    if (!mod) return NULL;
+    const char *names[] = {"slip_ratio", "slip_angle", "longitudinal_force", "lateral_force", "vertical_force",
+                           "aligning_torque", "rolling_resistance_torque", "omega", "omega_dot", "wheel_angle",
+                           "wheel_rate", "wheel_velocity_x", "wheel_velocity_y", "mu", "contact", "arm_angle", "arm_rate",
+                           "motor_torque", "motor_current", "sinkage", "time", "position", "orientation", "rpy",
+                           "velocity", "acceleration", "angular_velocity"};
+    const int widths[] = {6, 6, 6, 6, 6, 6, 6, 6, 6, 6, 6, 6, 6, 6, 6, 6, 6, 6, 6, 6, 1, 3, 4, 3, 3, 3, 3};
+    const int count = sizeof widths / sizeof widths[0];
+    PyObject *layout = PyTuple_New(count);
+    if (!layout) goto fail;
+    for (int i = 0; i < count; i++) {
+        PyObject *pair = Py_BuildValue("(si)", names[i], widths[i]);
+        if (!pair) {
+            Py_DECREF(layout);
+            goto fail;
+        }
+        PyTuple_SET_ITEM(layout, i, pair);
+    }
+    if (PyModule_AddObject(mod, "TRUTH_LAYOUT", layout) < 0) {
+        Py_DECREF(layout);
+        goto fail;
+    }
+    if (PyModule_AddIntConstant(mod, "TRUTH_WIDTH", T_WIDTH) < 0) goto fail;
+    return mod;
+fail:
+    Py_DECREF(mod);
+    return NULL;
+}

@@ -991,13 +991,43 @@ def batch_truth(worlds: Sequence[World]) -> list[TruthState]:
     return [bt.row(i) for i in range(len(worlds))]
 
 
-def batch_truth_arrays(worlds: Sequence[World]) -> BatchTruth:
+def _truth_compiled(worlds, pos, orn, lin, ang, rot, rpy, links, joints) -> BatchTruth:
+    """:func:`batch_truth_arrays`' arithmetic in C on its PyBullet reads: one buffer, the fields its
+    views (the DC motor's current, a model of its own, filled in here)."""
+    from rvas_gym.sim import _kernel
+
+    n = len(worlds)
+    buf = np.empty((n, _kernel.TRUTH_WIDTH))
+    bus = IdealMotor.bus_voltage_v
+    _kernel.truth(tuple((pos[i], orn[i], lin[i], ang[i], rot[i], rpy[i], links[i], joints[i], w._S, w._base_vel_prev,
+                         float(w.physics_dt), float(w.time), tuple(w.params.theta_static.tolist()),
+                         bus if isinstance(w.motor, IdealMotor) else 0.0) for i, w in enumerate(worlds)), buf)
+    fields, o = {}, 0
+    for name, width in _kernel.TRUTH_LAYOUT:
+        fields[name] = buf[:, o] if width == 1 else buf[:, o:o + width]
+        o += width
+    fields["contact"] = fields["contact"] != 0.0
+    for i, w in enumerate(worlds):
+        if not isinstance(w.motor, IdealMotor):
+            fields["motor_current"][i] = w._motor_current(np.asarray(w._command), fields["motor_torque"][i],
+                                                          fields["wheel_rate"][i])
+    return BatchTruth(**fields)
+
+
+def batch_truth_arrays(worlds: Sequence[World], compiled: bool | None = None) -> BatchTruth:
     """The ground truth of several worlds of one client as one :class:`~rvas_gym.state.BatchTruth`:
     the PyBullet reads per vehicle, the arithmetic once over all of them. Nothing writes to its
-    arrays afterwards."""
+    arrays afterwards.
+
+    :param compiled: the arithmetic in C (``_kernel.truth``, into one ``(N, TRUTH_WIDTH)`` buffer of
+        which the fields are views) or in NumPy (the reference); ``None``: C where every world
+        runs the C kernel. The two agree to rounding (the matrix-vector products' summation order).
+    """
     n = len(worlds)
     if n == 0:
         raise ValueError("batch_truth_arrays needs at least one world")
+    if compiled is None:
+        compiled = all(w.kernel == "c" for w in worlds)
     cid = worlds[0]._cid
     pos, orn, lin, ang, rot, rpy, wvel, jq, jqd = ([] for _ in range(9))
     getpos, getvel, getlinks, getjoints = (pb.getBasePositionAndOrientation, pb.getBaseVelocity, pb.getLinkStates,
@@ -1013,9 +1043,14 @@ def batch_truth_arrays(worlds: Sequence[World]) -> BatchTruth:
         pos.append(p), orn.append(o), lin.append(v), ang.append(a)
         rot.append(matrix(o, physicsClientId=cid))
         rpy.append(euler(o, physicsClientId=cid))
-        wvel.append([st[7] for st in states])
-        jq.append([j[0] for j in joints])
-        jqd.append([j[1] for j in joints])
+        if compiled:
+            wvel.append(states), jq.append(joints)
+        else:
+            wvel.append([st[7] for st in states])
+            jq.append([j[0] for j in joints])
+            jqd.append([j[1] for j in joints])
+    if compiled:
+        return _truth_compiled(worlds, pos, orn, lin, ang, rot, rpy, wvel, jq)
     R = np.array(rot).reshape(n, 3, 3)
     omega = (np.array(wvel) @ R[:, :, 1, None])[:, :, 0]
     rec = np.stack([np.frombuffer(w._S, dtype=np.float64).reshape(N_WHEELS, kernel.S_STRIDE) for w in worlds])
