@@ -584,21 +584,8 @@ class World:
             raise ValueError(f"command must have shape (6,), got {u.shape}")
         if not np.all(np.isfinite(u)):
             raise ValueError(f"command must be finite, got {u.tolist()}")
-        if not (isinstance(samples, (int, np.integer)) and samples >= 1 and self.n_substeps % samples == 0):
-            raise ValueError(f"samples={samples!r} must divide the {self.n_substeps} physics substeps of a control step")
-        self._command = np.clip(u, -1.0, 1.0).tolist()
-        per = self.n_substeps // samples
-        out = []
-        run = _substep_runner([self])
-        for _ in range(samples):
-            run(per - 1)
-            self._base_vel_prev = self._client.getBaseVelocity(self.body)[0]
-            run(1)
-            self.time += per * self.physics_dt
-            out.append(self.truth())
-        pos = out[-1].position
-        self._follow(pos[0], pos[1])
-        return out
+        # the one stepping loop: this world alone in its client (step_shared)
+        return [bt.row(0) for bt in step_shared([self], u[None], samples)]
 
     def _substep_plan(self) -> tuple:
         """What the C kernel's ``substeps`` needs to make :meth:`apply_substep`'s PyBullet calls
