@@ -799,11 +799,13 @@ def suite_rates(repeats: int = 1, substeps: int = 0, kernel: str = "auto", secon
 
 
 def suite_train(repeats: int = 1, substeps: int = 0, kernel: str = "auto", timesteps: int = 16384,
-                num_envs: int | None = None, num_processes: int = 2, env_id: str = "RVAS-v0") -> dict:
+                num_envs: int | None = None, num_processes: int = 2, env_id: str = "RVAS-v0",
+                env_kwargs: dict | None = None) -> dict:
     """SB3 PPO as ``rvas-train`` runs it (the hyperparameters of ``rvas_gym/agents/hyperparams/ppo.yml``,
     ``VecNormalize``, ``num_processes`` worker processes of the vector env, one torch thread in
     this process): environment steps per second including the policy updates, and the shares of
-    the wall time spent collecting rollouts and updating."""
+    the wall time spent collecting rollouts and updating. ``env_kwargs`` go to every
+    sub-environment (``{"action_mode": "residual"}``, ``{"physics_hz": 200}``)."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -832,7 +834,8 @@ def suite_train(repeats: int = 1, substeps: int = 0, kernel: str = "auto", times
         def _on_step(self) -> bool:
             return True
 
-    venv = VecMonitor(make_sb3_vec_env(env_id, num_envs=n_envs, num_processes=num_processes, kernel=kernel))
+    venv = VecMonitor(make_sb3_vec_env(env_id, num_envs=n_envs, num_processes=num_processes, kernel=kernel,
+                                       **(env_kwargs or {})))
     if norm is not None:
         venv = VecNormalize(venv, gamma=float(algo_kwargs.get("gamma", 0.99)), **norm)
     try:
@@ -845,7 +848,7 @@ def suite_train(repeats: int = 1, substeps: int = 0, kernel: str = "auto", times
         wall = time.perf_counter() - t0
     finally:
         venv.close()
-    return {"algo": "PPO", "env_id": env_id, "num_envs": n_envs, "num_processes": num_processes,
+    return {"algo": "PPO", "env_id": env_id, "env_kwargs": dict(env_kwargs or {}), "num_envs": n_envs, "num_processes": num_processes,
             "n_steps": model.n_steps, "batch_size": model.batch_size, "n_epochs": model.n_epochs,
             "timesteps": timesteps, "env_steps_per_s_with_updates": timesteps / wall, "wall_s": wall,
             "rollout_share": split.rollout_s / wall, "env_steps_per_s_rollouts_only": timesteps / split.rollout_s}

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rvas_gym.state import TRUTH_FIELDS, BatchTruth, TruthState
+from rvas_gym.state import BatchTruth, TruthState
 from rvas_gym.vehicle import GRAVITY, N_WHEELS, VehicleParams, get_vehicle
 
 
@@ -388,61 +388,9 @@ class SensorSuite:
         self.faults = FaultInjector(c.faults, c.rate_hz, seed) if c.faults else None
 
     def sample(self, truth: TruthState, command=None) -> SensorReading:
-        """Sample every sensor from ``truth``; returns the reading due now (after latency)."""
-        c = self.config
-        s = c.noise_scale
-        rng = self.rng
-        dt = c.period if self._last_time is None else max(truth.time - self._last_time, 0.0)
-        self._last_time = truth.time
-        # encoders
-        counts = np.floor(truth.wheel_angle / (2 * np.pi) * c.counts_per_rev)
-        # motor current
-        cur = truth.motor_current + rng.normal(0.0, 1.0, N_WHEELS) * c.current_noise_a * s
-        if c.current_lsb_a > 0:
-            cur = np.round(cur / c.current_lsb_a) * c.current_lsb_a
-        # IMU: specific force = a - g, g = (0, 0, -9.81) in the world
-        rot = np.array(self._matrix_from_quaternion(truth.orientation)).reshape(3, 3)  # world from body
-        g_body = rot.T @ np.array([0.0, 0.0, -GRAVITY])
-        if s > 0 and dt > 0:
-            self.accel_bias = self.accel_bias + rng.normal(0.0, c.accel_bias_walk * s * math.sqrt(dt), 3)
-            self.gyro_bias = self.gyro_bias + rng.normal(0.0, c.gyro_bias_walk * s * math.sqrt(dt), 3)
-        accel = truth.acceleration - g_body + self.accel_bias + rng.normal(0.0, 1.0, 3) * c.accel_noise * s
-        gyro = truth.angular_velocity + self.gyro_bias + rng.normal(0.0, 1.0, 3) * c.gyro_noise * s
-        # arm angles
-        lsb = 2 * np.pi / 2**c.arm_bits
-        arm = np.round((truth.arm_angle + rng.normal(0.0, 1.0, N_WHEELS) * c.arm_noise_rad * s) / lsb) * lsb
-        # ground speed, at its own rate
-        every = int(round(c.rate_hz / c.ground_speed_rate_hz))
-        if self._n % every == 0:
-            gs = truth.velocity[:2] + rng.normal(0.0, 1.0, 2) * c.ground_speed_noise * s
-            if not c.has_ground_speed:  # drawn all the same: the other channels' noise stays as it was
-                gs = np.full(2, np.nan)
-        else:
-            gs = np.full(2, np.nan)
-        self._n += 1
-        reading = SensorReading(
-            time=float(truth.time),
-            encoder_counts=counts.astype(float),
-            motor_current=cur,
-            accel=accel,
-            gyro=gyro,
-            arm_angle=arm,
-            ground_speed=gs,
-            command=np.full(N_WHEELS, np.nan) if command is None else np.asarray(command, float).copy(),
-        )
-        if c.dropout > 0:
-            for name in CHANNELS:
-                arr = getattr(reading, name)
-                lost = rng.random(arr.shape) < c.dropout
-                self.dropouts += int(np.count_nonzero(lost & ~np.isnan(arr)))
-                arr[lost] = np.nan
-        if self.faults is not None:
-            self.faults.apply(reading)
-        delay = int(round(c.latency * c.rate_hz))
-        self._queue.append(reading)
-        if len(self._queue) <= delay:
-            return _empty_like(self._queue[0])
-        return self._queue.popleft()
+        """Sample every sensor from ``truth``; returns the reading due now (after latency):
+        :func:`sample_batch` of this suite alone (one implementation for one vehicle and for N)."""
+        return sample_batch([self], [truth], [command]).row(0)
 
 
 _WIDTHS = {"encoder_counts": N_WHEELS, "motor_current": N_WHEELS, "accel": 3, "gyro": 3,
@@ -488,14 +436,27 @@ def _empty_like(r: SensorReading) -> SensorReading:
     return SensorReading(r.time, *(np.full_like(getattr(r, f), np.nan) for f in SensorReading.FIELDS))
 
 
+_SENSED = ("time", "wheel_angle", "motor_current", "orientation", "acceleration", "angular_velocity", "arm_angle",
+           "velocity")
+"""The truth's fields the sensors read."""
+
+
 def sample_batch(suites: list[SensorSuite], truth, commands):
-    """:meth:`SensorSuite.sample` of several suites at once (a vector environment's vehicles),
-    as one :class:`~rvas_gym.estimation.batch.BatchReading` (row ``i`` is suite ``i``'s reading):
-    each suite draws its noise from its own stream, in the order and amounts it would alone, and
-    the arithmetic runs once over all vehicles. Every row equals the suite's own ``sample`` (test
-    checked, bit for bit), and each suite's state (biases, sample count, clock) advances as if it
-    had sampled alone. Suites must share one configuration; with latency the suites sample one by
-    one.
+    """Every sensor of several suites at once (a vector environment's vehicles; one suite is
+    :meth:`SensorSuite.sample`), as one :class:`~rvas_gym.estimation.batch.BatchReading` (row ``i``
+    is suite ``i``'s reading): each suite draws its noise from its own stream, in the order and
+    amounts it would alone, the arithmetic runs once over all vehicles, then each suite's dropout,
+    faults and latency queue act on its row. Each suite's state (biases, sample count, clock, queue)
+    advances as if it had sampled alone, so a row does not depend on the other suites (test checked,
+    bit for bit). Suites may differ in their noise scale (domain randomisation); suites of other
+    sensor kits sample one by one.
+
+    Per sample and suite: encoder counts (the wheel angle quantised to ``counts_per_rev``), motor
+    current (white noise, then the current sensor's LSB), the accelerometer's specific force and
+    the gyro's rates in the body frame (white noise on a bias that random-walks over ``dt``), arm
+    angles (white noise, then the sensor's bits), the ground speed every ``rate_hz /
+    ground_speed_rate_hz`` samples (NaN between, and always on a kit without one); the command as
+    given (NaN for ``None``).
 
     :param suites: ``N`` sensor suites.
     :param truth: the vehicles' truth, a :class:`~rvas_gym.state.BatchTruth` or ``N``
@@ -505,18 +466,21 @@ def sample_batch(suites: list[SensorSuite], truth, commands):
     n = len(suites)
     if n == 0:
         raise ValueError("sample_batch needs at least one sensor suite")
-    rows = None if isinstance(truth, BatchTruth) else list(truth)
     c = suites[0].config
-    if any(s.config != c for s in suites) or c.latency > 0 or c.faults:
-        rows = rows if rows is not None else [truth.row(i) for i in range(n)]
-        return BatchReading.stack([s.sample(t, u) for s, t, u in zip(suites, rows, commands)])
-    if rows is not None:
-        truth = BatchTruth(**{f: np.array([getattr(t, f) for t in rows]) for f in TRUTH_FIELDS})
-    if len(truth) != n:
-        raise ValueError(f"sample_batch got {n} suites and the truth of {len(truth)} vehicles")
-    sc = c.noise_scale
+    if n > 1 and any(s.config.replace(noise_scale=c.noise_scale) != c for s in suites):
+        rows = truth if not isinstance(truth, BatchTruth) else [truth.row(i) for i in range(n)]
+        return BatchReading.stack([sample_batch([s], [t], [u]).row(0) for s, t, u in zip(suites, rows, commands)])
+    if isinstance(truth, BatchTruth):
+        tv = {f: getattr(truth, f) for f in _SENSED}
+    else:
+        rows = list(truth)
+        tv = {f: np.array([getattr(t, f) for t in rows], dtype=float) for f in _SENSED}
+    if tv["time"].shape[0] != n:
+        raise ValueError(f"sample_batch got {n} suites and the truth of {tv['time'].shape[0]} vehicles")
+    sc = np.array([s.config.noise_scale for s in suites]) if n > 1 else c.noise_scale
+    sc_col = sc[:, None] if n > 1 else sc
     every = int(round(c.rate_hz / c.ground_speed_rate_hz))
-    time_ = np.asarray(truth.time, float)
+    time_ = np.asarray(tv["time"], float)
     last = np.array([c.period if s._last_time is None else np.nan for s in suites])
     prev = np.array([np.nan if s._last_time is None else s._last_time for s in suites])
     dt = np.where(np.isnan(prev), last, np.maximum(time_ - np.nan_to_num(prev), 0.0))
@@ -536,25 +500,26 @@ def sample_batch(suites: list[SensorSuite], truth, commands):
         z[i, 12:24] = d[o:o + 12]
         if gs_due[i]:
             z[i, 24:26] = d[o + 12:o + 14]
-    counts = np.floor(truth.wheel_angle / (2 * np.pi) * c.counts_per_rev)
-    cur = truth.motor_current + z[:, :6] * c.current_noise_a * sc
+    counts = np.floor(tv["wheel_angle"] / (2 * np.pi) * c.counts_per_rev)
+    cur = tv["motor_current"] + z[:, :6] * c.current_noise_a * sc_col
     if c.current_lsb_a > 0:
         cur = np.round(cur / c.current_lsb_a) * c.current_lsb_a
-    rot = np.array([s._matrix_from_quaternion(q) for s, q in zip(suites, truth.orientation.tolist())]).reshape(n, 3, 3)
+    rot = np.array([s._matrix_from_quaternion(q) for s, q in zip(suites, tv["orientation"].tolist())]).reshape(n, 3, 3)
     g_body = (np.transpose(rot, (0, 2, 1)) @ np.array([0.0, 0.0, -GRAVITY])[None, :, None])[:, :, 0]
     ab = np.array([s.accel_bias for s in suites])
     gb = np.array([s.gyro_bias for s in suites])
     sq = np.sqrt(np.where(walk, dt, 0.0))[:, None]
-    ab = np.where(walk[:, None], ab + z[:, 6:9] * (c.accel_bias_walk * sc * sq), ab)
-    gb = np.where(walk[:, None], gb + z[:, 9:12] * (c.gyro_bias_walk * sc * sq), gb)
-    accel = truth.acceleration - g_body + ab + z[:, 12:15] * c.accel_noise * sc
-    gyro = truth.angular_velocity + gb + z[:, 15:18] * c.gyro_noise * sc
+    ab = np.where(walk[:, None], ab + z[:, 6:9] * (c.accel_bias_walk * sc_col * sq), ab)
+    gb = np.where(walk[:, None], gb + z[:, 9:12] * (c.gyro_bias_walk * sc_col * sq), gb)
+    accel = tv["acceleration"] - g_body + ab + z[:, 12:15] * c.accel_noise * sc_col
+    gyro = tv["angular_velocity"] + gb + z[:, 15:18] * c.gyro_noise * sc_col
     lsb = 2 * np.pi / 2**c.arm_bits
-    arm = np.round((truth.arm_angle + z[:, 18:24] * c.arm_noise_rad * sc) / lsb) * lsb
+    arm = np.round((tv["arm_angle"] + z[:, 18:24] * c.arm_noise_rad * sc_col) / lsb) * lsb
     gs = np.where((gs_due & c.has_ground_speed)[:, None],
-                  truth.velocity[:, :2] + z[:, 24:26] * c.ground_speed_noise * sc, np.nan)
+                  tv["velocity"][:, :2] + z[:, 24:26] * c.ground_speed_noise * sc_col, np.nan)
     cmd = np.array([np.full(N_WHEELS, np.nan) if u is None else np.asarray(u, float) for u in commands], float)
     out = BatchReading(time_.copy(), counts, cur, accel, gyro, arm, gs, cmd.reshape(n, N_WHEELS))
+    delay = int(round(c.latency * c.rate_hz))
     for i, s in enumerate(suites):
         s.accel_bias, s.gyro_bias = ab[i], gb[i]
         s._last_time = float(time_[i])
@@ -565,4 +530,12 @@ def sample_batch(suites: list[SensorSuite], truth, commands):
                 lost = s.rng.random(arr.shape) < c.dropout
                 s.dropouts += int(np.count_nonzero(lost & ~np.isnan(arr)))
                 arr[lost] = np.nan
+        if s.faults is not None:  # in place, on views of the row
+            s.faults.apply(SensorReading(float(out.time[i]), *(getattr(out, f)[i] for f in SensorReading.FIELDS)))
+        if delay > 0:  # the latency queue: the reading due now, or none yet
+            s._queue.append(out.row(i))
+            r = _empty_like(s._queue[0]) if len(s._queue) <= delay else s._queue.popleft()
+            out.time[i] = r.time
+            for f in SensorReading.FIELDS:
+                getattr(out, f)[i] = getattr(r, f)
     return out

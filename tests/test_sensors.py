@@ -107,17 +107,28 @@ def test_accelerometer_sees_gravity_in_the_body_frame_of_any_orientation(truths)
         np.testing.assert_allclose(r.accel - tr.acceleration, -rot.T @ np.array([0.0, 0.0, -GRAVITY]), atol=1e-12)
 
 
-@pytest.mark.parametrize("change", [{}, {"dropout": 0.1}, {"noise_scale": 0.0}])
-def test_batched_sampling_is_each_suites_own_bit_for_bit(change):
-    """sample_batch (the vector env's) gives each suite the reading its own sample would (row i of
-    its BatchReading), and leaves its noise stream and biases where sampling alone would."""
+FAULTS = {"encoder_counts": {"dropout": 0.2}, "accel": {"bias": (0.5, 0.0, 0.0), "start": 0.1, "duration": 0.2},
+          "ground_speed": {"stuck_at": "hold", "start": 0.2}}
+
+
+@pytest.mark.parametrize("change", [{}, {"dropout": 0.1}, {"noise_scale": 0.0}, {"latency": 0.03},
+                                    {"faults": FAULTS}, {"faults": FAULTS, "latency": 0.02, "dropout": 0.05}],
+                         ids=["nominal", "dropout", "ideal", "latency", "faults", "faults+latency+dropout"])
+@pytest.mark.parametrize("scales", [(1.0, 1.0, 1.0), (0.5, 1.0, 3.0)], ids=["same-noise", "randomised-noise"])
+def test_a_suites_row_of_a_batch_is_the_suite_sampled_alone_bit_for_bit(change, scales):
+    """sample_batch over three suites (the vector env's sensors) gives each suite the reading it
+    gets sampled alone (a batch of one, which SensorSuite.sample is), and leaves its noise stream,
+    biases, dropout count, fault streams and latency queue where sampling alone would: rows do not
+    leak into each other, with the suites' noise scales equal or each its own (domain
+    randomisation), and with dropout, faults and latency acting per row."""
     from rvas_gym.sensors import sample_batch
 
-    cfg = default_config(**change)
+    cfgs = [default_config(**change).replace(noise_scale=s) for s in scales]
     with World("rvas", SMALL_FLAT, control_dt=0.01) as w:
         truths = [w.step(np.full(6, 0.3 + 0.1 * (k % 3))) for k in range(60)]
-    alone = [SensorSuite("rvas", cfg, seed=5 + i) for i in range(3)]
-    batch = [SensorSuite("rvas", cfg, seed=5 + i) for i in range(3)]
+    alone = [SensorSuite("rvas", cfg, seed=5 + i) for i, cfg in enumerate(cfgs)]
+    batch = [SensorSuite("rvas", cfg, seed=5 + i) for i, cfg in enumerate(cfgs)]
+    changed = False
     for k in range(0, 60, 3):
         trs = truths[k:k + 3]
         cmds = [np.full(6, 0.1 * i) for i in range(3)]
@@ -126,6 +137,10 @@ def test_batched_sampling_is_each_suites_own_bit_for_bit(change):
             b = batched.row(i)
             for f in ("time",) + a.FIELDS:
                 np.testing.assert_array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)), err_msg=f)
+            changed |= bool(np.isnan(a.encoder_counts).any())
+    assert changed == bool(change.get("dropout") or change.get("faults") or change.get("latency")), \
+        "the case's dropout, faults or latency left no missing value"
     for a, b in zip(alone, batch):
         np.testing.assert_array_equal(a.accel_bias, b.accel_bias)
+        assert len(a._queue) == len(b._queue)
         assert a.rng.random() == b.rng.random() and a.dropouts == b.dropouts
