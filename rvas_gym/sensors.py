@@ -367,6 +367,7 @@ class SensorSuite:
         self.config = config if config is not None else default_config(self.params)
         if not isinstance(self.config, SensorConfig):
             raise ValueError(f"config must be a SensorConfig, got {type(self.config).__name__}")
+        self._kit = self.config.replace(noise_scale=1.0)  # the configuration but its noise scale (sample_batch)
         # PyBullet's quaternion conversion (a C call, 8x cheaper than scipy's for one quaternion),
         # imported here so that the configuration, which the estimator reads, needs no PyBullet
         from pybullet import getMatrixFromQuaternion
@@ -467,7 +468,7 @@ def sample_batch(suites: list[SensorSuite], truth, commands):
     if n == 0:
         raise ValueError("sample_batch needs at least one sensor suite")
     c = suites[0].config
-    if n > 1 and any(s.config.replace(noise_scale=c.noise_scale) != c for s in suites):
+    if n > 1 and any(s.config is not c and s._kit != suites[0]._kit for s in suites):
         rows = truth if not isinstance(truth, BatchTruth) else [truth.row(i) for i in range(n)]
         return BatchReading.stack([sample_batch([s], [t], [u]).row(0) for s, t, u in zip(suites, rows, commands)])
     if isinstance(truth, BatchTruth):
