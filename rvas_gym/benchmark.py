@@ -587,10 +587,10 @@ def suite_soak(seconds: float = 600.0, kernel: str = "auto", **_) -> dict:
     """Every registered id, both vehicles, zero / constant / random commands, ``seconds`` of
     simulated time each (:func:`rvas_gym.soak.soak`), on ``kernel``."""
     from rvas_gym import soak as soak_mod
-    from rvas_gym import _IDS
+    from rvas_gym import ENV_IDS
 
     rows = {"kernel": world_mod._select_kernel(kernel)[1]}
-    for env_id in _IDS:
+    for env_id in ENV_IDS:
         for vehicle in ("rvas", "prototype"):
             for command in soak_mod.COMMANDS:
                 t0 = time.perf_counter()
@@ -694,14 +694,14 @@ def suite_resets(repeats: int = 1, substeps: int = 0, kernel: str = "auto", rese
     import gymnasium as gym
 
     import rvas_gym  # noqa: F401
-    from rvas_gym import _IDS
+    from rvas_gym import ENV_IDS
 
     def rss_mb() -> float:
         with open("/proc/self/statm") as f:
             return int(f.read().split()[1]) * 4096 / 2**20
 
     out: dict = {}
-    for env_id, (_, max_steps) in _IDS.items():
+    for env_id, (_, max_steps) in ENV_IDS.items():
         env = gym.make(env_id, kernel=kernel)
         try:
             env.reset(seed=0)

@@ -61,11 +61,22 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--suites", nargs="+", default=list(SUITES))
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--ant", type=Path, help="a folder holding gym 0.26 (scripts/peer_ant.py): AntBulletEnv-v0 "
+                                             "joins each round as the single env's peer")
     args = ap.parse_args(argv)
     trees = {"base": args.base.resolve(), "this": HERE}
     results: dict = {k: {s: [] for s in args.suites} for k in trees}
+    results["ant"] = []
     for r in range(args.rounds):
         order = list(trees) if r % 2 == 0 else list(trees)[::-1]
+        if args.ant:
+            p = subprocess.run([sys.executable, str(HERE / "scripts" / "peer_ant.py")], capture_output=True, text=True,
+                               env=dict(os.environ, PYTHONPATH=str(args.ant)), timeout=600)
+            line = [x for x in p.stdout.splitlines() if x.startswith("RESULT ")]
+            if not line:
+                raise RuntimeError(f"peer_ant.py failed:\n{p.stderr[-2000:]}")
+            results["ant"].append(json.loads(line[-1][7:].replace("'", '"')))
+            print(f"round {r} AntBulletEnv-v0: {results['ant'][-1]}", flush=True)
         for suite in args.suites:
             for k in order:
                 res = run(trees[k], suite)

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import rvas_gym  # noqa: F401
-from rvas_gym import _IDS
+from rvas_gym import ENV_IDS
 from rvas_gym.envs import tasks
 from rvas_gym.state import COMMON_FIELDS, TruthState
 from rvas_gym.vehicle import RVAS
@@ -87,7 +87,7 @@ def _level_seed(env_id, first=10_001):
     raise AssertionError(f"no level terrain among 50 seeds of {env_id}")
 
 
-@pytest.mark.parametrize("env_id", list(_IDS))
+@pytest.mark.parametrize("env_id", list(ENV_IDS))
 def test_driving_off_or_rolling_over_earns_less_than_standing_still_or_random_driving(env_id):
     seed = _level_seed(env_id)
     still, end_still = _episode(env_id, "still", seed)

@@ -140,3 +140,17 @@ def test_the_heuristic_making_the_general_tasks_turns_stays_on_the_terrain(seed)
     finally:
         env.close()
     assert result["steps"] == 1000, result["steps"]
+
+
+def test_each_registered_id_is_its_tasks_episode():
+    """rvas_gym.ENV_IDS names a task of tasks.TASKS for every id, and its max_episode_steps is that
+    task's episode_seconds at the default control rate (50 Hz), as gym.make registers it."""
+    import gymnasium as gym
+
+    from rvas_gym import ENV_IDS
+    from rvas_gym.envs.tasks import TASKS
+
+    for env_id, (task, steps) in ENV_IDS.items():
+        assert task in TASKS, env_id
+        assert steps == round(TASKS[task].episode_seconds * 50.0), env_id
+        assert gym.spec(env_id).max_episode_steps == steps and gym.spec(env_id).kwargs["task"] == task

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import rvas_gym  # noqa: F401
-from rvas_gym import _IDS
+from rvas_gym import ENV_IDS
 
 pytest.importorskip("stable_baselines3", reason="training needs stable-baselines3 (pip install 'rvas-gym[train]')")
 pytest.importorskip("yaml", reason="training reads YAML hyperparameters (pip install 'rvas-gym[train]')")
@@ -30,7 +30,7 @@ def _tiny(tmp_path, **kw):
 
 
 @pytest.mark.parametrize("algo", training.ALGOS)
-@pytest.mark.parametrize("env_id", list(_IDS))
+@pytest.mark.parametrize("env_id", list(ENV_IDS))
 def test_the_shipped_hyperparameters_load_for_every_id(algo, env_id):
     hp = training.load_hyperparams(algo, env_id)
     n_envs, n_timesteps, norm, pk, kwargs, ignored = training._split(hp, 2 if algo == "ppo" else 1)

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 import rvas_gym  # noqa: F401
-from rvas_gym import _IDS
+from rvas_gym import ENV_IDS
 from rvas_gym.envs import RVASVectorEnv
 
 SMALL = {"kind": "rough", "size": (60.0, 16.0), "resolution": 0.2, "params": {"amplitude": 0.05}}
 
 
-@pytest.mark.parametrize("env_id", list(_IDS))
+@pytest.mark.parametrize("env_id", list(ENV_IDS))
 def test_make_vec_gives_the_vector_env_for_every_id(env_id):
     venv = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", terrain=SMALL)
     try:

@@ -235,7 +235,7 @@ class BatchEstimator:
         thresholds and the two filters' ``A`` and ``Q``."""
         p, cfg, w, a = self.params, self.config, self.wheel_kf, self.arm_kf
         mp = self.params.motor
-        preload, _, _, i_p = forces._static_terms(p)
+        preload, _, _, i_p = forces.static_terms(p)
         vals = {"h": self.h, "lsb": self._lsb, "k_rest": self._k_rest, "k_move": self._k_move,
                 "wheel_order": w.n, "wheel_r": w.r, "wheel_adapt": float(w.adaptive_tau is not None),
                 "wheel_k": self.h / w.adaptive_tau if w.adaptive_tau else 0.0, "wheel_lo": w.adaptive_bounds[0],

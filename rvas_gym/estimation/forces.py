@@ -49,8 +49,10 @@ def dc_motor_torque(current, pwm_fraction, motor: DCMotorParams, law: str = "eq2
 
 
 @functools.lru_cache(maxsize=16)
-def _static_terms(params: VehicleParams):
-    """Per-vehicle constants, computed once: preload torques, static loads and angles, ``I_p``."""
+def static_terms(params: VehicleParams):
+    """Per-vehicle constants of eq. (19), computed once per vehicle: the arms' preload torques, the
+    static wheel loads, the static arm angles and ``I_p = I_arm_y + m_arm (l/2)^2 + m_w l^2`` (the arm
+    and wheel's inertia about the pivot)."""
     i_p = params.I_arm_y + params.m_arm * (0.5 * params.l_arm) ** 2 + params.m_w * params.l_arm**2
     return params.arm_preload_torques(), params.static_wheel_loads(), params.theta_static, i_p
 
@@ -89,7 +91,7 @@ def _vertical_force_arm(params: VehicleParams, theta, theta_dot, theta_ddot, f_x
     (:func:`force_balance_loads`), from one evaluation of the levers."""
     th, lever, lever_v, m_e = _arm_terms(params, theta)
     a = np.asarray(accel, float)
-    i_p = _static_terms(params)[3]
+    i_p = static_terms(params)[3]
     num = (suspension_torque(params, th, theta_dot) - lever_v * np.asarray(f_x, float)
            + m_e * (lever_v * a[0] + lever * a[2]) - i_p * np.asarray(theta_ddot, float))
     if params.drive_reaction == "arm":
