@@ -43,8 +43,9 @@ What a run does:
 * **Outputs** in ``--out`` (default ``runs/<env id>/<algo>-<obs mode>-<action mode>-s<seed>``):
   ``model.zip`` and ``vecnormalize.pkl`` (what ``rvas-evaluate --controllers sb3:OUT/model.zip``
   loads), ``config.json`` (the exact configuration, hyperparameters and package versions, the code's
-  commit and hash and every seed (:func:`provenance`), and the
-  run's throughput), TensorBoard logs in ``tb/`` (``tensorboard --logdir OUT/tb``).
+  commit and hash and every seed (:func:`provenance`); ``sittings``: for a resumed run, each
+  sitting's first step, versions and provenance, since a run resumed later may go on under other
+  code), the run's throughput, and TensorBoard logs in ``tb/`` (``tensorboard --logdir OUT/tb``).
 
 Hyperparameters live in ``rvas_gym/agents/hyperparams/<algo>.yml`` (package data, installed with
 ``rvas_gym``) in rl-baselines3-zoo's format, keyed by env id, so that ``python -m rl_zoo3.train
@@ -550,6 +551,12 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
             venv.seed(1000 * seed)  # SB3's set_random_seed seeds the env with `seed`: ours is 1000 seed + i
         config["versions"] = _versions()
         config["provenance"] = provenance(seed, n_envs, eval_episodes, threads)
+        # a resumed run may go on under other code: each sitting's code and versions, from its first step
+        sitting = {"from_step": int(model.num_timesteps), "versions": config["versions"],
+                   "provenance": config["provenance"]}
+        earlier = (saved.get("sittings") or [{"from_step": 0, "versions": saved.get("versions"),
+                                              "provenance": saved.get("provenance")}]) if resume else []
+        config["sittings"] = earlier + [sitting]
         saved_ref = saved.get("reference") if resume else None
         config["reference"] = saved_ref or {"friction_circle": heuristic_level(env_id, eval_episodes, **env_kwargs)}
         (out / "config.json").write_text(json.dumps(config, indent=1, default=str))

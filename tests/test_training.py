@@ -97,6 +97,10 @@ def test_resume_continues_the_step_counter_and_the_curve(tmp_path):
     curve = json.loads((out / "learning_curve.json").read_text())
     assert [c["timesteps"] for c in curve] == [128, 256, 384, 512]
     assert all(b["wall_s"] > a["wall_s"] for a, b in zip(curve, curve[1:]))  # wall time goes on, too
+    # each sitting's code is kept: a resume under changed code does not erase what the first part ran on
+    sittings = cfg["sittings"]
+    assert [st["from_step"] for st in sittings] == [0, 256]
+    assert all(st["provenance"]["code"]["source_sha256"] for st in sittings) and sittings[-1]["provenance"] == cfg["provenance"]
 
 
 def test_bad_training_arguments_say_what_is_wrong(tmp_path):
