@@ -68,6 +68,7 @@ absolute numbers across runs.
 from __future__ import annotations
 
 import argparse
+import copy
 import gc
 import json
 import math
@@ -633,7 +634,7 @@ def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", step
         times, floors = [], []
         world = env.unwrapped.world
         for _ in range(repeats):
-            snap = world.snapshot()
+            snap, est = world.snapshot(), copy.deepcopy(env.unwrapped.estimator)
             rec = _Recorder()
             world_mod.pb = rec
             try:
@@ -641,7 +642,10 @@ def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", step
             finally:
                 world_mod.pb = pb
             floors.append(_replay(rec.calls) / steps)
-            world.restore(snap)  # the replay moved the vehicle on: time the same stretch again
+            # the replay moved the vehicle on: time the same stretch again, from the same state of the
+            # vehicle and of its estimator (one that had seen the future would reject the ground speed)
+            world.restore(snap)
+            env.unwrapped.estimator = est
             del rec  # its recorded arguments would slow the collector's passes in the timed run
             gc.collect()
             t0 = time.perf_counter()
@@ -661,7 +665,7 @@ def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", step
                 venv.step(a)
             times, floors = [], []
             for _ in range(repeats):
-                snaps = [w.snapshot() for w in venv.worlds]
+                snaps, est = [w.snapshot() for w in venv.worlds], copy.deepcopy(venv._batch)
                 rec = _Recorder()
                 world_mod.pb = rec
                 try:
@@ -672,6 +676,7 @@ def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", step
                 floors.append(_replay(rec.calls) / (steps * n))
                 for w, snap in zip(venv.worlds, snaps):
                     w.restore(snap)
+                venv._batch = est  # the estimator as it was at the stretch's start, too
                 del rec
                 gc.collect()
                 t0 = time.perf_counter()

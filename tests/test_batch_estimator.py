@@ -427,10 +427,12 @@ def test_compiled_path_equals_numpy_path_on_complete_samples(rvas_readings, chan
 
 @needs_c
 def test_compiled_path_leaves_uncommon_samples_to_numpy(rvas_readings):
-    """With vehicle 3's 5% dropout, a rejected ground-speed sample on vehicle 0, a ground speed 2 m/s
-    off (rejected, then relocked) on vehicle 2 and none at all on vehicle 4 (wheel odometry): those
-    samples run in NumPy, the others in C, and the result equals the NumPy path throughout (the two
-    share the state, so a hand-over in either direction shows)."""
+    """With vehicle 3's 5% dropout, a wild ground-speed sample on vehicle 0, a ground speed 2 m/s
+    off on vehicle 2 (rejected by the gate, in C, until a relock is due, in NumPy) and none at all
+    on vehicle 4 from sample 200 on (wheel odometry, in NumPy): the samples with a dropout, a relock
+    or odometry due run in NumPy, the others in C, and the result equals the NumPy path throughout,
+    the gate's counters included (the two share the state, so a hand-over in either direction
+    shows)."""
     readings = [[SensorReading(r.time, *(np.array(getattr(r, f)) for f in SensorReading.FIELDS)) for r in s]
                 for s in rvas_readings]
     due = [k for k, s in enumerate(readings) if np.isfinite(s[0].ground_speed[0])]

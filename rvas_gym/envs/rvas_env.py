@@ -540,13 +540,16 @@ class RVASEnv(gym.Env):
         """The estimator of the env's vehicle, sensors and configuration: the paper's as a batch of
         one vehicle (:class:`~rvas_gym.estimation.batch.BatchEstimator`, the implementation a vector
         env runs over its vehicles, whose common samples run in C), another method by
-        :func:`~rvas_gym.estimation.make_estimator`; ``self._estimate(reading, at_rest)`` runs it."""
+        :func:`~rvas_gym.estimation.make_estimator`; :meth:`_estimate` runs it."""
         if self.estimator_config.method == "paper":
             self.estimator = BatchEstimator(1, self.params, self.sensor_config, self.estimator_config)
-            self._estimate = self.estimator.update_one
         else:
             self.estimator = make_estimator(self.params, self.sensor_config, self.estimator_config)
-            self._estimate = self.estimator.update
+
+    def _estimate(self, reading, at_rest: bool = False):
+        """The estimator's update on one sensor sample (:meth:`_new_estimator`)."""
+        e = self.estimator
+        return e.update_one(reading, at_rest) if isinstance(e, BatchEstimator) else e.update(reading, at_rest=at_rest)
 
     def set_difficulty(self, difficulty: float) -> None:
         """The terrain difficulty of the episodes from the next reset on (``difficulty`` option);

@@ -1,8 +1,8 @@
 /*
  * C implementation of one sample of rvas_gym.estimation.batch.BatchEstimator.update, for the
  * common case: every vehicle's sample complete (encoders, arms, IMU, commands finite; the gyro in
- * range), every ground-speed sample either missing or accepted by the innovation gate, no wheel
- * odometry due, and the estimator configured as the defaults are (encoder angle measurements, the
+ * range), every ground-speed sample missing, accepted or rejected by the innovation gate with no
+ * relock due, no wheel odometry due, and the estimator configured as the defaults are (encoder angle measurements, the
  * time-varying Taylor filters, eq. (19) with or without the force balance, the lateral RLS, an
  * ideal motor). The NumPy BatchEstimator is the reference and runs every other sample; the two
  * share the state arrays, which this code updates in place.
@@ -28,12 +28,12 @@
 enum { S_WHEEL_X, S_WHEEL_P, S_WHEEL_SCALE, S_WHEEL_NIS_MEAN, S_WHEEL_NIS, S_ARM_X, S_ARM_P, S_ARM_SCALE,
        S_ARM_NIS_MEAN, S_ARM_NIS, S_ENC_AGE, S_RPY, S_BV_X, S_BV_P, S_BV_IMU_V, S_BV_RUN_TIME, S_BV_REJECT_RUN,
        S_BV_SINCE, S_ACCEL_LAST, S_GYRO_LAST, S_GS_T, S_GS_V, S_A_MOTION, S_RLS_C, S_RLS_P, S_LOW_SLIP,
-       S_RLS_UPDATES, S_TORQUE_PREV, S_FZ_PREV, N_STATE };
+       S_RLS_UPDATES, S_TORQUE_PREV, S_FZ_PREV, S_GS_REJECTED, S_BV_RUN_Z0, S_BV_RUN_IMU0, N_STATE };
 static const char *STATE_NAMES[N_STATE] = {
     "wheel_x", "wheel_P", "wheel_scale", "wheel_nis_mean", "wheel_nis", "arm_x", "arm_P", "arm_scale",
     "arm_nis_mean", "arm_nis", "enc_age", "rpy", "bv_x", "bv_P", "bv_imu_v", "bv_run_time", "bv_reject_run",
     "bv_since", "accel_last", "gyro_last", "gs_t", "gs_v", "a_motion", "rls_c", "rls_P", "low_slip",
-    "rls_updates", "torque_prev", "fz_prev"};
+    "rls_updates", "torque_prev", "fz_prev", "gs_rejected", "bv_run_z0", "bv_run_imu0"};
 enum { R_TIME, R_ENCODER, R_ARM, R_COMMAND, R_ACCEL, R_GYRO, R_GROUND_SPEED, N_READING };
 static const char *READING_NAMES[N_READING] = {"time", "encoder_counts", "arm_angle", "command", "accel", "gyro",
                                                "ground_speed"};
@@ -54,14 +54,14 @@ enum { K_H, K_LSB, K_K_REST, K_K_MOVE, K_W_ORDER, K_W_R, K_W_ADAPT, K_W_K, K_W_L
        K_A_K, K_A_LO, K_A_HI, K_GYRO_RANGE, K_AOK2, K_G, K_BV_QV, K_BV_QB, K_BV_R, K_BV_GATE, K_BV_VMAX,
        K_BV_STALE, K_ODOMETRY, K_R, K_JW, K_L, K_SMALL, K_ME, K_IP, K_M, K_VEPS, K_OMEGA_EPS, K_RR, K_TMAX,
        K_PMAX, K_WMAX, K_FADE_W, K_DRIVE_ARM, K_BALANCE, K_RLS_LO, K_RLS_HI, K_RLS_LAM, K_RLS_MIN, K_RLS_PMAX,
-       K_RLS_AYLIM, K_RLS_M, N_SCALARS };
+       K_RLS_AYLIM, K_RLS_M, K_BV_RELOCK, N_SCALARS };
 static const char *CONST_NAMES[N_SCALARS] = {
     "h", "lsb", "k_rest", "k_move", "wheel_order", "wheel_r", "wheel_adapt", "wheel_k", "wheel_lo", "wheel_hi",
     "arm_r", "arm_adapt", "arm_k", "arm_lo", "arm_hi", "gyro_range", "accel_ok2", "g", "bv_qv", "bv_qb", "bv_r",
     "bv_gate", "bv_vmax", "bv_stale", "odometry", "R", "J_w", "l_arm", "small_lever", "m_e", "I_p", "m_total",
     "v_eps", "omega_eps", "rolling_resistance", "max_torque", "max_power", "max_speed", "fade_width",
     "drive_reaction_arm", "force_balance", "rls_lo", "rls_hi", "rls_lam", "rls_min", "rls_P_max", "rls_ay_limit",
-    "rls_m"};
+    "rls_m", "bv_relock"};
 /* per-wheel arrays after the scalars: pivots (6 x 3), preload, k_s, c_d, theta_static, contact threshold */
 #define K_PIV N_SCALARS
 #define K_PRELOAD (K_PIV + 3 * NW)
@@ -144,6 +144,22 @@ static int get_buf(PyObject *o, Buf *buf, char fmt, Py_ssize_t count, const char
     return 0;
 }
 
+/* _gate_ground_speed's tests of one vehicle's sample z against the body-velocity state before it:
+ * finite, wild (beyond the sensor's speed bound: rejected always) and over the innovation gate */
+static void gate(const double *z, const double *P, const double *x, const double *K, int *fin, int *wild, int *over) {
+    double z0 = z[0], z1 = z[1];
+    *fin = isfinite(z0) && isfinite(z1);
+    *wild = *fin && (fabs(z0) > K[K_BV_VMAX] || fabs(z1) > K[K_BV_VMAX]);
+    *over = 0;
+    if (*fin && !*wild) {
+        double rq = K[K_BV_R] + K[K_BV_QV];
+        double s00 = P[0] + rq, s01 = P[1], s11 = P[5] + rq;
+        double n0 = z0 - x[0], n1 = z1 - x[1];
+        double nis = (s11 * n0 * n0 - 2 * s01 * n0 * n1 + s00 * n1 * n1) / (s00 * s11 - s01 * s01);
+        *over = nis > K[K_BV_GATE];
+    }
+}
+
 static PyObject *update(PyObject *self, PyObject *args) {
     PyObject *st, *rd, *ot, *cobj, *rest_obj;
     if (!PyArg_ParseTuple(args, "O!O!O!OO", &PyTuple_Type, &st, &PyTuple_Type, &rd, &PyTuple_Type, &ot, &cobj,
@@ -170,9 +186,10 @@ static PyObject *update(PyObject *self, PyObject *args) {
     }
     const Py_ssize_t m = n * NW;
     const Py_ssize_t st_count[N_STATE] = {m * nw, m * nw * nw, m, m, m, m * 3, m * 9, m, m, m, m, n * 3, n * 4, n * 16,
-                                          n * 2, n, n, n, n * 3, n * 3, n, n * 2, n * 2, n, n, n, n, m, m};
+                                          n * 2, n, n, n, n * 3, n * 3, n, n * 2, n * 2, n, n, n, n, m, m, n, n * 2,
+                                          n * 2};
     const char st_fmt[N_STATE] = {'d', 'd', 'd', 'd', 'd', 'd', 'd', 'd', 'd', 'd', 'q', 'd', 'd', 'd', 'd', 'q', 'q',
-                                  'q', 'd', 'd', 'd', 'd', 'd', 'd', 'd', '?', 'q', 'd', 'd'};
+                                  'q', 'd', 'd', 'd', 'd', 'd', 'd', 'd', '?', 'q', 'd', 'd', 'q', 'd', 'd'};
     for (int i = 0; i < N_STATE; i++)
         if (get_buf(PyTuple_GET_ITEM(st, i), &S[i], st_fmt[i], st_count[i], "state", STATE_NAMES[i], 1) < 0) goto done;
     const Py_ssize_t rd_count[N_READING] = {n, m, m, m, n * 3, n * 3, n * 2};
@@ -198,6 +215,8 @@ static PyObject *update(PyObject *self, PyObject *args) {
         long long *enc_age = S[S_ENC_AGE].b.buf, *run_time = S[S_BV_RUN_TIME].b.buf,
                   *reject_run = S[S_BV_REJECT_RUN].b.buf, *since = S[S_BV_SINCE].b.buf,
                   *rls_updates = S[S_RLS_UPDATES].b.buf;
+        long long *gs_rejected = S[S_GS_REJECTED].b.buf;
+        double *run_z0 = S[S_BV_RUN_Z0].b.buf, *run_imu0 = S[S_BV_RUN_IMU0].b.buf;
         double *rpy_s = S[S_RPY].b.buf, *bvx = S[S_BV_X].b.buf, *bvP = S[S_BV_P].b.buf, *imu_v = S[S_BV_IMU_V].b.buf,
                *accel_last = S[S_ACCEL_LAST].b.buf, *gyro_last = S[S_GYRO_LAST].b.buf, *gs_t = S[S_GS_T].b.buf,
                *gs_v = S[S_GS_V].b.buf, *a_motion = S[S_A_MOTION].b.buf, *rls_c = S[S_RLS_C].b.buf,
@@ -221,19 +240,12 @@ static PyObject *update(PyObject *self, PyObject *args) {
                 double g = gyr_r[i * 3 + a];
                 if (!(fabs(g) <= K[K_GYRO_RANGE]) || !isfinite(acc_r[i * 3 + a])) common = 0;
             }
-            double z0 = gs_r[i * 2], z1 = gs_r[i * 2 + 1];
-            int fin = isfinite(z0) && isfinite(z1);
-            if (fin) {
-                if (fabs(z0) > K[K_BV_VMAX] || fabs(z1) > K[K_BV_VMAX]) common = 0;  /* wild */
-                const double *P = bvP + i * 16, *x = bvx + i * 4;
-                double rq = K[K_BV_R] + K[K_BV_QV];
-                double s00 = P[0] + rq, s01 = P[1], s11 = P[5] + rq;
-                double n0 = z0 - x[0], n1 = z1 - x[1];
-                double nis = (s11 * n0 * n0 - 2 * s01 * n0 * n1 + s00 * n1 * n1) / (s00 * s11 - s01 * s01);
-                if (nis > K[K_BV_GATE]) common = 0;                                  /* over the gate */
-            } else if (K[K_ODOMETRY] != 0.0 && (double)(since[i] + 1) > K[K_BV_STALE]) {
+            int fin, wild, over;
+            gate(gs_r + i * 2, bvP + i * 16, bvx + i * 4, K, &fin, &wild, &over);
+            if (over && (double)reject_run[i] >= K[K_BV_RELOCK]) common = 0;         /* a relock due */
+            int accept = fin && !wild && !over;
+            if (!accept && K[K_ODOMETRY] != 0.0 && (double)(since[i] + 1) > K[K_BV_STALE])
                 common = 0;                                                           /* odometry due */
-            }
         }
         if (!common) {
             PyBuffer_Release(&rb.b);
@@ -278,9 +290,23 @@ static PyObject *update(PyObject *self, PyObject *args) {
                 o_v[V_ANGULAR_VELOCITY][a] = gy[a];
             }
             const double gx = gy[0], gyy = gy[1], gz = gy[2];
-            /* _gate_ground_speed: accepted or missing */
+            /* _gate_ground_speed: accepted, missing, or rejected (wild, or over the gate with no relock due) */
             double z0 = gs_r[i * 2], z1 = gs_r[i * 2 + 1];
-            int fin = isfinite(z0) && isfinite(z1);
+            int fin, wild, over;
+            gate(gs_r + i * 2, bvP + i * 16, bvx + i * 4, K, &fin, &wild, &over);
+            if (wild) gs_rejected[i] += 1;
+            if (over) {
+                if (reject_run[i] == 0) {  /* a rejection run starts: its first sample and the IMU integral then */
+                    run_z0[i * 2] = z0;
+                    run_z0[i * 2 + 1] = z1;
+                    run_imu0[i * 2] = imu_v[i * 2];
+                    run_imu0[i * 2 + 1] = imu_v[i * 2 + 1];
+                    run_time[i] = 0;
+                }
+                gs_rejected[i] += 1;
+                reject_run[i] += 1;
+            }
+            fin = fin && !wild && !over;  /* the sample the filter takes */
             if (fin) {
                 reject_run[i] = 0;
                 since[i] = 0;

@@ -51,8 +51,8 @@ cannot drift apart.
 calls a sample, 0.44 ms for ``N = 1`` and 0.50 ms for ``N = 16``. So the common sample runs in C
 (:mod:`rvas_gym.estimation._estimator`, built with the package; ``compiled=`` chooses), on the same
 state arrays, updated in place. The common sample is every vehicle's sample complete (encoders,
-arms, IMU and commands finite, the gyro in range) and every ground-speed sample either missing or
-accepted by the gate, with no wheel odometry due; the configuration must be encoder angles, the
+arms, IMU and commands finite, the gyro in range) and every ground-speed sample missing, accepted
+or rejected by the gate (a relock due is not common), with no wheel odometry due; the configuration must be encoder angles, the
 time-varying wheel filter, eq. (19) with or without the force balance, the lateral RLS and an ideal
 motor (:meth:`BatchEstimator.compiled_unsupported`). Any other sample runs in NumPy, the
 reference, which also starts each vehicle's filters. The decision is all or nothing per call: one
@@ -250,7 +250,8 @@ class BatchEstimator:
                 "max_power": mp.max_power_w, "max_speed": mp.max_speed_rad_s, "fade_width": 0.05 * mp.max_speed_rad_s,
                 "drive_reaction_arm": float(p.drive_reaction == "arm"), "force_balance": float(cfg.force_balance),
                 "rls_lo": self._rls_lo, "rls_hi": self._rls_hi, "rls_lam": self._rls_lam, "rls_min": self._rls_min,
-                "rls_P_max": self._rls_Pmax, "rls_ay_limit": self._rls_aylim, "rls_m": self._rls_m}
+                "rls_P_max": self._rls_Pmax, "rls_ay_limit": self._rls_aylim, "rls_m": self._rls_m,
+                "bv_relock": self._bv_relock}
         if set(vals) != set(_compiled.CONSTS):
             raise RuntimeError(f"the C extension's constants differ from the estimator's: "
                                f"{sorted(set(vals) ^ set(_compiled.CONSTS))} (rebuild it: pip install -e .)")
@@ -524,7 +525,8 @@ class BatchEstimator:
                 "gs_t": (None, "_gs_t"), "gs_v": (None, "_gs_v"), "a_motion": (None, "_a_motion"),
                 "rls_c": (None, "_rls_c"), "rls_P": (None, "_rls_P"), "low_slip": (None, "low_slip"),
                 "rls_updates": (None, "rls_updates"), "torque_prev": (None, "_torque_prev"),
-                "fz_prev": (None, "_fz_prev")}
+                "fz_prev": (None, "_fz_prev"), "gs_rejected": (None, "ground_speed_rejected"),
+                "bv_run_z0": (None, "_bv_run_z0"), "bv_run_imu0": (None, "_bv_run_imu0")}
     """The state arrays the C path updates in place, by the names of ``_estimator.STATE``."""
 
     def _compiled_state(self) -> tuple:
@@ -545,7 +547,7 @@ class BatchEstimator:
         """One sample in C (:mod:`rvas_gym.estimation._estimator`): the fresh output arrays
         ``(wheel, vec3, c_alpha, contact)``, or ``None``, with nothing changed, where a vehicle's
         sample is not of the common case the C code covers (a missing or out-of-range reading, a
-        ground speed the gate rejects, wheel odometry due): the NumPy steps then run it."""
+        ground-speed relock due, wheel odometry due): the NumPy steps then run it."""
         n = self.n
         out = (np.empty((len(_compiled.WHEEL_FIELDS), n, N_WHEELS)), np.empty((len(_compiled.VEC3_FIELDS), n, 3)),
                np.empty(n), np.empty((n, N_WHEELS), bool))
