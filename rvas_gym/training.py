@@ -289,7 +289,8 @@ def heuristic_level(env_id: str, episodes: int, **env_kwargs) -> float:
 
 
 def _callbacks(out: Path, eval_env, eval_freq: int, eval_episodes: int, checkpoint_freq: int, num_envs: int,
-               algo: str, curve: list, wall_offset: float, title: str, reference: dict):
+               algo: str, curve: list, wall_offset: float, title: str, reference: dict,
+               best_so_far: float = -math.inf):
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import VecNormalize, sync_envs_normalization
@@ -301,7 +302,9 @@ def _callbacks(out: Path, eval_env, eval_freq: int, eval_episodes: int, checkpoi
             super().__init__()
             self.next_at = None
             self.t0 = time.perf_counter()
-            self.best = max((c["mean_return"] for c in curve), default=-math.inf)
+            # best/ may hold the model of an evaluation after the checkpoint a resume goes on from,
+            # which the resumed curve no longer lists: only a better one replaces it
+            self.best = max(max((c["mean_return"] for c in curve), default=-math.inf), best_so_far)
 
         def _on_training_start(self) -> None:
             self.next_at = (self.num_timesteps // eval_freq + 1) * eval_freq
@@ -523,7 +526,7 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
                                     **{k: v for k, v in norm.items() if k != "norm_reward"})
         cls = {"ppo": PPO, "sac": SAC}[algo]
         curve: list = []
-        wall_offset = 0.0
+        wall_offset, best_so_far = 0.0, -math.inf
         if latest is not None:
             model = cls.load(str(latest[0]), env=venv, device="cpu", tensorboard_log=str(out / "tb"))
             if algo == "sac":
@@ -531,9 +534,10 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
                 if buf.is_file():
                     model.load_replay_buffer(str(buf))
             if (out / "learning_curve.json").is_file():
-                curve = [c for c in json.loads((out / "learning_curve.json").read_text())
-                         if c["timesteps"] <= model.num_timesteps]
+                full = json.loads((out / "learning_curve.json").read_text())
+                curve = [c for c in full if c["timesteps"] <= model.num_timesteps]
                 wall_offset = curve[-1]["wall_s"] if curve else 0.0
+                best_so_far = max((c["mean_return"] for c in full if c.get("best")), default=-math.inf)
             print(f"rvas-train: resumed from {latest[0].name} at step {model.num_timesteps}", flush=True)
         else:
             policy = algo_kwargs.pop("policy")
@@ -562,7 +566,7 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
         (out / "config.json").write_text(json.dumps(config, indent=1, default=str))
         title = f"{algo.upper()} on {env_id}" + "".join(f", {k}={v}" for k, v in env_kwargs.items()) + f", seed {seed}"
         ev, ck = _callbacks(out, eval_env, eval_freq, eval_episodes, checkpoint_freq, n_envs, algo, curve,
-                            wall_offset, title, config["reference"])
+                            wall_offset, title, config["reference"], best_so_far)
         callbacks = [ev, ck]
         if curriculum:
             def heuristic_at(level: float) -> float:

@@ -88,6 +88,24 @@ def test_more_envs_than_a_vector_env_holds_train_in_one_process(tmp_path):
     assert cfg["n_envs"] == 17 and cfg["num_processes"] == 1 and cfg["timesteps_done"] == 17 * 32
 
 
+def test_a_resume_keeps_a_best_model_from_after_its_checkpoint(tmp_path):
+    """A resume goes on from the last checkpoint and drops the curve's evaluations after it; best/
+    may hold the model of such an evaluation, and a lower evaluation of the resumed run must not
+    replace it (it did: the resumed run compared only with the curve it kept)."""
+    out = _tiny(tmp_path)
+    curve_path = out / "learning_curve.json"
+    curve = json.loads(curve_path.read_text())
+    best = out / "best" / "model.zip"
+    # an evaluation after the last checkpoint (256), which best/ holds: better than any to come
+    curve.append(dict(curve[-1], timesteps=300, mean_return=1e9, best=True))
+    curve_path.write_text(json.dumps(curve))
+    before = best.read_bytes()
+    _tiny(tmp_path, resume=True, total_timesteps=512)
+    assert best.read_bytes() == before, "a resumed run's lower evaluation replaced the best model"
+    kept = json.loads(curve_path.read_text())
+    assert [c["timesteps"] for c in kept] == [128, 256, 384, 512] and not any(c.get("best") for c in kept[2:])
+
+
 def test_resume_continues_the_step_counter_and_the_curve(tmp_path):
     out = _tiny(tmp_path)
     out2 = _tiny(tmp_path, resume=True, total_timesteps=512)
