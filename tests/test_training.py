@@ -96,7 +96,9 @@ def test_a_resume_keeps_a_best_model_from_after_its_checkpoint(tmp_path):
     curve_path = out / "learning_curve.json"
     curve = json.loads(curve_path.read_text())
     best = out / "best" / "model.zip"
-    # an evaluation after the last checkpoint (256), which best/ holds: better than any to come
+    # the kept evaluations low (every resumed one beats them), and one after the last checkpoint
+    # (256), which best/ holds, better than any to come
+    curve = [dict(c, mean_return=-1e9, best=False) for c in curve]
     curve.append(dict(curve[-1], timesteps=300, mean_return=1e9, best=True))
     curve_path.write_text(json.dumps(curve))
     before = best.read_bytes()
