@@ -50,9 +50,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
-from rvas_gym.control import wheel_speed
-from rvas_gym.envs import observations as obs_mod
-from rvas_gym.envs import tasks as task_mod
+from rvas_gym.envs import core
 from rvas_gym.envs.rvas_env import RVASEnv
 from rvas_gym.estimation.batch import BatchEstimator
 from rvas_gym.sensors import sample_batch
@@ -122,7 +120,7 @@ class RVASVectorEnv(VectorEnv):
         self._truncations = np.zeros(self.num_envs, dtype=np.bool_)
         # one observation call for all vehicles where the type allows it; per-vehicle sensor records
         # are built only for a type that observes per vehicle
-        self._batched_obs = first._obs.batched and (not first.privileged or first._critic.batched)
+        self._batched_obs = core.batched_observation(first)
         self._needs_reset = True
         self._closed = False
 
@@ -193,14 +191,14 @@ class RVASVectorEnv(VectorEnv):
         begun = [env._begin_step(a[i]) for i, env in enumerate(envs)]
         cmds = [cmd for cmd, _ in begun]
         truths = step_shared(self.worlds, cmds, self.samples_per_step)
-        user = self._user_rewards(truths[-1], begun, guards)
+        user = core.user_rewards(envs, truths[-1], begun, guards)
         suites = [env.sensors for env in envs]
         readings = []
         for bt in truths:
             readings.append(sample_batch(suites, bt, cmds))
             est = self._batch.update(readings[-1])
         truth = truths[-1]
-        obs, rewards, terminated, step_info = self._end_step(truth, readings, est, begun, user)
+        obs, rewards, terminated, step_info = core.end_step(envs, truth, readings, est, begun, user, self._batched_obs)
         truncated = np.array([self.max_episode_steps is not None and e.steps >= self.max_episode_steps for e in envs])
         done = terminated | truncated
         self._rewards[:], self._terminations[:], self._truncations[:] = rewards, terminated, truncated
@@ -219,95 +217,8 @@ class RVASVectorEnv(VectorEnv):
         self._obs = concatenate(self.single_observation_space, self._env_obs, self._obs)
         return self._copy_obs(), self._rewards.copy(), self._terminations.copy(), self._truncations.copy(), infos
 
-    def _displacement(self, truth) -> np.ndarray:
-        """Each vehicle's c.g. move in the world's ``(x, y)`` over the step, ``(N, 2)`` (before the
-        sub-environments' records take the step's truth)."""
-        return truth.position[:, :2] - np.array([e._truth.position[:2] for e in self.envs])
-
-    def _termination(self, truth) -> np.ndarray:
-        """Each vehicle's ``"rollover"``, ``"off_terrain"`` or ``None`` (an object array of N)."""
-        return task_mod.terminations(truth, [e.world.terrain for e in self.envs], self.envs[0].params.body_size[0])
-
-    def _user_rewards(self, truth, begun, guards):
-        """The user's reward terms of every vehicle, right after the physics (as
-        :meth:`RVASEnv._user_rewards <rvas_gym.envs.RVASEnv._user_rewards>`): a failing term undoes
-        every vehicle's physics and raises, naming the term and the sub-environment."""
-        if guards is None:
-            return None
-        first = self.envs[0]
-        acts = np.array([ctx[0] for _, ctx in begun])
-        applied = np.array([(ctx[2], ctx[3]) for _, ctx in begun], dtype=float)
-        prev = np.array([e.prev_action for e in self.envs])
-        inputs = task_mod.RewardInputs(truth, applied, acts, prev, first.params, first.speed_sigma,
-                                       self._termination(truth), self._displacement(truth), first.dt)
-        try:
-            return task_mod.user_values_batch(inputs, first.reward_weights, first.reward_terms,
-                                              f" at step {first.steps} (no sub-environment was stepped)")
-        except task_mod.RewardTermError:
-            for env, guard in zip(self.envs, guards):
-                env._undo(guard)
-            raise
-
-    def _end_step(self, truth, readings, est, begun, user=None):
-        """What :meth:`RVASEnv._end_step <rvas_gym.envs.RVASEnv._end_step>` does for one vehicle,
-        for all of them at once: the friction estimate, termination, reward (built-in terms over
-        the batch, a user's per vehicle) and observation (in one call for a batched observation
-        type, otherwise per vehicle), then each sub-environment's own record of the step. Returns
-        ``(obs, rewards, terminated, step_info)``, ``step_info`` a dict of ``(N, ...)`` arrays
-        (and, with ``info_level="full"``, the per-vehicle dicts under ``"_per_env"``)."""
-        envs, n, first = self.envs, self.num_envs, self.envs[0]
-        acts = np.array([ctx[0] for _, ctx in begun])
-        clipped = np.array([ctx[1] for _, ctx in begun], dtype=np.int64)
-        applied = np.array([(ctx[2], ctx[3]) for _, ctx in begun], dtype=float)
-        prev = np.array([e.prev_action for e in envs])
-        mu = first.friction.advance(np.array([e.friction.mu for e in envs]), est.slip_ratio, est.longitudinal_force,
-                                    est.lateral_force, est.vertical_force,
-                                    wheel_speed(first.params, est.omega, est.wheel_velocity_x))
-        terminated_by = self._termination(truth)
-        inputs = task_mod.RewardInputs(truth, applied, acts, prev, first.params, first.speed_sigma, terminated_by,
-                                       self._displacement(truth), first.dt)
-        rewards, terms = task_mod.compute_rewards(inputs, first.reward_weights, first.reward_terms,
-                                                  first.only_positive_rewards, user=user or {})
-        truth_rows = [truth.row(i) for i in range(n)]
-        est_rows = est.rows()
-        reading_rows = [[r.row(i) for r in readings] for i in range(n)] if not self._batched_obs else None
-        commands = np.empty((n, 2))
-        for i, e in enumerate(envs):
-            e.clipped_total += int(clipped[i])
-            e.friction.mu = mu[i]
-            e.steps += 1
-            e.prev_action = acts[i]
-            e._truth, e._est = truth_rows[i], est_rows[i]
-            if reading_rows is not None:
-                e._readings = tuple(reading_rows[i])
-                e._reading = e._readings[-1]
-            commands[i] = e._next_command()
-            if terminated_by[i] is not None:
-                e._needs_reset = True
-        if self._batched_obs:
-            src = obs_mod.ObservationSources(truth, est, readings[-1], mu, commands, acts, tuple(readings))
-            pol = first._obs.observe(src)
-            if first.preview is not None:
-                pol = np.concatenate([pol, np.stack([e._preview_obs(e._truth) for e in envs])], axis=1)
-            obs = pol if not first.privileged else {"policy": pol, "critic": first._critic.observe(src)}
-        else:
-            per = [e._observation(commands[i]) for i, e in enumerate(envs)]
-            obs = np.stack(per) if not first.privileged else {k: np.stack([o[k] for o in per]) for k in per[0]}
-        info = {f"reward_{k}": v for k, v in terms.items()}
-        info["drive_power"] = task_mod.drive_power(truth.motor_torque, truth.wheel_rate)
-        info["command"] = commands
-        info["clipped_actions"] = clipped
-        info["step"] = np.array([e.steps for e in envs], dtype=np.int64)
-        if first.sensor_faults is not None:
-            info["sensor_faults"] = np.array([e.faulted_samples() for e in envs])
-        info["command_applied"] = applied
-        info["terminated_by"] = terminated_by
-        if first.info_level == "full":
-            info["_per_env"] = [{"truth": e._truth.as_dict(), "estimate": e._est.as_dict()} for e in envs]
-        return obs, rewards, terminated_by != None, info  # noqa: E711 - elementwise on an object array
-
     def _vector_info(self, step_info: dict, mask: np.ndarray) -> dict:
-        """Gymnasium's vector ``info`` of the rows in ``mask`` from :meth:`_end_step`'s arrays:
+        """Gymnasium's vector ``info`` of the rows in ``mask`` from :func:`~rvas_gym.envs.core.end_step`'s arrays:
         each key with its ``_key`` mask, a key no row has left out (as ``_add_info`` builds it)."""
         out: dict = {}
         if not mask.any():
