@@ -38,10 +38,11 @@ def termination(envs, truth) -> np.ndarray:
     return task_mod.terminations(truth, [e.world.terrain for e in envs], envs[0].params.body_size[0])
 
 
-def user_rewards(envs, truth, begun, guards, where: str = "no sub-environment was stepped"):
+def user_rewards(envs, truth, begun, guards, where: str = "no sub-environment was stepped", name_rows: bool = True):
     """The user's reward terms of every vehicle, right after the physics: a failing term undoes
     every vehicle's physics (``guards``, :meth:`RVASEnv._guard <rvas_gym.envs.RVASEnv._guard>`) and
-    raises, naming the term and the step; ``None`` (nothing to evaluate) without guards."""
+    raises, naming the term, the step (``where`` says what became of it) and, with ``name_rows``, the
+    sub-environment; ``None`` (nothing to evaluate) without guards."""
     if guards is None:
         return None
     first = envs[0]
@@ -51,6 +52,10 @@ def user_rewards(envs, truth, begun, guards, where: str = "no sub-environment wa
     inputs = task_mod.RewardInputs(truth, applied, acts, prev, first.params, first.speed_sigma,
                                    termination(envs, truth), displacement(envs, truth), first.dt)
     try:
+        if not name_rows and len(envs) == 1:
+            values = task_mod.user_term_values(inputs.row(0), first.reward_weights, first.reward_terms,
+                                               f" at step {first.steps} ({where})")
+            return {k: np.array([v]) for k, v in values.items()}
         return task_mod.user_values_batch(inputs, first.reward_weights, first.reward_terms,
                                           f" at step {first.steps} ({where})")
     except task_mod.RewardTermError:

@@ -11,12 +11,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rvas_gym.control import FrictionCircleAllocator, FrictionEstimator, wheel_speed
+from rvas_gym.control import FrictionCircleAllocator, FrictionEstimator
+from rvas_gym.envs import core
 from rvas_gym.envs import observations as obs_mod
 from rvas_gym.envs import tasks as task_mod
 from rvas_gym.estimation import EstimatorConfig, make_estimator
-from rvas_gym.estimation.batch import BatchEstimator
-from rvas_gym.sensors import CHANNELS, SensorConfig, SensorSuite, as_faults, default_config
+from rvas_gym.estimation.batch import BatchEstimate, BatchEstimator
+from rvas_gym.sensors import CHANNELS, SensorConfig, SensorSuite, as_faults, default_config, sample_batch
 from rvas_gym.sim.terrain import TerrainSpec, as_spec
 from rvas_gym.sim.world import World
 from rvas_gym.vehicle import DCMotorParams, IdealMotorParams, VehicleParams, get_vehicle
@@ -396,6 +397,7 @@ class RVASEnv(gym.Env):
         self._obs = obs_cls(self.params, control_dt=1.0 / ctrl, sensor_config=self.sensor_config)
         self._critic = obs_mod.GroundTruthObservation(self.params, control_dt=1.0 / ctrl,
                                                       sensor_config=self.sensor_config)
+        self._batched_obs = core.batched_observation(self)
         policy_space = self._obs.space()
         if self.preview is not None:
             n = len(self.preview["distances"]) * 12
@@ -610,14 +612,52 @@ class RVASEnv(gym.Env):
         return self._observation(command), info
 
     def step(self, action):
+        # the vector env's stages at N = 1 (rvas_gym.envs.core): physics, the user's terms, sensors,
+        # estimator, then the step's end
         guard = self._guard()
-        cmd, ctx = self._begin_step(action)
-        truths = self.world.step_sampled(cmd, self.samples_per_step)
-        user = self._user_rewards(truths[-1], ctx, guard)
-        return self._end_step(truths, cmd, ctx, user=user)
+        begun = [self._begin_step(action)]
+        cmd = begun[0][0]
+        truths = self.world.step_batch(cmd, self.samples_per_step)
+        user = core.user_rewards([self], truths[-1], begun, None if guard is None else [guard],
+                                 "the step was undone", name_rows=False)
+        readings = [sample_batch([self.sensors], bt, [cmd]) for bt in truths]
+        est = self._estimate_all(readings)
+        obs, rewards, terminated, info = core.end_step([self], truths[-1], readings, est, begun, user,
+                                                       self._batched_obs)
+        if self._batched_obs:  # the record of the step's sensor samples (the core keeps it for the others)
+            self._readings = tuple(r.row(0) for r in readings)
+            self._reading = self._readings[-1]
+        obs = obs[0] if not isinstance(obs, dict) else {k: v[0] for k, v in obs.items()}
+        return obs, float(rewards[0]), bool(terminated[0]), False, self._row_info(info)
+
+    def _row_info(self, info: dict) -> dict:
+        """The single env's ``info`` from :func:`~rvas_gym.envs.core.end_step`'s arrays of one row:
+        numbers as Python scalars, the truth and estimate dicts (``info_level="full"``) after
+        ``drive_power``, as :meth:`_info` orders a reset's."""
+        out = {}
+        for k, v in info.items():
+            if k == "_per_env":
+                continue
+            out[k] = v[0].item() if v.ndim == 1 and v.dtype != object else v[0]
+            if k == "drive_power" and "_per_env" in info:
+                out.update(info["_per_env"][0])
+        return out
+
+    def _estimate_all(self, readings):
+        """The estimate after a step's sensor samples (:class:`~rvas_gym.sensors.BatchReading` of
+        this vehicle), as a :class:`~rvas_gym.estimation.batch.BatchEstimate` of one row; another
+        method than the paper's (the UKF) runs on each sample's row."""
+        e = self.estimator
+        if isinstance(e, BatchEstimator):
+            for r in readings:
+                est = e.update(r)
+            return est
+        for r in readings:
+            state = e.update(r.row(0))
+        return BatchEstimate.stack([state])
 
     def _guard(self):
-        """What undoes a step whose user reward term fails (:meth:`_user_rewards`): the world's
+        """What undoes a step whose user reward term fails (:func:`~rvas_gym.envs.core.user_rewards`): the world's
         snapshot and, in residual mode (where the step runs it), the heuristic's state before the
         step; ``None`` (nothing to undo, nothing paid) without user terms."""
         if not self._user_terms or self._closed or self._needs_reset:
@@ -630,36 +670,6 @@ class RVASEnv(gym.Env):
         self.world.restore(snap)
         if heuristic is not None:
             self.heuristic = heuristic
-
-    def _displacement(self, truth) -> np.ndarray:
-        """The c.g.'s move in the world's ``(x, y)`` since the previous step's end (the reward's
-        ``displacement``); call before the step's truth replaces the previous one."""
-        return truth.position[:2] - self._truth.position[:2]
-
-    def _termination(self, truth) -> str | None:
-        """``"rollover"``, ``"off_terrain"`` or ``None`` for the truth at a step's end."""
-        if task_mod.rolled_over(truth.rpy):
-            return "rollover"
-        if not self.world.terrain.contains(truth.position[0], truth.position[1], margin=self.params.body_size[0]):
-            return "off_terrain"
-        return None
-
-    def _user_rewards(self, truth, ctx, guard) -> dict[str, float] | None:
-        """The user's reward terms on the step's inputs, evaluated right after the physics and
-        before anything else of the step: a term that raises or returns a non-finite value undoes
-        the physics (``guard``) and raises :class:`~rvas_gym.envs.tasks.RewardTermError`, so the env
-        is as it was before the step."""
-        if guard is None:
-            return None
-        a, _, v_cmd, r_cmd = ctx
-        inputs = task_mod.RewardInputs(truth, (v_cmd, r_cmd), a, self.prev_action, self.params, self.speed_sigma,
-                                       self._termination(truth), self._displacement(truth), self.dt)
-        try:
-            return task_mod.user_term_values(inputs, self.reward_weights, self.reward_terms,
-                                             f" at step {self.steps} (the step was undone)")
-        except task_mod.RewardTermError:
-            self._undo(guard)
-            raise
 
     def _begin_step(self, action) -> tuple[np.ndarray, tuple]:
         """Check the action and turn it into the six motor commands of this step (the residual on
@@ -694,43 +704,6 @@ class RVASEnv(gym.Env):
                                             task_mod.COURSE_LOOKAHEAD * self.params.terrain_scale)
                 self.schedule[i] = (t0, v, sign * abs(r))
         return np.array(self.schedule[i][1:], dtype=float)
-
-    def _sense(self, truths, cmd) -> list:
-        """The sensor samples of a step, one per truth sample."""
-        return [self.sensors.sample(tr, cmd) for tr in truths]
-
-    def _end_step(self, truths, cmd, ctx, readings=None, est=None, user=None):
-        """Sensors, estimator, reward, termination and observation after the physics of a step
-        (a vector env passes the readings and the estimate it computed for all its vehicles;
-        ``user``: the user's reward terms already evaluated, :meth:`_user_rewards`)."""
-        a, clipped, v_cmd, r_cmd = ctx
-        self.clipped_total += clipped
-        if readings is None:
-            readings = self._sense(truths, cmd)
-        if est is None:
-            for reading in readings:
-                est = self._estimate(reading)
-        truth = truths[-1]
-        moved = self._displacement(truth)
-        self._truth, self._est, self._reading, self._readings = truth, est, readings[-1], tuple(readings)
-        self.friction.update(est.slip_ratio, est.longitudinal_force, est.lateral_force, est.vertical_force,
-                             wheel_speed(self.params, est.omega, est.wheel_velocity_x))
-        self.steps += 1
-        terminated_by = self._termination(truth)
-        terminated = terminated_by is not None
-        inputs = task_mod.RewardInputs(truth, (v_cmd, r_cmd), a, self.prev_action, self.params, self.speed_sigma,
-                                       terminated_by, moved, self.dt)
-        reward, terms = task_mod.compute_reward(inputs, self.reward_weights, self.reward_terms,
-                                                self.only_positive_rewards, user=user or {})
-        self.prev_action = a
-        command = self._next_command()
-        obs = self._observation(command)
-        info = self._info(command, terms, clipped)
-        info["command_applied"] = np.array([v_cmd, r_cmd])
-        info["terminated_by"] = terminated_by
-        if terminated:
-            self._needs_reset = True
-        return obs, reward, terminated, False, info
 
     def _heuristic_command(self, v_cmd, r_cmd) -> np.ndarray:
         e = self._est

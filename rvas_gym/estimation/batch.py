@@ -114,6 +114,18 @@ class BatchEstimate(EstimatedState):
     def __len__(self) -> int:
         return self.time.shape[0]
 
+    @classmethod
+    def stack(cls, states) -> "BatchEstimate":
+        """``N`` :class:`EstimatedState` (vehicle ``i`` the ``i``-th) as one batch (copies)."""
+        states = list(states)
+        if not states:
+            raise ValueError("BatchEstimate.stack needs at least one EstimatedState")
+        return cls(time=np.array([float(e.time) for e in states]),
+                   cornering_stiffness=np.array([float(e.cornering_stiffness) for e in states]),
+                   low_slip=np.array([bool(e.low_slip) for e in states]),
+                   skipped={k: np.array([int(e.skipped[k]) for e in states]) for k in states[0].skipped},
+                   **{f: np.stack([np.asarray(getattr(e, f)) for e in states]) for f in _ROW_FIELDS})
+
     def rows(self) -> list[EstimatedState]:
         """Every vehicle's :meth:`row` at once: each field copied once for the batch, the rows views
         into the copies (cheaper than ``N`` calls of :meth:`row`, the same values)."""

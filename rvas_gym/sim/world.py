@@ -578,14 +578,19 @@ class World:
         """Like :meth:`step`, returning the ground truth at ``samples`` evenly spaced instants of the
         control step (the last at its end): how sensors faster than the control rate see it.
         ``samples`` must divide the number of physics substeps per control step."""
+        return [bt.row(0) for bt in self.step_batch(command, samples)]
+
+    def step_batch(self, command: Sequence[float], samples: int) -> list[BatchTruth]:
+        """:meth:`step_sampled`'s truths as :class:`~rvas_gym.state.BatchTruth` of this one world
+        (what the envs' stages take, for one vehicle as for N): the one stepping loop,
+        :func:`step_shared`, with this world alone in its client."""
         self._require_owner("step")
         u = np.asarray(command, dtype=float)
         if u.shape != (N_WHEELS,):
             raise ValueError(f"command must have shape (6,), got {u.shape}")
         if not np.all(np.isfinite(u)):
             raise ValueError(f"command must be finite, got {u.tolist()}")
-        # the one stepping loop: this world alone in its client (step_shared)
-        return [bt.row(0) for bt in step_shared([self], u[None], samples)]
+        return step_shared([self], u[None], samples)
 
     def _substep_plan(self) -> tuple:
         """What the C kernel's ``substeps`` needs to make :meth:`apply_substep`'s PyBullet calls
