@@ -449,22 +449,28 @@ def test_compiled_path_leaves_uncommon_samples_to_numpy(rvas_readings):
     assert c.ground_speed_relocks[2] >= 1 and c.odometry_updates[4] > 100
 
 
-@needs_c
-def test_compiled_estimates_keep_their_values(rvas_readings):
-    """An estimate handed out keeps its values while the estimator goes on in place: the first
-    sample's estimate (NumPy; its wheel angles are views of the filter state) and a C sample's are
-    unchanged after 50 more C samples and a reset."""
+@pytest.mark.parametrize("compiled", [pytest.param(None, marks=needs_c), False], ids=["C", "NumPy"])
+def test_estimates_keep_their_values(rvas_readings, compiled):
+    """An estimate handed out keeps its values while the estimator goes on: the first sample's
+    estimate (NumPy; its wheel angles are views of the filter state, its angular velocity the held
+    gyro sample), the second's and the last's before a reset of two rows are unchanged after the
+    reset and one more sample, with the C path writing the state in place and without it (a reset
+    zeroed the held gyro sample in place, and with it the angular velocity of an estimate handed
+    out)."""
     readings = [[s[i] for i in (0, 1, 2, 4)] for s in rvas_readings]  # complete samples
-    b = BatchEstimator(4, "rvas", default_config())
+    b = BatchEstimator(4, "rvas", default_config(), compiled=compiled)
     first = b.update(BatchReading.stack(readings[0]), at_rest=True)
     second = b.update(BatchReading.stack(readings[1]), at_rest=True)
-    assert b.compiled_samples == 4
-    kept = [{f: np.array(getattr(e, f)) for f in FLOAT_FIELDS} for e in (first, second)]
+    assert b.compiled_samples == (4 if b.compiled else 0)
+    copy = lambda e: {f: np.array(getattr(e, f)) for f in FLOAT_FIELDS}
+    kept = [copy(first), copy(second)]
     for k in range(2, 52):
-        b.update(BatchReading.stack(readings[k]), at_rest=True)
-    assert b.compiled_samples == 4 * 51
+        last = b.update(BatchReading.stack(readings[k]), at_rest=True)
+    assert b.compiled_samples == (4 * 51 if b.compiled else 0)
+    kept.append(copy(last))
     b.reset([1, 3])
-    for e, saved in zip((first, second), kept):
+    b.update(BatchReading.stack(readings[52]), at_rest=True)
+    for e, saved in zip((first, second, last), kept):
         for f in FLOAT_FIELDS:
             assert np.array_equal(np.asarray(getattr(e, f)), saved[f], equal_nan=True), f
 

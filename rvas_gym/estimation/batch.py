@@ -360,7 +360,7 @@ class BatchEstimator:
         self._bv_run_imu0[sel] = 0.0
         self._bv_run_time[sel] = 0
         self._accel_last[sel] = (0.0, 0.0, GRAVITY)
-        self._gyro_last[sel] = 0.0
+        self._gyro_last = np.where(sel[:, None], 0.0, self._gyro_last)  # fresh: an estimate's angular_velocity may be it
         self._bv_since[sel] = 0
         self._gs_t[sel] = np.nan
         self._gs_v[sel] = np.nan
