@@ -75,8 +75,9 @@ static const char *CONST_NAMES[N_SCALARS] = {
 #define K_AQ (K_AA + 9)
 #define N_CONSTS (K_AQ + 9)
 
-static inline double dmin(double a, double b) { return a < b ? a : b; }
-static inline double dmax(double a, double b) { return a > b ? a : b; }
+/* np.minimum and np.maximum: a NaN on either side is the result */
+static inline double dmin(double a, double b) { return (a < b || isnan(a)) ? a : b; }
+static inline double dmax(double a, double b) { return (a > b || isnan(a)) ? a : b; }
 
 /* TaylorKalmanFilter.predict + update for one channel: x (n), P (n x n), time-varying gain, Joseph form */
 static void kf_channel(int n, const double *A, const double *Q, double r, int adapt, double k, double lo, double hi,
