@@ -145,6 +145,23 @@ static int get_buf(PyObject *o, Buf *buf, char fmt, Py_ssize_t count, const char
     return 0;
 }
 
+/* A P A^T of 4 x 4 row-major matrices, (A P) first, as NumPy's F @ P @ F.T */
+static void sandwich4(const double *A, const double *P, double *out) {
+    double T[16];
+    for (int a = 0; a < 4; a++)
+        for (int b = 0; b < 4; b++) {
+            double s = 0.0;
+            for (int c = 0; c < 4; c++) s += A[a * 4 + c] * P[c * 4 + b];
+            T[a * 4 + b] = s;
+        }
+    for (int a = 0; a < 4; a++)
+        for (int b = 0; b < 4; b++) {
+            double s = 0.0;
+            for (int c = 0; c < 4; c++) s += T[a * 4 + c] * A[b * 4 + c];
+            out[a * 4 + b] = s;
+        }
+}
+
 /* _gate_ground_speed's tests of one vehicle's sample z against the body-velocity state before it:
  * finite, wild (beyond the sensor's speed bound: rejected always) and over the innovation gate */
 static void gate(const double *z, const double *P, const double *x, const double *K, int *fin, int *wild, int *over) {
@@ -368,19 +385,8 @@ static PyObject *update(PyObject *self, PyObject *args) {
             imu_v[i * 2] += dv0;
             imu_v[i * 2 + 1] += dv1;
             run_time[i] += 1;
-            double T[16], Pp[16];
-            for (int a = 0; a < 4; a++)
-                for (int b = 0; b < 4; b++) {
-                    double s = 0.0;
-                    for (int c = 0; c < 4; c++) s += F[a * 4 + c] * P4[c * 4 + b];
-                    T[a * 4 + b] = s;
-                }
-            for (int a = 0; a < 4; a++)
-                for (int b = 0; b < 4; b++) {
-                    double s = 0.0;
-                    for (int c = 0; c < 4; c++) s += T[a * 4 + c] * F[b * 4 + c];
-                    Pp[a * 4 + b] = s;
-                }
+            double Pp[16];
+            sandwich4(F, P4, Pp);
             Pp[0] += K[K_BV_QV];
             Pp[5] += K[K_BV_QV];
             Pp[10] += K[K_BV_QB];
@@ -401,18 +407,10 @@ static PyObject *update(PyObject *self, PyObject *args) {
                     IK[a * 4 + 1] -= Kg[a * 2 + 1];
                 }
                 for (int a = 0; a < 4; a++) x4[a] = xp[a] + (Kg[a * 2] * e0 + Kg[a * 2 + 1] * e1);
+                sandwich4(IK, Pp, P4);
                 for (int a = 0; a < 4; a++)
-                    for (int b = 0; b < 4; b++) {
-                        double s = 0.0;
-                        for (int c = 0; c < 4; c++) s += IK[a * 4 + c] * Pp[c * 4 + b];
-                        T[a * 4 + b] = s;
-                    }
-                for (int a = 0; a < 4; a++)
-                    for (int b = 0; b < 4; b++) {
-                        double s = 0.0;
-                        for (int c = 0; c < 4; c++) s += T[a * 4 + c] * IK[b * 4 + c];
-                        P4[a * 4 + b] = s + rv * (Kg[a * 2] * Kg[b * 2] + Kg[a * 2 + 1] * Kg[b * 2 + 1]);
-                    }
+                    for (int b = 0; b < 4; b++)
+                        P4[a * 4 + b] += rv * (Kg[a * 2] * Kg[b * 2] + Kg[a * 2 + 1] * Kg[b * 2 + 1]);
             } else {
                 for (int a = 0; a < 4; a++) x4[a] = xp[a];
                 memcpy(P4, Pp, sizeof Pp);
