@@ -25,17 +25,17 @@ test: install
 	$(PY) -m pytest -q -n auto --dist loadfile
 
 demo: install
-	$(PY) -m rvas_gym.evaluate --shipped --episodes 3 --max-steps 500 --out out/demo
+	$(PY) -m rvas_gym.experiments.evaluate --shipped --episodes 3 --max-steps 500 --out out/demo
 
 bench: install
-	$(PY) -m rvas_gym.benchmark
+	$(PY) -m rvas_gym.experiments.benchmark
 
 paper: install
-	$(PY) -m rvas_gym.paper --out out/paper
+	$(PY) -m rvas_gym.experiments.paper --out out/paper
 
 # each shipped agent beside the heuristic on a held-out episode: docs/videos/<id>-agent-vs-heuristic.mp4
 videos: install
-	$(PY) -m rvas_gym.evaluate --shipped-videos docs/videos
+	$(PY) -m rvas_gym.experiments.evaluate --shipped-videos docs/videos
 
 assets: install
 	$(PY) -m rvas_gym.sim.urdf

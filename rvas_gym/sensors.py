@@ -353,6 +353,23 @@ class SensorReading:
     FIELDS = ("encoder_counts", "motor_current", "accel", "gyro", "arm_angle", "ground_speed", "command")
 
 
+def rotation_matrices(q: np.ndarray) -> np.ndarray:
+    """World-from-body rotation matrices ``(N, 3, 3)`` of quaternions ``(N, 4)`` in PyBullet's
+    ``(x, y, z, w)`` order: Bullet's own arithmetic (``btMatrix3x3::setRotation``), operation for
+    operation, so the result equals ``pybullet.getMatrixFromQuaternion``'s bit for bit (a test
+    checks it) without the sensors needing PyBullet. A quaternion need not be normalised."""
+    q = np.asarray(q, dtype=float)
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    s = 2.0 / (x * x + y * y + z * z + w * w)
+    xs, ys, zs = x * s, y * s, z * s
+    wx, wy, wz = w * xs, w * ys, w * zs
+    xx, xy, xz = x * xs, x * ys, x * zs
+    yy, yz, zz = y * ys, y * zs, z * zs
+    return np.stack([1.0 - (yy + zz), xy - wz, xz + wy,
+                     xy + wz, 1.0 - (xx + zz), yz - wx,
+                     xz - wy, yz + wx, 1.0 - (xx + yy)], axis=1).reshape(-1, 3, 3)
+
+
 class SensorSuite:
     """All of a vehicle's sensors, seeded.
 
@@ -368,11 +385,6 @@ class SensorSuite:
         if not isinstance(self.config, SensorConfig):
             raise ValueError(f"config must be a SensorConfig, got {type(self.config).__name__}")
         self._kit = self.config.replace(noise_scale=1.0)  # the configuration but its noise scale (sample_batch)
-        # PyBullet's quaternion conversion (a C call, 8x cheaper than scipy's for one quaternion),
-        # imported here so that the configuration, which the estimator reads, needs no PyBullet
-        from pybullet import getMatrixFromQuaternion
-
-        self._matrix_from_quaternion = getMatrixFromQuaternion
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:
@@ -505,7 +517,7 @@ def sample_batch(suites: list[SensorSuite], truth, commands):
     cur = tv["motor_current"] + z[:, :6] * c.current_noise_a * sc_col
     if c.current_lsb_a > 0:
         cur = np.round(cur / c.current_lsb_a) * c.current_lsb_a
-    rot = np.array([s._matrix_from_quaternion(q) for s, q in zip(suites, tv["orientation"].tolist())]).reshape(n, 3, 3)
+    rot = rotation_matrices(tv["orientation"])
     g_body = (np.transpose(rot, (0, 2, 1)) @ np.array([0.0, 0.0, -GRAVITY])[None, :, None])[:, :, 0]
     ab = np.array([s.accel_bias for s in suites])
     gb = np.array([s.gyro_bias for s in suites])

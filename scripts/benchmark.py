@@ -1,4 +1,4 @@
 #!/usr/bin/env python3
-"""Runs `rvas_gym.benchmark` (the `rvas-benchmark` command): see `--help`."""
-from rvas_gym.benchmark import main
+"""Runs `rvas_gym.experiments.benchmark` (the `rvas-benchmark` command): see `--help`."""
+from rvas_gym.experiments.benchmark import main
 raise SystemExit(main())

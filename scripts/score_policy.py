@@ -1,6 +1,6 @@
 """Score a trained policy against the heuristic on a task's held-out test suite, as the study reports it.
 
-Runs ``rvas_gym.evaluate.evaluate`` on the test episodes (seeds from 10,000) for the friction-circle
+Runs ``rvas_gym.experiments.evaluate.evaluate`` on the test episodes (seeds from 10,000) for the friction-circle
 heuristic and the policy, then reports per controller the mean return, progress and success, the
 policy's paired difference from the heuristic (95% bootstrap interval over episodes) and, where
 ``docs/headroom/<task>/headroom.json`` holds the oracle on the same episodes, the normalised score
@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rvas_gym.evaluate import bootstrap_ci, evaluate, normalised_score
+from rvas_gym.experiments.harness import bootstrap_ci, normalised_score
+from rvas_gym.experiments.evaluate import evaluate
 
 
 def main(argv=None) -> int:

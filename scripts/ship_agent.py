@@ -6,7 +6,7 @@
 (``best/model.zip`` and ``best/vecnormalize.pkl``; the final model where the run kept no best) with
 its ``config.json``, ``learning_curve.json`` and ``learning_curve.png`` into
 ``rvas_gym/agents/<env id>/<algo>/``, where ``rvas_gym.controllers.load_agent(env_id)`` finds them. The
-run's ``test.json`` (the held-out test suite, seeds from ``rvas_gym.evaluate.EVAL_SEED_BASE``) is
+run's ``test.json`` (the held-out test suite, seeds from ``rvas_gym.experiments.seeds.EVAL_SEED_BASE``) is
 copied too; a run without one (a plain ``rvas-train`` run) is first evaluated on ``--episodes``
 test episodes, as ``rvas-study`` evaluates its trials. Prints the shipped agent's test return, to
 be set as its regression threshold in ``tests/test_training.py`` (``SHIPPED_RETURNS``, measured on
@@ -42,7 +42,7 @@ def main(argv=None) -> int:
         print(f"ship_agent: {src} lacks {missing}", file=sys.stderr)
         return 2
     if not (run / "test.json").is_file():
-        from rvas_gym import study
+        from rvas_gym.experiments import study
 
         spec = {"kind": "policy", "env_id": env_id, "episodes": args.episodes, "robustness_episodes": 0, "max_steps": None,
                 "scenarios": ["nominal"], "env_kwargs": {}, "out": str(run)}
@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     import gymnasium as gym
 
     from rvas_gym.controllers import load_agent
-    from rvas_gym.evaluate import run_episode
+    from rvas_gym.experiments.harness import run_episode
 
     agent = load_agent(env_id)
     env = gym.make(env_id, **agent.env_kwargs)

@@ -27,7 +27,7 @@ HERE = Path(__file__).resolve().parent.parent
 PROBE = r"""
 import functools, json, sys
 import rvas_gym.envs
-from rvas_gym import benchmark as b
+from rvas_gym.experiments import benchmark as b
 which = sys.argv[1]
 if which == "env":
     out = b.suite_env(repeats=3)

@@ -6,10 +6,10 @@
 :class:`rvas_gym.control.UpperLayer`'s PI loops settle in about ``tau_v`` (speed) and ``tau_r``
 (yaw rate) seconds; the heuristic and both baselines share it. For each task and each pair
 ``(tau_v, tau_r)`` of the grid this runs ``--controller`` on the training's validation episodes
-(seeds ``rvas_gym.training.VALIDATION_SEED_BASE + k``: disjoint from the training seeds and from
+(seeds ``rvas_gym.experiments.seeds.VALIDATION_SEED_BASE + k``: disjoint from the training seeds and from
 the test suite that the study reports, so that choosing the defaults here does not tune them on
 the test suite) and prints each pair's mean return and speed and yaw-rate RMSE, best first per
-task. ``--test`` runs the test suite (``rvas_gym.evaluate.EVAL_SEED_BASE``) instead, to report the
+task. ``--test`` runs the test suite (``rvas_gym.experiments.seeds.EVAL_SEED_BASE``) instead, to report the
 chosen pair there. The defaults :data:`rvas_gym.control.TAU_V` and ``TAU_R`` came from this sweep.
 """
 
@@ -27,7 +27,7 @@ def _run(job: tuple) -> tuple:
 
     import rvas_gym  # noqa: F401
     from rvas_gym.controllers import make_controller
-    from rvas_gym.evaluate import run_episode
+    from rvas_gym.experiments.harness import run_episode
 
     env_id, controller, tau_v, tau_r, seeds = job
     env = gym.make(env_id)
@@ -40,8 +40,8 @@ def _run(job: tuple) -> tuple:
 
 
 def main(argv=None) -> int:
-    from rvas_gym.evaluate import EVAL_SEED_BASE
-    from rvas_gym.training import VALIDATION_SEED_BASE
+    from rvas_gym.experiments.seeds import EVAL_SEED_BASE
+    from rvas_gym.experiments.seeds import VALIDATION_SEED_BASE
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tasks", nargs="+", default=list(DEFAULT_TASKS))

@@ -11,7 +11,7 @@ band aside while the command exceeds 0.25 rad/s and holds the integral only whil
 itself was not delivered.
 
 Runs the friction-circle heuristic, equal torque and slip PI, each with the option off and on, on
-the held-out test episodes (seeds from ``rvas_gym.evaluate.EVAL_SEED_BASE``, as ``rvas-evaluate``
+the held-out test episodes (seeds from ``rvas_gym.experiments.seeds.EVAL_SEED_BASE``, as ``rvas-evaluate``
 and ``rvas-study``) of RVAS-SkidSteer-v0, RVAS-Traction-v0 and RVAS-v0, and prints the return,
 yaw-rate RMSE, mean |slip| and speed RMSE of each (means over the episodes) and the return paired
 by episode against the option off.
@@ -24,7 +24,8 @@ import numpy as np
 
 import rvas_gym  # noqa: F401
 from rvas_gym.controllers.library import CONTROLLERS
-from rvas_gym.evaluate import EVAL_SEED_BASE, run_episode
+from rvas_gym.experiments.seeds import EVAL_SEED_BASE
+from rvas_gym.experiments.harness import run_episode
 
 ENV_IDS = ("RVAS-SkidSteer-v0", "RVAS-Traction-v0", "RVAS-v0")
 KEYS = ("return", "yaw_rmse", "mean_abs_slip", "speed_rmse")

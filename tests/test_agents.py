@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 import rvas_gym  # noqa: F401
 from rvas_gym.controllers import make_controller
 from rvas_gym.control import allocate, allocation_matrix
-from rvas_gym.evaluate import run_episode
+from rvas_gym.experiments.harness import run_episode
 from rvas_gym.vehicle import RVAS
 
 SPLIT = {"kind": "split_mu", "size": (210.0, 40.0), "params": {"mu_left": 0.8, "mu_right": 0.2}}

@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import SMALL_FLAT, SMALL_ROUGH
-from rvas_gym import benchmark, demo
+from rvas_gym.experiments import benchmark, demo
 from rvas_gym.sim import world as world_mod
 from rvas_gym.sim.world import World
 
@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_benchmark_physics_suite_writes_its_ratio(tmp_path):
     out = tmp_path / "bench.json"
     r = subprocess.run(
-        [sys.executable, "-m", "rvas_gym.benchmark", "--suite", "physics", "--repeats", "3",
+        [sys.executable, "-m", "rvas_gym.experiments.benchmark", "--suite", "physics", "--repeats", "3",
          "--substeps", "100", "--json", str(out)],
         capture_output=True, text=True, timeout=300, cwd=tmp_path,
     )
@@ -160,7 +160,7 @@ def test_headless_renders_have_no_collision_heightfield_to_draw():
 
 
 def test_reproduce_paper_writes_its_report(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "rvas_gym.paper", "--out", str(tmp_path), "--runs", "1"],
+    r = subprocess.run([sys.executable, "-m", "rvas_gym.experiments.paper", "--out", str(tmp_path), "--runs", "1"],
                        capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     report = (tmp_path / "report.md").read_text()
@@ -241,14 +241,14 @@ def test_env_suite_runs_and_reports_the_kernel_asked_for():
 
 
 def test_soak_runs_the_kernel_asked_for():
-    from rvas_gym.soak import soak
+    from rvas_gym.experiments.soak import soak
 
     r = soak("RVAS-v0", "rvas", "zero", seconds=0.1, kernel="python")
     assert r["kernel"] == "python" and r["non_finite"] == 0
 
 
 def test_evaluate_cli_writes_table_and_plots(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "rvas_gym.evaluate", "--controllers", "friction_circle", "equal_torque",
+    r = subprocess.run([sys.executable, "-m", "rvas_gym.experiments.evaluate", "--controllers", "friction_circle", "equal_torque",
                         "--episodes", "2", "--max-steps", "40", "--out", str(tmp_path)],
                        capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert r.returncode == 0, r.stderr
@@ -258,7 +258,7 @@ def test_evaluate_cli_writes_table_and_plots(tmp_path):
     assert "speed RMSE" in r.stdout
     assert (tmp_path / "metrics.png").stat().st_size > 5000
     assert (tmp_path / "trace_friction_circle.png").stat().st_size > 5000
-    bad = subprocess.run([sys.executable, "-m", "rvas_gym.evaluate", "--controllers", "nope", "--episodes", "1"],
+    bad = subprocess.run([sys.executable, "-m", "rvas_gym.experiments.evaluate", "--controllers", "nope", "--episodes", "1"],
                          capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert bad.returncode != 0 and "unknown controller" in bad.stderr
 
@@ -268,7 +268,7 @@ def test_evaluate_cli_writes_table_and_plots(tmp_path):
 def test_bootstrap_intervals_lie_inside_the_data_and_hold_the_mean_of_group_means(groups):
     """The interval of a non-negative metric never goes below zero (nor outside the data's range),
     and it holds the point estimate: the mean over groups of each group's mean."""
-    from rvas_gym.evaluate import bootstrap_ci
+    from rvas_gym.experiments.harness import bootstrap_ci
 
     mean, lo, hi = bootstrap_ci(groups)
     flat = [v for g in groups for v in g]
@@ -285,7 +285,7 @@ def test_evaluate_drives_a_trained_policy_in_the_modes_it_was_trained_in():
     env so (the default torque env would refuse it), the baselines keep the default env, and the
     policy's row gets a short label."""
     from rvas_gym.controllers import controller_modes
-    from rvas_gym.evaluate import evaluate
+    from rvas_gym.experiments.evaluate import evaluate
 
     assert controller_modes("agent", "RVAS-Traction-v0")["action_mode"] == "residual"
     assert controller_modes("friction_circle", "RVAS-Traction-v0") == {}
@@ -297,7 +297,7 @@ def test_evaluate_drives_a_trained_policy_in_the_modes_it_was_trained_in():
 def test_make_demo_evaluates_every_shipped_agent_against_the_three_controllers(tmp_path):
     """What `make demo` runs (`rvas-evaluate --shipped`), cut to one 10-step episode: every agent in
     rvas_gym/agents/ gets a row beside the heuristic and the two baselines, on its own env id."""
-    from rvas_gym.evaluate import evaluate_shipped, shipped_agents
+    from rvas_gym.experiments.evaluate import evaluate_shipped, shipped_agents
 
     agents = shipped_agents()
     assert ("RVAS-Traction-v0", "ppo") in agents
@@ -313,7 +313,7 @@ def test_evaluate_writes_one_video_per_controller(tmp_path):
     """--video: Gymnasium's RecordVideo writes each controller's first episode as an MP4 at the
     env's size, a frame per step (12 steps: 12 frames, or 13 with the reset's)."""
     pytest.importorskip("moviepy", reason="videos need moviepy (pip install 'rvas-gym[train]')")
-    from rvas_gym.evaluate import evaluate
+    from rvas_gym.experiments.evaluate import evaluate
 
     evaluate(["friction_circle", "equal_torque"], "RVAS-v0", episodes=1, max_steps=12, progress=False, video=tmp_path)
     files = sorted(p.name for p in tmp_path.glob("*.mp4"))
@@ -323,7 +323,7 @@ def test_evaluate_writes_one_video_per_controller(tmp_path):
     with VideoFileClip(str(tmp_path / files[1])) as clip:
         assert clip.size == [480, 360]
         assert clip.fps == 50 and sum(1 for _ in clip.iter_frames()) in (12, 13)
-    from rvas_gym.evaluate import side_by_side
+    from rvas_gym.experiments.evaluate import side_by_side
 
     both = side_by_side([tmp_path / f for f in files], tmp_path / "both.mp4")
     with VideoFileClip(str(both)) as clip:
@@ -336,7 +336,7 @@ def test_shipped_videos_put_the_agent_beside_the_heuristic(tmp_path):
     pytest.importorskip("moviepy", reason="videos need moviepy (pip install 'rvas-gym[train]')")
     from moviepy import VideoFileClip
 
-    from rvas_gym.evaluate import shipped_videos
+    from rvas_gym.experiments.evaluate import shipped_videos
 
     (path,) = shipped_videos(tmp_path, max_steps=10, env_ids=["RVAS-Traction-v0"])
     assert path == tmp_path / "RVAS-Traction-v0-agent-vs-heuristic.mp4"
@@ -355,7 +355,7 @@ def test_cornering_suite_reports_both_methods():
 
 
 def test_estimator_report_writes_a_plot_per_quantity(tmp_path):
-    from rvas_gym import estimator_report
+    from rvas_gym.experiments import estimator_report
 
     d = estimator_report.drive(seconds=2.0)
     res = estimator_report.figures(d)
@@ -370,7 +370,7 @@ def test_the_task_error_budget_compares_what_the_controllers_read_with_the_truth
     """estimator_report on a task: every quantity's error is estimate minus truth at the same step
     (the statistics recomputed from the recorded arrays), the truth's grip is the soil's, and a plot
     per quantity is written."""
-    from rvas_gym import estimator_report
+    from rvas_gym.experiments import estimator_report
     from rvas_gym.estimation.metrics import error_stats
 
     d = estimator_report.task_drive("RVAS-SoftSoil-v0", episodes=1, max_steps=80)

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from conftest import SMALL_FLAT
 from rvas_gym.estimation import (Estimator, EstimatorConfig, MovingAverageDifferentiator, estimate_offline,
                                  make_estimator)
-from rvas_gym.benchmark import weave_command
+from rvas_gym.experiments.drives import weave_command
 from rvas_gym.estimation import forces, kinematics
 from rvas_gym.estimation.pipeline import read_csv, write_csv
 from rvas_gym.sensors import SensorReading, SensorSuite, default_config

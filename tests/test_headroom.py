@@ -1,4 +1,4 @@
-"""rvas_gym.headroom and the oracle: the table, its normalised score, resuming, and the oracle's
+"""rvas_gym.experiments.headroom and the oracle: the table, its normalised score, resuming, and the oracle's
 plan against the cheap bounds it contains."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import pytest
 
 import rvas_gym  # noqa: F401 - registers the ids
 from rvas_gym.controllers.oracle import SamplingMPCOracle
-from rvas_gym.evaluate import normalised_score
-from rvas_gym.headroom import headroom
+from rvas_gym.experiments.harness import normalised_score
+from rvas_gym.experiments.headroom import headroom
 
 
 def test_normalised_score_is_zero_at_the_heuristic_one_at_the_oracle_and_undefined_without_a_gap():

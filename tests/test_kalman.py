@@ -201,7 +201,7 @@ def test_at_the_stated_noise_a_bigger_taylor_filter_rises_faster_as_in_the_paper
     gains): the 10-90% rise time of the F_x estimate after the 10 N step falls with the filter's size
     (3, 4, 5, 10), the paper's trend, and overshoot grows with it; at q = 1 (process noise above the measurement's) the
     rise time instead grows with the size: which way it goes is set by q / r, not by the model."""
-    from rvas_gym import paper
+    from rvas_gym.experiments import paper
 
     def rises(q):
         t, _, *_, est = paper.wheel_scenario([3, 4, 5, 10], seconds=9.0, step=(6.0, 8.0, 10.0), steady_state=True, q=q)

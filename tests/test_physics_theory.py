@@ -243,7 +243,7 @@ def test_soak_is_clean(env_id, vehicle):
     """A short soak (the benchmark runs 10 minutes each): nothing non-finite, no energy from
     nowhere with the motors off (the chassis's kinetic plus potential energy may only fall, up to
     1e-3 m g R, 4.5 J for the RVAS, of suspension settling), tires never pressed to half their radius."""
-    from rvas_gym.soak import soak
+    from rvas_gym.experiments.soak import soak
 
     for command in ("zero", "random"):
         r = soak(env_id, vehicle, command, seconds=3.0, seed=1)
@@ -257,7 +257,7 @@ def test_soak_is_clean(env_id, vehicle):
 def test_random_episodes_on_every_kind_and_vehicle_stay_finite_and_in_bounds():
     """A small run of the reliability benchmark (which runs 1,000): 24 random-action episodes of 30
     steps over the six terrain kinds and both vehicles, half single, half vector."""
-    from rvas_gym.soak import reliability
+    from rvas_gym.experiments.soak import reliability
 
     r = reliability(episodes=24, steps=30, num_envs=2)
     assert r["episodes"] == 24

@@ -105,7 +105,7 @@ def test_on_a_slope_the_heuristic_holds_and_climbs_where_zero_torque_rolls_off()
     the low edge; the friction-circle heuristic holds it through the stops and completes the
     episode, earning more than the roll-back."""
     from rvas_gym.controllers import make_controller
-    from rvas_gym.evaluate import run_episode
+    from rvas_gym.experiments.harness import run_episode
 
     env = gym.make("RVAS-Traction-v0")
     try:

@@ -1,8 +1,8 @@
-"""The recordings that hold a refactor (rvas_gym.recordings): repeatable, and they catch a change."""
+"""The recordings that hold a refactor (rvas_gym.experiments.recordings): repeatable, and they catch a change."""
 
 import numpy as np
 
-from rvas_gym import recordings
+from rvas_gym.experiments import recordings
 
 
 def test_every_id_mode_and_kind_is_a_case():

@@ -4,9 +4,11 @@ import re
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from conftest import SMALL_FLAT, run
-from rvas_gym.sensors import SensorConfig, SensorSuite, default_config, hall_encoder
+from rvas_gym.sensors import SensorConfig, SensorSuite, default_config, hall_encoder, rotation_matrices
 from rvas_gym.sim.world import World
 from rvas_gym.vehicle import GRAVITY
 
@@ -144,3 +146,19 @@ def test_a_suites_row_of_a_batch_is_the_suite_sampled_alone_bit_for_bit(change, 
         np.testing.assert_array_equal(a.accel_bias, b.accel_bias)
         assert len(a._queue) == len(b._queue)
         assert a.rng.random() == b.rng.random() and a.dropouts == b.dropouts
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-1.0, 1.0, allow_nan=False), min_size=4, max_size=4).filter(
+    lambda v: sum(x * x for x in v) > 1e-6), st.floats(0.5, 2.0))
+def test_the_sensors_rotation_is_pybullets_bit_for_bit(v, scale):
+    # the accelerometer's gravity in the body frame goes through this matrix: it is Bullet's own
+    # (getMatrixFromQuaternion), unnormalised quaternions included, without importing PyBullet
+    import pybullet as pb
+
+    q = np.asarray(v) / np.linalg.norm(v) * scale
+    ours = rotation_matrices(q[None])[0]
+    theirs = np.asarray(pb.getMatrixFromQuaternion(tuple(q.tolist()))).reshape(3, 3)
+    assert np.array_equal(ours, theirs)
+    unit = rotation_matrices((q / scale)[None])[0]
+    assert np.allclose(unit @ unit.T, np.eye(3), atol=1e-12) and np.isclose(np.linalg.det(unit), 1.0)

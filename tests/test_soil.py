@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from scipy import integrate
 
 from rvas_gym.models.soil import SOILS, Soil, as_soil, series_stiffness, soil_constants, wheel_on_soil
-from rvas_gym.paper import OFFROAD_SOIL
+from rvas_gym.experiments.paper import OFFROAD_SOIL
 from rvas_gym.sim.terrain import TerrainSpec
 from rvas_gym.sim.world import World
 from rvas_gym.vehicle import PROTOTYPE, RVAS

@@ -9,8 +9,8 @@ import pytest
 pytest.importorskip("stable_baselines3", reason="the study trains with stable-baselines3 (pip install 'rvas-gym[train]')")
 pytest.importorskip("ray.tune", reason="the study runs on Ray Tune (pip install 'rvas-gym[train]')")
 
-from rvas_gym import study  # noqa: E402
-from rvas_gym.evaluate import EVAL_SEED_BASE  # noqa: E402
+from rvas_gym.experiments import study  # noqa: E402
+from rvas_gym.experiments.seeds import EVAL_SEED_BASE  # noqa: E402
 
 from conftest import SMALL_ROUGH as SMALL  # noqa: E402
 from conftest import TINY_PPO as TINY  # noqa: E402

@@ -15,7 +15,7 @@ import rvas_gym  # noqa: F401
 from rvas_gym.controllers import make_controller
 from rvas_gym.controllers.library import FrictionCircleController
 from rvas_gym.envs import tasks
-from rvas_gym.evaluate import run_episode
+from rvas_gym.experiments.harness import run_episode
 from rvas_gym.state import COMMON_FIELDS, TruthState
 from rvas_gym.vehicle import RVAS
 

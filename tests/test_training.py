@@ -14,7 +14,7 @@ from rvas_gym import ENV_IDS
 pytest.importorskip("stable_baselines3", reason="training needs stable-baselines3 (pip install 'rvas-gym[train]')")
 pytest.importorskip("yaml", reason="training reads YAML hyperparameters (pip install 'rvas-gym[train]')")
 
-from rvas_gym import training  # noqa: E402
+from rvas_gym.experiments import training  # noqa: E402
 
 from conftest import SMALL_ROUGH as SMALL  # noqa: E402
 from conftest import TINY_PPO as TINY  # noqa: E402
@@ -226,7 +226,7 @@ def test_a_shipped_agent_loads_with_its_normaliser_and_keeps_its_return(env_id):
     of the agent's closed loop (physics, sensors, estimator, heuristic, normaliser) and must be
     re-measured on purpose, not absorbed by a margin."""
     from rvas_gym.controllers import load_agent
-    from rvas_gym.evaluate import run_episode
+    from rvas_gym.experiments.harness import run_episode
 
     by_id = load_agent(env_id)
     assert by_id.normalizer is not None and by_id.algo == "PPO"
@@ -248,7 +248,7 @@ def test_a_shipped_agent_loads_with_its_normaliser_and_keeps_its_return(env_id):
 
 
 def test_every_shipped_agent_has_its_regression_threshold():
-    from rvas_gym.evaluate import shipped_agents
+    from rvas_gym.experiments.evaluate import shipped_agents
 
     assert sorted(e for e, _ in shipped_agents()) == sorted(SHIPPED_RETURNS)
 

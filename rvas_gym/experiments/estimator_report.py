@@ -1,4 +1,4 @@
-"""The estimator's error budget as figures (``python -m rvas_gym.estimator_report``).
+"""The estimator's error budget as figures (``python -m rvas_gym.experiments.estimator_report``).
 
 One 20 s drive of the RVAS on the ``rough`` terrain (seed 0; the torque of ``rvas-benchmark
 --suite estimator``'s drives, weaving with a +-30% left-right difference so the vehicle turns), the
@@ -10,14 +10,14 @@ reads these figures.
 
 Usage::
 
-    python -m rvas_gym.estimator_report --out docs/estimator
+    python -m rvas_gym.experiments.estimator_report --out docs/estimator
 
 With ``--env``, the error budget on a task instead (:func:`task_drive`): the heuristic (or
 ``--controller``) drives the task's held-out episodes, and every quantity the controllers read
 (loads, forces, slip, body speed, the friction estimate) is compared with the truth per control
 step, one plot per quantity through one episode::
 
-    python -m rvas_gym.estimator_report --env RVAS-Climb-v0 --episodes 10 --plot-episode 5 --out docs/estimator/climb
+    python -m rvas_gym.experiments.estimator_report --env RVAS-Climb-v0 --episodes 10 --plot-episode 5 --out docs/estimator/climb
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ QUANTITIES = {
 
 def drive(terrain: str = "rough", seconds: float = 20.0, seed: int = 0) -> dict:
     """Truth and the two estimators' outputs per sample of the drive (arrays keyed by quantity)."""
-    from rvas_gym.benchmark import weave_command
+    from rvas_gym.experiments.drives import weave_command
     from rvas_gym.estimation import Estimator, EstimatorConfig
     from rvas_gym.sensors import SensorSuite, default_config
     from rvas_gym.sim.world import World

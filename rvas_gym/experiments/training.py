@@ -1,4 +1,4 @@
-"""Train Stable-Baselines3 agents on the RVAS environments (``rvas-train``, ``python -m rvas_gym.training``).
+"""Train Stable-Baselines3 agents on the RVAS environments (``rvas-train``, ``python -m rvas_gym.experiments.training``).
 
 ::
 
@@ -31,7 +31,7 @@ What a run does:
   machine (127 s against 24.6 s for 6,144 steps).
 * **Held-out evaluation**: every ``--eval-freq`` steps the deterministic policy runs
   ``--eval-episodes`` episodes reset with the validation seeds ``VALIDATION_SEED_BASE + k`` (above
-  the training seeds, apart from :data:`rvas_gym.evaluate.EVAL_SEED_BASE`'s test suite, so that
+  the training seeds, apart from :data:`rvas_gym.experiments.seeds.EVAL_SEED_BASE`'s test suite, so that
   choosing the best model does not look at the test episodes); the best model is kept in
   ``best/`` with its normaliser. The curve (steps, wall seconds, mean return and its 95% CI) is
   written to ``learning_curve.json`` and plotted against steps and wall time in
@@ -67,15 +67,10 @@ from typing import Any
 
 import numpy as np
 
-from rvas_gym.evaluate import EVAL_SEED_BASE
+from rvas_gym.experiments.seeds import MAX_TRAINING_SEED, VALIDATION_SEED_BASE, first_training_seed
 
 ALGOS = ("ppo", "sac")
-VALIDATION_SEED_BASE = EVAL_SEED_BASE + 50_000
-"""Training's held-out evaluation resets episode ``k`` with seed ``VALIDATION_SEED_BASE + k``."""
-MAX_TRAINING_SEED = EVAL_SEED_BASE // 1_000
-"""Training seeds are ``0 .. MAX_TRAINING_SEED - 1``; sub-environment ``i`` of seed ``s`` starts from
-seed ``1000 s + i``, below every evaluation seed."""
-HYPERPARAMS_DIR = Path(__file__).resolve().parent / "agents" / "hyperparams"
+HYPERPARAMS_DIR = Path(__file__).resolve().parent.parent / "agents" / "hyperparams"
 """The shipped hyperparameter files (``rvas_gym/agents/hyperparams/<algo>.yml``, package data)."""
 
 _ENV_OPTIONS = ("obs_mode", "action_mode", "vehicle", "physics_hz", "privileged")
@@ -210,7 +205,7 @@ def provenance(seed: int, n_envs: int, eval_episodes: int, torch_threads: int) -
     except (OSError, subprocess.SubprocessError):
         pass
     return {"code": {"git_commit": commit, "git_dirty": dirty, "source_sha256": digest.hexdigest()},
-            "seeds": {"model": seed, "training_envs_first_reset": [1000 * seed, 1000 * seed + n_envs - 1],
+            "seeds": {"model": seed, "training_envs_first_reset": [first_training_seed(seed), first_training_seed(seed) + n_envs - 1],
                       "evaluation_episodes": [VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + eval_episodes - 1]},
             "torch_threads": torch_threads}
 
@@ -277,7 +272,7 @@ def heuristic_level(env_id: str, episodes: int, **env_kwargs) -> float:
     import gymnasium as gym
 
     from rvas_gym.controllers import make_controller
-    from rvas_gym.evaluate import run_episode
+    from rvas_gym.experiments.harness import run_episode
 
     kw = {k: v for k, v in env_kwargs.items() if k not in ("action_mode", "obs_mode", "privileged")}
     env = gym.make(env_id, **kw)
@@ -549,10 +544,10 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
 
                 policy = AsymmetricActorCriticPolicy
                 config["policy_class"] = "rvas_gym.policies.AsymmetricActorCriticPolicy"
-            venv.seed(1000 * seed)
+            venv.seed(first_training_seed(seed))
             model = cls(policy, venv, seed=seed, device="cpu", verbose=verbose, tensorboard_log=str(out / "tb"),
                         policy_kwargs=policy_kwargs or None, **algo_kwargs)
-            venv.seed(1000 * seed)  # SB3's set_random_seed seeds the env with `seed`: ours is 1000 seed + i
+            venv.seed(first_training_seed(seed))  # SB3's set_random_seed seeds the env with `seed`: ours is 1000 seed + i
         config["versions"] = _versions()
         config["provenance"] = provenance(seed, n_envs, eval_episodes, threads)
         # a resumed run may go on under other code: each sitting's code and versions, from its first step

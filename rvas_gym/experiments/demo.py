@@ -1,4 +1,4 @@
-"""Headless demo drive: ``python -m rvas_gym.demo`` (what ``make demo`` runs).
+"""Headless demo drive: ``python -m rvas_gym.experiments.demo`` (what ``make demo`` runs).
 
 Drives the vehicle over seeded terrain with a simple speed controller (a PI loop on the true body
 speed giving equal torques to all six wheels, plus a gentle weave from a left-right torque

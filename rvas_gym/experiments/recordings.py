@@ -1,6 +1,6 @@
 """Seeded recordings of every environment, to hold a refactor to what the code did before it.
 
-``python -m rvas_gym.recordings --out DIR`` drives every registered id in every observation and
+``python -m rvas_gym.experiments.recordings --out DIR`` drives every registered id in every observation and
 action mode, as a single env and as a vector env of two (:data:`CASES`), with seeded random actions
 and short episodes so that each run autoresets, and writes one ``.npz`` per case to ``DIR``:
 
@@ -8,10 +8,10 @@ and short episodes so that each run autoresets, and writes one ``.npz`` per case
 - from ``info``: the reward's terms and the truth's and the estimate's main fields (position,
   velocity, slip ratio, vertical force, contact), NaN on a step whose ``info`` lacks them.
 
-With them goes the paper's reproduction (``paper.npz``: the numbers of :mod:`rvas_gym.paper`'s
+With them goes the paper's reproduction (``paper.npz``: the numbers of :mod:`rvas_gym.experiments.paper`'s
 sections 4, 5.1 and 5.2, :func:`record_paper`).
 
-``python -m rvas_gym.recordings --compare DIR`` runs the same cases on the code as it is now. For
+``python -m rvas_gym.experiments.recordings --compare DIR`` runs the same cases on the code as it is now. For
 each case and array it reports whether the new run is bit-identical to the recording or, if not,
 the largest difference. It exits non-zero when any array differs by more than ``--rtol`` /
 ``--atol`` (default 0: bit-identical). Record before moving code, then compare after every step of
@@ -108,7 +108,7 @@ def record_case(env_id: str, obs_mode: str, action_mode: str, kind: str, steps: 
 
 
 PAPER_CASE = ("paper",)
-"""The paper's reproduction (:mod:`rvas_gym.paper`, sections 4, 5.1 and 5.2): its results' numbers."""
+"""The paper's reproduction (:mod:`rvas_gym.experiments.paper`, sections 4, 5.1 and 5.2): its results' numbers."""
 
 
 def _flatten(value, prefix: str, out: dict) -> None:
@@ -130,7 +130,7 @@ def record_paper(runs: int = 20) -> dict[str, np.ndarray]:
 
     import matplotlib
 
-    from rvas_gym import paper
+    from rvas_gym.experiments import paper
 
     matplotlib.use("Agg")
     out: dict[str, np.ndarray] = {}

@@ -1,4 +1,4 @@
-"""rvas-gym benchmark suite (``rvas-benchmark``, ``python -m rvas_gym.benchmark``).
+"""rvas-gym benchmark suite (``rvas-benchmark``, ``python -m rvas_gym.experiments.benchmark``).
 
 Suites:
 
@@ -50,7 +50,7 @@ Suites:
 ``soak`` (not in the default run: about 20 minutes)
     Every registered id, both vehicles, zero / constant / random commands for ``--soak-seconds``
     (600) of simulated time each: the count of non-finite values, the worst energy gain with the
-    motors off, the worst tire deflection, and memory (:mod:`rvas_gym.soak`).
+    motors off, the worst tire deflection, and memory (:mod:`rvas_gym.experiments.soak`).
 
 Every suite runs the substep kernel ``--kernel`` asks for (``auto``: C when built) and reports the
 one that ran as ``kernel``.
@@ -59,7 +59,7 @@ Usage::
 
     rvas-benchmark                            # every suite but soak
     rvas-benchmark --suite physics --json out.json
-    python -m rvas_gym.benchmark --suite env --kernel python
+    python -m rvas_gym.experiments.benchmark --suite env --kernel python
 
 Timings are best-of-``--repeats`` medians on a shared machine: compare ratios within one run, not
 absolute numbers across runs.
@@ -79,6 +79,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as pb
 
+from rvas_gym.experiments.drives import weave_command
 from rvas_gym.sim.terrain import TerrainSpec, generate
 from rvas_gym.sim import world as world_mod
 from rvas_gym.sim.world import World
@@ -436,13 +437,6 @@ def fault_table(cases: dict | None = None, **kw) -> dict:
     return rows
 
 
-def weave_command(t: float) -> np.ndarray:
-    """The turning drive's command at ``t`` s: a torque between 15% and 35% of peak with a +-30%
-    left-right difference (period 16 s), yaw rates to about 0.15 rad/s (``suite_cornering``, the
-    estimator report)."""
-    return np.clip(0.25 + 0.1 * math.sin(0.6 * t) + np.array([-1, 1] * 3) * 0.3 * math.sin(0.4 * t), -1, 1)
-
-
 def suite_cornering(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seconds: float = 20.0) -> dict:
     """Part 6 in turns: 20 s drives weaving with a left-right torque difference of +-30% (yaw rates
     to about 0.15 rad/s) on flat, rough and offroad ground, for both ``cornering_method`` values
@@ -586,8 +580,8 @@ def suite_oracle(repeats: int = 1, substeps: int = 0, kernel: str = "auto", step
 
 def suite_soak(seconds: float = 600.0, kernel: str = "auto", **_) -> dict:
     """Every registered id, both vehicles, zero / constant / random commands, ``seconds`` of
-    simulated time each (:func:`rvas_gym.soak.soak`), on ``kernel``."""
-    from rvas_gym import soak as soak_mod
+    simulated time each (:func:`rvas_gym.experiments.soak.soak`), on ``kernel``."""
+    from rvas_gym.experiments import soak as soak_mod
     from rvas_gym import ENV_IDS
 
     rows = {"kernel": world_mod._select_kernel(kernel)[1]}
@@ -744,9 +738,9 @@ def suite_resets(repeats: int = 1, substeps: int = 0, kernel: str = "auto", rese
 
 def suite_reliability(repeats: int = 1, substeps: int = 0, kernel: str = "auto", episodes: int = 1000,
                       steps: int = 100) -> dict:
-    """:func:`rvas_gym.soak.reliability`: ``episodes`` random-action episodes of ``steps`` steps over
+    """:func:`rvas_gym.experiments.soak.reliability`: ``episodes`` random-action episodes of ``steps`` steps over
     every terrain kind and both vehicles, single and vector, with the counts of bad ones."""
-    from rvas_gym.soak import reliability
+    from rvas_gym.experiments.soak import reliability
 
     t0 = time.perf_counter()
     res = reliability(episodes=episodes, steps=steps)
@@ -816,7 +810,7 @@ def suite_train(repeats: int = 1, substeps: int = 0, kernel: str = "auto", times
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from rvas_gym import training
+    from rvas_gym.experiments import training
     from rvas_gym.envs import make_sb3_vec_env
 
     hp = training.load_hyperparams("ppo", env_id)

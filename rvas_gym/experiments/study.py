@@ -1,4 +1,4 @@
-"""The headline study (``rvas-study``, ``python -m rvas_gym.study``): policies trained on the
+"""The headline study (``rvas-study``, ``python -m rvas_gym.experiments.study``): policies trained on the
 estimator's output against the friction-circle heuristic, run as Ray Tune trials.
 
 ::
@@ -38,7 +38,7 @@ it has room for.
 ``<task>/ppo-<obs>-<action>[-privileged][-curriculum]-s<seed>/`` as ``rvas-train`` writes it (model, normaliser,
 ``config.json``, learning curve, checkpoints, TensorBoard logs), plus ``test.json``: the best
 model's metrics on the held-out test suite (``rvas-evaluate``'s seeds from
-:data:`~rvas_gym.evaluate.EVAL_SEED_BASE`, disjoint from the validation seeds that chose the best
+:data:`~rvas_gym.experiments.seeds.EVAL_SEED_BASE`, disjoint from the validation seeds that chose the best
 model), one entry per scenario. Baselines write ``<task>/baselines/<controller>.json``.
 
 **Resuming.** Run the same command again: a trial whose ``test.json`` holds every scenario it needs
@@ -79,7 +79,8 @@ from typing import Any
 
 import numpy as np
 
-from rvas_gym.evaluate import EVAL_SEED_BASE, METRICS, bootstrap_ci
+from rvas_gym.experiments.harness import METRICS, bootstrap_ci
+from rvas_gym.experiments.seeds import EVAL_SEED_BASE
 from rvas_gym.sensors import CHANNELS
 
 TASKS = ("RVAS-Traction-v0", "RVAS-SkidSteer-v0")
@@ -183,7 +184,7 @@ def trial_done(spec: dict) -> bool:
 
 
 def _evaluate(spec: dict, controller: str, result_path: Path) -> dict:
-    from rvas_gym.evaluate import evaluate_controller
+    from rvas_gym.experiments.harness import evaluate_controller
 
     result = json.loads(result_path.read_text()) if result_path.is_file() else {"scenarios": {}}
     for scen in _needs(spec):
@@ -207,7 +208,7 @@ def run_trial(spec: dict) -> dict:
     if spec["kind"] == "baseline":
         result = _evaluate(spec, spec["controller"], Path(spec["out"]))
     else:
-        from rvas_gym.training import train
+        from rvas_gym.experiments.training import train
 
         out = Path(spec["out"])
         if not _trained(out, spec["timesteps"]):
@@ -516,7 +517,7 @@ def write_report(out: Path, report: Path) -> Path:
     notes = _kept_notes(report)
     figs.mkdir(parents=True, exist_ok=True)
     lines = ["# Results: PPO on estimated states against the friction-circle heuristic", "",
-             "Written by `rvas-study` (`rvas_gym/study.py`) from the finished trials; rerun `rvas-study --report` "
+             "Written by `rvas-study` (`rvas_gym/experiments/study.py`) from the finished trials; rerun `rvas-study --report` "
              "to refresh it. Every number below is measured on held-out test episodes (seeds from "
              f"{EVAL_SEED_BASE}, disjoint from the training seeds and from the validation seeds that picked "
              "each run's best model). Policies: SB3 PPO, `rvas_gym/agents/hyperparams/ppo.yml`, 32 envs in 2 "

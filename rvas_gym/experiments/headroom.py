@@ -1,4 +1,4 @@
-"""The headroom of a task (``python -m rvas_gym.headroom``): how much better than the heuristic a
+"""The headroom of a task (``python -m rvas_gym.experiments.headroom``): how much better than the heuristic a
 controller can do, measured before anything is trained on it.
 
 On the held-out episodes (seeds from 10,000) it runs, side by side:
@@ -11,14 +11,14 @@ On the held-out episodes (seeds from 10,000) it runs, side by side:
 * ``constant:<u>``: the same torque ``u`` on every wheel, open loop (the cheapest bound),
 
 and writes ``headroom.json`` (every episode's metrics) and ``headroom.md`` (the table of
-:func:`rvas_gym.evaluate.markdown_table` with each controller's normalised score ``(R -
+:func:`rvas_gym.experiments.harness.markdown_table` with each controller's normalised score ``(R -
 R_heuristic) / (R_oracle - R_heuristic)``, and the oracle's cost). Each (controller, episode) is
 one job, fanned out over ``--workers`` processes and kept in ``jobs/`` as it finishes, so an
 interrupted run resumes where it stopped.
 
 Usage::
 
-    python -m rvas_gym.headroom --env RVAS-Climb-v0 --episodes 10 --workers 2 --out docs/headroom/climb
+    python -m rvas_gym.experiments.headroom --env RVAS-Climb-v0 --episodes 10 --workers 2 --out docs/headroom/climb
 """
 
 from __future__ import annotations
@@ -62,12 +62,12 @@ def _controller(name: str, env):
 
 
 def run_job(env_id: str, name: str, seed: int, max_steps: int | None, env_kwargs: dict) -> dict:
-    """One episode of controller ``name`` on ``env_id`` with ``seed``: :func:`rvas_gym.evaluate.run_episode`'s
+    """One episode of controller ``name`` on ``env_id`` with ``seed``: :func:`rvas_gym.experiments.harness.run_episode`'s
     metrics, its wall time and, for the oracle, its plans and simulated vehicle-steps."""
     import gymnasium as gym
 
     import rvas_gym  # noqa: F401 - registers the ids
-    from rvas_gym.evaluate import run_episode
+    from rvas_gym.experiments.harness import run_episode
 
     env = gym.make(env_id, **env_kwargs)
     try:
@@ -90,7 +90,8 @@ def headroom(env_id: str, episodes: int = 10, controllers=DEFAULT_CONTROLLERS, o
              progress: bool = True) -> dict:
     """Run every controller on episodes ``10,000 .. 10,000 + episodes - 1`` (module docstring);
     returns ``{controller: {metric: [per episode]}}``."""
-    from rvas_gym.evaluate import EVAL_SEED_BASE, METRICS, PROGRESS_METRICS, markdown_table
+    from rvas_gym.experiments.harness import METRICS, PROGRESS_METRICS, markdown_table
+    from rvas_gym.experiments.seeds import EVAL_SEED_BASE
 
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")

@@ -1,0 +1,110 @@
+"""The package's layers, read from its source: who imports whom (at module level and inside
+functions alike), so that a shortcut across a layer fails here, not in a user's install."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PKG = Path(__file__).resolve().parent.parent / "rvas_gym"
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(PKG.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _imports() -> dict[str, list[tuple[str, tuple[str, ...]]]]:
+    """``{module: [(imported module, names taken from it), ...]}`` for every module of the package
+    (relative imports resolved); ``from a import b`` where ``a.b`` is a module counts as ``a.b``."""
+    modules = {_module_name(p): p for p in PKG.rglob("*.py")}
+    out = {}
+    for name, path in modules.items():
+        edges = []
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                edges += [(a.name, ()) for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join(up + ([base] if base else []))
+                for a in node.names:
+                    sub = f"{base}.{a.name}"
+                    if sub in modules or (PKG.parent / Path(*sub.split("."))).with_suffix(".c").exists():
+                        edges.append((sub, ()))
+                    else:
+                        edges.append((base, (a.name,)))
+        out[name] = edges
+    return out
+
+
+IMPORTS = _imports()
+
+
+def _under(module: str, prefix: str) -> bool:
+    return module == prefix or module.startswith(prefix + ".")
+
+
+def _edges(src_prefix: str, dst_prefix: str) -> list[str]:
+    return sorted({f"{m} -> {d}" for m, es in IMPORTS.items() if _under(m, src_prefix)
+                   for d, _ in es if _under(d, dst_prefix)})
+
+
+EXPERIMENTS = "rvas_gym.experiments"
+SERVICES = {f"{EXPERIMENTS}.{s}" for s in ("seeds", "harness", "drives")}
+COMMANDS = {m for m in IMPORTS if _under(m, EXPERIMENTS) and m != EXPERIMENTS} - SERVICES
+# a command runs another's job whole: the only edges between commands, one way
+COMMAND_EDGES = {(f"{EXPERIMENTS}.study", f"{EXPERIMENTS}.training"),
+                 (f"{EXPERIMENTS}.benchmark", f"{EXPERIMENTS}.training"),
+                 (f"{EXPERIMENTS}.benchmark", f"{EXPERIMENTS}.soak"),
+                 (f"{EXPERIMENTS}.recordings", f"{EXPERIMENTS}.paper")}
+
+
+def test_the_module_list_is_read():
+    # the graph below is only as good as its reading: the package's main modules are in it
+    for m in ("rvas_gym.envs.rvas_env", "rvas_gym.estimation.batch", f"{EXPERIMENTS}.training"):
+        assert m in IMPORTS
+    assert any(d == "rvas_gym.sim.world" for d, _ in IMPORTS["rvas_gym.envs.rvas_env"])
+
+
+def test_nothing_below_the_commands_imports_them():
+    outside = [f"{m} -> {d}" for m, es in IMPORTS.items() if not _under(m, EXPERIMENTS)
+               for d, _ in es if _under(d, EXPERIMENTS)]
+    assert outside == []
+
+
+def test_the_services_import_no_command():
+    bad = [f"{m} -> {d}" for m in SERVICES for d, _ in IMPORTS[m] if d in COMMANDS]
+    assert bad == []
+
+
+def test_commands_import_each_other_only_to_run_a_job_whole():
+    between = {(m, d) for m in COMMANDS for d, _ in IMPORTS[m] if d in COMMANDS and d != m}
+    assert between <= COMMAND_EDGES, sorted(between - COMMAND_EDGES)
+
+
+@pytest.mark.parametrize("layer", ["rvas_gym.estimation", "rvas_gym.models", "rvas_gym.sensors", "rvas_gym.state",
+                                   "rvas_gym.vehicle"])
+def test_the_estimator_and_the_laws_know_no_simulator(layer):
+    # the estimator takes arrays (it also runs on a real robot's logs): no PyBullet, no sim
+    assert _edges(layer, "pybullet") + _edges(layer, "rvas_gym.sim") + _edges(layer, "pybullet_utils") == []
+
+
+@pytest.mark.parametrize("layer", ["rvas_gym.sim", "rvas_gym.estimation", "rvas_gym.models", "rvas_gym.sensors",
+                                   "rvas_gym.state", "rvas_gym.vehicle", "rvas_gym.allocation"])
+def test_nothing_below_the_envs_knows_gymnasium(layer):
+    assert _edges(layer, "gymnasium") + _edges(layer, "rvas_gym.envs") == []
+
+
+def test_no_private_name_is_imported_across_modules():
+    # a compiled extension module (``_kernel``, ``_estimator``) is imported by its package's modules
+    bad = [f"{m}: from {d} import {n}" for m, es in IMPORTS.items() for d, names in es for n in names
+           if n.startswith("_") and not n.startswith("__") and _under(d, "rvas_gym")]
+    assert bad == []
