@@ -3,14 +3,14 @@
     python scripts/tune_upper_layer.py [--episodes 10] [--controller friction_circle] [--workers 2]
         [--tasks RVAS-Traction-v0 ...] [--tau-v 0.5 0.3 ...] [--tau-r 0.3 0.2 ...] [--test]
 
-:class:`rvas_gym.control.UpperLayer`'s PI loops settle in about ``tau_v`` (speed) and ``tau_r``
+:class:`rvas_gym.allocation.UpperLayer`'s PI loops settle in about ``tau_v`` (speed) and ``tau_r``
 (yaw rate) seconds; the heuristic and both baselines share it. For each task and each pair
 ``(tau_v, tau_r)`` of the grid this runs ``--controller`` on the training's validation episodes
 (seeds ``rvas_gym.experiments.seeds.VALIDATION_SEED_BASE + k``: disjoint from the training seeds and from
 the test suite that the study reports, so that choosing the defaults here does not tune them on
 the test suite) and prints each pair's mean return and speed and yaw-rate RMSE, best first per
 task. ``--test`` runs the test suite (``rvas_gym.experiments.seeds.EVAL_SEED_BASE``) instead, to report the
-chosen pair there. The defaults :data:`rvas_gym.control.TAU_V` and ``TAU_R`` came from this sweep.
+chosen pair there. The defaults :data:`rvas_gym.allocation.TAU_V` and ``TAU_R`` came from this sweep.
 """
 
 import argparse

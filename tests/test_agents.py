@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 import rvas_gym  # noqa: F401
 from rvas_gym.controllers import make_controller
-from rvas_gym.control import allocate, allocation_matrix
+from rvas_gym.allocation import allocate, allocation_matrix
 from rvas_gym.experiments.harness import run_episode
 from rvas_gym.vehicle import RVAS
 
@@ -346,7 +346,7 @@ def test_friction_estimate_ignores_slip_at_standstill_and_reads_a_sliding_wheel(
     take that for ice, it relaxes from 0.3 toward the nominal 0.8 with the time constant
     tau = 5 s, step by step ``mu += (dt / tau)(0.8 - mu)``: 0.8 - 0.5 (1 - 0.02/5)^200 = 0.576
     (0.8 - 0.5 exp(-4/5) = 0.575 in continuous time)."""
-    from rvas_gym.control import FrictionEstimator, wheel_speed
+    from rvas_gym.estimation.friction import FrictionEstimator, wheel_speed
 
     f = FrictionEstimator(0.02)
     assert f.tau == 5.0 and f.mu_nominal == 0.8
@@ -364,7 +364,7 @@ def test_friction_estimate_ignores_slip_at_standstill_and_reads_a_sliding_wheel(
 def test_the_speed_integral_is_bounded_by_the_steepest_grade_and_holds_when_told():
     """The speed PI's integral stands for a grade's pull: it saturates at 35% of m g however long
     the error lasts, and keeps still while the allocation cannot deliver (hold=True)."""
-    from rvas_gym.control import UpperLayer
+    from rvas_gym.allocation import UpperLayer
 
     up = UpperLayer(RVAS, 0.02)
     for _ in range(5000):  # a small, lasting error: the output stays below saturation
@@ -381,7 +381,7 @@ def test_the_speed_loop_holds_still_with_the_hold_gains_and_hands_its_integral_o
     """With the speed command zero and the speed within the 0.5 m/s band the proportional gain is
     ``m / tau_hold`` (0.5 s), elsewhere ``m / tau_v`` (0.15 s); when the command steps from zero to
     a small speed, the integral's force, ``fx_i``, is the same on both sides of the switch."""
-    from rvas_gym.control import TAU_HOLD, TAU_V, UpperLayer
+    from rvas_gym.allocation import TAU_HOLD, TAU_V, UpperLayer
 
     up = UpperLayer(RVAS, 0.02)
     m = RVAS.m_total
@@ -405,7 +405,7 @@ def test_the_speed_loop_holds_still_with_the_hold_gains_and_hands_its_integral_o
 def test_the_speed_integral_force_stays_within_the_grade_bound_whatever_the_commands(steps):
     """Law: whatever sequence of speed commands and speeds the loop sees, switching between its
     hold and moving gains included, the integral's force never exceeds 35% of the weight."""
-    from rvas_gym.control import UpperLayer
+    from rvas_gym.allocation import UpperLayer
 
     up = UpperLayer(RVAS, 0.02)
     bound = 0.35 * RVAS.m_total * 9.81
@@ -417,7 +417,7 @@ def test_the_speed_integral_force_stays_within_the_grade_bound_whatever_the_comm
 @pytest.mark.parametrize("kw", [{"tau_v": 0.0}, {"tau_r": -0.1}, {"tau_hold": float("nan")}, {"tau_v": "0.2"},
                                 {"tau_r": True}])
 def test_the_upper_layer_refuses_a_time_constant_that_is_not_a_positive_number(kw):
-    from rvas_gym.control import UpperLayer
+    from rvas_gym.allocation import UpperLayer
 
     name = next(iter(kw))
     with pytest.raises(ValueError, match=f"{name} must be a positive time constant"):
@@ -495,7 +495,7 @@ def test_the_upper_layer_feeds_the_grade_forward_and_integrates_only_near_the_co
     same state."""
     import copy
 
-    from rvas_gym.control import UpperLayer
+    from rvas_gym.allocation import UpperLayer
 
     up = UpperLayer(RVAS, 0.02)
     for theta in (-0.2, -0.1, 0.0, 0.05, 0.15):
@@ -537,7 +537,7 @@ def test_the_turn_integral_overcomes_a_lasting_scrub_that_stalls_the_banded_inte
     default ``turn_integral`` a PI loop's integral cancels a constant disturbance, and the yaw rate
     reaches the command. Straight driving (a command under 0.25 rad/s) keeps the band and the hold
     either way; in a turn the default holds only on ``hold_yaw`` (the yaw moment undelivered)."""
-    from rvas_gym.control import UpperLayer
+    from rvas_gym.allocation import UpperLayer
 
     # tau_r 0.3 s: a proportional gain small enough that the drive's largest moment can bear the
     # scrub below (with the default 0.12 s, 0.7 rad/s of error asks more than it has)

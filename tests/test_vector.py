@@ -295,7 +295,7 @@ def test_batched_state_observation_is_each_vehicles_observation_alone():
 
 
 def _friction_law(mu, slip, f_x, f_y, f_z, speed, dt, mu_nominal=0.8, tau=5.0, v_min=0.3):
-    """:class:`~rvas_gym.control.FrictionEstimator`'s documented law for one wheel, one step: a
+    """:class:`~rvas_gym.estimation.friction.FrictionEstimator`'s documented law for one wheel, one step: a
     wheel slipping (``|slip| > 0.08``) faster than ``v_min`` reads its utilisation ``|F_xy| / F_z``
     (``F_z`` floored at 1 N), clipped to [0.05, nominal]; any other relaxes toward the nominal
     value with time constant ``tau``, ``mu + (dt / tau)(nominal - mu)``."""
@@ -309,7 +309,7 @@ def test_batched_friction_estimate_is_each_vehicles_alone():
     nominal 0.8, with wheel speeds on both sides of ``v_min``: each vehicle's row is what its own
     estimator's ``update`` gives, and both are the documented law computed wheel by wheel
     (:func:`_friction_law`); the steps exercise both the relaxation and the slipping reading."""
-    from rvas_gym.control import FrictionEstimator
+    from rvas_gym.estimation.friction import FrictionEstimator
 
     rng = np.random.default_rng(5)
     n, dt = 7, 0.02

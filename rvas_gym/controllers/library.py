@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rvas_gym.control import (TAU_R, TAU_V, FrictionCircleAllocator, SlipLimiter, UpperLayer,  # noqa: F401
-                              command_from_torques, equal_side_forces, torques_from_forces)
+from rvas_gym.allocation import (TAU_R, TAU_V, FrictionCircleAllocator, SlipLimiter, UpperLayer,  # noqa: F401
+                                 command_from_torques, equal_side_forces, torques_from_forces)
 from rvas_gym.envs.observations import decode
 from rvas_gym.envs.rvas_env import MODE_KEYS, default_config_dict
 from rvas_gym.vehicle import VehicleParams, get_vehicle
@@ -87,9 +87,9 @@ class Controller:
     :attr:`~rvas_gym.envs.RVASEnv.modes`), so that a controller built apart from its env does not
     drive one of other modes either.
 
-    The heuristic and the two baselines share :class:`rvas_gym.control.UpperLayer`; each takes its
-    time constants ``tau_v`` and ``tau_r`` (s; defaults :data:`rvas_gym.control.TAU_V` and
-    :data:`~rvas_gym.control.TAU_R`), so that a comparison of allocations holds the upper layer
+    The heuristic and the two baselines share :class:`rvas_gym.allocation.UpperLayer`; each takes its
+    time constants ``tau_v`` and ``tau_r`` (s; defaults :data:`rvas_gym.allocation.TAU_V` and
+    :data:`~rvas_gym.allocation.TAU_R`), so that a comparison of allocations holds the upper layer
     fixed.
     """
 
@@ -159,10 +159,10 @@ class Controller:
 
 
 class FrictionCircleController(Controller):
-    """The friction-circle torque distribution (``rvas_gym.control.FrictionCircleAllocator``):
+    """The friction-circle torque distribution (``rvas_gym.allocation.FrictionCircleAllocator``):
     PI speed and yaw-rate upper layer with the grade fed forward, workload-minimising allocation
     within each wheel's friction circle using the estimated ``F_z`` and ``F_y`` (at
-    ``mu_nominal`` 0.8), then a per-wheel slip limiter outside turns (``rvas_gym.control.SlipLimiter``, the
+    ``mu_nominal`` 0.8), then a per-wheel slip limiter outside turns (``rvas_gym.allocation.SlipLimiter``, the
     slip-PI baseline's loop) for what the nominal circles overstate.
 
     ``online_mu=True`` also shrinks each wheel's circle to the observation's online friction

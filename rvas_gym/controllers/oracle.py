@@ -39,7 +39,7 @@ import time
 
 import numpy as np
 
-from rvas_gym.control import FrictionCircleAllocator
+from rvas_gym.allocation import FrictionCircleAllocator
 from rvas_gym.envs import tasks as task_mod
 from rvas_gym.sim.world import World, disconnect, new_client, step_shared
 

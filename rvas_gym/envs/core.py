@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rvas_gym.control import wheel_speed
+from rvas_gym.estimation.friction import wheel_speed
 from rvas_gym.envs import observations as obs_mod
 from rvas_gym.envs import tasks as task_mod
 

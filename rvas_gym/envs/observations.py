@@ -92,7 +92,7 @@ class ObservationSources:
     :param estimate: the estimator's output (:class:`~rvas_gym.state.EstimatedState`).
     :param reading: the latest sensor sample (:class:`~rvas_gym.sensors.SensorReading`).
     :param friction_estimate: the online friction coefficient per wheel
-        (:class:`~rvas_gym.control.FrictionEstimator`).
+        (:class:`~rvas_gym.estimation.friction.FrictionEstimator`).
     :param command: ``(v_cmd, r_cmd)`` the next step is judged by.
     :param previous_action: the last action taken (zeros after a reset), shape (6,).
     :param readings: every sensor sample of the step, oldest first.

@@ -11,7 +11,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rvas_gym.control import FrictionCircleAllocator, FrictionEstimator
+from rvas_gym.allocation import FrictionCircleAllocator
+from rvas_gym.estimation.friction import FrictionEstimator
 from rvas_gym.envs import core
 from rvas_gym.envs import observations as obs_mod
 from rvas_gym.envs import tasks as task_mod
@@ -156,7 +157,7 @@ class RVASEnv(gym.Env):
     | action_mode | meaning of a_i | unit |
     |---|---|---|
     | ``"torque"`` (default) | wheel torque as a fraction of the motor's peak torque (RVAS: 600 N m); for the prototype the signed PWM duty pwm/255 | - |
-    | ``"residual"`` | a correction added to the friction-circle heuristic's command (``rvas_gym.control``), times ``residual_scale`` (0.3), then clipped to [-1, 1] | - |
+    | ``"residual"`` | a correction added to the friction-circle heuristic's command (``rvas_gym.allocation``), times ``residual_scale`` (0.3), then clipped to [-1, 1] | - |
 
     Values outside [-1, 1] are clipped (counted in ``info["clipped_actions"]``); NaN or infinite
     actions raise ``ValueError``.
@@ -179,7 +180,7 @@ class RVASEnv(gym.Env):
     | 42-43 | body velocity v_x, v_y (body frame) | top speed, 6.2 | m/s |
     | 44-46 | body rates (roll, pitch, yaw) | 1 | rad/s |
     | 47-48 | roll, pitch | 0.5 | rad |
-    | 49-54 | friction coefficient per wheel: the online estimate (``rvas_gym.control.FrictionEstimator``; the truth in ``ground_truth`` mode) | 1 | - |
+    | 49-54 | friction coefficient per wheel: the online estimate (``rvas_gym.estimation.friction.FrictionEstimator``; the truth in ``ground_truth`` mode) | 1 | - |
     | 55-56 | command: speed, yaw rate | 6.2, 1 | m/s, rad/s |
     | 57-62 | previous action | 1 | - |
 

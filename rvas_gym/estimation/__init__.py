@@ -4,6 +4,8 @@
 * :mod:`~rvas_gym.estimation.forces`: longitudinal (eq. 16, 26), vertical (eq. 17-19) and lateral
   (eq. 20-23) tire forces.
 * :mod:`~rvas_gym.estimation.kinematics`: body and wheel-centre velocities (eq. 3), slip (eq. 2).
+* :mod:`~rvas_gym.estimation.friction`: the friction coefficient per wheel, online (the package's
+  addition: the paper estimates none).
 * :mod:`~rvas_gym.estimation.baseline`: the moving-average baseline of section 5.1.
 * :mod:`~rvas_gym.estimation.pipeline`: all of it per sensor sample, live or on recorded data.
 * :mod:`~rvas_gym.estimation.ukf`: an alternative, an unscented Kalman filter on the body and wheel
