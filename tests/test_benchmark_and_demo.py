@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 
 from conftest import SMALL_FLAT, SMALL_ROUGH
 from rvas_gym.experiments import benchmark, demo
-from rvas_gym.sim import world as world_mod
+from rvas_gym.sim import client as sim_client
+from rvas_gym.sim.patch import triangulated_heights
 from rvas_gym.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -121,7 +122,7 @@ def _drawn_ground_error(w: World) -> tuple[float, float]:
         c.resetBasePositionAndOrientation(w._terrain_body, pos, orn)
     hit = np.array([h[0] in tiles for h in hits])
     z = np.array([h[3][2] for h in hits])
-    truth = world_mod._triangulated_heights(w.terrain, xs, ys)
+    truth = triangulated_heights(w.terrain, xs, ys)
     return float(np.max(np.abs(z[hit] - truth[hit]))), float(hit.mean())
 
 
@@ -225,7 +226,7 @@ def test_without_egl_auto_falls_back_to_a_tinyrenderer_frame(monkeypatch):
     """Where the EGL plugin does not load (forced here, whatever this machine has):
     ``renderer="auto"`` falls back to the TinyRenderer and draws the vehicle with it,
     ``renderer="egl"`` is refused by name, and the render suite says EGL is not available."""
-    monkeypatch.setattr(world_mod, "load_egl_plugin", lambda client: -1)
+    monkeypatch.setattr(sim_client, "load_egl_plugin", lambda client: -1)
     with World("rvas", SMALL_FLAT, renderer="auto") as w:
         assert w.renderer == "tiny"
         _assert_a_frame_of_the_vehicle(w.render(160, 120), "tiny (the fallback)")

@@ -9,7 +9,8 @@ import pytest
 
 from conftest import SMALL_FLAT
 from rvas_gym.sim.terrain import TerrainSpec
-from rvas_gym.sim.world import World, _triangulated_heights
+from rvas_gym.sim.patch import triangulated_heights
+from rvas_gym.sim.world import World
 from rvas_gym.vehicle import RVAS
 
 ROUGH = TerrainSpec("rough", size=(40.0, 12.0), resolution=0.2)
@@ -172,7 +173,7 @@ def test_the_collision_patch_is_the_terrain_under_the_chassis_whatever_the_kind(
             x, y = t.start_xy
             rng = np.random.default_rng(k)
             pts = np.column_stack([x + rng.uniform(-7.0, 7.0, 40), y + rng.uniform(-5.0, 5.0, 40)])
-            want = _triangulated_heights(t, pts[:, 0], pts[:, 1])
+            want = triangulated_heights(t, pts[:, 0], pts[:, 1])
             np.testing.assert_allclose(_ray_heights(w, pts), want, atol=2e-5)
         assert w._patch_shape == shape
         # drive 12 m: the patch follows (it is 16 m a side, refilled a quarter side off centre)
@@ -183,7 +184,7 @@ def test_the_collision_patch_is_the_terrain_under_the_chassis_whatever_the_kind(
                 break
         assert tr.position[0] > x + 12.0 and w.patch_refills > refills
         px, py = tr.position[0] + 2.0, tr.position[1]
-        want = float(_triangulated_heights(w.terrain, px, py))
+        want = float(triangulated_heights(w.terrain, px, py))
         np.testing.assert_allclose(_ray_heights(w, [(px, py)]), [want], atol=2e-5)
 
 
@@ -253,7 +254,8 @@ def test_a_shared_client_world_is_its_own_world_in_every_slot(slot):
     to rounding while a second vehicle in another slot stands at the same place (they pass
     through each other); and its chassis lands on its own collision patch when dropped upside
     down (the slot's collision bits work, bit 31 included)."""
-    from rvas_gym.sim.world import new_client, step_shared
+    from rvas_gym.sim.client import new_client
+    from rvas_gym.sim.shared import step_shared
 
     with World("rvas", ROUGH, seed=1) as own:
         client = new_client(own.physics_dt)
@@ -275,7 +277,7 @@ def test_a_shared_client_world_is_its_own_world_in_every_slot(slot):
             client.resetBaseVelocity(ours.body, [0, 0, 0], [0, 0, 0])
             for _ in range(50):
                 a = step_shared([ours, other], [[0.0] * 6, [0.0] * 6], 1)[-1].row(0)
-            ground = float(_triangulated_heights(ours.terrain, a.position[0], a.position[1]))
+            ground = float(triangulated_heights(ours.terrain, a.position[0], a.position[1]))
             assert a.position[2] > ground  # resting on its chassis, not fallen through the patch
             ours.close(), other.close()
         finally:
@@ -285,7 +287,8 @@ def test_a_shared_client_world_is_its_own_world_in_every_slot(slot):
 def test_the_truth_of_several_worlds_in_one_pass_is_each_worlds_alone_bit_for_bit():
     import dataclasses
 
-    from rvas_gym.sim.world import batch_truth, new_client, step_shared
+    from rvas_gym.sim.client import new_client
+    from rvas_gym.sim.shared import batch_truth, step_shared
 
     with World("rvas", ROUGH, seed=1) as own:
         client = new_client(own.physics_dt)
@@ -314,7 +317,8 @@ def test_the_truths_arithmetic_in_c_equals_numpys(vehicle):
     except the spin rate omega and its derivative, whose matrix-vector product NumPy sums in
     another order (measured: 2e-16 relative for omega, 2e-13 for omega_dot after the division by
     the physics step). Bounds: 1e-14 of omega's scale (10 rad/s) and 1e-11 of omega_dot's (100 rad/s^2)."""
-    from rvas_gym.sim.world import batch_truth_arrays, new_client, step_shared
+    from rvas_gym.sim.client import new_client
+    from rvas_gym.sim.shared import batch_truth_arrays, step_shared
     from rvas_gym.state import TRUTH_FIELDS
 
     pytest.importorskip("rvas_gym.sim._kernel", reason="the C kernel is not built")
@@ -345,7 +349,7 @@ def test_the_c_substep_loop_makes_the_python_loops_calls():
     """World.step with the C kernel runs its substeps in C (_kernel.substeps); a twin world stepped
     by the Python loop (apply_substep, then stepSimulation) with the same kernel follows it bit for
     bit: the same PyBullet calls with the same arguments."""
-    from rvas_gym.sim import world as world_mod
+    from rvas_gym.sim import shared
 
     pytest.importorskip("rvas_gym.sim._kernel", reason="the C kernel is not built")
     with World("rvas", ROUGH, seed=3, kernel="c") as a, World("rvas", ROUGH, seed=3, kernel="c") as b:
@@ -355,4 +359,4 @@ def test_the_c_substep_loop_makes_the_python_loops_calls():
             ta, tb = a.step(u * math.cos(0.1 * k)), b.step(u * math.cos(0.1 * k))
             for f in ("position", "orientation", "slip_ratio", "vertical_force", "wheel_rate", "arm_angle"):
                 np.testing.assert_array_equal(getattr(ta, f), getattr(tb, f), err_msg=f)
-        assert world_mod._substep_runner([a]).__name__ == "<lambda>" and world_mod._substep_runner([b]).__name__ == "run"
+        assert shared.substep_runner([a]).__name__ == "<lambda>" and shared.substep_runner([b]).__name__ == "run"

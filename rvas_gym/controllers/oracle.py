@@ -41,7 +41,9 @@ import numpy as np
 
 from rvas_gym.allocation import FrictionCircleAllocator
 from rvas_gym.envs import tasks as task_mod
-from rvas_gym.sim.world import World, disconnect, new_client, step_shared
+from rvas_gym.sim.client import disconnect, new_client
+from rvas_gym.sim.shared import step_shared
+from rvas_gym.sim.world import World
 
 
 class SamplingMPCOracle:

@@ -3,7 +3,7 @@ share after the physics, the sensors and the estimator have run.
 
 An RVAS environment's step is: check each action and turn it into motor commands
 (:meth:`RVASEnv._begin_step <rvas_gym.envs.RVASEnv._begin_step>`), the physics of every vehicle of
-one client (:func:`~rvas_gym.sim.world.step_shared`), the user's reward terms
+one client (:func:`~rvas_gym.sim.shared.step_shared`), the user's reward terms
 (:func:`user_rewards`), the sensors (:func:`~rvas_gym.sensors.sample_batch`) and the estimator
 (:class:`~rvas_gym.estimation.batch.BatchEstimator`) over all vehicles, then :func:`end_step`: the
 friction estimate, termination, the reward (built-in terms once over the batch, a user's per

@@ -12,7 +12,7 @@ the same place, on the coordinates their single-env twins use; their tires read 
 maps. Bullet solves each vehicle as an island of its own, so sub-environment ``i`` follows the
 trajectory of ``gym.make(id)`` reset with the same seed to rounding (3e-15 m after 4 s, 3e-14 m
 after 6 s when measured; the test bounds it over 200 steps). What is batched over the vehicles: the physics step (one C loop
-over every vehicle's substep calls, :func:`~rvas_gym.sim.world.step_shared`), the truth
+over every vehicle's substep calls, :func:`~rvas_gym.sim.shared.step_shared`), the truth
 (:class:`~rvas_gym.state.BatchTruth`), the sensors (:func:`~rvas_gym.sensors.sample_batch`, each
 vehicle's noise stream its own), the estimator (:class:`~rvas_gym.estimation.batch.BatchEstimator`),
 the friction estimate, the termination checks, the reward's built-in terms
@@ -54,7 +54,8 @@ from rvas_gym.envs import core
 from rvas_gym.envs.rvas_env import RVASEnv
 from rvas_gym.estimation.batch import BatchEstimator
 from rvas_gym.sensors import sample_batch
-from rvas_gym.sim.world import disconnect, new_client, step_shared
+from rvas_gym.sim.client import disconnect, new_client
+from rvas_gym.sim.shared import step_shared
 
 MAX_ENVS = 16
 """Sub-environments per vector env (one collision-filter pair each); for more, several vector

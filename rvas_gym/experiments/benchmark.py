@@ -68,6 +68,7 @@ absolute numbers across runs.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import gc
 import json
@@ -81,7 +82,9 @@ import pybullet as pb
 
 from rvas_gym.experiments.drives import weave_command
 from rvas_gym.sim.terrain import TerrainSpec, generate
-from rvas_gym.sim import world as world_mod
+from rvas_gym.sim import client as sim_client
+from rvas_gym.sim.client import select_kernel
+from rvas_gym.sim.shared import substep_runner
 from rvas_gym.sim.world import World
 from rvas_gym.vehicle import RVAS
 
@@ -91,7 +94,8 @@ _RECORDED = ("getLinkStates", "getJointStates", "applyExternalForce", "applyExte
 
 
 class _Recorder:
-    """Stands in for the ``pybullet`` module inside ``rvas_gym.sim.world``, logging the hot-loop calls."""
+    """Stands in for the ``pybullet`` module as worlds' :attr:`~rvas_gym.sim.world.World.bullet`,
+    logging the hot-loop calls (:func:`_recording`)."""
 
     def __init__(self) -> None:
         self.calls: list[tuple] = []
@@ -109,14 +113,25 @@ class _Recorder:
         return recorded
 
 
+@contextlib.contextmanager
+def _recording(worlds):
+    """A :class:`_Recorder` in every world's ``bullet`` for the block: the substep loops of the
+    control steps begun inside it log their PyBullet calls to it."""
+    rec = _Recorder()
+    saved = [w.bullet for w in worlds]
+    for w in worlds:
+        w.bullet = rec
+    try:
+        yield rec
+    finally:
+        for w, b in zip(worlds, saved):
+            w.bullet = b
+
+
 def _record(world: World, n: int) -> list[tuple]:
     """The exact PyBullet calls (functions and arguments) of ``n`` full substeps."""
-    rec = _Recorder()
-    world_mod.pb = rec
-    try:
-        world_mod._substep_runner([world])(n)
-    finally:
-        world_mod.pb = pb
+    with _recording([world]) as rec:
+        substep_runner([world])(n)
     return rec.calls
 
 
@@ -129,7 +144,7 @@ def _replay(calls: list[tuple]) -> float:
 
 
 def _world_substeps(world: World, n: int) -> float:
-    run = world_mod._substep_runner([world])
+    run = substep_runner([world])
     t0 = time.perf_counter()
     run(n)
     return time.perf_counter() - t0
@@ -584,7 +599,7 @@ def suite_soak(seconds: float = 600.0, kernel: str = "auto", **_) -> dict:
     from rvas_gym.experiments import soak as soak_mod
     from rvas_gym import ENV_IDS
 
-    rows = {"kernel": world_mod._select_kernel(kernel)[1]}
+    rows = {"kernel": select_kernel(kernel)[1]}
     for env_id in ENV_IDS:
         for vehicle in ("rvas", "prototype"):
             for command in soak_mod.COMMANDS:
@@ -629,12 +644,8 @@ def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", step
         world = env.unwrapped.world
         for _ in range(repeats):
             snap, est = world.snapshot(), copy.deepcopy(env.unwrapped.estimator)
-            rec = _Recorder()
-            world_mod.pb = rec
-            try:
+            with _recording([world]) as rec:
                 run(steps)
-            finally:
-                world_mod.pb = pb
             floors.append(_replay(rec.calls) / steps)
             # the replay moved the vehicle on: time the same stretch again, from the same state of the
             # vehicle and of its estimator (one that had seen the future would reject the ground speed)
@@ -660,13 +671,9 @@ def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", step
             times, floors = [], []
             for _ in range(repeats):
                 snaps, est = [w.snapshot() for w in venv.worlds], copy.deepcopy(venv._batch)
-                rec = _Recorder()
-                world_mod.pb = rec
-                try:
+                with _recording(venv.worlds) as rec:
                     for _ in range(steps):
                         venv.step(a)
-                finally:
-                    world_mod.pb = pb
                 floors.append(_replay(rec.calls) / (steps * n))
                 for w, snap in zip(venv.worlds, snaps):
                     w.restore(snap)
@@ -860,7 +867,7 @@ def _empty_scene_frame_s(renderer: str, width: int, height: int, frames: int) ->
 
     c = bullet_client.BulletClient(connection_mode=pb.DIRECT)
     try:
-        if renderer == "egl" and world_mod.load_egl_plugin(c) < 0:
+        if renderer == "egl" and sim_client.load_egl_plugin(c) < 0:
             return None
         which = pb.ER_BULLET_HARDWARE_OPENGL if renderer == "egl" else pb.ER_TINY_RENDERER
         view = c.computeViewMatrixFromYawPitchRoll([0, 0, 0], 4.0, 35.0, -25.0, 0.0, 2)

@@ -686,7 +686,7 @@ static PyObject *substeps(PyObject *self, PyObject *args) {
 }
 
 /* ------------------------------------------------------------------ the ground truth's arithmetic
- * truth(worlds, out): rvas_gym.sim.world.batch_truth_arrays' arithmetic for N worlds, after their
+ * truth(worlds, out): rvas_gym.sim.shared.batch_truth_arrays' arithmetic for N worlds, after their
  * PyBullet reads. worlds: per world (pos, orn, lin, ang, rot, rpy, links, joints, S, vel_prev, dt,
  * time, theta_static, bus_voltage): the tuples PyBullet returned (getBasePositionAndOrientation,
  * getBaseVelocity, getMatrixFromQuaternion, getEulerFromQuaternion; getLinkStates' of the six wheels

@@ -1,6 +1,6 @@
 """The PyBullet world: one client, one vehicle, one terrain, a fixed physics step.
 
-Per physics substep (:func:`_substep_runner`, the hot loop of the whole package):
+Per physics substep (:func:`rvas_gym.sim.shared.substep_runner`, the hot loop of the whole package):
 
 1. one ``getLinkStates`` (six wheels, with velocities and forward kinematics: the wheels' state
    now, not as Bullet cached it before the last step's integration) and one ``getJointStates`` (twelve joints);
@@ -53,16 +53,21 @@ patch's own heightfield: the terrain's triangulated surface at ``render_resoluti
 RVAS, twice the collision grid's cell) in a heightfield that collides with nothing, refilled with
 the patch. The software renderer's cost is the ground's triangles (the 81 x 81 heightfield: 12,800)
 as much as its pixels.
+
+The module's parts
+------------------
+:class:`World` is one vehicle on one terrain (build, reset, settle, place, snapshot, restore,
+parameters); :mod:`rvas_gym.sim.shared` steps N worlds of one client together (the substep loop,
+the control step, the truth: a world alone is N = 1); :mod:`rvas_gym.sim.patch` is the collision
+patch; :mod:`rvas_gym.sim.render` the rendering; :mod:`rvas_gym.sim.client` the client's setup and
+the kernel's choice.
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
-import sys
 import time
-import warnings
 from array import array
 from typing import Sequence
 
@@ -71,66 +76,20 @@ import pybullet as pb
 from pybullet_utils import bullet_client
 from scipy.spatial.transform import Rotation
 
+from rvas_gym.models.motor import IdealMotor, make_motor
 from rvas_gym.sim import kernel
 from rvas_gym.sim import terrain as terrain_mod
-from rvas_gym.models.motor import IdealMotor, make_motor
+from rvas_gym.sim.client import new_client, select_kernel
+from rvas_gym.sim.patch import CollisionPatch
+from rvas_gym.sim.render import Rendering
+from rvas_gym.sim.shared import batch_truth, step_shared, substep_runner
 from rvas_gym.sim.urdf import urdf_path
 from rvas_gym.state import BatchTruth, TruthState
-from rvas_gym.vehicle import GRAVITY, N_WHEELS, WHEEL_NAMES, VehicleParams, get_vehicle
-
-_QUARTER_TURN = (0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5))  # +90 degrees about z
+from rvas_gym.vehicle import N_WHEELS, WHEEL_NAMES, VehicleParams, get_vehicle
 
 
 def _signed32(v: int) -> int:
     return v - (1 << 32) if v >= 1 << 31 else v
-
-
-def load_egl_plugin(client) -> int:
-    """Load PyBullet's EGL renderer plugin into ``client`` (a :class:`BulletClient`, or the
-    ``pybullet`` module bound to a client); its id, or -1 where it does not load. The plugin prints
-    its OpenGL version to the process's stdout: that is kept out of the user's."""
-    import pkgutil
-
-    loader = pkgutil.get_loader("eglRenderer")
-    if loader is None:
-        return -1
-    fd = os.dup(1)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-            return client.loadPlugin(loader.get_filename(), "_eglRendererPlugin")
-    finally:
-        os.dup2(fd, 1)
-        os.close(fd)
-
-
-def _pinned_heightfield(c, res: float, n: int, bound: float) -> int:
-    """A new ``n x n`` heightfield shape of cell ``res``, flat but for two corners at ``-bound`` and
-    ``+bound``: Bullet keeps a shape's first height bounds for its life and centres it between them,
-    so every later fill in place (``replaceHeightfieldIndex``) within ``+-bound`` sits at its own
-    heights about the body's origin."""
-    data = [0.0] * (n * n)
-    data[0], data[-1] = -bound, bound
-    return c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0], numHeightfieldRows=n,
-                                  numHeightfieldColumns=n, heightfieldData=data)
-
-
-def new_client(physics_dt: float, gui: bool = False) -> bullet_client.BulletClient:
-    """A PyBullet client set up as every world needs it: gravity, a fixed step of ``physics_dt``
-    with no substeps, deterministic pair ordering; PyBullet's connection banner silenced."""
-    with _quiet_stdout():  # PyBullet prints "argv[0]=" on every connection
-        c = bullet_client.BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
-    c.setGravity(0, 0, -GRAVITY)
-    c.setPhysicsEngineParameter(fixedTimeStep=physics_dt, numSubSteps=0, deterministicOverlappingPairs=1)
-    return c
-def disconnect(client: bullet_client.BulletClient | None) -> None:
-    """Disconnect a client of :func:`new_client` (``None``, or one already gone: nothing to do)."""
-    if client is None:
-        return
-    try:
-        client.disconnect()
-    except Exception:  # noqa: BLE001 - already gone
-        pass
 
 
 _WORLD_FRAME = pb.WORLD_FRAME
@@ -139,50 +98,6 @@ _TORQUE_CONTROL = pb.TORQUE_CONTROL
 
 _NO_COPY = ("a World cannot be copied or pickled: it owns a PyBullet physics client, which a copy would share "
             "(stepping one would move the other); build another World from the same vehicle, terrain and seed")
-
-
-@contextlib.contextmanager
-def _quiet_stdout():
-    """Silence the process's C-level standard output (file descriptor 1, where PyBullet's printf
-    goes whatever ``sys.stdout`` is) for the block."""
-    fd = 1
-    try:
-        sys.stdout.flush()
-    except (AttributeError, OSError, ValueError):
-        pass
-    try:
-        saved = os.dup(fd)
-    except OSError:
-        yield
-        return
-    try:
-        with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), fd)
-            yield
-    finally:
-        os.dup2(saved, fd)
-        os.close(saved)
-
-
-def _select_kernel(name: str):
-    """``(function, name)`` of the substep kernel asked for (see :class:`World`)."""
-    if name not in ("auto", "c", "python"):
-        raise ValueError(f"kernel must be 'auto', 'c' or 'python', got {name!r}")
-    if name == "auto":
-        name = "python" if os.environ.get("RVAS_GYM_KERNEL", "").lower() == "python" else "auto"
-    if name in ("auto", "c"):
-        try:
-            from rvas_gym.sim import _kernel
-        except ImportError:
-            if name == "c":
-                raise ValueError("kernel='c' asked for, but the C kernel rvas_gym.sim._kernel was not built "
-                                 "(reinstall with a C compiler: make install)") from None
-            warnings.warn("the C kernel rvas_gym.sim._kernel was not built (no C compiler at install?): the "
-                          "physics runs on the pure-Python kernel, several times slower; reinstall with a C "
-                          "compiler (make install) for the fast path", RuntimeWarning, stacklevel=3)
-        else:
-            return _kernel.contact_math, "c"
-    return kernel.contact_math, "python"
 
 
 def _check_dt(physics_dt: float, control_dt: float) -> int:
@@ -205,7 +120,7 @@ def _check_dt(physics_dt: float, control_dt: float) -> int:
     return n
 
 
-class World:
+class World(CollisionPatch, Rendering):
     """A PyBullet simulation of one RVAS on one terrain.
 
     :param vehicle: ``"rvas"``, ``"prototype"`` or a :class:`~rvas_gym.vehicle.VehicleParams`.
@@ -272,7 +187,7 @@ class World:
             raise ValueError(f"settle_time must be >= 0 s, got {settle_time!r}")
         if seed is not None and not isinstance(seed, (int, np.integer)):
             raise ValueError(f"seed must be an int or None, got {seed!r}")
-        self._contact_math, self.kernel = _select_kernel(kernel)
+        self._contact_math, self.kernel = select_kernel(kernel)
         patch = 16.0 * self.params.terrain_scale if collision_patch is None else collision_patch
         if isinstance(patch, bool) or not (isinstance(patch, (int, float)) and math.isfinite(patch)
                                            and patch >= 4.0 * max(self.params.body_size[0], 2 * self.params.t_w)):
@@ -357,69 +272,6 @@ class World:
         self._base_vel_prev = (0.0, 0.0, 0.0)
 
     # ------------------------------------------------------------------ terrain
-    def _build_patch(self) -> None:
-        """The PyBullet heightfield under the chassis: one shape for the world's whole life."""
-        c = self._client
-        res = 0.2 * self.params.terrain_scale
-        half = int(math.ceil(0.5 * self.collision_patch / res))
-        n = 2 * half + 1
-        self._patch_res = res
-        self._patch_n = n
-        self._patch_bound = 0.5 * self.collision_patch  # heights within +-half the side of the centre's
-        self._patch_shape = _pinned_heightfield(c, res, n, self._patch_bound)
-        # Headless, the renderers draw the coarse ground of _update_visual_terrain instead: a body
-        # without a visual shape is drawn from its collision shape, and this heightfield, even
-        # with alpha 0, cost EGL a full-screen pass (about 11 ms of a 480x360 frame). A speck of a
-        # visual, buried under the patch, leaves nothing of it to draw.
-        speck = -1 if self.gui else c.createVisualShape(pb.GEOM_SPHERE, radius=1e-3, rgbaColor=[0, 0, 0, 0],
-                                                        visualFramePosition=[0.0, 0.0, -self._patch_bound])
-        self._terrain_body = c.createMultiBody(0, self._patch_shape, speck)
-        c.changeDynamics(self._terrain_body, -1, lateralFriction=0.8, restitution=0.0)
-        c.setCollisionFilterGroupMask(self._terrain_body, -1, self._terrain_group, self._vehicle_group)
-        if self.gui:
-            c.changeVisualShape(self._terrain_body, -1, rgbaColor=[0.55, 0.5, 0.42, 1])
-        self._patch_centre: tuple[float, float] | None = None
-        self.patch_refills = 0
-        self.patch_refill_s = 0.0
-
-    def _refill_patch(self, x: float, y: float) -> None:
-        """Centre the PyBullet heightfield on ``(x, y)``: the terrain's triangulated surface sampled
-        at the patch's nodes (exact where the grids align), relative to its height at the centre."""
-        t0 = time.perf_counter()
-        t = self.terrain
-        res, n = self._patch_res, self._patch_n
-        # centre on a node of the terrain's grid when the grids share a resolution (exact copy)
-        step = t.resolution if abs(t.resolution - res) < 1e-12 else res
-        cx = t.x0 + round((x - t.x0) / step) * step
-        cy = t.y0 + round((y - t.y0) / step) * step
-        k = (np.arange(n) - (n - 1) // 2) * res
-        heights = _triangulated_heights(t, cx + k[None, :], cy + k[:, None])
-        z_ref = float(heights[(n - 1) // 2, (n - 1) // 2])
-        rel = heights - z_ref
-        b = self._patch_bound
-        if np.any(np.abs(rel) > b):
-            warnings.warn(f"the terrain rises more than {b:g} m within the collision patch at ({cx:.1f}, {cy:.1f}): "
-                          "chassis collisions there see it clipped (the tires do not)", RuntimeWarning, stacklevel=3)
-            rel = np.clip(rel, -b, b)
-        # Bullet splits each cell along its (i+1, j)-(i, j+1) diagonal, the tires' kernel along
-        # (i, j)-(i+1, j+1): the patch's rows are stored a quarter turn round (np.rot90) and its body
-        # turned back by +90 degrees about z, which maps Bullet's diagonal onto the kernel's, so the
-        # chassis and the tires see one triangulated surface (a test ray-casts it)
-        data = np.rot90(rel, 1).ravel().tolist()
-        data[0], data[-1] = -b, b  # Bullet keeps a shape's first height bounds: pin them at the corners
-        c = self._client
-        c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0], numHeightfieldRows=n,
-                               numHeightfieldColumns=n, heightfieldData=data, replaceHeightfieldIndex=self._patch_shape)
-        c.resetBasePositionAndOrientation(self._terrain_body, [cx, cy, z_ref], _QUARTER_TURN)
-        self._patch_centre = (cx, cy)
-        self.patch_refills += 1
-        self.patch_refill_s += time.perf_counter() - t0
-
-    def _follow(self, x: float, y: float) -> None:
-        """Recentre the collision patch once the chassis is a quarter side from its centre."""
-        cx, cy = self._patch_centre
-        if max(abs(x - cx), abs(y - cy)) > 0.25 * self.collision_patch:
-            self._refill_patch(x, y)
 
     def set_terrain(self, terrain, seed: int | None = None) -> float:
         """Replace the terrain (a spec, name, dict or generated :class:`Terrain`).
@@ -505,7 +357,7 @@ class World:
         n = int(round(d / self.physics_dt))
         try:
             if n > 0:
-                run = _substep_runner([self])
+                run = substep_runner([self])
                 run(n - 1)
                 self._base_vel_prev = c.getBaseVelocity(self.body)[0]
                 run(1)
@@ -583,7 +435,7 @@ class World:
     def step_batch(self, command: Sequence[float], samples: int) -> list[BatchTruth]:
         """:meth:`step_sampled`'s truths as :class:`~rvas_gym.state.BatchTruth` of this one world
         (what the envs' stages take, for one vehicle as for N): the one stepping loop,
-        :func:`step_shared`, with this world alone in its client."""
+        :func:`~rvas_gym.sim.shared.step_shared`, with this world alone in its client."""
         self._require_owner("step")
         u = np.asarray(command, dtype=float)
         if u.shape != (N_WHEELS,):
@@ -597,13 +449,14 @@ class World:
         itself, with the same arguments (built per control step: it holds this step's command)."""
         cid = self._cid
         kw = {"physicsClientId": cid}
-        return (pb.getLinkStates, (self.body, self.wheel_joints),
+        b = self.bullet
+        return (b.getLinkStates, (self.body, self.wheel_joints),
                 {"computeLinkVelocity": 1, "computeForwardKinematics": 1, "physicsClientId": cid},
-                pb.getJointStates, (self.body, self._joints), kw,
+                b.getJointStates, (self.body, self._joints), kw,
                 (self._command, self._P, self._S, self._h_map, self._mu_map, self._rr_map, self._rut),
-                pb.applyExternalForce, self.body, tuple(self.wheel_joints), _WORLD_FRAME, kw,
-                pb.applyExternalTorque, (self.body, -1),
-                pb.setJointMotorControlArray, (self.body, self._joints, _TORQUE_CONTROL), dict(kw))
+                b.applyExternalForce, self.body, tuple(self.wheel_joints), _WORLD_FRAME, kw,
+                b.applyExternalTorque, (self.body, -1),
+                b.setJointMotorControlArray, (self.body, self._joints, _TORQUE_CONTROL), dict(kw))
 
     def apply_substep(self) -> None:
         """Everything of a physics substep but ``stepSimulation``: read the wheel and joint states,
@@ -611,22 +464,31 @@ class World:
         1-6). A shared client's owner calls it for every world, then steps the client once."""
         cid = self._cid
         body = self.body
-        states = pb.getLinkStates(body, self.wheel_joints, computeLinkVelocity=1, computeForwardKinematics=1,
-                                physicsClientId=cid)
-        joints = pb.getJointStates(body, self._joints, physicsClientId=cid)
+        b = self.bullet
+        states = b.getLinkStates(body, self.wheel_joints, computeLinkVelocity=1, computeForwardKinematics=1,
+                                 physicsClientId=cid)
+        joints = b.getJointStates(body, self._joints, physicsClientId=cid)
         forces, applies, torque = self._contact_math(states, joints, self._command, self._P, self._S,
                                                      self._h_map, self._mu_map, self._rr_map, self._rut)
         links = self.wheel_joints
         for i, f, p in applies:
-            pb.applyExternalForce(body, links[i], f, p, _WORLD_FRAME, physicsClientId=cid)
-        pb.applyExternalTorque(body, -1, torque, _WORLD_FRAME, physicsClientId=cid)
-        pb.setJointMotorControlArray(body, self._joints, _TORQUE_CONTROL, forces=forces, physicsClientId=cid)
+            b.applyExternalForce(body, links[i], f, p, _WORLD_FRAME, physicsClientId=cid)
+        b.applyExternalTorque(body, -1, torque, _WORLD_FRAME, physicsClientId=cid)
+        b.setJointMotorControlArray(body, self._joints, _TORQUE_CONTROL, forces=forces, physicsClientId=cid)
 
     # ------------------------------------------------------------------ ground truth
     def truth(self) -> TruthState:
         """Ground truth now (forces are those applied during the last physics step):
-        :func:`batch_truth` of this world alone."""
+        :func:`~rvas_gym.sim.shared.batch_truth` of this world alone."""
         return batch_truth([self])[0]
+
+    bullet = pb
+    """The PyBullet API through which the substep loop makes its hot-loop calls (``getLinkStates``,
+    ``getJointStates``, ``applyExternalForce``, ``applyExternalTorque``, ``setJointMotorControlArray``,
+    ``stepSimulation``): the ``pybullet`` module. Set on a world, an object that forwards those calls
+    watches them (``rvas-benchmark``'s recorder of the bare floor, :mod:`rvas_gym.experiments.benchmark`);
+    the worlds of a shared client step through the first one's ``stepSimulation``. It takes effect at
+    the next control step."""
 
     _RETUNABLE = ("m_s", "I_x", "I_y", "I_z", "motor", "tire", "k_s", "c_d", "drive_reaction", "notes", "name")
 
@@ -715,96 +577,6 @@ class World:
         return self.terrain.contains(x, y, margin=m)
 
     # ------------------------------------------------------------------ rendering
-    def render(self, width: int = 640, height: int = 480, distance: float | None = None,
-               yaw_deg: float = 35.0, pitch_deg: float = -25.0) -> np.ndarray:
-        """An RGB frame (``height x width x 3``, uint8) from a camera following the chassis.
-
-        Headless (DIRECT mode): with the world's ``renderer="egl"`` (or ``"auto"`` where the plugin
-        loads) PyBullet's EGL OpenGL renderer, else its CPU TinyRenderer; no segmentation mask is
-        computed (a third of the TinyRenderer's time).
-        """
-        self._require_open()
-        if not (isinstance(width, int) and isinstance(height, int) and 16 <= width <= 4096 and 16 <= height <= 4096):
-            raise ValueError(f"render size must be two integers in [16, 4096], got {width!r} x {height!r}")
-        c = self._client
-        pos, orn = c.getBasePositionAndOrientation(self.body)
-        yaw = math.degrees(c.getEulerFromQuaternion(orn)[2])
-        dist = distance if distance is not None else 3.2 * self.params.body_size[0]
-        view = c.computeViewMatrixFromYawPitchRoll(pos, dist, yaw + yaw_deg, pitch_deg, 0.0, 2)
-        proj = c.computeProjectionMatrixFOV(50.0, width / height, 0.01 * dist, 100.0 * dist)
-        if not self.gui:
-            self._update_visual_terrain()
-        which = pb.ER_BULLET_HARDWARE_OPENGL if self.renderer == "egl" else pb.ER_TINY_RENDERER
-        _, _, rgba, _, _ = c.getCameraImage(width, height, view, proj, renderer=which, shadow=1,
-                                            lightDirection=[0.4, -0.3, 1.0], flags=pb.ER_NO_SEGMENTATION_MASK)
-        return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
-
-    render_resolution = 0.4
-    """Cell of the rendered terrain mesh, m (times the vehicle's ``terrain_scale``)."""
-
-    render_tile = 4.0
-    """Side of one tile of the rendered ground, m (times the vehicle's ``terrain_scale``). EGL draws
-    PyBullet's two-by-two checker on every heightfield, so on tiles laid on a world-fixed grid the
-    ground shows a checker of half this side that stays put as the vehicle drives over it (the
-    TinyRenderer draws the ground in one plain colour)."""
-
-    def _update_visual_terrain(self) -> None:
-        """Refill the render's coarse ground over the collision patch's square when the patch has
-        moved or the terrain changed; built once, at the first render, with the patch's own
-        heightfield kept out of the renderers (see :meth:`_build_patch`).
-
-        The ground is a square of :attr:`render_tile` tiles on a world-fixed grid, each a heightfield
-        shape on a body that collides with nothing (collision group and mask 0), refilled in place
-        like the patch (``replaceHeightfieldIndex``): PyBullet never frees a shape, so new meshes per
-        refill would leak about a megabyte each time. Bullet draws a heightfield about the middle of
-        the height bounds of its first fill; each tile's are pinned at +-half the patch's side at
-        creation, so every later fill is drawn at the terrain's own height (nodes exact)."""
-        key = (id(self.terrain), self._patch_centre)
-        if self._patch_centre is None or key == self._visual_key:
-            return
-        c = self._client
-        res = self.render_resolution * self.params.terrain_scale
-        cells = max(1, int(round(self.render_tile / self.render_resolution)))  # cells per tile side
-        tile = cells * res
-        per_side = int(math.ceil(self.collision_patch / tile)) + 1  # covers the patch at any offset
-        half = 0.5 * self.collision_patch
-        cx, cy = self._patch_centre
-        x0 = math.floor((cx - half) / tile) * tile
-        y0 = math.floor((cy - half) / tile) * tile
-        k = np.arange(per_side * cells + 1) * res
-        heights = _triangulated_heights(self.terrain, x0 + k[None, :], y0 + k[:, None])
-        b = self._patch_bound
-        n = cells + 1
-        if not self._visual_bodies:
-            for _ in range(per_side * per_side):
-                shape = _pinned_heightfield(c, res, n, b)
-                body = c.createMultiBody(0, shape)
-                c.setCollisionFilterGroupMask(body, -1, 0, 0)
-                # plain colour: PyBullet's checker texture on heightfields costs the software
-                # renderer a sixth of a frame (EGL keeps its checker whatever is asked)
-                c.changeVisualShape(body, -1, rgbaColor=[0.55, 0.5, 0.42, 1], textureUniqueId=-1)
-                self._visual_bodies.append((body, shape))
-        for t, (body, shape) in enumerate(self._visual_bodies):
-            i, j = divmod(t, per_side)
-            h = heights[i * cells:(i + 1) * cells + 1, j * cells:(j + 1) * cells + 1]
-            z_ref = float(h[cells // 2, cells // 2])
-            # stored a quarter turn round and the body turned back, as the collision patch
-            data = np.rot90(np.clip(h - z_ref, -b, b), 1).ravel().tolist()
-            c.createCollisionShape(pb.GEOM_HEIGHTFIELD, meshScale=[res, res, 1.0], numHeightfieldRows=n,
-                                   numHeightfieldColumns=n, heightfieldData=data, replaceHeightfieldIndex=shape)
-            c.resetBasePositionAndOrientation(body, [x0 + (j + 0.5) * tile, y0 + (i + 0.5) * tile, z_ref], _QUARTER_TURN)
-        self._visual_key = key
-
-    def _load_egl(self) -> None:
-        """PyBullet's EGL renderer plugin (OpenGL without a display: a GPU's, or Mesa's llvmpipe on
-        the CPU); ``renderer="auto"`` falls back to the TinyRenderer where it does not load."""
-        pid = load_egl_plugin(self._client)
-        if pid < 0:
-            if self._renderer_asked == "egl":
-                raise ValueError("renderer='egl': PyBullet's EGL plugin did not load here (use 'tiny' or 'auto')")
-            return
-        self._egl_plugin = pid
-        self.renderer = "egl"
 
     def _motor_current(self, command, torque, wheel_rate) -> np.ndarray:
         """The current a sensor reads: the DC motor's mean armature current, or the ideal motor's
@@ -881,197 +653,3 @@ def _as_doubles(grid: np.ndarray) -> array:
     return out
 
 
-def _triangulated_heights(t: terrain_mod.Terrain, x, y) -> np.ndarray:
-    """The terrain's height at world points ``(x, y)`` (broadcast), on the triangulated surface the
-    tires see (:func:`rvas_gym.sim.kernel.terrain_height`, vectorised), clamped at the edges."""
-    h = t.heights
-    ny, nx = h.shape
-    fx = np.clip((np.asarray(x, float) - t.x0) / t.resolution, 0.0, nx - 1.0)
-    fy = np.clip((np.asarray(y, float) - t.y0) / t.resolution, 0.0, ny - 1.0)
-    fx, fy = np.broadcast_arrays(fx, fy)
-    i = np.minimum(fx.astype(int), nx - 2)
-    j = np.minimum(fy.astype(int), ny - 2)
-    tx, ty = fx - i, fy - j
-    h00, h11 = h[j, i], h[j + 1, i + 1]
-    lower = tx >= ty
-    h10, h01 = h[j, i + 1], h[j + 1, i]
-    return np.where(lower, h00 + tx * (h10 - h00) + ty * (h11 - h10), h00 + ty * (h01 - h00) + tx * (h11 - h01))
-
-
-def _substep_runner(worlds: Sequence[World]):
-    """``run(k)``: ``k`` physics substeps of ``worlds`` (one client): each world's
-    :meth:`World.apply_substep`, then one ``stepSimulation``. With the C kernel the loop itself runs
-    in C (``_kernel.substeps``: the same PyBullet calls with the same arguments, no Python between
-    them); with the Python kernel, in Python."""
-    cid = worlds[0]._cid
-    if all(w.kernel == "c" for w in worlds):
-        from rvas_gym.sim import _kernel
-
-        plans = tuple(w._substep_plan() for w in worlds)
-        step, kw = pb.stepSimulation, {"physicsClientId": cid}
-        return lambda k: _kernel.substeps(plans, step, kw, k) if k > 0 else None
-
-    def run(k: int) -> None:
-        for _ in range(k):
-            for w in worlds:
-                w.apply_substep()
-            pb.stepSimulation(physicsClientId=cid)
-
-    return run
-
-
-def step_shared(worlds: Sequence[World], commands, samples: int) -> list[BatchTruth]:
-    """Advance every world of one shared PyBullet client by a control step, together: each world's
-    :meth:`World.apply_substep`, then one ``stepSimulation`` for all, per physics substep. The
-    result for world ``i`` is what ``worlds[i].step_sampled(commands[i], samples)`` gives a world
-    with a client of its own (vehicles in different slots never touch, and Bullet solves each
-    vehicle's contacts and joints as its own island: the trajectories agree to rounding, 3e-15 m
-    after 4 s in the test).
-
-    Returns one :class:`~rvas_gym.state.BatchTruth` per sample, oldest first (row ``i`` is world
-    ``i``'s truth at that instant).
-
-    :param worlds: worlds built with the same ``client`` (and the same physics and control steps).
-    :param commands: ``(len(worlds), 6)`` normalised motor commands; clipped to ``[-1, 1]``.
-    :param samples: truth samples per control step (it must divide the substeps).
-    """
-    if not worlds:
-        return []
-    first = worlds[0]
-    client = first._client
-    for w in worlds:
-        w._require_open()
-        if w._client is not client or w._owns_client and len(worlds) > 1:
-            raise ValueError("step_shared needs worlds that share one client (built with client=...)")
-        if w.n_substeps != first.n_substeps:
-            raise ValueError("step_shared needs worlds with the same physics and control steps")
-    u = np.asarray(commands, dtype=float)
-    if u.shape != (len(worlds), N_WHEELS):
-        raise ValueError(f"commands must have shape ({len(worlds)}, 6), got {u.shape}")
-    if not np.all(np.isfinite(u)):
-        bad = sorted(set(np.nonzero(~np.isfinite(u))[0].tolist()))
-        raise ValueError(f"commands of world(s) {bad} are not finite")
-    n = first.n_substeps
-    if not (isinstance(samples, (int, np.integer)) and samples >= 1 and n % samples == 0):
-        raise ValueError(f"samples={samples!r} must divide the {n} physics substeps of a control step")
-    for w, row in zip(worlds, np.clip(u, -1.0, 1.0)):
-        w._command = row.tolist()
-    cid = first._cid
-    per = n // samples
-    out: list[BatchTruth] = []
-    run = _substep_runner(worlds)
-    for _ in range(samples):
-        run(per - 1)
-        for w in worlds:
-            w._base_vel_prev = pb.getBaseVelocity(w.body, physicsClientId=cid)[0]
-        run(1)
-        for w in worlds:
-            w.time += per * w.physics_dt
-        out.append(batch_truth_arrays(worlds))
-    for w, (x, y) in zip(worlds, out[-1].position[:, :2].tolist()):
-        w._follow(x, y)
-    return out
-
-
-def batch_truth(worlds: Sequence[World]) -> list[TruthState]:
-    """The ground truth of several worlds of one client at once (:meth:`World.truth` is this for
-    one world): :func:`batch_truth_arrays`' rows, each vehicle's record equal to the one it gets
-    alone (test-checked)."""
-    if not worlds:
-        return []
-    bt = batch_truth_arrays(worlds)
-    return [bt.row(i) for i in range(len(worlds))]
-
-
-def _truth_compiled(worlds, pos, orn, lin, ang, rot, rpy, links, joints) -> BatchTruth:
-    """:func:`batch_truth_arrays`' arithmetic in C on its PyBullet reads: one buffer, the fields its
-    views (the DC motor's current, a model of its own, filled in here)."""
-    from rvas_gym.sim import _kernel
-
-    n = len(worlds)
-    buf = np.empty((n, _kernel.TRUTH_WIDTH))
-    bus = IdealMotor.bus_voltage_v
-    _kernel.truth(tuple((pos[i], orn[i], lin[i], ang[i], rot[i], rpy[i], links[i], joints[i], w._S, w._base_vel_prev,
-                         float(w.physics_dt), float(w.time), tuple(w.params.theta_static.tolist()),
-                         bus if isinstance(w.motor, IdealMotor) else 0.0) for i, w in enumerate(worlds)), buf)
-    fields, o = {}, 0
-    for name, width in _kernel.TRUTH_LAYOUT:
-        fields[name] = buf[:, o] if width == 1 else buf[:, o:o + width]
-        o += width
-    fields["contact"] = fields["contact"] != 0.0
-    for i, w in enumerate(worlds):
-        if not isinstance(w.motor, IdealMotor):
-            fields["motor_current"][i] = w._motor_current(np.asarray(w._command), fields["motor_torque"][i],
-                                                          fields["wheel_rate"][i])
-    return BatchTruth(**fields)
-
-
-def batch_truth_arrays(worlds: Sequence[World], compiled: bool | None = None) -> BatchTruth:
-    """The ground truth of several worlds of one client as one :class:`~rvas_gym.state.BatchTruth`:
-    the PyBullet reads per vehicle, the arithmetic once over all of them. Nothing writes to its
-    arrays afterwards.
-
-    :param compiled: the arithmetic in C (``_kernel.truth``, into one ``(N, TRUTH_WIDTH)`` buffer of
-        which the fields are views) or in NumPy (the reference); ``None``: C where every world
-        runs the C kernel. The two agree to rounding (the matrix-vector products' summation order).
-    """
-    n = len(worlds)
-    if n == 0:
-        raise ValueError("batch_truth_arrays needs at least one world")
-    if compiled is None:
-        compiled = all(w.kernel == "c" for w in worlds)
-    cid = worlds[0]._cid
-    pos, orn, lin, ang, rot, rpy, wvel, jq, jqd = ([] for _ in range(9))
-    getpos, getvel, getlinks, getjoints = (pb.getBasePositionAndOrientation, pb.getBaseVelocity, pb.getLinkStates,
-                                           pb.getJointStates)
-    matrix, euler = pb.getMatrixFromQuaternion, pb.getEulerFromQuaternion
-    for w in worlds:
-        w._require_open()
-        body = w.body
-        p, o = getpos(body, physicsClientId=cid)
-        v, a = getvel(body, physicsClientId=cid)
-        states = getlinks(body, w.wheel_joints, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=cid)
-        joints = getjoints(body, w._joints, physicsClientId=cid)
-        pos.append(p), orn.append(o), lin.append(v), ang.append(a)
-        rot.append(matrix(o, physicsClientId=cid))
-        rpy.append(euler(o, physicsClientId=cid))
-        if compiled:
-            wvel.append(states), jq.append(joints)
-        else:
-            wvel.append([st[7] for st in states])
-            jq.append([j[0] for j in joints])
-            jqd.append([j[1] for j in joints])
-    if compiled:
-        return _truth_compiled(worlds, pos, orn, lin, ang, rot, rpy, wvel, jq)
-    R = np.array(rot).reshape(n, 3, 3)
-    omega = (np.array(wvel) @ R[:, :, 1, None])[:, :, 0]
-    rec = np.stack([np.frombuffer(w._S, dtype=np.float64).reshape(N_WHEELS, kernel.S_STRIDE) for w in worlds])
-    dts = np.array([w.physics_dt for w in worlds])
-    omega_dot = (omega - rec[:, :, kernel.S_OMEGA]) / dts[:, None]
-    lin_a = np.array(lin)
-    accel_world = (lin_a - np.array([w._base_vel_prev for w in worlds])) / dts[:, None]
-    RT = np.transpose(R, (0, 2, 1))
-    vel_b = (RT @ lin_a[:, :, None])[:, :, 0]  # R^T v per vehicle, as World.truth computes it
-    acc_b = (RT @ accel_world[:, :, None])[:, :, 0]
-    ang_b = (RT @ np.array(ang)[:, :, None])[:, :, 0]
-    q, qd = np.array(jq), np.array(jqd)
-    wheel_rate = qd[:, 6:]
-    torque = rec[:, :, kernel.S_TORQUE].copy()
-    current = np.empty((n, N_WHEELS))
-    for i, w in enumerate(worlds):
-        current[i] = w._motor_current(np.asarray(w._command), torque[i], wheel_rate[i])
-    theta = np.array([w.params.theta_static for w in worlds], dtype=float).reshape(n, -1)
-    return BatchTruth(
-        slip_ratio=rec[:, :, kernel.S_SLIP].copy(), slip_angle=np.arctan(rec[:, :, kernel.S_TAN_ALPHA]),
-        longitudinal_force=rec[:, :, kernel.S_FX].copy(), lateral_force=rec[:, :, kernel.S_FY].copy(),
-        vertical_force=rec[:, :, kernel.S_FZ].copy(), aligning_torque=rec[:, :, kernel.S_MZ].copy(),
-        rolling_resistance_torque=rec[:, :, kernel.S_MRR].copy(), omega=omega, omega_dot=omega_dot,
-        wheel_angle=q[:, 6:], wheel_rate=wheel_rate, wheel_velocity_x=rec[:, :, kernel.S_VX].copy(),
-        wheel_velocity_y=rec[:, :, kernel.S_VY].copy(), mu=rec[:, :, kernel.S_MU].copy(),
-        contact=rec[:, :, kernel.S_CONTACT] != 0.0, arm_angle=theta + q[:, :6], arm_rate=qd[:, :6],
-        motor_torque=torque, motor_current=current, time=np.array([float(w.time) for w in worlds]),
-        position=np.array(pos), orientation=np.array(orn), rpy=np.array(rpy), velocity=vel_b, acceleration=acc_b,
-        angular_velocity=ang_b,
-        # a wheel off the ground keeps its hole in the record (it lands in it), the truth reads none
-        sinkage=np.where(rec[:, :, kernel.S_CONTACT] != 0.0, rec[:, :, kernel.S_SINK], 0.0),
-    )
