@@ -13,7 +13,7 @@ from rvas_gym.estimation import (Estimator, EstimatorConfig, MovingAverageDiffer
                                  make_estimator)
 from rvas_gym.experiments.drives import weave_command
 from rvas_gym.estimation import forces, kinematics
-from rvas_gym.estimation.pipeline import read_csv, write_csv
+from rvas_gym.estimation.offline import read_csv, write_csv
 from rvas_gym.sensors import SensorReading, SensorSuite, default_config
 from rvas_gym.sim.world import World
 from rvas_gym.vehicle import GRAVITY, PROTOTYPE, RVAS

@@ -27,7 +27,13 @@ def _imports() -> dict[str, list[tuple[str, tuple[str, ...]]]]:
     for name, path in modules.items():
         edges = []
         package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        tree = ast.parse(path.read_text(), str(path))
+        typing_only = {id(n) for block in ast.walk(tree) if isinstance(block, ast.If)
+                       and getattr(block.test, "id", getattr(block.test, "attr", None)) == "TYPE_CHECKING"
+                       for n in ast.walk(block)}
+        for node in ast.walk(tree):
+            if id(node) in typing_only:  # annotations only: no import at run time
+                continue
             if isinstance(node, ast.Import):
                 edges += [(a.name, ()) for a in node.names]
             elif isinstance(node, ast.ImportFrom):
@@ -108,3 +114,49 @@ def test_no_private_name_is_imported_across_modules():
     bad = [f"{m}: from {d} import {n}" for m, es in IMPORTS.items() for d, names in es for n in names
            if n.startswith("_") and not n.startswith("__") and _under(d, "rvas_gym")]
     assert bad == []
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan's algorithm)."""
+    index, low, stack, on, out, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_two_modules_import_each_other_even_inside_a_function():
+    # a cycle broken by an import inside a function is still a cycle (pipeline and ukf were one)
+    graph = {m: {d for d, _ in es if d in IMPORTS and d != m} for m, es in IMPORTS.items()}
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]  # the check sees one
+    assert _cycles(graph) == []
+
+
+def test_only_the_factory_knows_every_estimation_method():
+    methods = {"rvas_gym.estimation.pipeline", "rvas_gym.estimation.ukf", "rvas_gym.estimation.batch"}
+    assert [d for d, _ in IMPORTS["rvas_gym.estimation.config"] if d in methods] == []
+    ukf_users = {m for m, es in IMPORTS.items() for d, _ in es if d == "rvas_gym.estimation.ukf"}
+    assert ukf_users == {"rvas_gym.estimation.factory"}

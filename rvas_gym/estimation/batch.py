@@ -84,7 +84,8 @@ import numpy as np
 
 from rvas_gym.estimation import forces
 from rvas_gym.estimation.kalman import TaylorKalmanFilter
-from rvas_gym.estimation.pipeline import ENCODER_STALE, GYRO_RANGE, Estimator, EstimatorConfig
+from rvas_gym.estimation.config import ENCODER_STALE, GYRO_RANGE, EstimatorConfig
+from rvas_gym.estimation.pipeline import Estimator
 from rvas_gym.models.tire import slip_angle, slip_ratio
 from rvas_gym.sensors import BatchReading, SensorConfig, SensorReading
 from rvas_gym.state import EstimatedState
@@ -615,7 +616,7 @@ class BatchEstimator:
         """The raw gyro, the gyro with each missing axis holding its last sample (eq. 3's body
         rates) and the raw accelerometer, ``(N, 3)`` each (:meth:`Estimator._imu`); the
         accelerometer with its missing axes held is kept for :meth:`_body_velocity`. A vehicle's
-        sample with any missing axis (a gyro axis beyond :data:`~rvas_gym.estimation.pipeline.GYRO_RANGE`
+        sample with any missing axis (a gyro axis beyond :data:`~rvas_gym.estimation.config.GYRO_RANGE`
         included) counts in :attr:`imu_skipped`. (Keeps the per-vehicle flags
         ``_gyro_ok``, ``_accel_ok`` and ``_imu_ok`` of this sample for the later steps.)"""
         gyro, accel = r.gyro, r.accel

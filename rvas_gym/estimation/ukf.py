@@ -49,6 +49,8 @@ import math
 import numpy as np
 
 from rvas_gym.estimation import forces
+from rvas_gym.estimation.config import EstimatorConfig
+from rvas_gym.estimation.pipeline import Estimator
 from rvas_gym.estimation.kinematics import gravity_in_body, slip_angle, slip_ratio, wheel_centre_velocity
 from rvas_gym.state import EstimatedState
 from rvas_gym.vehicle import N_WHEELS
@@ -76,8 +78,6 @@ class UKFEstimator:
     ACCEL_MODEL in {0.3, 1}: the body speed's and F_x's errors were lowest here."""
 
     def __init__(self, vehicle="rvas", sensors=None, config=None):
-        from rvas_gym.estimation.pipeline import Estimator, EstimatorConfig
-
         config = config if config is not None else EstimatorConfig(method="ukf")
         self.paper = Estimator(vehicle, sensors, dataclasses.replace(config, method="paper"))
         paper = self.paper
