@@ -160,3 +160,13 @@ def test_only_the_factory_knows_every_estimation_method():
     assert [d for d, _ in IMPORTS["rvas_gym.estimation.config"] if d in methods] == []
     ukf_users = {m for m, es in IMPORTS.items() for d, _ in es if d == "rvas_gym.estimation.ukf"}
     assert ukf_users == {"rvas_gym.estimation.factory"}
+
+
+def test_one_table_of_tasks():
+    # ``TASKS`` names the tasks once, in envs/tasks.py; a command's list of ids has its own name
+    defines = sorted(m for m, p in ((_module_name(p), p) for p in PKG.rglob("*.py"))
+                     if any(isinstance(n, (ast.Assign, ast.AnnAssign)) and "TASKS" in
+                            [t.id for t in (n.targets if isinstance(n, ast.Assign) else [n.target])
+                             if isinstance(t, ast.Name)]
+                            for n in ast.parse(p.read_text()).body))
+    assert defines == ["rvas_gym.envs.tasks"]

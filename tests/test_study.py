@@ -74,11 +74,11 @@ def test_the_grid_runs_headline_rows_seed_major_and_refuses_bad_arguments(tmp_pa
     # every configuration's seed 0 before any seed 1; within a seed rows 1, 2, 3 in order
     assert [p[0] for p in policies] == sorted(p[0] for p in policies)
     assert [p[1] for p in policies[:6]] == ["residual"] * 2 + ["residual-ground-truth"] * 2 + ["plain"] * 2
-    assert sum(s["kind"] == "baseline" for s in specs) == len(study.TASKS) * len(study.BASELINES)
+    assert sum(s["kind"] == "baseline" for s in specs) == len(study.STUDY_ENV_IDS) * len(study.BASELINES)
     assert all(s["scenarios"] == ["nominal"] for s in specs)
     assert all("mismatch" in s["scenarios"] for s in study.trial_specs(tmp_path, rows=(1, 5), seeds=1))
     curriculum = [s for s in study.trial_specs(tmp_path, rows=(6,), seeds=1) if s["kind"] == "policy"]
-    assert [s["config"] for s in curriculum] == ["residual-curriculum"] * len(study.TASKS)
+    assert [s["config"] for s in curriculum] == ["residual-curriculum"] * len(study.STUDY_ENV_IDS)
     assert all(s["out"].endswith("ppo-estimated-residual-curriculum-s0") for s in curriculum)
     with pytest.raises(ValueError, match="row"):
         study.trial_specs(tmp_path, rows=(7,))

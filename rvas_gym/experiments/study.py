@@ -83,7 +83,9 @@ from rvas_gym.experiments.harness import METRICS, bootstrap_ci
 from rvas_gym.experiments.seeds import EVAL_SEED_BASE
 from rvas_gym.sensors import CHANNELS
 
-TASKS = ("RVAS-Traction-v0", "RVAS-SkidSteer-v0")
+STUDY_ENV_IDS = ("RVAS-Traction-v0", "RVAS-SkidSteer-v0")
+"""The environment ids the study runs by default (``--tasks``); the tasks themselves are
+:data:`rvas_gym.envs.tasks.TASKS`."""
 CONFIGS: dict[str, dict[str, Any]] = {
     "residual": {"obs_mode": "estimated", "action_mode": "residual"},
     "residual-ground-truth": {"obs_mode": "ground_truth", "action_mode": "residual"},
@@ -120,7 +122,7 @@ def trial_name(config: str, seed: int) -> str:
             f"{'-curriculum' if kw.get('curriculum') else ''}-s{seed}")
 
 
-def trial_specs(out: Path, tasks=TASKS, rows=(1, 2), seeds: int = 3, timesteps: int = 200_000,
+def trial_specs(out: Path, tasks=STUDY_ENV_IDS, rows=(1, 2), seeds: int = 3, timesteps: int = 200_000,
                 episodes: int = 10, robustness_episodes: int = 6, eval_freq: int = 30_000,
                 eval_episodes: int = 6, max_steps: int | None = None, num_processes: int = 2,
                 num_envs: int | None = None, hyperparams: str | None = None,
@@ -132,7 +134,7 @@ def trial_specs(out: Path, tasks=TASKS, rows=(1, 2), seeds: int = 3, timesteps: 
 
     bad = [t for t in tasks if t not in gym.registry or not t.startswith("RVAS-")]
     if bad:
-        raise ValueError(f"unknown task(s) {bad}; the study's tasks are {list(TASKS)}")
+        raise ValueError(f"unknown task(s) {bad}; the study's tasks are {list(STUDY_ENV_IDS)}")
     bad = [r for r in rows if r not in ROWS]
     if bad:
         raise ValueError(f"unknown row(s) {bad}; rows are {sorted(ROWS)}")
@@ -328,7 +330,7 @@ def _load(out: Path) -> dict:
     """``{task: {"baselines": {name: result}, "policies": {config: [ (seed, config.json, curve, test) ]}}}``."""
     found: dict = {}
     dirs = [p for p in out.iterdir() if p.is_dir() and p.name.startswith("RVAS-")] if out.is_dir() else []
-    order = {t: i for i, t in enumerate(TASKS)}
+    order = {t: i for i, t in enumerate(STUDY_ENV_IDS)}
     for task_dir in sorted(dirs, key=lambda p: (order.get(p.name, len(order)), p.name)):
         task = found.setdefault(task_dir.name, {"baselines": {}, "policies": {}})
         for b in sorted((task_dir / "baselines").glob("*.json")):
@@ -582,7 +584,7 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--name", default="headline", help="study name (default headline)")
     ap.add_argument("--out", type=Path, help="trial folders (default runs/study/<name>; shared storage on a cluster)")
-    ap.add_argument("--tasks", nargs="+", default=list(TASKS), help="environment ids (default both tasks)")
+    ap.add_argument("--tasks", nargs="+", default=list(STUDY_ENV_IDS), help="environment ids (default both tasks)")
     ap.add_argument("--rows", nargs="+", type=int, default=[1, 2], help="study rows 1-6 (default 1 2)")
     ap.add_argument("--seeds", type=int, default=3, help="training seeds per configuration (default 3)")
     ap.add_argument("--timesteps", type=int, default=200_000, help="environment steps per training run")
