@@ -353,11 +353,10 @@ def test_ground_speed_faults_batch_equals_independent_estimators(rvas_readings):
         s[4].ground_speed[:] = np.nan
     batch, singles = _run_both(readings, "rvas", default_config())
     for i, e in enumerate(singles):
-        bv = e.body_velocity
         assert (batch.ground_speed_rejected[i], batch.ground_speed_relocks[i], batch.odometry_updates[i]) == \
-            (bv.rejected, bv.relocks, bv.odometry_updates), f"vehicle {i}"
-    assert singles[0].body_velocity.rejected == singles[1].body_velocity.rejected == 1
-    assert singles[2].body_velocity.relocks >= 1 and singles[4].body_velocity.odometry_updates > 300
+            (e.ground_speed_rejected, e.ground_speed_relocks, e.odometry_updates), f"vehicle {i}"
+    assert singles[0].ground_speed_rejected == singles[1].ground_speed_rejected == 1
+    assert singles[2].ground_speed_relocks >= 1 and singles[4].odometry_updates > 300
 
 
 def test_held_imu_samples_and_refused_relocks_batch_equals_independent_estimators(rvas_readings):
@@ -381,12 +380,12 @@ def test_held_imu_samples_and_refused_relocks_batch_equals_independent_estimator
         readings[k][3].ground_speed[:] = 0.0
     batch, singles = _run_both(readings, "rvas", default_config())
     for i, e in enumerate(singles):
-        bv = e.body_velocity
         assert (batch.ground_speed_rejected[i], batch.ground_speed_relocks[i], batch.odometry_updates[i],
                 batch.ground_speed_relocks_refused[i], batch.body_velocity_skipped[i]) == \
-            (bv.rejected, bv.relocks, bv.odometry_updates, bv.relocks_refused, bv.skipped), f"vehicle {i}"
-    assert singles[0].body_velocity.skipped > 0.2 * len(readings) and singles[1].body_velocity.skipped > 0
-    assert singles[2].body_velocity.relocks_refused >= 1 and singles[2].body_velocity.relocks == 0
+            (e.ground_speed_rejected, e.ground_speed_relocks, e.odometry_updates, e.ground_speed_relocks_refused,
+             e.body_velocity_skipped), f"vehicle {i}"
+    assert singles[0].body_velocity_skipped > 0.2 * len(readings) and singles[1].body_velocity_skipped > 0
+    assert singles[2].ground_speed_relocks_refused >= 1 and singles[2].ground_speed_relocks == 0
 
 
 # ---------------------------------------------------------------- the C path (rvas_gym.estimation._estimator)

@@ -279,7 +279,7 @@ def test_a_ground_speed_outlier_is_rejected_by_the_innovation_gate(flat_drive, o
     k = next(i for i, r in enumerate(bad) if r.time >= 3.0 and np.isfinite(r.ground_speed[0]))
     bad[k].ground_speed[0] = outlier
     gated, est = _vx(bad)
-    assert est.body_velocity.rejected == 1
+    assert est.ground_speed_rejected == 1
     assert np.max(np.abs(gated - clean)) < 0.05
     ungated, _ = _vx(bad, config=UNDEFENDED)
     assert np.max(np.abs(ungated - clean)) > 0.1 * outlier
@@ -295,7 +295,7 @@ def test_the_gate_relocks_after_a_real_jump(flat_drive):
             r.ground_speed[0] += 2.0
     clean, _ = _vx([r for _, r in flat_drive])
     v, est = _vx(shifted)
-    assert est.body_velocity.rejected == 5
+    assert est.ground_speed_rejected == 5
     t = np.array([r.time for r in shifted])
     k = int(np.searchsorted(t, 4.0))
     assert abs(v[k] - clean[k] - 2.0) < 0.1
@@ -318,7 +318,7 @@ def test_without_ground_speed_odometry_bounds_the_drift(flat_drive):
     alone (odometry off) drifts past 1 m/s in the same 6 s."""
     sensors, readings, truth, late = _without_ground_speed(flat_drive)
     v, est = _vx(readings, sensors)
-    assert est.body_velocity.odometry_updates == len(readings)
+    assert est.odometry_updates == len(readings)
     err = np.abs(v - truth)[late]
     assert np.all(err < 0.02 + 0.2 * np.abs(truth[late])), f"worst {err.max():.3f} m/s"
     assert np.sqrt(np.mean(err**2)) < 0.1
@@ -445,11 +445,11 @@ def test_a_missing_yaw_rate_holds_the_yaw_acceleration(flat_drive):
     readings = _copy([r for _, r in flat_drive])
     for r in readings[:200]:
         est.update(r)
-    acc, c, n = est._yaw_acc, est.rls.c, est.rls.updates
+    acc, c, n = est.batch._yaw_acc.copy(), est.cornering_stiffness, est.rls_updates
     r = readings[200]
     r.gyro[:] = np.nan
     est.update(r)
-    assert est._yaw_acc == acc and est.rls.c == c and est.rls.updates == n
+    assert np.array_equal(est.batch._yaw_acc, acc) and est.cornering_stiffness == c and est.rls_updates == n
 
 
 def test_odometry_of_locked_wheels_does_not_pin_a_sliding_vehicle_to_zero():

@@ -190,7 +190,7 @@ def test_a_missing_accelerometer_is_held_not_read_as_zero_acceleration(launch):
     assert a > 1.0, f"the launch accelerates at {a:.2f} m/s^2"
     err = abs(v[k1 - 1] - launch[k1 - 1].velocity[0])
     assert err < 0.25 * a * 0.5, f"error {err:.3f} m/s after the gap, zeroing would lose {a * 0.5:.2f}"
-    assert est.body_velocity.skipped == sum(gap)
+    assert est.body_velocity_skipped == sum(gap)
 
 
 def test_a_short_burst_of_wrong_ground_speed_is_not_relocked_onto():
@@ -200,8 +200,7 @@ def test_a_short_burst_of_wrong_ground_speed_is_not_relocked_onto():
     truths = _truths(np.zeros(6), 6.0)
     readings, _ = _sample(truths, {"ground_speed": {"bias": (5.0, 0.0), "start": 3.0, "duration": 0.6}})
     v, est = _vx(readings)
-    bv = est.body_velocity
-    assert bv.rejected == 6 and bv.relocks == 0 and bv.relocks_refused == 1
+    assert est.ground_speed_rejected == 6 and est.ground_speed_relocks == 0 and est.ground_speed_relocks_refused == 1
     err = np.abs(v - np.array([tr.velocity[0] for tr in truths]))
     assert err[100:].max() < 0.1, f"worst {err[100:].max():.3f} m/s"
 
@@ -213,7 +212,7 @@ def test_a_ground_speed_stuck_at_zero_is_not_followed(launch):
     readings, _ = _sample(launch, {"ground_speed": {"stuck_at": 0.0, "start": 1.5, "duration": 2.0}})
     v, est = _vx(readings)
     truth = np.array([tr.velocity[0] for tr in launch])
-    assert est.body_velocity.relocks == 0 and est.body_velocity.relocks_refused > 0
+    assert est.ground_speed_relocks == 0 and est.ground_speed_relocks_refused > 0
     t = np.array([r.time for r in readings]) - readings[0].time
     late = t > 1.0
     assert truth[t >= 1.5].min() > 1.0
@@ -231,10 +230,9 @@ def test_a_real_filter_error_is_still_relocked_when_the_wheels_and_the_imu_agree
     v = []
     for k, r in enumerate(readings):
         if k == int(np.searchsorted(t, 2.0)):
-            est.body_velocity.x[0] += 2.0
+            est.batch._bv_x[0, 0] += 2.0
         v.append(est.update(r).velocity[0])
-    bv = est.body_velocity
-    assert bv.relocks == 1 and bv.rejected == 5 and bv.relocks_refused == 0
+    assert est.ground_speed_relocks == 1 and est.ground_speed_rejected == 5 and est.ground_speed_relocks_refused == 0
     k = int(np.searchsorted(t, 3.0))
     assert abs(v[k] - launch[k].velocity[0]) < 0.1
 

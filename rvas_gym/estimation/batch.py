@@ -82,19 +82,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from types import SimpleNamespace
+
 from rvas_gym.estimation import forces
+from rvas_gym.estimation.config import ADAPTIVE_TAU, ENCODER_STALE, GYRO_RANGE, EstimatorConfig, ground_speed_stale
 from rvas_gym.estimation.kalman import TaylorKalmanFilter
-from rvas_gym.estimation.config import ENCODER_STALE, GYRO_RANGE, EstimatorConfig
-from rvas_gym.estimation.pipeline import Estimator
+from rvas_gym.estimation.kinematics import AttitudeFilter, BodyVelocityFilter
+from rvas_gym.models.motor import make_motor
 from rvas_gym.models.tire import slip_angle, slip_ratio
-from rvas_gym.sensors import BatchReading, SensorConfig, SensorReading
+from rvas_gym.sensors import BatchReading, SensorConfig, SensorReading, default_config
 from rvas_gym.state import EstimatedState
-from rvas_gym.vehicle import GRAVITY, DCMotorParams, IdealMotorParams, N_WHEELS, VehicleParams
+from rvas_gym.vehicle import GRAVITY, DCMotorParams, IdealMotorParams, N_WHEELS, VehicleParams, get_vehicle
 
 try:
     from rvas_gym.estimation import _estimator as _compiled
 except ImportError:  # built without a C compiler: every sample runs in NumPy
     _compiled = None
+else:
+    _GROUND_SPEED = _compiled.READING.index("ground_speed")
 
 __all__ = ["BatchReading", "BatchEstimate", "BatchEstimator"]
 
@@ -147,6 +152,52 @@ class BatchEstimate(EstimatedState):
                               skipped={k: int(v[i]) for k, v in self.skipped.items()}, **arrays)
 
 
+def _parts(vehicle, sensors, config) -> SimpleNamespace:
+    """The estimator's parameters as its parts derive them from the vehicle, the sensors and the
+    configuration: the wheel filter's process noise (``EstimatorConfig.process_noise``, or the
+    configuration's default for its order) and measurement noise (an encoder's quantisation,
+    ``lsb^2 / 12``, or with speed measurements a difference of two such angles over ``h``), the
+    arm filters', the body-velocity filter's (the accelerometer's noise and bias walk, the
+    ground-speed sensor's noise, the gate, the plausibility bound of three times the top speed, the
+    staleness of :func:`~rvas_gym.estimation.config.ground_speed_stale`), the cornering-stiffness
+    RLS's and eq. (18)'s static loads. Raises ``ValueError`` on a configuration that is not an
+    :class:`EstimatorConfig` of the paper's method."""
+    params = get_vehicle(vehicle)
+    sc = sensors if sensors is not None else default_config(params)
+    cfg = config if config is not None else EstimatorConfig()
+    if not isinstance(cfg, EstimatorConfig):
+        raise ValueError(f"config must be an EstimatorConfig, got {type(cfg).__name__}")
+    if cfg.method != "paper":
+        raise ValueError(f"this is the paper's estimator; method={cfg.method!r} is built by "
+                         "make_estimator(vehicle, sensors, config)")
+    if not isinstance(sc, SensorConfig):
+        raise ValueError(f"sensors must be a SensorConfig, got {type(sc).__name__}")
+    p, h = params, sc.period
+    lsb = 2 * math.pi / sc.counts_per_rev
+    q = cfg.process_noise if cfg.process_noise is not None else cfg.default_process_noise()
+    r = lsb**2 / 12.0 if cfg.measurement == "angle" else 2 * lsb**2 / 12.0 / h**2
+    adaptive = ADAPTIVE_TAU if cfg.adaptive_noise else None
+    wheel_kf = TaylorKalmanFilter(cfg.kalman_order, h, q, r, channels=N_WHEELS, steady_state=cfg.steady_state,
+                                  p0=1e2, adaptive_tau=adaptive)
+    arm_lsb = 2 * math.pi / 2**sc.arm_bits
+    arm_kf = TaylorKalmanFilter(3, h, cfg.arm_process_noise,
+                                max(sc.arm_noise_rad * sc.noise_scale, 1e-6) ** 2 + arm_lsb**2 / 12.0,
+                                channels=N_WHEELS, x0=np.stack([p.theta_static, np.zeros(6), np.zeros(6)], 1),
+                                p0=1e-2, adaptive_tau=adaptive)
+    body_velocity = BodyVelocityFilter(h, sc.accel_noise * sc.noise_scale, sc.accel_bias_walk * sc.noise_scale,
+                                       max(sc.ground_speed_noise * sc.noise_scale, 1e-3),
+                                       gate=cfg.ground_speed_gate, relock=cfg.ground_speed_relock,
+                                       # the plausibility bound belongs to the gate: inf turns both off
+                                       max_speed=(3.0 * p.top_ground_speed
+                                                  if math.isfinite(cfg.ground_speed_gate) else math.inf),
+                                       stale=ground_speed_stale(sc), odometry_slip=cfg.odometry_slip)
+    c0 = cfg.cornering_stiffness0 if cfg.cornering_stiffness0 is not None else 0.5 * p.tire.cornering_stiffness_n_rad
+    return SimpleNamespace(params=p, sensors=sc, config=cfg, h=h, motor=make_motor(p.motor), wheel_kf=wheel_kf,
+                           arm_kf=arm_kf, attitude=AttitudeFilter(h), body_velocity=body_velocity,
+                           rls=forces.CorneringStiffnessRLS(c0, p.m_total, cfg.rls_forgetting, length_scale=p.terrain_scale),
+                           averaged_fz=forces.AveragedVerticalForce(p, cfg.vertical_window))
+
+
 class BatchEstimator:
     """The six-part estimator for ``n`` vehicles at once (module docstring).
 
@@ -166,10 +217,7 @@ class BatchEstimator:
         if isinstance(n, bool) or not (isinstance(n, (int, np.integer)) and n >= 1):
             raise ValueError(f"n must be a positive integer, got {n!r}")
         self.n = int(n)
-        if config is not None and getattr(config, "method", "paper") != "paper":
-            raise ValueError(f"BatchEstimator batches the paper's estimator; method={config.method!r} runs per "
-                             "vehicle (gym.make, not the vector env)")
-        t = Estimator(vehicle, sensors, config)  # the template: parameters exactly as the single one derives them
+        t = _parts(vehicle, sensors, config)  # the parts' parameters, derived once
         self.params, self.sensors, self.config, self.h, self.motor = t.params, t.sensors, t.config, t.h, t.motor
         self._dc = isinstance(self.params.motor, DCMotorParams)
         cfg, p, m = self.config, self.params, self.n * N_WHEELS
@@ -321,6 +369,43 @@ class BatchEstimator:
         self._torque_prev = np.zeros((n, N_WHEELS))
         self._fz_prev = np.tile(self._fz0, (n, 1))
         self.imu_skipped = np.zeros(n, int)
+        self._gs_accepted = np.full((n, 2), np.nan)
+        self._gs_pending = None
+        self._no_odometry = np.full((n, 2), np.nan)
+        self._no_odometry.flags.writeable = False
+        self.odometry_applied = self._no_odometry
+        """Per vehicle, ``(v_x, its deviation)`` of the wheel odometry that corrected the body
+        velocity at the last sample in place of a stale ground speed, NaN where none did, ``(N, 2)``
+        (read-only)."""
+
+    @property
+    def cornering_stiffness(self) -> np.ndarray:
+        """Per vehicle, the RLS's cornering stiffness now, N/rad (eq. 20), ``(N,)`` (a copy)."""
+        return self._rls_c.copy()
+
+    @property
+    def body_velocity_state(self) -> np.ndarray:
+        """Per vehicle, the body-velocity filter's state ``[v_x, v_y, b_x, b_y]`` (m/s, and the
+        accelerometer's biases, m/s^2), ``(N, 4)`` (a copy)."""
+        return self._bv_x.copy()
+
+    @property
+    def static_loads(self) -> np.ndarray:
+        """The wheels' static loads of eq. (18), N, ``(6,)``: the contact test's reference (a wheel
+        below ``contact_load`` of it is off the ground)."""
+        return self._fz_static.copy()
+
+    @property
+    def ground_speed_accepted(self) -> np.ndarray:
+        """Per vehicle, the ground-speed sample of the last update that the innovation gate let
+        through, NaN where there was none or the gate rejected it, ``(N, 2)``: what a second
+        filter fed by the same sensor (:class:`~rvas_gym.estimation.ukf.UKFEstimator`) takes."""
+        if self._gs_pending is not None:  # a C sample: rejected where its counter moved
+            z, before = self._gs_pending
+            ok = np.isfinite(z).all(axis=1) & (self.ground_speed_rejected == before)
+            self._gs_accepted = np.where(ok[:, None], z, np.nan)
+            self._gs_pending = None
+        return self._gs_accepted
 
     def reset(self, mask=None) -> None:
         """Forget everything (a new episode) for every vehicle (``mask=None``) or only for those
@@ -378,6 +463,10 @@ class BatchEstimator:
         self._torque_prev = np.where(sel[:, None], 0.0, self._torque_prev)
         self._fz_prev = np.where(sel[:, None], self._fz0, self._fz_prev)
         self.imu_skipped[sel] = 0
+        accepted = self.ground_speed_accepted.copy()
+        accepted[sel] = np.nan
+        self._gs_accepted = accepted
+        self.odometry_applied = self._no_odometry if sel.all() else np.where(sel[:, None], np.nan, self.odometry_applied)
 
     _ROW_STATE = ("_started", "_last_counts", "_enc_age", "_rpy", "_bv_x", "_bv_P", "_bv_F", "body_velocity_skipped",
                   "ground_speed_rejected", "odometry_updates", "ground_speed_relocks", "_bv_reject_run", "_bv_since",
@@ -453,7 +542,8 @@ class BatchEstimator:
             rest = bool(rest) if rest.ndim == 0 else rest
         if self.compiled and self._started.all():
             out = self._run_compiled(tuple(np.ascontiguousarray(getattr(readings, f)) for f in _compiled.READING),
-                                     np.full(self.n, rest) if isinstance(rest, bool) else np.ascontiguousarray(rest))
+                                     np.full(self.n, rest) if isinstance(rest, bool) else np.ascontiguousarray(rest),
+                                     readings.ground_speed)
             if out is not None:
                 return self._compiled_estimate(readings.time.copy(), out)
         return self._update_numpy(readings, rest)
@@ -465,6 +555,7 @@ class BatchEstimator:
         arm, arm_rate, arm_acc = self._arm_state(readings)
         gyro, gyro_f, accel = self._imu(readings)
         gs = self._gate_ground_speed(readings.ground_speed, lambda: self._wheel_odometry(wheel_rate, gyro_f, arm, arm_rate))
+        self._gs_accepted, self._gs_pending = np.array(gs), None
         odo = self._odometry(gs, wheel_rate, gyro_f, arm, arm_rate)
         rpy = self._attitude(readings, gs, odo, gyro_f, accel, rest)
         accel_f, a_body, v = self._body_velocity(gs, odo, gyro_f, accel, rpy)
@@ -513,9 +604,10 @@ class BatchEstimator:
         if not isinstance(reading, SensorReading):
             raise ValueError(f"reading must be a SensorReading, got {type(reading).__name__}")
         if self.compiled and self._started[0]:
-            out = self._run_compiled((np.array([float(reading.time)]),
-                                      *(np.ascontiguousarray(getattr(reading, f), float)[None]
-                                        for f in _compiled.READING[1:])), self._rest_one[bool(at_rest)])
+            c_reading = (np.array([float(reading.time)]),
+                         *(np.ascontiguousarray(getattr(reading, f), float)[None] for f in _compiled.READING[1:]))
+            out = self._run_compiled(c_reading, self._rest_one[bool(at_rest)],
+                                     c_reading[_GROUND_SPEED])
             if out is not None:  # every array fresh: the row is views of them
                 wheel, vec3, c_alpha, contact = out
                 return EstimatedState(time=float(reading.time), cornering_stiffness=float(c_alpha[0]),
@@ -556,7 +648,7 @@ class BatchEstimator:
                                   for o, a in (self._C_STATE[k] for k in _compiled.STATE))
         return self._c_state
 
-    def _run_compiled(self, reading: tuple, rest: np.ndarray) -> tuple | None:
+    def _run_compiled(self, reading: tuple, rest: np.ndarray, ground_speed: np.ndarray) -> tuple | None:
         """One sample in C (:mod:`rvas_gym.estimation._estimator`): the fresh output arrays
         ``(wheel, vec3, c_alpha, contact)``, or ``None``, with nothing changed, where a vehicle's
         sample is not of the common case the C code covers (a missing or out-of-range reading, a
@@ -564,8 +656,12 @@ class BatchEstimator:
         n = self.n
         out = (np.empty((len(_compiled.WHEEL_FIELDS), n, N_WHEELS)), np.empty((len(_compiled.VEC3_FIELDS), n, 3)),
                np.empty(n), np.empty((n, N_WHEELS), bool))
-        if not _compiled.update(self._compiled_state(), reading, out, self._consts, rest):
+        state = self._compiled_state()
+        before = self.ground_speed_rejected.copy()
+        if not _compiled.update(state, reading, out, self._consts, rest):
             return None
+        self._gs_pending = (np.array(ground_speed), before)  # ground_speed_accepted, when asked
+        self.odometry_applied = self._no_odometry  # a C sample has none due
         self.compiled_samples += n
         return out
 
@@ -836,9 +932,11 @@ class BatchEstimator:
             z = np.where(mask[:, None], np.stack([v_odo, np.zeros(n)], axis=1), z)
             rv = np.where(mask, sd * sd, self._bv_r)
             self.odometry_updates += mask
+            self.odometry_applied = np.where(mask[:, None], np.stack([v_odo, sd], axis=1), np.nan)
             z_ok = z_ok | mask
         else:
             rv = self._bv_r
+            self.odometry_applied = self._no_odometry
         if z_ok.any():
             s00, s01, s11 = P[:, 0, 0] + rv, P[:, 0, 1], P[:, 1, 1] + rv
             det = s00 * s11 - s01 * s01

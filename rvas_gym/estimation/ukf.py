@@ -174,7 +174,7 @@ class UKFEstimator:
             R.extend([self._r_accel] * 2)
             rows.append(("accel", None))
         gs = self.paper.ground_speed_accepted  # through the paper estimator's innovation gate
-        odo = self.paper.body_velocity.odometry_applied
+        odo = self.paper.odometry_applied
         if np.all(np.isfinite(gs)):
             z.append(gs)
             R.extend([self._r_gs] * 2)
@@ -217,7 +217,7 @@ class UKFEstimator:
         lam, alpha = slip_ratio(omega, p.R, v_tx, veps), slip_angle(v_tx, v_ty, veps)
         f_y = self._lateral_force(alpha, e.vertical_force)
         # a wheel off the ground has no slip: the paper estimator's contact test on its loads
-        _, lam, alpha, f_y = forces.wheel_contact(e.vertical_force, self.paper.averaged_fz.static,
+        _, lam, alpha, f_y = forces.wheel_contact(e.vertical_force, self.paper.static_loads,
                                                   self.config.contact_load, lam, alpha, f_y)
         self._torque_prev = e.motor_torque.copy()
         self._fz_prev = e.vertical_force.copy()

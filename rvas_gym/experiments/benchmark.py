@@ -366,7 +366,7 @@ def suite_faults(repeats: int = 1, substeps: int = 0, kernel: str = "auto", seco
         out[label] = res
     for terrain in ("flat", "rough", "offroad"):
         _, e, est = _fault_run(terrain, seconds, kernel)
-        out[f"nominal_{terrain}_rejected"] = int(est.body_velocity.rejected)
+        out[f"nominal_{terrain}_rejected"] = est.ground_speed_rejected
         out[f"nominal_{terrain}_vx_rmse"] = float(np.sqrt(np.mean(e[100:] ** 2)))
     # sensor faults in the env, the heuristic driving on its estimate (docs/estimator.md's fault table)
     out["env_faults"] = fault_table(seeds=(10_000,) if seconds < 20.0 else (10_000, 10_001, 10_002))
