@@ -61,7 +61,7 @@ class SensorConfig:
     :param ground_speed_noise: ground-speed white noise, m/s.
     :param has_ground_speed: whether the vehicle carries the ground-speed sensor at all (``False``:
         its reading is always NaN; the estimator then bounds its velocity drift by wheel odometry,
-        :class:`~rvas_gym.estimation.kinematics.BodyVelocityFilter`).
+        :class:`~rvas_gym.estimation.kinematics.BodyVelocityParams`).
     :param dropout: probability that any one sample of any channel is missing.
     :param latency: delay of every reading, s.
     :param noise_scale: multiplies every noise, bias and bias walk.

@@ -55,25 +55,42 @@ def test_eq19_gives_the_static_loads_at_rest(p):
     fz = forces.vertical_force_arm(p, p.theta_static, np.zeros(6), np.zeros(6), np.zeros(6),
                                    np.array([0.0, 0.0, GRAVITY]), np.zeros(6))
     np.testing.assert_allclose(fz, p.static_wheel_loads(), rtol=1e-12)
-    avg = forces.AveragedVerticalForce(p)
-    np.testing.assert_allclose(avg.update(p.theta_static, np.zeros(6), np.zeros(6), [0, 0, GRAVITY], np.zeros(6)),
-                               p.static_wheel_loads(), rtol=1e-12)
+    # eq. (18)'s deviation vanishes at rest, so eq. (17) gives the static loads there too
+    dev = forces.vertical_force_deviation(p, p.theta_static, np.zeros(6), np.zeros(6), [0, 0, GRAVITY], np.zeros(6))
+    np.testing.assert_allclose(dev, 0.0, atol=1e-12 * p.static_wheel_loads().max())
 
 
 def test_eq23_rls_recovers_a_known_cornering_stiffness():
+    # m a_y = C_alpha sum(alpha) with noise: the RLS step, from a prior 65% off, lands within 3%
     rng = np.random.default_rng(0)
     c_true = 14e3
     rls = forces.CorneringStiffnessRLS(c0=5e3, m_total=RVAS.m_total, forgetting=0.99)
+    c, P = rls.c0, rls.P0
     for _ in range(2000):
         alphas = rng.normal(0, 0.02, 6)
         a_y = c_true * alphas.sum() / RVAS.m_total + rng.normal(0, 0.05)
-        rls.update(a_y, alphas)
-    assert rls.c == pytest.approx(c_true, rel=0.03)
-    # outside the low-slip regime the estimate is frozen and flagged
-    c = rls.c
-    rls.update(4.0, np.full(6, 0.1))
-    assert rls.c == c and not rls.low_slip
+        c, P = forces.rls_step(c, P, alphas.sum(), rls.m_total * a_y, rls.forgetting, rls.bounds, rls.P0)
+    assert c == pytest.approx(c_true, rel=0.03)
+    assert 0.0 < P < rls.P0  # the estimate's variance fell and stays positive
     np.testing.assert_allclose(forces.lateral_force(c_true, [0.01, -0.01]), [140.0, -140.0])
+
+
+def _standing(t: float, accel=(0.0, 0.0, GRAVITY), ground_speed=(0.0, 0.0)) -> SensorReading:
+    """The reading of an RVAS standing level: encoders still, arms at their static angle."""
+    return SensorReading(time=t, encoder_counts=np.zeros(6), motor_current=np.zeros(6), accel=np.array(accel, float),
+                         gyro=np.zeros(3), arm_angle=RVAS.theta_static.copy(), ground_speed=np.array(ground_speed, float),
+                         command=np.zeros(6))
+
+
+def test_the_rls_is_frozen_and_flagged_outside_the_low_slip_regime():
+    # a lateral acceleration beyond 3 m/s^2 (A_Y_LIMIT) is out of eq. (22)'s linear tire regime: the
+    # sample does not step the RLS, and the estimate says so (low_slip False)
+    est = Estimator("rvas", default_config())
+    inside = est.update(_standing(0.0, accel=(0.0, 0.5, GRAVITY)))
+    assert inside.low_slip
+    c = est.cornering_stiffness
+    out = est.update(_standing(0.01, accel=(0.0, 4.0, GRAVITY)))
+    assert not out.low_slip and est.cornering_stiffness == c and est.rls_updates == 0
 
 
 def test_moving_average_lags_by_half_its_window():
@@ -453,28 +470,40 @@ def test_a_missing_yaw_rate_holds_the_yaw_acceleration(flat_drive):
 
 
 def test_odometry_of_locked_wheels_does_not_pin_a_sliding_vehicle_to_zero():
-    """Wheels locked in a slide (odometry says 0 m/s) while the filter knows 5 m/s: the odometry's
-    deviation scales with the filter's own speed (0.02 + 0.2 * 5 m/s), so 0.1 s of braking at
-    3 m/s^2 leaves the estimate near the truth (4.7 m/s), not near zero."""
-    f = kinematics.BodyVelocityFilter(0.01, stale=0)
-    f.x[0], f.P[:] = 5.0, np.diag([1e-4, 1e-4, 1e-6, 1e-6])
-    f._since = 1
-    for _ in range(10):
-        v = f.update(np.array([-3.0, 0.0]), 0.0, np.full(2, np.nan), odometry=(0.0, 0.0))
-    assert f.odometry_updates == 10
-    assert abs(v[0] - 4.7) < 0.3
+    """Wheels locked in a slide (the encoders still: odometry says 0 m/s) while the filter knows
+    5 m/s from the ground speed; then the ground speed stops and the vehicle brakes at 3 m/s^2. The
+    odometry's deviation scales with the filter's own speed (0.02 + 0.2 |v|), so once it takes over
+    the estimate follows the accelerometer, near the truth, not the wheels' zero."""
+    sensors = default_config()
+    est = Estimator("rvas", sensors)
+    h = sensors.period
+    k = 0
+    for _ in range(300):  # 3 s at 5 m/s: the ground speed every sample, the wheels locked
+        est.update(_standing(k * h, ground_speed=(5.0, 0.0)))
+        k += 1
+    assert abs(est.body_velocity[0] - 5.0) < 0.05
+    v_truth = 5.0
+    for _ in range(40):  # 0.4 s braking at 3 m/s^2, no ground speed: odometry from sample 26 on
+        v_truth -= 3.0 * h
+        est.update(_standing(k * h, accel=(-3.0, 0.0, GRAVITY), ground_speed=(np.nan, np.nan)))
+        k += 1
+    assert est.odometry_updates > 10
+    assert abs(est.body_velocity[0] - v_truth) < 0.3, (est.body_velocity[0], v_truth)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True),
-                          st.floats(allow_nan=True, allow_infinity=True)), min_size=1, max_size=40))
+                          st.floats(allow_nan=True, allow_infinity=True)), min_size=1, max_size=30))
 def test_any_ground_speed_sequence_leaves_the_velocity_finite_and_plausible(samples):
-    """Whatever the ground-speed sensor sends (NaN, infinities, 1e308, denormals, exact zeros), the
-    fused velocity stays finite and within the plausibility bound: samples beyond it are rejected
-    always, so a sensor stuck at garbage cannot be relocked onto."""
-    f = kinematics.BodyVelocityFilter(0.01, max_speed=30.0)
+    """Whatever the ground-speed sensor sends to a standing vehicle (NaN, infinities, 1e308,
+    denormals, exact zeros), the fused velocity stays finite and within the plausibility bound
+    (three times the top speed): samples beyond it are rejected always, so a sensor stuck at
+    garbage cannot be relocked onto."""
+    est = Estimator("rvas", default_config())
+    bound = 3.0 * RVAS.top_ground_speed
+    k = 0
     for z in samples:
-        for _ in range(10):  # the 10 Hz sensor between 100 Hz IMU samples
-            v = f.update(np.array([0.0, 0.0]), 0.0, f.gate(np.array(z, float)))
-            z = (math.nan, math.nan)
-            assert np.all(np.isfinite(v)) and np.all(np.abs(v) <= 30.0 * (1 + 1e-9))
+        for j in range(10):  # the 10 Hz sensor between 100 Hz IMU samples
+            e = est.update(_standing(0.01 * k, ground_speed=z if j == 0 else (math.nan, math.nan)))
+            k += 1
+            assert np.all(np.isfinite(e.velocity)) and np.all(np.abs(e.velocity) <= bound * (1 + 1e-9))

@@ -1,12 +1,11 @@
-"""The six-part estimator of :mod:`rvas_gym.estimation.pipeline`, batched over ``N`` vehicles.
+"""The paper's six-part estimator over ``N`` vehicles: the one implementation. One vehicle's
+estimator (:class:`~rvas_gym.estimation.pipeline.Estimator`, what the single env, the paper's
+reproduction and offline estimation run) is this at ``N = 1``.
 
-A vector environment simulates ``N`` vehicles at once; running ``N`` :class:`~rvas_gym.estimation.Estimator`
-objects costs ``N`` times a single one's ~0.45 ms a sample, almost all of it NumPy's per-call
-overhead on arrays of six elements. :class:`BatchEstimator` holds the ``N`` vehicles' estimator
-states as arrays with a leading axis of length ``N`` and runs every step of
-:meth:`Estimator.update <rvas_gym.estimation.Estimator.update>` once for all of them, so one call
-for ``N = 16`` costs little more than one for ``N = 1``. All ``N`` vehicles share one vehicle
-model, one sensor configuration and one :class:`~rvas_gym.estimation.EstimatorConfig`.
+:class:`BatchEstimator` holds the ``N`` vehicles' estimator states as arrays with a leading axis of
+length ``N`` and runs every step of the paper's pipeline once for all of them, so one call for
+``N = 16`` costs little more than one for ``N = 1``. All ``N`` vehicles share one vehicle model,
+one sensor configuration and one :class:`~rvas_gym.estimation.EstimatorConfig`.
 
 Usage::
 
@@ -18,10 +17,10 @@ Usage::
     out.row(2)                                                    # vehicle 2 as an EstimatedState
     est.reset(mask)                                               # a new episode for some vehicles
 
-Semantics. Each vehicle's estimate is the one an :class:`Estimator` of its own would give for
-the same readings (equal to rounding: the arithmetic is the same expression for expression, and
-only the order of a few BLAS sums and the last bit of some ``sin``/``atan2`` may differ), every
-branch of the single estimator becoming a per-vehicle mask:
+Semantics. The vehicles' rows are independent: each vehicle's estimate is the one a batch of its
+own would give for the same readings (equal to rounding: only the order of a few BLAS sums over
+the stacked matrices may differ; a test holds it), every branch of the pipeline a per-vehicle
+mask:
 
 1. **Wheel state** (eq. 14-15): one :class:`~rvas_gym.estimation.kalman.TaylorKalmanFilter` over
    ``6 N`` channels (channel ``6 i + w`` is vehicle ``i``'s wheel ``w``), Joseph form and NaN
@@ -44,8 +43,9 @@ branch of the single estimator becoming a per-vehicle mask:
    excitation), then ``F_y = C_alpha alpha``.
 
 No Python loop over the vehicles runs per sample; the parameters (noise variances, gains,
-bounds) are read from a template :class:`Estimator` built with the same arguments, so the two
-cannot drift apart.
+bounds) are derived once from the vehicle, the sensors and the configuration (:func:`_parts`: the
+parameter records :class:`~rvas_gym.estimation.kinematics.BodyVelocityParams` and
+:class:`~rvas_gym.estimation.forces.CorneringStiffnessRLS`, the filters' noises).
 
 **The C path.** At these sizes NumPy's cost is its per-call overhead, not arithmetic: about 80
 calls a sample, 0.44 ms for ``N = 1`` and 0.50 ms for ``N = 16``. So the common sample runs in C
@@ -61,7 +61,7 @@ expression for expression; only the summation order of the filters' matrix produ
 (OpenBLAS's against plain loops), so the two agree to rounding: worst 7e-13 of a field's scale on
 the tests' drives. Measured with the training paused (the median of 3 alternating rounds of 800
 samples, RVAS-v0 readings): 38.7 us for ``N = 1`` and 72.1 us for ``N = 16``, against NumPy's 435
-and 499 us and the single :class:`Estimator`'s 268 us. Most of the 38.7 us is the Python around
+and 499 us, and the scalar estimator this replaced, 268 us. Most of the 38.7 us is the Python around
 the call (assembling the arrays, the estimate's dataclass).
 
 Why C and not numba (``scripts/compiled_choice.py``, ``docs/estimator/compiled-choice.json``):
@@ -87,7 +87,7 @@ from types import SimpleNamespace
 from rvas_gym.estimation import forces
 from rvas_gym.estimation.config import ADAPTIVE_TAU, ENCODER_STALE, GYRO_RANGE, EstimatorConfig, ground_speed_stale
 from rvas_gym.estimation.kalman import TaylorKalmanFilter
-from rvas_gym.estimation.kinematics import AttitudeFilter, BodyVelocityFilter
+from rvas_gym.estimation.kinematics import ATTITUDE_TAU, ATTITUDE_TAU_AT_REST, BodyVelocityParams
 from rvas_gym.models.motor import make_motor
 from rvas_gym.models.tire import slip_angle, slip_ratio
 from rvas_gym.sensors import BatchReading, SensorConfig, SensorReading, default_config
@@ -145,7 +145,7 @@ class BatchEstimate(EstimatedState):
 
     def row(self, i: int) -> EstimatedState:
         """Vehicle ``i``'s estimate as an :class:`EstimatedState` (copies; scalars as Python
-        ``float``, ``bool`` and ``int`` as :meth:`Estimator.update` returns them)."""
+        ``float``, ``bool`` and ``int``)."""
         arrays = {f: np.array(getattr(self, f)[i]) for f in _ROW_FIELDS}
         return EstimatedState(time=float(self.time[i]), cornering_stiffness=float(self.cornering_stiffness[i]),
                               low_slip=bool(self.low_slip[i]),
@@ -184,7 +184,7 @@ def _parts(vehicle, sensors, config) -> SimpleNamespace:
                                 max(sc.arm_noise_rad * sc.noise_scale, 1e-6) ** 2 + arm_lsb**2 / 12.0,
                                 channels=N_WHEELS, x0=np.stack([p.theta_static, np.zeros(6), np.zeros(6)], 1),
                                 p0=1e-2, adaptive_tau=adaptive)
-    body_velocity = BodyVelocityFilter(h, sc.accel_noise * sc.noise_scale, sc.accel_bias_walk * sc.noise_scale,
+    body_velocity = BodyVelocityParams(h, sc.accel_noise * sc.noise_scale, sc.accel_bias_walk * sc.noise_scale,
                                        max(sc.ground_speed_noise * sc.noise_scale, 1e-3),
                                        gate=cfg.ground_speed_gate, relock=cfg.ground_speed_relock,
                                        # the plausibility bound belongs to the gate: inf turns both off
@@ -193,9 +193,8 @@ def _parts(vehicle, sensors, config) -> SimpleNamespace:
                                        stale=ground_speed_stale(sc), odometry_slip=cfg.odometry_slip)
     c0 = cfg.cornering_stiffness0 if cfg.cornering_stiffness0 is not None else 0.5 * p.tire.cornering_stiffness_n_rad
     return SimpleNamespace(params=p, sensors=sc, config=cfg, h=h, motor=make_motor(p.motor), wheel_kf=wheel_kf,
-                           arm_kf=arm_kf, attitude=AttitudeFilter(h), body_velocity=body_velocity,
-                           rls=forces.CorneringStiffnessRLS(c0, p.m_total, cfg.rls_forgetting, length_scale=p.terrain_scale),
-                           averaged_fz=forces.AveragedVerticalForce(p, cfg.vertical_window))
+                           arm_kf=arm_kf, body_velocity=body_velocity,
+                           rls=forces.CorneringStiffnessRLS(c0, p.m_total, cfg.rls_forgetting, length_scale=p.terrain_scale))
 
 
 class BatchEstimator:
@@ -206,8 +205,8 @@ class BatchEstimator:
     :param sensors: the sensors' configuration, shared (default: the vehicle's kit).
     :param config: :class:`~rvas_gym.estimation.EstimatorConfig`, shared.
 
-    :attr:`params`, :attr:`sensors`, :attr:`config`, :attr:`h` and :attr:`motor` are those an
-    :class:`Estimator` with the same arguments has.
+    :attr:`params`, :attr:`sensors`, :attr:`config`, :attr:`h` (the sample period) and
+    :attr:`motor` (the motor model of eq. 16's torque) are the resolved arguments.
     """
 
     def __init__(self, n: int, vehicle: str | VehicleParams = "rvas", sensors: SensorConfig | None = None,
@@ -230,31 +229,32 @@ class BatchEstimator:
         self.arm_kf = TaylorKalmanFilter(3, self.h, t.arm_kf.q, t.arm_kf.r, channels=m,
                                          x0=np.tile(self._arm_x0, (self.n, 1)), p0=self._arm_p0,
                                          adaptive_tau=t.arm_kf.adaptive_tau)
-        # attitude filter (AttitudeFilter)
-        self._tau = float(t.attitude.tau)
-        self._k_rest = self.h / (0.1 + self.h)        # AttitudeFilter's k = h / (tau + h) at rest ...
-        self._k_move = self.h / (self._tau + self.h)  # ... and driving
-        # body-velocity filter (BodyVelocityFilter)
+        # attitude filter (kinematics.ATTITUDE_TAU)
+        self._tau = ATTITUDE_TAU
+        self._k_rest = self.h / (ATTITUDE_TAU_AT_REST + self.h)  # the complementary filter's k = h / (tau + h) at rest ...
+        self._k_move = self.h / (self._tau + self.h)             # ... and driving
+        # body-velocity filter (kinematics.BodyVelocityParams)
         bv = t.body_velocity
         self._bv_qv, self._bv_qb, self._bv_r = bv.q_v, bv.q_b, bv.r
-        self._bv_P0 = bv.P.copy()
+        self._bv_P0 = bv.P0
         h = self.h
         self._bv_F0 = np.array([[1.0, 0.0, -h, 0.0], [0.0, 1.0, 0.0, -h], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
         self._bv_Q = np.diag([bv.q_v, bv.q_v, bv.q_b, bv.q_b])  # the process noise added to P's diagonal
-        self._bv_gate, self._bv_relock, self._bv_stale = bv.gate_nis, bv.relock, bv.stale
+        self._bv_gate, self._bv_relock, self._bv_stale = bv.gate, bv.relock, bv.stale
         self._bv_relock_slip, self._bv_relock_noise, self._bv_model_accel = bv.relock_slip, bv.relock_noise, bv.model_accel
         self._bv_vmax = bv.max_speed
         self._bv_odo_slip, self._bv_odo_floor = bv.odometry_slip, bv.odometry_floor
-        # cornering-stiffness RLS (CorneringStiffnessRLS)
+        # cornering-stiffness RLS (forces.CorneringStiffnessRLS)
         rls = t.rls
-        self._rls_c0, self._rls_P0, self._rls_Pmax = rls.c, rls.P, rls.P_max
-        self._rls_lo, self._rls_hi = rls.c_bounds
-        self._rls_m, self._rls_lam, self._rls_min = rls.m, rls.lam, rls.min_excitation
+        self._rls_c0, self._rls_P0, self._rls_Pmax = rls.c0, rls.P0, rls.P0
+        self._rls_lo, self._rls_hi = rls.bounds
+        self._rls_m, self._rls_lam, self._rls_min = rls.m_total, rls.forgetting, rls.min_excitation
         self._rls_aylim = rls.A_Y_LIMIT
-        self._rls_alim, self._rls_vmin, self._rls_min_yaw = rls.ALPHA_LIMIT, rls.V_MIN, rls.min_excitation_yaw
-        # averaged vertical force (AveragedVerticalForce): eq. (18)'s static term, computed as there
-        self._window = t.averaged_fz.window
-        self._fz_static = t.averaged_fz.static
+        self._rls_alim, self._rls_vmin, self._rls_min_yaw = rls.ALPHA_LIMIT, rls.v_min, rls.min_excitation_yaw
+        # averaged vertical force, eq. (17)-(18) (forces.vertical_force_deviation): the static loads
+        # and the static term of the deviation, computed once
+        self._window = cfg.vertical_window
+        self._fz_static = p.static_wheel_loads()
         self._dev_static = forces.vertical_force_arm(p, p.theta_static, np.zeros(6), np.zeros(6), np.zeros(6),
                                                      np.array([0.0, 0.0, GRAVITY]), np.zeros(6))
         self._fz0 = p.static_wheel_loads()
@@ -348,7 +348,7 @@ class BatchEstimator:
         self.ground_speed_relocks = np.zeros(n, int)
         self._bv_reject_run = np.zeros(n, int)
         self.ground_speed_relocks_refused = np.zeros(n, int)  # relocks the wheels or the IMU did not confirm
-        self._bv_imu_v = np.zeros((n, 2))               # the accelerometer's integral (BodyVelocityFilter._imu_v)
+        self._bv_imu_v = np.zeros((n, 2))               # the accelerometer's integral over the rejection run
         self._bv_run_z0 = np.full((n, 2), np.nan)       # the rejection run's first sample ...
         self._bv_run_imu0 = np.zeros((n, 2))            # ... the IMU integral then ...
         self._bv_run_time = np.zeros(n, int)            # ... and the IMU samples since
@@ -410,7 +410,7 @@ class BatchEstimator:
     def reset(self, mask=None) -> None:
         """Forget everything (a new episode) for every vehicle (``mask=None``) or only for those
         where the boolean ``mask`` (shape ``(N,)``) is true, or whose indices it lists; the others
-        carry on untouched. A reset vehicle is then exactly a fresh :class:`Estimator`: its wheel
+        carry on untouched. A reset vehicle is then exactly a fresh estimator's: its wheel
         filter restarts at its next sample's measured angle."""
         if mask is None:
             sel = np.ones(self.n, bool)
@@ -523,9 +523,9 @@ class BatchEstimator:
         :param readings: a :class:`BatchReading` of ``N`` vehicles (:meth:`BatchReading.stack`).
         :param at_rest: per vehicle (shape ``(N,)``) or for all: the vehicle is known to stand still,
             so its attitude filter trusts the accelerometer's tilt with a 0.1 s time constant
-            instead of 5 s (:meth:`Estimator.update`).
+            instead of 5 s.
 
-        The steps and their order are :meth:`Estimator.update`'s: wheel and arm states, IMU,
+        The steps and their order: wheel and arm states, IMU,
         attitude, body velocity, wheel kinematics, longitudinal force (with the previous sample's
         torque and vertical force), motor torque, slip, vertical force, lateral force.
         """
@@ -597,7 +597,7 @@ class BatchEstimator:
 
     def update_one(self, reading: SensorReading, at_rest: bool = False) -> EstimatedState:
         """:meth:`update` for a batch of one vehicle (``n == 1``) on one :class:`SensorReading`,
-        returning its :class:`EstimatedState`, as :meth:`Estimator.update` does: how the single
+        returning its :class:`EstimatedState` (:meth:`Estimator.update <rvas_gym.estimation.pipeline.Estimator.update>`): how the single
         environment runs the estimator (one implementation for one vehicle and for ``N``)."""
         if self.n != 1:
             raise ValueError(f"update_one is for an estimator of one vehicle, this one has {self.n}")
@@ -678,7 +678,7 @@ class BatchEstimator:
 
     def _wheel_state(self, r: BatchReading):
         """Part 1, eq. (14)-(15), for every wheel of every vehicle: the wheel joint's angle, rate and
-        acceleration, each ``(N, 6)`` (:meth:`Estimator._wheel_state`). A vehicle's first sample
+        acceleration, each ``(N, 6)``. A vehicle's first sample
         after a reset starts its rows at the measured angle (0 where it is missing, and 0 with
         speed measurements)."""
         n, kf = self.n, self.wheel_kf
@@ -710,7 +710,7 @@ class BatchEstimator:
 
     def _imu(self, r: BatchReading):
         """The raw gyro, the gyro with each missing axis holding its last sample (eq. 3's body
-        rates) and the raw accelerometer, ``(N, 3)`` each (:meth:`Estimator._imu`); the
+        rates) and the raw accelerometer, ``(N, 3)`` each; the
         accelerometer with its missing axes held is kept for :meth:`_body_velocity`. A vehicle's
         sample with any missing axis (a gyro axis beyond :data:`~rvas_gym.estimation.config.GYRO_RANGE`
         included) counts in :attr:`imu_skipped`. (Keeps the per-vehicle flags
@@ -732,8 +732,11 @@ class BatchEstimator:
         return gyro, self._gyro_last.copy(), accel
 
     def _wheel_odometry(self, wheel_rate, gyro_f, arm, arm_rate):
-        """The wheels' say on the body speed, ``(v_x, |R omega|)``, ``(N,)`` each
-        (:meth:`Estimator._wheel_odometry`, batched)."""
+        """The wheels' say on the body speed, ``(v_x, |R omega|)``, ``(N,)`` each: per vehicle, the
+        median over the wheels that read (each encoder heard from within
+        :data:`~rvas_gym.estimation.config.ENCODER_STALE` samples) of each one's rolling speed
+        ``R omega`` less the body rotation's part of its centre velocity (eq. 3), and the median
+        rolling speed (the scale of the odometry's slip-bound deviation); NaN where no wheel reads."""
         rolling = self.params.R * (wheel_rate + gyro_f[:, 1:2] + arm_rate)
         oz = -self.params.l_arm * np.sin(arm)
         piv = self._piv
@@ -741,7 +744,7 @@ class BatchEstimator:
         fresh = self._enc_age <= ENCODER_STALE
         if fresh.all():
             return np.median(rolling - rot_x, axis=1), np.abs(np.median(np.abs(rolling), axis=1))
-        # the wheels whose encoders read (Estimator._wheel_odometry); none: NaN, no say
+        # the wheels whose encoders read; none: NaN, no say
         v = np.full(self.n, np.nan)
         roll = np.full(self.n, np.nan)
         for i in np.nonzero(fresh.any(axis=1))[0]:
@@ -751,8 +754,8 @@ class BatchEstimator:
         return v, np.abs(roll)
 
     def _confirms_relock(self, z, wheels, due) -> np.ndarray:
-        """Per vehicle, whether the wheels and the IMU agree with the sample ``z``
-        (:meth:`~rvas_gym.estimation.kinematics.BodyVelocityFilter.confirms_relock`, batched)."""
+        """Per vehicle, whether the wheels and the IMU agree with the sample ``z`` (the relock's
+        test, :class:`~rvas_gym.estimation.kinematics.BodyVelocityParams`)."""
         with np.errstate(invalid="ignore"):
             drift = (z - self._bv_run_z0) - (self._bv_imu_v - self._bv_run_imu0)
             imu_ok = np.hypot(drift[:, 0], drift[:, 1]) <= self._bv_relock_noise + self._bv_model_accel * self._bv_run_time * self.h
@@ -766,7 +769,7 @@ class BatchEstimator:
 
     def _gate_ground_speed(self, z, wheels):
         """The ground-speed samples, ``(N, 2)``, with NaN where the innovation gate rejects one
-        (:meth:`~rvas_gym.estimation.kinematics.BodyVelocityFilter.gate`, batched; ``wheels`` a
+        (:class:`~rvas_gym.estimation.kinematics.BodyVelocityParams`' gate; ``wheels`` a
         function giving :meth:`_wheel_odometry`, called only when a relock is due)."""
         fin = np.isfinite(z).all(axis=1)
         if not fin.any():
@@ -797,7 +800,7 @@ class BatchEstimator:
             reject = reject | refused
         accept = fin & ~reject
         relock = over & ~reject
-        if relock.any():  # BodyVelocityFilter.gate: forget the velocity (and the motion term's last sample)
+        if relock.any():  # a relock: forget the velocity (and the motion term's last sample)
             self._gs_t = np.where(relock, np.nan, self._gs_t)
             P = P.copy()
             P[relock, :2, :] = 0.0
@@ -814,7 +817,7 @@ class BatchEstimator:
 
     def _odometry(self, z, wheel_rate, gyro_f, arm, arm_rate):
         """``None``, or ``(mask, v_x, |R omega|)`` over the vehicles whose ground speed is stale
-        (:meth:`Estimator._odometry`, batched; the values are NaN outside the mask)."""
+        (the values are NaN outside the mask)."""
         if not self.config.odometry:
             return None
         odo = (self._bv_since > self._bv_stale) & ~np.isfinite(z).all(axis=1)
@@ -830,8 +833,10 @@ class BatchEstimator:
         """The body's own acceleration, ``(N, 2)`` horizontal part (its vertical part is 0): the
         ground-speed differences low-passed with ``k = min(span / 0.3 s, 1)`` over the span since a
         vehicle's last finite ground-speed sample (none before its first, nor for a zero span),
-        plus the rotating-frame terms of the previous body velocity
-        (:meth:`Estimator._motion_acceleration`)."""
+        plus the rotating-frame terms of the previous body velocity (not an equation of the paper,
+        which takes roll and pitch as measured): so the attitude filter does not read acceleration
+        as tilt. While the odometry corrects the velocity its ``(v_x, 0)`` stands for the ground
+        speed."""
         t = r.time
         if odo is not None:
             gs = np.where(odo[0][:, None], np.stack([odo[1], np.zeros(self.n)], axis=1), gs)
@@ -852,8 +857,8 @@ class BatchEstimator:
         return self._a_motion[:, 0] + -gz * vy, self._a_motion[:, 1] + gz * vx
 
     def _attitude(self, r: BatchReading, gs, odo, gyro, accel, rest) -> np.ndarray:
-        """Roll, pitch and yaw, ``(N, 3)``, by :class:`~rvas_gym.estimation.kinematics.AttitudeFilter`'s
-        complementary filter: the gyro's Euler rates (ZYX) integrated (a missing axis holding its
+        """Roll, pitch and yaw, ``(N, 3)``, by the complementary filter
+        (:data:`~rvas_gym.estimation.kinematics.ATTITUDE_TAU`): the gyro's Euler rates (ZYX) integrated (a missing axis holding its
         last sample, ``gyro`` as :meth:`_imu` fills it); then, where the accelerometer minus the motion acceleration is finite
         and longer than g/2, a pull toward its tilt with ``k = h / (tau + h)``, ``tau`` 0.1 s for
         vehicles at rest and 5 s otherwise."""
@@ -889,7 +894,7 @@ class BatchEstimator:
     def _body_velocity(self, z, odo, gyro_f, accel, rpy):
         """The filled specific force (a missing axis holding its last sample), the body acceleration
         (specific force plus gravity in the body frame) and the velocity ``(v_x, v_y, 0)``, ``(N, 3)``
-        each, by :class:`~rvas_gym.estimation.kinematics.BodyVelocityFilter` batched over the
+        each, by the filter of :class:`~rvas_gym.estimation.kinematics.BodyVelocityParams` over the
         vehicles (its 4 x 4 products as stacked matrix products): the eq. (3) ``v_x, v_y`` (also
         eq. 22's), corrected by the gated ground speed ``z`` or, where that is stale, by the wheel
         odometry."""
@@ -901,7 +906,7 @@ class BatchEstimator:
         g_body[:, 1] = -GRAVITY * (sin[:, 0] * cos[:, 1])
         g_body[:, 2] = -GRAVITY * (cos[:, 0] * cos[:, 1])
         a_body = accel_f + g_body
-        # predict (with a held IMU sample: ten times the process noise, BodyVelocityFilter.update)
+        # predict (with a held IMU sample: ten times the process noise)
         a0, a1, yaw = a_body[:, 0], a_body[:, 1], gyro_f[:, 2]
         x, P = self._bv_x, self._bv_P
         vx, vy, bx, by = x[:, 0], x[:, 1], x[:, 2], x[:, 3]
@@ -924,7 +929,7 @@ class BatchEstimator:
             P = P + np.where(held[:, None, None], 10 * self._bv_Q, self._bv_Q)
             self.body_velocity_skipped += held
         # update with the ground speed, H = [I 0] (the 2 x 2 inverse written out), Joseph form; where
-        # it is stale, with the wheel odometry (BodyVelocityFilter)
+        # it is stale, with the wheel odometry
         z_ok = np.isfinite(z).all(axis=1)
         if odo is not None:
             mask, v_odo, rolling = odo
@@ -1032,7 +1037,7 @@ class BatchEstimator:
         finite, in the low-slip regime (which also sets :attr:`low_slip`) and excites the regression;
         then ``F_y = C_alpha alpha`` (eq. 20). ``cornering_method="lateral"``: on ``m a_y = C_alpha sum
         alpha``; ``"yaw"``: on the yaw-moment balance, with the balancing lateral velocity's slip
-        angles (:meth:`Estimator._lateral_force`). Returns ``C_alpha`` ``(N,)``, ``F_y`` and the slip
+        angles. Returns ``C_alpha`` ``(N,)``, ``F_y`` and the slip
         angles ``(N, 6)``."""
         a_y = a_body[:, 1]
         if self.config.cornering_method == "lateral":
@@ -1069,10 +1074,8 @@ class BatchEstimator:
             self.low_slip = np.where(fin, low, self.low_slip)
             use = fin & low & excited
         if use.any():
-            c, P, lam = self._rls_c, self._rls_P, self._rls_lam
-            k = P * phi / (lam + phi * phi * P)
-            c_new = np.minimum(np.maximum(c + k * (y - c * phi), self._rls_lo), self._rls_hi)
-            P_new = np.minimum((P - k * phi * P) / lam, self._rls_Pmax)
+            c, P = self._rls_c, self._rls_P
+            c_new, P_new = forces.rls_step(c, P, phi, y, self._rls_lam, (self._rls_lo, self._rls_hi), self._rls_Pmax)
             self._rls_c = np.where(use, c_new, c)
             self._rls_P = np.where(use, P_new, P)
             self.rls_updates += use

@@ -58,7 +58,7 @@ class EstimatorConfig:
     :param ground_speed_gate: the innovation gate on the ground speed (a chi-square quantile, 2
         degrees of freedom; ``inf`` turns gating off, the plausibility bound too) and
         ``ground_speed_relock`` the rejections in a row after which a sample is accepted (never one
-        beyond three times the vehicle's top speed; :class:`~rvas_gym.estimation.kinematics.BodyVelocityFilter`).
+        beyond three times the vehicle's top speed; :class:`~rvas_gym.estimation.kinematics.BodyVelocityParams`).
     :param adaptive_noise: the wheel and arm filters' process noise adapts per wheel to its innovations
         (covariance matching, :class:`~rvas_gym.estimation.kalman.TaylorKalmanFilter`'s
         ``adaptive_tau`` = 0.3 s, ``Q`` scaled within 0.1-100): on rough ground the bumps' wheel

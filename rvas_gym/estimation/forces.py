@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import functools
 import math
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -191,33 +193,11 @@ def vertical_force_deviation(params: VehicleParams, theta, theta_dot, f_x, accel
     return steady - static
 
 
-class AveragedVerticalForce:
-    """Eq. (17): ``F_z(k) = F_z,static + mean of the last N deviations`` (eq. 18), N.
-
-    :param params: the vehicle (static loads :meth:`VehicleParams.static_wheel_loads`).
-    :param window: ``N``, samples averaged (default 10).
-    """
-
-    def __init__(self, params: VehicleParams, window: int = 10):
-        if not (isinstance(window, int) and window >= 1):
-            raise ValueError(f"window must be a positive integer, got {window!r}")
-        self.params = params
-        self.window = window
-        self.static = params.static_wheel_loads()
-        self._buf: list[np.ndarray] = []
-
-    def update(self, theta, theta_dot, f_x, accel, drive_torque=None) -> np.ndarray:
-        d = vertical_force_deviation(self.params, theta, theta_dot, f_x, accel, drive_torque)
-        if np.all(np.isfinite(d)):
-            self._buf.append(d)
-            if len(self._buf) > self.window:
-                self._buf.pop(0)
-        mean = np.mean(self._buf, axis=0) if self._buf else np.zeros(6)
-        return self.static + mean
-
-
+@dataclass(frozen=True)
 class CorneringStiffnessRLS:
-    """Part 6 (eq. 20-23): cornering stiffness by recursive least squares with forgetting.
+    """Part 6 (eq. 20-23): the parameters of the cornering stiffness's recursive least squares with
+    forgetting (the RLS runs over N vehicles in :class:`~rvas_gym.estimation.batch.BatchEstimator`,
+    its step :func:`rls_step`).
 
     Eq. (22) balances the sum of the lateral tire forces against the vehicle's lateral inertia; with
     ``F_y,i = C_alpha alpha_i`` (eq. 20 in eq. 2's sign convention, where the force opposes the side
@@ -229,7 +209,7 @@ class CorneringStiffnessRLS:
     RLS instead weighs each sample by its excitation: ``K = P phi / (lambda + P phi^2)``,
     ``C += K (y - C phi)``, ``P = (P - K phi P) / lambda`` (``P`` capped so it cannot wind up while
     there is no excitation). Samples outside the low-slip regime ``|a_y| < 3 m/s^2`` are not used,
-    and :attr:`low_slip` says whether the latest one was inside it; nor are samples whose slip-angle
+    and the estimate's ``low_slip`` says whether the latest one was inside it; nor are samples whose slip-angle
     sum is below ``min_excitation`` (rad), where the regressor is mostly estimation noise and would
     bias the estimate toward zero.
 
@@ -241,62 +221,50 @@ class CorneringStiffnessRLS:
         its square root.
     """
 
-    A_Y_LIMIT = 3.0
-    ALPHA_LIMIT = 0.15
-    V_MIN = 0.5
+    c0: float
+    m_total: float
+    forgetting: float = 0.995
+    min_excitation: float = 0.02
+    length_scale: float = 1.0
 
-    def __init__(self, c0: float, m_total: float, forgetting: float = 0.995, min_excitation: float = 0.02,
-                 length_scale: float = 1.0):
-        if not (0 < forgetting <= 1) or not (c0 > 0) or not (m_total > 0):
+    A_Y_LIMIT: ClassVar[float] = 3.0
+    """The low-slip regime's bound on ``|a_y|``, m/s^2."""
+    ALPHA_LIMIT: ClassVar[float] = 0.15
+    """The yaw method's bound on every ``|alpha_i|``, rad."""
+
+    def __post_init__(self):
+        if not (0 < self.forgetting <= 1) or not (self.c0 > 0) or not (self.m_total > 0):
             raise ValueError("CorneringStiffnessRLS needs c0 > 0, m_total > 0 and forgetting in (0, 1]")
-        self.c = float(c0)
-        self.c_bounds = (0.05 * self.c, 20.0 * self.c)
-        self.m = float(m_total)
-        self.lam = float(forgetting)
-        self.P = self.c**2  # variance of the estimate, (N/rad)^2: 100% uncertain at the start
-        self.P_max = self.P
-        self.low_slip = True
-        self.updates = 0
-        self.min_excitation = float(min_excitation)
-        # the yaw method's thresholds in the vehicle's size (lengths with it, speeds with its root)
-        self.min_excitation_yaw = 0.02 * length_scale
-        self.V_MIN = self.V_MIN * math.sqrt(length_scale)
 
-    def update(self, a_y: float, alphas) -> float:
-        """One RLS step with the lateral acceleration ``a_y`` (m/s^2) and the six slip angles."""
-        phi = float(np.asarray(alphas).sum())
-        if not (np.isfinite(a_y) and np.isfinite(phi)):
-            return self.c
-        self.low_slip = abs(a_y) < self.A_Y_LIMIT
-        if not self.low_slip or abs(phi) < self.min_excitation:
-            return self.c
-        return self.step(self.m * a_y, phi)
+    @property
+    def bounds(self) -> tuple[float, float]:
+        """The estimate's bounds, ``(0.05 c0, 20 c0)``, N/rad."""
+        return 0.05 * self.c0, 20.0 * self.c0
 
-    def update_yaw(self, a_y: float, moment: float, alphas, x, v_x: float) -> float:
-        """One RLS step on the yaw-moment balance of a skid-steered vehicle
-        (:func:`yaw_moment_of_lateral_forces`):
-        ``moment = sum_i x_i F_y,i`` (the yaw moment the lateral forces must supply) against
-        ``phi = sum_i x_i alpha_i``. Used where the sample is finite, in the low-slip regime
-        (``|a_y| < 3 m/s^2`` and every ``|alpha_i| < ALPHA_LIMIT``), at ``|v_x| > V_MIN`` and with
-        ``|phi| >= min_excitation_yaw`` (rad m)."""
-        phi = float(np.dot(x, alphas))
-        if not (np.isfinite(a_y) and np.isfinite(phi) and np.isfinite(moment)):
-            return self.c
-        self.low_slip = abs(a_y) < self.A_Y_LIMIT
-        if (not self.low_slip or abs(v_x) <= self.V_MIN or abs(phi) < self.min_excitation_yaw
-                or float(np.max(np.abs(alphas))) >= self.ALPHA_LIMIT):
-            return self.c
-        return self.step(moment, phi)
+    @property
+    def P0(self) -> float:
+        """The estimate's initial variance ``c0^2`` (100% uncertain), also its cap, (N/rad)^2."""
+        return self.c0**2
 
-    def step(self, y: float, phi: float) -> float:
-        """The RLS update of ``y = C_alpha phi``."""
-        k = self.P * phi / (self.lam + phi * phi * self.P)
-        self.c = min(max(self.c + k * (y - self.c * phi), self.c_bounds[0]), self.c_bounds[1])
-        self.P = min((self.P - k * phi * self.P) / self.lam, self.P_max)
-        self.updates += 1
-        return self.c
+    @property
+    def min_excitation_yaw(self) -> float:
+        """The yaw method's excitation threshold, ``0.02 length_scale`` rad m."""
+        return 0.02 * self.length_scale
+
+    @property
+    def v_min(self) -> float:
+        """The yaw method's speed floor, ``0.5 sqrt(length_scale)`` m/s."""
+        return 0.5 * math.sqrt(self.length_scale)
 
 
+def rls_step(c, P, phi, y, lam: float, bounds: tuple[float, float], P_max: float):
+    """One step of eq. (23)'s recursive least squares ``y = C_alpha phi`` with forgetting ``lam``
+    (elementwise over arrays): ``K = P phi / (lam + P phi^2)``, ``C += K (y - C phi)`` clipped to
+    ``bounds``, ``P = (P - K phi P) / lam`` capped at ``P_max`` (it cannot wind up while there is no
+    excitation). Returns ``(C, P)``."""
+    k = P * phi / (lam + phi * phi * P)
+    c_new = np.minimum(np.maximum(c + k * (y - c * phi), bounds[0]), bounds[1])
+    return c_new, np.minimum((P - k * phi * P) / lam, P_max)
 @functools.lru_cache(maxsize=16)
 def yaw_inertia(params: VehicleParams) -> float:
     """The whole vehicle's yaw inertia about the body frame's origin at the static arm angles, kg m^2:
