@@ -118,6 +118,14 @@ class BatchTruth(TruthState):
     def __len__(self) -> int:
         return self.time.shape[0]
 
+    @classmethod
+    def stack(cls, truths) -> "BatchTruth":
+        """``N`` :class:`TruthState` (vehicle ``i`` the ``i``-th) as one batch (copies)."""
+        truths = list(truths)
+        if not truths:
+            raise ValueError("BatchTruth.stack needs at least one TruthState")
+        return cls(**{name: np.stack([np.asarray(getattr(t, name)) for t in truths]) for name in TRUTH_FIELDS})
+
     def row(self, i: int) -> TruthState:
         """Vehicle ``i``'s truth (views into the batch's arrays, which nothing writes afterwards;
         ``time`` a Python ``float``)."""

@@ -31,3 +31,12 @@ RVAS-v0:
   policy_kwargs: "dict(net_arch=[16])"
 """
 """rl-zoo hyperparameters of a PPO run of a few hundred steps."""
+
+
+def reward_alone(inputs, weights, terms, only_positive: bool = True):
+    """One vehicle's reward and terms, ``(float, {name: float})``: ``compute_rewards`` of a batch of
+    that vehicle alone (the one reward path)."""
+    from rvas_gym.envs import tasks
+
+    r, parts = tasks.compute_rewards(tasks.RewardInputs.stack([inputs]), weights, terms, only_positive)
+    return float(r[0]), {k: float(v[0]) for k, v in parts.items()}

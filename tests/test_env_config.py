@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from conftest import reward_alone
 import rvas_gym  # noqa: F401
 from rvas_gym.envs import observations as obs_mod
 from rvas_gym.envs import tasks
@@ -79,7 +80,7 @@ def test_weights_scale_terms_a_zero_weight_skips_the_term_and_extra_terms_join()
     terms = tasks.reward_terms({"bonus": lambda s: 2.0, "never": exploding})
     weights = tasks.reward_weights({"speed": 3.0, "never": 0.0}, {"bonus": None, "never": None})
     s = _inputs(_truth(velocity=np.array([1.0, 0.0, 0.0])), (1.0, 0.0))
-    reward, parts = tasks.compute_reward(s, weights, terms)
+    reward, parts = reward_alone(s, weights, terms)
     assert parts["speed"] == 3.0 and parts["bonus"] == 2.0 and parts["never"] == 0.0
     assert parts["yaw_rate"] == 0.5  # default weight, perfect tracking
     assert reward == pytest.approx(5.5)

@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import reward_alone
 import rvas_gym  # noqa: F401
 from rvas_gym import ENV_IDS
 from rvas_gym.envs import tasks
@@ -41,9 +42,9 @@ def test_a_running_step_earns_at_least_zero_and_a_terminating_one_at_most_its_ru
     cut short by a termination is at most the return of going on (which adds steps earning >= 0)."""
     weights, terms = tasks.reward_weights(), tasks.reward_terms()
     s = tasks.RewardInputs(_truth(slip, torque, rate, v, r), cmd, a, a_prev, RVAS, 0.5, None)
-    going_on, _ = tasks.compute_reward(s, weights, terms)
+    going_on, _ = reward_alone(s, weights, terms)
     assert going_on >= 0.0
-    ending, _ = tasks.compute_reward(dataclasses.replace(s, terminated_by=end), weights, terms)
+    ending, _ = reward_alone(dataclasses.replace(s, terminated_by=end), weights, terms)
     assert ending <= going_on
     if end is not None:
         assert ending == pytest.approx(going_on - 10.0, abs=1e-9)

@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import reward_alone
 import rvas_gym  # noqa: F401
 from rvas_gym.controllers import make_controller
 from rvas_gym.controllers.library import FrictionCircleController
@@ -35,7 +36,7 @@ def _turning(r, slip):
 
 def _reward(weights, r, slip, r_cmd):
     s = tasks.RewardInputs(_turning(r, slip), (0.0, r_cmd), np.zeros(6), np.zeros(6), RVAS, 0.5, None)
-    return tasks.compute_reward(s, weights, tasks.reward_terms())[0]
+    return reward_alone(s, weights, tasks.reward_terms())[0]
 
 
 @pytest.mark.parametrize("r_cmd", np.linspace(0.3, 1.2, 7))

@@ -7,6 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from conftest import reward_alone
 import rvas_gym  # noqa: F401
 from rvas_gym import ENV_IDS
 from rvas_gym.envs import RVASVectorEnv
@@ -250,7 +251,7 @@ def _random_batch_truth(rng, n):
 
 def test_batched_reward_is_each_vehicles_reward_alone():
     """compute_rewards over N vehicles (built-in terms once over the batch, a user's term per
-    vehicle) gives every vehicle the reward and terms compute_reward gives it alone, with and
+    vehicle) gives every vehicle the reward and terms it gets in a batch of its own, with and
     without the non-negative clip, on every termination cause. Equal to rounding: NumPy's
     vectorised exp may differ from its scalar one in the last bit (1e-16 relative)."""
     from rvas_gym.envs import tasks
@@ -269,7 +270,7 @@ def test_batched_reward_is_each_vehicles_reward_alone():
         rewards, parts = tasks.compute_rewards(inputs, weights, terms, only_positive)
         assert rewards.shape == (n,) and set(parts) == set(terms)
         for i in range(n):
-            r, p = tasks.compute_reward(inputs.row(i), weights, terms, only_positive)
+            r, p = reward_alone(inputs.row(i), weights, terms, only_positive)
             assert rewards[i] == pytest.approx(r, rel=1e-14, abs=1e-300)
             for k in terms:
                 assert parts[k][i] == pytest.approx(p[k], rel=1e-14, abs=1e-300), k

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rvas_gym.sim.terrain import SLIP_SINKAGE_RESOLUTION, TerrainSpec
-from rvas_gym.state import TruthState
+from rvas_gym.state import BatchTruth, TruthState
 from rvas_gym.vehicle import VehicleParams
 
 
@@ -275,6 +275,20 @@ class RewardInputs:
     displacement: np.ndarray | None = None
     dt: float = 0.02
 
+    @classmethod
+    def stack(cls, rows) -> "RewardInputs":
+        """``N`` vehicles' inputs (each of one vehicle, the same ``params``, ``speed_sigma`` and
+        ``dt``) as one batch."""
+        rows = list(rows)
+        if not rows:
+            raise ValueError("RewardInputs.stack needs at least one vehicle's inputs")
+        first = rows[0]
+        disp = None if any(r.displacement is None for r in rows) else np.stack([np.asarray(r.displacement) for r in rows])
+        return cls(BatchTruth.stack([r.truth for r in rows]), np.array([r.command for r in rows], dtype=float),
+                   np.stack([np.asarray(r.action, float) for r in rows]),
+                   np.stack([np.asarray(r.previous_action, float) for r in rows]), first.params, first.speed_sigma,
+                   np.array([r.terminated_by for r in rows], dtype=object), disp, first.dt)
+
     def row(self, i: int) -> "RewardInputs":
         """Vehicle ``i``'s inputs, from a batch (see the class docstring)."""
         return RewardInputs(self.truth.row(i), tuple(np.asarray(self.command)[i].tolist()), self.action[i],
@@ -352,10 +366,10 @@ REWARD_TERMS = {
     "action_rate": reward_action_rate, "rollover": reward_rollover, "off_terrain": reward_off_terrain,
     "progress": reward_progress,
 }
-"""The reward's terms by name (see :func:`compute_reward` for how they combine)."""
+"""The reward's terms by name (see :func:`compute_rewards` for how they combine)."""
 
 TERMINATION_TERMS = frozenset({"rollover", "off_terrain"})
-"""Terms paid only on the step an episode terminates; :func:`compute_reward` keeps them out of the
+"""Terms paid only on the step an episode terminates; :func:`compute_rewards` keeps them out of the
 non-negative clip, so ending an episode can only cost."""
 
 REWARD_WEIGHTS = {
@@ -434,9 +448,14 @@ def user_term_values(inputs: RewardInputs, weights: dict[str, float], terms: dic
     return out
 
 
-def compute_reward(inputs: RewardInputs, weights: dict[str, float], terms: dict,
-                   only_positive: bool = True, user: dict[str, float] | None = None) -> tuple[float, dict[str, float]]:
-    """``(reward, {name: weight * term})``; a term with weight 0 is not evaluated.
+def compute_rewards(inputs: RewardInputs, weights: dict[str, float], terms: dict,
+                    only_positive: bool = True,
+                    user: dict[str, np.ndarray] | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """``((N,) rewards, {name: (N,) weight * term})`` of ``N`` vehicles' ``inputs`` (batched, see
+    :class:`RewardInputs`; one vehicle is ``RewardInputs.stack([inputs])``); a term with weight 0 is
+    not evaluated. Built-in terms run once over the batch, a user's term once per vehicle
+    (``user``: those already evaluated, ``{name: (N,)}``, as the env does before the rest of a step;
+    else evaluated here, guarded by :func:`user_term_values`).
 
     The reward is ``max(sum of the running terms, 0) + sum of the termination terms`` with
     ``only_positive`` (the default; legged_gym's ``only_positive_rewards``), else the plain sum. Every
@@ -445,31 +464,7 @@ def compute_reward(inputs: RewardInputs, weights: dict[str, float], terms: dict,
     early: whatever a policy earns before quitting, it would have kept and added to by going on.
     Without the clip, the penalties (slip, energy, action rate) outweigh the tracking terms on a
     bad step, and a policy learns to end episodes to stop paying them.
-
-    ``user`` holds the user's weighted terms already evaluated (:func:`user_term_values`, as the
-    env does before the rest of a step); without it they are evaluated here, guarded the same way.
     """
-    if user is None:
-        user = user_term_values(inputs, weights, terms)
-    out = {}
-    for name, fn in terms.items():
-        w = weights[name]
-        out[name] = user[name] if name in user else (w * float(fn(inputs)) if w != 0.0 else 0.0)
-    running = sum(v for k, v in out.items() if k not in TERMINATION_TERMS)
-    ending = sum(v for k, v in out.items() if k in TERMINATION_TERMS)
-    if only_positive:
-        running = max(running, 0.0)
-    return float(running + ending), out
-
-
-def compute_rewards(inputs: RewardInputs, weights: dict[str, float], terms: dict,
-                    only_positive: bool = True,
-                    user: dict[str, np.ndarray] | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """:func:`compute_reward` for ``N`` vehicles at once (``inputs`` batched, see
-    :class:`RewardInputs`): ``((N,) rewards, {name: (N,) weight * term})``. Built-in terms run once
-    over the batch, a user's term once per vehicle (``user``: those already evaluated, ``{name:
-    (N,)}``; else evaluated here, guarded by :func:`user_term_values`); each vehicle's numbers are
-    those :func:`compute_reward` gives it alone."""
     n = len(inputs.truth)
     if user is None:
         user = user_values_batch(inputs, weights, terms)
