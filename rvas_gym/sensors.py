@@ -357,17 +357,19 @@ def rotation_matrices(q: np.ndarray) -> np.ndarray:
     """World-from-body rotation matrices ``(N, 3, 3)`` of quaternions ``(N, 4)`` in PyBullet's
     ``(x, y, z, w)`` order: Bullet's own arithmetic (``btMatrix3x3::setRotation``), operation for
     operation, so the result equals ``pybullet.getMatrixFromQuaternion``'s bit for bit (a test
-    checks it) without the sensors needing PyBullet. A quaternion need not be normalised."""
-    q = np.asarray(q, dtype=float)
-    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    s = 2.0 / (x * x + y * y + z * z + w * w)
-    xs, ys, zs = x * s, y * s, z * s
-    wx, wy, wz = w * xs, w * ys, w * zs
-    xx, xy, xz = x * xs, x * ys, x * zs
-    yy, yz, zz = y * ys, y * zs, z * zs
-    return np.stack([1.0 - (yy + zz), xy - wz, xz + wy,
-                     xy + wz, 1.0 - (xx + zz), yz - wx,
-                     xz - wy, yz + wx, 1.0 - (xx + yy)], axis=1).reshape(-1, 3, 3)
+    checks it) without the sensors needing PyBullet. A quaternion need not be normalised. In
+    Python floats, row by row: for the few vehicles of an env, NumPy's per-call overhead would
+    cost ten times the arithmetic."""
+    out = []
+    for x, y, z, w in np.asarray(q, dtype=float).reshape(-1, 4).tolist():
+        s = 2.0 / (x * x + y * y + z * z + w * w)
+        xs, ys, zs = x * s, y * s, z * s
+        wx, wy, wz = w * xs, w * ys, w * zs
+        xx, xy, xz = x * xs, x * ys, x * zs
+        yy, yz, zz = y * ys, y * zs, z * zs
+        out.append((1.0 - (yy + zz), xy - wz, xz + wy, xy + wz, 1.0 - (xx + zz), yz - wx, xz - wy, yz + wx,
+                    1.0 - (xx + yy)))
+    return np.array(out).reshape(-1, 3, 3)
 
 
 class SensorSuite:
