@@ -434,7 +434,9 @@ def test_ukf_without_ground_speed_leans_on_the_wheel_odometry(flat_drive):
     assert np.max(np.abs(run(False) - truth)) > 0.5
 
 
-def test_ukf_is_selectable_in_gym_make_and_refused_by_the_vector_env():
+def test_ukf_is_selectable_in_gym_make_and_in_the_vector_env():
+    # the vector env runs it over its rows (BatchUKF); tests/test_vector.py holds a sub-environment
+    # equal to its single env
     import gymnasium as gym
 
     import rvas_gym  # noqa: F401
@@ -445,12 +447,18 @@ def test_ukf_is_selectable_in_gym_make_and_refused_by_the_vector_env():
         for _ in range(20):
             obs, *_ = env.step(env.action_space.sample())
         assert np.all(np.isfinite(obs))
-        assert type(env.unwrapped.estimator).__name__ == "UKFEstimator"
+        assert type(env.unwrapped.estimator).__name__ == "BatchUKF"
     finally:
         env.close()
-    with pytest.raises(ValueError, match="paper's estimator"):
-        gym.make_vec("RVAS-v0", num_envs=2, vectorization_mode="vector_entry_point", estimator={"method": "ukf"},
-                     terrain=SMALL_FLAT)
+    venv = gym.make_vec("RVAS-v0", num_envs=2, vectorization_mode="vector_entry_point", estimator={"method": "ukf"},
+                        terrain=SMALL_FLAT)
+    try:
+        obs, _ = venv.reset(seed=0)
+        for _ in range(5):
+            obs, *_ = venv.step(venv.action_space.sample())
+        assert np.all(np.isfinite(obs)) and type(venv.unwrapped._batch).__name__ == "BatchUKF"
+    finally:
+        venv.close()
     with pytest.raises(ValueError, match="method"):
         EstimatorConfig(method="ekf")
 

@@ -149,7 +149,8 @@ def test_sb3_trains_on_the_vector_env_and_sees_episode_ends():
 @pytest.mark.parametrize("kwargs", [
     {"obs_mode": "raw_sensors"}, {"obs_mode": "ground_truth", "privileged": True}, {"action_mode": "residual"},
     {"vehicle": "prototype"}, {"domain_randomization": True}, {"sensor_noise": 0.0, "estimator": {"kalman_order": 5}},
-], ids=["raw", "privileged", "residual", "prototype", "randomised", "ideal-sensors"])
+    {"estimator": {"method": "ukf"}},
+], ids=["raw", "privileged", "residual", "prototype", "randomised", "ideal-sensors", "ukf"])
 def test_every_mode_runs_vectorised_as_its_single_env_does(kwargs):
     """In each observation, action, vehicle and randomisation mode, sub-environment 1 (seed s + 1)
     gives the single env's observations and rewards over 25 steps, to rounding."""

@@ -16,8 +16,8 @@ from rvas_gym.estimation.friction import FrictionEstimator
 from rvas_gym.envs import core
 from rvas_gym.envs import observations as obs_mod
 from rvas_gym.envs import tasks as task_mod
-from rvas_gym.estimation import EstimatorConfig, make_estimator
-from rvas_gym.estimation.batch import BatchEstimate, BatchEstimator
+from rvas_gym.estimation import EstimatorConfig
+from rvas_gym.estimation.factory import make_batch_estimator
 from rvas_gym.sensors import CHANNELS, SensorConfig, SensorSuite, as_faults, default_config, sample_batch
 from rvas_gym.sim.terrain import TerrainSpec, as_spec
 from rvas_gym.sim.world import World
@@ -540,19 +540,14 @@ class RVASEnv(gym.Env):
         return float(d)
 
     def _new_estimator(self) -> None:
-        """The estimator of the env's vehicle, sensors and configuration: the paper's as a batch of
-        one vehicle (:class:`~rvas_gym.estimation.batch.BatchEstimator`, the implementation a vector
-        env runs over its vehicles, whose common samples run in C), another method by
-        :func:`~rvas_gym.estimation.make_estimator`; :meth:`_estimate` runs it."""
-        if self.estimator_config.method == "paper":
-            self.estimator = BatchEstimator(1, self.params, self.sensor_config, self.estimator_config)
-        else:
-            self.estimator = make_estimator(self.params, self.sensor_config, self.estimator_config)
+        """The estimator of the env's vehicle, sensors and configuration, as a batch of one vehicle
+        (:func:`~rvas_gym.estimation.factory.make_batch_estimator`: the implementation a vector env
+        runs over its vehicles; the paper's common samples run in C); :meth:`_estimate` runs it."""
+        self.estimator = make_batch_estimator(1, self.params, self.sensor_config, self.estimator_config)
 
     def _estimate(self, reading, at_rest: bool = False):
         """The estimator's update on one sensor sample (:meth:`_new_estimator`)."""
-        e = self.estimator
-        return e.update_one(reading, at_rest) if isinstance(e, BatchEstimator) else e.update(reading, at_rest=at_rest)
+        return self.estimator.update_one(reading, at_rest)
 
     def set_difficulty(self, difficulty: float) -> None:
         """The terrain difficulty of the episodes from the next reset on (``difficulty`` option);
@@ -583,10 +578,7 @@ class RVASEnv(gym.Env):
         self._fault_counts = np.zeros(len(CHANNELS), dtype=np.int64)
         # the estimator is tuned to the nominal sensors, as it would be on a real vehicle: the
         # randomised noise level is the truth's, like the randomised mass
-        if isinstance(self.estimator, BatchEstimator):
-            self.estimator.reset()
-        else:
-            self._new_estimator()
+        self.estimator.reset()
         self._obs.reset()
         self.heuristic = FrictionCircleAllocator(self.params, self.dt)
         self.friction.reset()
@@ -646,16 +638,10 @@ class RVASEnv(gym.Env):
 
     def _estimate_all(self, readings):
         """The estimate after a step's sensor samples (:class:`~rvas_gym.sensors.BatchReading` of
-        this vehicle), as a :class:`~rvas_gym.estimation.batch.BatchEstimate` of one row; another
-        method than the paper's (the UKF) runs on each sample's row."""
-        e = self.estimator
-        if isinstance(e, BatchEstimator):
-            for r in readings:
-                est = e.update(r)
-            return est
+        this vehicle), as a :class:`~rvas_gym.estimation.batch.BatchEstimate` of one row."""
         for r in readings:
-            state = e.update(r.row(0))
-        return BatchEstimate.stack([state])
+            est = self.estimator.update(r)
+        return est
 
     def _guard(self):
         """What undoes a step whose user reward term fails (:func:`~rvas_gym.envs.core.user_rewards`): the world's

@@ -52,7 +52,7 @@ from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
 from rvas_gym.envs import core
 from rvas_gym.envs.rvas_env import RVASEnv
-from rvas_gym.estimation.batch import BatchEstimator
+from rvas_gym.estimation.factory import make_batch_estimator
 from rvas_gym.sensors import sample_batch
 from rvas_gym.sim.client import disconnect, new_client
 from rvas_gym.sim.shared import step_shared
@@ -83,10 +83,6 @@ class RVASVectorEnv(VectorEnv):
         if kwargs.get("render_mode") is not None:
             raise ValueError("RVASVectorEnv renders nothing (its vehicles share one scene): use gym.make(id, "
                              "render_mode=...) for pictures")
-        est = kwargs.get("estimator")
-        if isinstance(est, dict) and est.get("method", "paper") != "paper":
-            raise ValueError(f"the vector env batches the paper's estimator (BatchEstimator); estimator method "
-                             f"{est['method']!r} runs per vehicle with gym.make")
         self.num_envs = int(num_envs)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self._client = None
@@ -112,7 +108,7 @@ class RVASVectorEnv(VectorEnv):
         self.dt = first.dt
         # one estimator for every vehicle; a sub-environment's reset warms its own (a BatchEstimator
         # of one vehicle, the same implementation) up, whose state then goes into its row (copy_row)
-        self._batch = BatchEstimator(self.num_envs, first.params, first.sensor_config, first.estimator_config)
+        self._batch = make_batch_estimator(self.num_envs, first.params, first.sensor_config, first.estimator_config)
         self.metadata = {**type(self).metadata, "render_fps": first.metadata["render_fps"]}
         self._obs = create_empty_array(self.single_observation_space, n=self.num_envs, fn=np.zeros)
         self._env_obs: list = [None] * self.num_envs

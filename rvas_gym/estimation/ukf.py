@@ -50,8 +50,9 @@ import numpy as np
 
 from rvas_gym.estimation import forces
 from rvas_gym.estimation.config import EstimatorConfig
-from rvas_gym.estimation.pipeline import Estimator
+from rvas_gym.estimation.batch import BatchEstimate, BatchEstimator
 from rvas_gym.estimation.kinematics import gravity_in_body, slip_angle, slip_ratio, wheel_centre_velocity
+from rvas_gym.sensors import BatchReading, SensorReading
 from rvas_gym.state import EstimatedState
 from rvas_gym.vehicle import N_WHEELS
 
@@ -59,9 +60,16 @@ MU_NOMINAL = 0.8
 """The friction coefficient the model's lateral forces saturate at (the tasks' nominal ground)."""
 
 
-class UKFEstimator:
-    """Joint body- and wheel-state estimation by an unscented Kalman filter (module docstring).
+class BatchUKF:
+    """Joint body- and wheel-state estimation by an unscented Kalman filter (module docstring),
+    over ``n`` vehicles' rows behind :class:`~rvas_gym.estimation.batch.BatchEstimator`'s interface
+    (``update(BatchReading) -> BatchEstimate``, :meth:`update_one`, ``reset(mask)``,
+    :meth:`copy_row`): what an env runs, one vehicle or N. The paper's parts run over the same rows
+    in one :class:`~rvas_gym.estimation.batch.BatchEstimator` (:attr:`paper`); the unscented filter
+    itself runs per vehicle, whose set of measurements differs from vehicle to vehicle and from
+    sample to sample.
 
+    :param n: number of vehicles, >= 1.
     :param vehicle: the vehicle model the estimator assumes (preset name or parameters).
     :param sensors: the sensors' configuration.
     :param config: :class:`~rvas_gym.estimation.EstimatorConfig` (``method="ukf"``); its other
@@ -77,10 +85,16 @@ class UKFEstimator:
     2,403 N mean static wheel load) and
     ACCEL_MODEL in {0.3, 1}: the body speed's and F_x's errors were lowest here."""
 
-    def __init__(self, vehicle="rvas", sensors=None, config=None):
+    def __init__(self, n: int, vehicle="rvas", sensors=None, config=None):
         config = config if config is not None else EstimatorConfig(method="ukf")
-        self.paper = Estimator(vehicle, sensors, dataclasses.replace(config, method="paper"))
+        if not isinstance(config, EstimatorConfig):
+            raise ValueError(f"config must be an EstimatorConfig, got {type(config).__name__}")
+        if config.method != "ukf":
+            raise ValueError(f"BatchUKF is the UKF; method={config.method!r} is built by make_estimator")
+        self.paper = BatchEstimator(n, vehicle, sensors, dataclasses.replace(config, method="paper"))
+        """The paper's parts over the same rows (attitude, arms, vertical force, gate, odometry)."""
         paper = self.paper
+        self.n = paper.n
         self.params, self.sensors, self.h, self.motor = paper.params, paper.sensors, paper.h, paper.motor
         self.config = config
         p, sc = self.params, self.sensors
@@ -94,17 +108,47 @@ class UKFEstimator:
         self._Q = np.diag([(0.5 * h) ** 2] * 2 + [(self.OMEGA_DOT * h) ** 2] * N_WHEELS
                           + [(self.FORCE_WALK * self._load) ** 2 * h] * N_WHEELS)
         self._C = p.tire.cornering_stiffness_n_rad
-        self.reset()
+        self._static_loads = paper.static_loads
+        self._allocate()
 
-    def reset(self) -> None:
-        """Forget everything (a new episode)."""
-        self.paper.reset()
-        self.x = np.zeros(self.N)
-        self.P = np.diag([1.0, 1.0] + [1.0] * N_WHEELS + [(0.2 * self._load) ** 2] * N_WHEELS)
-        self._counts_prev = None
-        self._torque_prev = np.zeros(N_WHEELS)
-        self._fz_prev = self.params.static_wheel_loads()
-        self.updates = 0
+    def _allocate(self) -> None:
+        n = self.n
+        self.x = np.zeros((n, self.N))
+        self._P0 = np.diag([1.0, 1.0] + [1.0] * N_WHEELS + [(0.2 * self._load) ** 2] * N_WHEELS)
+        self.P = np.broadcast_to(self._P0, (n, self.N, self.N)).copy()
+        self._counts_prev = np.full((n, N_WHEELS), np.nan)
+        self._have_counts = np.zeros(n, bool)
+        self._torque_prev = np.zeros((n, N_WHEELS))
+        self._fz_prev = np.tile(self.params.static_wheel_loads(), (n, 1))
+        self.updates = np.zeros(n, int)
+
+    _ROW_STATE = ("x", "P", "_counts_prev", "_have_counts", "_torque_prev", "_fz_prev", "updates")
+
+    def reset(self, mask=None) -> None:
+        """Forget everything (a new episode) for every vehicle, or for those of ``mask`` (as
+        :meth:`BatchEstimator.reset <rvas_gym.estimation.batch.BatchEstimator.reset>`)."""
+        self.paper.reset(mask)
+        if mask is None:
+            sel = np.ones(self.n, bool)
+        else:
+            a = np.asarray(mask)
+            sel = a.copy() if a.dtype == bool else np.isin(np.arange(self.n), a.astype(int).reshape(-1))
+        self.x[sel] = 0.0
+        self.P[sel] = self._P0
+        self._counts_prev[sel] = np.nan
+        self._have_counts[sel] = False
+        self._torque_prev[sel] = 0.0
+        self._fz_prev[sel] = self.params.static_wheel_loads()
+        self.updates[sel] = 0
+
+    def copy_row(self, i: int, src: "BatchUKF", j: int = 0) -> None:
+        """Vehicle ``i``'s state becomes ``src``'s vehicle ``j``'s (as :meth:`BatchEstimator.copy_row
+        <rvas_gym.estimation.batch.BatchEstimator.copy_row>`)."""
+        if not isinstance(src, BatchUKF):
+            raise ValueError(f"copy_row needs another BatchUKF, got {type(src).__name__}")
+        self.paper.copy_row(i, src.paper, j)
+        for name in self._ROW_STATE:
+            getattr(self, name)[i] = getattr(src, name)[j]
 
     # ------------------------------------------------------------------ the model, over sigma points
     def _lateral(self, X, r, wheel_x, wheel_y, fz):
@@ -142,44 +186,61 @@ class UKFEstimator:
         return np.concatenate([x + d, x - d])
 
     # ------------------------------------------------------------------ one sample
-    def update(self, reading, at_rest: bool = False) -> EstimatedState:
-        """Process one sensor sample (:meth:`Estimator.update`'s contract); returns the estimate."""
-        e = self.paper.update(reading, at_rest)
+    def update(self, readings: BatchReading, at_rest=False) -> BatchEstimate:
+        """One sample of every vehicle (:meth:`BatchEstimator.update
+        <rvas_gym.estimation.batch.BatchEstimator.update>`'s contract); returns the estimates."""
+        e = self.paper.update(readings, at_rest)
+        gs, odo = self.paper.ground_speed_accepted, self.paper.odometry_applied
+        return BatchEstimate.stack([self._update_row(i, row, readings.encoder_counts[i], readings.accel[i], gs[i],
+                                                     odo[i]) for i, row in enumerate(e.rows())])
+
+    def update_one(self, reading: SensorReading, at_rest: bool = False) -> EstimatedState:
+        """:meth:`update` for a batch of one vehicle on one :class:`SensorReading`."""
+        if self.n != 1:
+            raise ValueError(f"update_one is for an estimator of one vehicle, this one has {self.n}")
+        e = self.paper.update_one(reading, at_rest)
+        return self._update_row(0, e, reading.encoder_counts, reading.accel, self.paper.ground_speed_accepted[0],
+                                self.paper.odometry_applied[0])
+
+    def _update_row(self, i: int, e: EstimatedState, counts, accel, gs, odo) -> EstimatedState:
+        """Vehicle ``i``'s unscented filter on one sample, after the paper's parts gave ``e``:
+        ``counts`` and ``accel`` its encoder counts and specific force, ``gs`` its ground speed as
+        the paper's gate let it through, ``odo`` the paper's wheel odometry ``(v_x, deviation)``
+        where it corrected the sample (NaN otherwise). Returns the estimate."""
         p = self.params
         gyro = e.angular_velocity
         r = float(gyro[2])
         x_w = p.pivot_positions[:, 0] + p.l_arm * np.cos(e.arm_angle)
         y_w = p.pivot_positions[:, 1]
         g_b = gravity_in_body(e.rpy[0], e.rpy[1])
-        fz = self._fz_prev
-        m_rr = forces.rolling_resistance_nominal(fz, self.x[2:2 + N_WHEELS], p, self.config.rolling_resistance)
+        fz = self._fz_prev[i]
+        m_rr = forces.rolling_resistance_nominal(fz, self.x[i, 2:2 + N_WHEELS], p, self.config.rolling_resistance)
         # predict
-        X = self._predict(self._sigma(self.x, self.P), self._torque_prev, r, g_b, x_w, y_w, fz, m_rr)
+        X = self._predict(self._sigma(self.x[i], self.P[i]), self._torque_prev[i], r, g_b, x_w, y_w, fz, m_rr)
         x = X.mean(axis=0)
         D = X - x
         P = D.T @ D / len(X) + self._Q
         # measurements: encoder speeds (joint rates), accelerometer (x, y), ground speed
-        counts = np.asarray(reading.encoder_counts, float)
+        counts = np.asarray(counts, float)
         z, R, rows = [], [], []
-        if self._counts_prev is not None:
-            speed = (counts - self._counts_prev) * self._lsb / self.h
+        if self._have_counts[i]:
+            speed = (counts - self._counts_prev[i]) * self._lsb / self.h
             ok = np.isfinite(speed)
             z.append(speed[ok])
             R.extend([self._r_speed] * int(ok.sum()))
             rows.append(("omega", ok))
-        self._counts_prev = np.where(np.isfinite(counts), counts, np.nan)
-        accel = np.asarray(reading.accel, float)
+        self._counts_prev[i] = np.where(np.isfinite(counts), counts, np.nan)
+        self._have_counts[i] = True
+        accel = np.asarray(accel, float)
         if np.all(np.isfinite(accel[:2])):
             z.append(accel[:2])
             R.extend([self._r_accel] * 2)
             rows.append(("accel", None))
-        gs = self.paper.ground_speed_accepted  # through the paper estimator's innovation gate
-        odo = self.paper.odometry_applied
-        if np.all(np.isfinite(gs)):
+        if np.all(np.isfinite(gs)):  # through the paper estimator's innovation gate
             z.append(gs)
             R.extend([self._r_gs] * 2)
             rows.append(("gs", None))
-        elif odo is not None:  # the ground speed stale or absent: the paper's wheel odometry, on v_x alone
+        elif np.isfinite(odo[0]):  # the ground speed stale or absent: the paper's wheel odometry, on v_x alone
             z.append(np.array([odo[0]]))
             R.append(odo[1] ** 2)
             rows.append(("odo", None))
@@ -206,8 +267,8 @@ class UKFEstimator:
             K = np.linalg.solve(S, Pxz.T).T
             x = x + K @ (np.concatenate(z) - zbar)
             P = P - K @ S @ K.T
-        self.x, self.P = x, 0.5 * (P + P.T)
-        self.updates += 1
+        self.x[i], self.P[i] = x, 0.5 * (P + P.T)
+        self.updates[i] += 1
         # outputs
         v = np.array([x[0], x[1], 0.0])
         omega = x[2:2 + N_WHEELS].copy()
@@ -217,13 +278,43 @@ class UKFEstimator:
         lam, alpha = slip_ratio(omega, p.R, v_tx, veps), slip_angle(v_tx, v_ty, veps)
         f_y = self._lateral_force(alpha, e.vertical_force)
         # a wheel off the ground has no slip: the paper estimator's contact test on its loads
-        _, lam, alpha, f_y = forces.wheel_contact(e.vertical_force, self.paper.static_loads,
+        _, lam, alpha, f_y = forces.wheel_contact(e.vertical_force, self._static_loads,
                                                   self.config.contact_load, lam, alpha, f_y)
-        self._torque_prev = e.motor_torque.copy()
-        self._fz_prev = e.vertical_force.copy()
+        self._torque_prev[i] = e.motor_torque
+        self._fz_prev[i] = e.vertical_force
         m_rr = forces.rolling_resistance_nominal(e.vertical_force, omega, p, self.config.rolling_resistance)
         omega_dot = (e.motor_torque + m_rr - p.R * f_x) / p.J_w
         return dataclasses.replace(
             e, slip_ratio=lam, slip_angle=alpha, longitudinal_force=f_x, lateral_force=f_y, omega=omega,
             omega_dot=omega_dot, wheel_rate=omega - gyro[1] - e.arm_rate, wheel_velocity_x=v_tx,
             wheel_velocity_y=v_ty, velocity=v, cornering_stiffness=float(self._C))
+
+
+class UKFEstimator:
+    """The UKF of one vehicle: :class:`BatchUKF` at ``N = 1`` (:attr:`batch`), behind
+    :class:`~rvas_gym.estimation.pipeline.Estimator`'s interface (``update(reading, at_rest) ->
+    EstimatedState``).
+
+    :param vehicle: the vehicle model the estimator assumes (preset name or parameters).
+    :param sensors: the sensors' configuration.
+    :param config: :class:`~rvas_gym.estimation.EstimatorConfig` (``method="ukf"``).
+    """
+
+    def __init__(self, vehicle="rvas", sensors=None, config=None):
+        self.batch = BatchUKF(1, vehicle, sensors, config)
+        b = self.batch
+        self.params, self.sensors, self.config, self.h, self.motor = b.params, b.sensors, b.config, b.h, b.motor
+
+    @property
+    def updates(self) -> int:
+        """Samples the unscented filter updated with a measurement."""
+        return int(self.batch.updates[0])
+
+    def reset(self) -> None:
+        """Forget everything (a new episode)."""
+        self.batch.reset()
+
+    def update(self, reading: SensorReading, at_rest: bool = False) -> EstimatedState:
+        """Process one sensor sample (:meth:`Estimator.update
+        <rvas_gym.estimation.pipeline.Estimator.update>`'s contract); returns the estimate."""
+        return self.batch.update_one(reading, at_rest)
