@@ -247,7 +247,8 @@ def test_sb3_algo_override_and_unknown_algorithms(sb3, make_env, tmp_path):
 def test_sb3_policy_normalises_with_the_saved_vecnormalize(sb3, make_env, tmp_path):
     """With ``vecnormalize.pkl`` beside the policy the controller acts as
     ``predict(vecnorm.normalize_obs(obs))``, which differs from ``predict(obs)``, and leaves the
-    statistics frozen; ``<stem>_vecnormalize.pkl`` is found too, ``normalizer=False`` uses none."""
+    statistics frozen; ``<stem>_vecnormalize.pkl`` and a checkpoint's are found too, ``normalizer=False``
+    uses none."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     env = make_env()
@@ -269,6 +270,15 @@ def test_sb3_policy_normalises_with_the_saved_vecnormalize(sb3, make_env, tmp_pa
     venv.save(other / "agent_vecnormalize.pkl")
     assert make_controller(f"sb3:{other / 'agent.zip'}", env).normalizer_path == other / "agent_vecnormalize.pkl"
     assert make_controller(f"sb3:{other / 'agent.zip'}", env, normalizer=False).normalizer is None
+    # a checkpoint of SB3's CheckpointCallback (rvas-train's checkpoints/) finds its own statistics,
+    # not none: rl_model_<n>_steps.zip beside rl_model_vecnormalize_<n>_steps.pkl
+    ckpt = tmp_path / "checkpoints"
+    ckpt.mkdir()
+    model.save(ckpt / "rl_model_4096_steps.zip")
+    venv.save(ckpt / "rl_model_vecnormalize_4096_steps.pkl")
+    venv.save(ckpt / "rl_model_vecnormalize_2048_steps.pkl")  # another checkpoint's: not this one's
+    found = make_controller(f"sb3:{ckpt / 'rl_model_4096_steps.zip'}", env).normalizer_path
+    assert found == ckpt / "rl_model_vecnormalize_4096_steps.pkl"
 
 
 @pytest.mark.parametrize("mode", [{"obs_mode": "raw_sensors"}, {"action_mode": "residual"}, {"privileged": True}],

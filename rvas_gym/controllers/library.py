@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -424,7 +425,9 @@ class SB3PolicyController(Controller):
       ``ValueError`` listing the choices.
     * The observation normaliser: a pickled ``VecNormalize`` saved with the policy, the first of
       ``<stem>_vecnormalize.pkl`` beside the zip, ``<stem>/vecnormalize.pkl`` (rl-baselines3-zoo's
-      place) and ``vecnormalize.pkl`` in the zip's folder; or ``normalizer=PATH`` (which must exist);
+      place), a checkpoint's ``<prefix>_vecnormalize_<n>_steps.pkl`` beside its
+      ``<prefix>_<n>_steps.zip`` (SB3's ``CheckpointCallback``, ``rvas-train``'s ``checkpoints/``)
+      and ``vecnormalize.pkl`` in the zip's folder; or ``normalizer=PATH`` (which must exist);
       ``normalizer=False`` uses none. It is used frozen (``training=False``, ``norm_reward=False``):
       each observation goes through its ``normalize_obs`` (Box or Dict) before ``predict``. No VecEnv
       is needed, so ``.venv`` stays unset.
@@ -584,7 +587,12 @@ class SB3PolicyController(Controller):
                 raise ValueError(f"no VecNormalize statistics at {p}")
             return p
         stem, folder = self.path.stem, self.path.parent
-        for p in (folder / f"{stem}_vecnormalize.pkl", folder / stem / "vecnormalize.pkl", folder / "vecnormalize.pkl"):
+        candidates = [folder / f"{stem}_vecnormalize.pkl", folder / stem / "vecnormalize.pkl"]
+        m = re.fullmatch(r"(.*)_(\d+)_steps", stem)
+        if m:  # SB3's CheckpointCallback: rl_model_<n>_steps.zip beside rl_model_vecnormalize_<n>_steps.pkl
+            candidates.append(folder / f"{m.group(1)}_vecnormalize_{m.group(2)}_steps.pkl")
+        candidates.append(folder / "vecnormalize.pkl")
+        for p in candidates:
             if p.is_file():
                 return p
         if normalizer is True:
