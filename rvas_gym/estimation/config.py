@@ -1,7 +1,7 @@
 """The estimator's settings (:class:`EstimatorConfig`) and the constants its methods share. It
-imports no method: the paper's pipeline (:mod:`~rvas_gym.estimation.pipeline`, and its N-row form
-:mod:`~rvas_gym.estimation.batch`), the UKF (:mod:`~rvas_gym.estimation.ukf`) and the factory
-(:mod:`~rvas_gym.estimation.factory`) import it, one way."""
+imports no method: the paper's estimator (:mod:`~rvas_gym.estimation.batch`, and its one-vehicle
+face :mod:`~rvas_gym.estimation.pipeline`), the UKF (:mod:`~rvas_gym.estimation.ukf`) and the
+factory (:mod:`~rvas_gym.estimation.factory`) import it, one way."""
 
 from __future__ import annotations
 
