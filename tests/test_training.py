@@ -205,14 +205,15 @@ def test_a_residual_policy_is_bound_to_its_residual_scale(tmp_path):
         env.close()
 
 
-SHIPPED_RETURNS = {"RVAS-Traction-v0": 473.6, "RVAS-SkidSteer-v0": 955.0, "RVAS-v0": 1073.9}
+SHIPPED_RETURNS = {"RVAS-Traction-v0": 473.6, "RVAS-SkidSteer-v0": 955.0, "RVAS-v0": 1073.9, "RVAS-SoftSoil-v0": 201.7}
 """Each shipped agent's mean return on two fixed held-out 400-step episodes (seeds 10,000 and
 10,001) (``scripts/ship_agent.py`` prints it, to one decimal). Measured when shipped as 470.7,
 956.4 and 1,074.2; re-recorded when the tire's lateral step took the hub's modal lateral mass
 (``VehicleParams.lateral_hub_mass``) instead of ``m_total / 6``, which moved them by -0.24, +0.10
 and +2.15 (to 470.5, 956.5, 1,076.3); and when the estimator took the force balance and the
 wheels' contact (``EstimatorConfig.force_balance``, ``contact_load``), a change of the agents'
-observations, which moved them by +3.08, -1.46 and -2.40."""
+observations, which moved them by +3.08, -1.46 and -2.40. The soft-soil agent's, 201.7, was measured
+when it was shipped."""
 
 
 @pytest.mark.parametrize("env_id", sorted(SHIPPED_RETURNS))
