@@ -27,7 +27,10 @@ HERE = Path(__file__).resolve().parent.parent
 PROBE = r"""
 import functools, json, sys
 import rvas_gym.envs
-from rvas_gym.experiments import benchmark as b
+try:
+    from rvas_gym.experiments import benchmark as b
+except ImportError:  # a checkout from before the commands moved to rvas_gym.experiments
+    from rvas_gym import benchmark as b
 which = sys.argv[1]
 if which == "env":
     out = b.suite_env(repeats=3)
