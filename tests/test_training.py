@@ -109,9 +109,12 @@ def test_a_resume_keeps_a_best_model_from_after_its_checkpoint(tmp_path):
 
 
 def test_resume_continues_the_step_counter_and_the_curve(tmp_path):
-    out = _tiny(tmp_path)
+    # the first sitting names the default observation mode, the resume leaves it out: the same run
+    out = _tiny(tmp_path, obs_mode="estimated")
     out2 = _tiny(tmp_path, resume=True, total_timesteps=512)
     assert out2 == out
+    with pytest.raises(ValueError, match="has env_kwargs="):  # another mode is another run
+        _tiny(tmp_path, resume=True, total_timesteps=640, obs_mode="ground_truth")
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["timesteps_done"] == 512
     curve = json.loads((out / "learning_curve.json").read_text())

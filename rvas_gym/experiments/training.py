@@ -210,6 +210,17 @@ def provenance(seed: int, n_envs: int, eval_episodes: int, torch_threads: int) -
             "torch_threads": torch_threads}
 
 
+def _with_env_defaults(env_kwargs: dict) -> dict:
+    """``env_kwargs`` with the env's default for each training option it leaves out
+    (:data:`_ENV_OPTIONS`), as JSON stores them: what ``--resume`` compares."""
+    from rvas_gym.envs.rvas_env import default_config_dict
+
+    defaults = default_config_dict()
+    full = {k: defaults.get(k) for k in _ENV_OPTIONS}
+    full.update(env_kwargs)
+    return json.loads(json.dumps(full, default=str))
+
+
 def default_out(env_id: str, algo: str, seed: int, env_kwargs: dict) -> Path:
     obs = env_kwargs.get("obs_mode", "estimated")
     act = env_kwargs.get("action_mode", "torque")
@@ -489,11 +500,13 @@ def train(env_id: str = "RVAS-v0", algo: str = "ppo", *, total_timesteps: int | 
         if saved is None:
             raise ValueError(f"--resume: {out} holds no config.json of an earlier run")
         for k in ("env_id", "algo", "seed", "env_kwargs", "curriculum"):
-            was = saved.get(k)
+            was, now = saved.get(k), json.loads(json.dumps(config[k], default=str))  # as config.json stores it
             if k == "curriculum" and was:
                 was = {kk: was[kk] for kk in ("start", "step")}
-            if was != json.loads(json.dumps(config[k], default=str)):  # as config.json stores it
-                raise ValueError(f"--resume: the run in {out} has {k}={was!r}, not {config[k]!r}")
+            if k == "env_kwargs":  # an option left out is its default: the same run
+                was, now = _with_env_defaults(was or {}), _with_env_defaults(now)
+            if was != now:
+                raise ValueError(f"--resume: the run in {out} has {k}={saved.get(k)!r}, not {config[k]!r}")
         hp = saved["hyperparams"]
         config["hyperparams"] = hp
     n_envs, n_timesteps, norm, policy_kwargs, algo_kwargs, ignored = _split(hp, num_processes)
