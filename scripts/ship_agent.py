@@ -54,7 +54,7 @@ def main(argv=None) -> int:
 
         spec = {"kind": "policy", "env_id": env_id, "episodes": args.episodes, "robustness_episodes": 0, "max_steps": None,
                 "scenarios": ["nominal"], "env_kwargs": {}, "out": str(run)}
-        study._evaluate(spec, f"sb3:{src / 'model.zip'}", test_path)
+        study.evaluate_trial(spec, f"sb3:{src / 'model.zip'}", test_path)
     dst = AGENTS_DIR / env_id / algo
     dst.mkdir(parents=True, exist_ok=True)
     for f in ("model.zip", "vecnormalize.pkl"):

@@ -185,7 +185,10 @@ def trial_done(spec: dict) -> bool:
     return not _needs(spec)
 
 
-def _evaluate(spec: dict, controller: str, result_path: Path) -> dict:
+def evaluate_trial(spec: dict, controller: str, result_path: Path) -> dict:
+    """Evaluate ``controller`` on a trial's scenarios (``spec``: its env id, episodes and
+    scenarios) on the test suite, into ``result_path`` (``test.json``: kept per scenario as each
+    finishes, so an interrupted evaluation resumes); returns the result."""
     from rvas_gym.experiments.harness import evaluate_controller
 
     result = json.loads(result_path.read_text()) if result_path.is_file() else {"scenarios": {}}
@@ -208,7 +211,7 @@ def run_trial(spec: dict) -> dict:
     """One trial: train (or resume) the policy of ``spec`` and evaluate its best model on the test
     suite, or evaluate a baseline controller; returns the nominal means (what Tune reports)."""
     if spec["kind"] == "baseline":
-        result = _evaluate(spec, spec["controller"], Path(spec["out"]))
+        result = evaluate_trial(spec, spec["controller"], Path(spec["out"]))
     else:
         from rvas_gym.experiments.training import train
 
@@ -220,7 +223,7 @@ def run_trial(spec: dict) -> dict:
                   checkpoint_freq=spec["eval_freq"], hyperparams=spec["hyperparams"], progress=False,
                   **spec["env_kwargs"], **CONFIGS[spec["config"]])
         best = out / "best" / "model.zip"
-        result = _evaluate(spec, f"sb3:{best if best.is_file() else out / 'model.zip'}", out / "test.json")
+        result = evaluate_trial(spec, f"sb3:{best if best.is_file() else out / 'model.zip'}", out / "test.json")
     nominal = result["scenarios"]["nominal"]["metrics"]
     return {f"test_{m}": float(np.mean(v)) for m, v in nominal.items()}
 
