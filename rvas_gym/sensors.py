@@ -362,7 +362,8 @@ def rotation_matrices(q: np.ndarray) -> np.ndarray:
     cost ten times the arithmetic."""
     out = []
     for x, y, z, w in np.asarray(q, dtype=float).reshape(-1, 4).tolist():
-        s = 2.0 / (x * x + y * y + z * z + w * w)
+        d = x * x + y * y + z * z + w * w
+        s = 2.0 / d if d != 0.0 else math.inf  # Bullet's 2 / 0: a zero quaternion gives NaN, as there
         xs, ys, zs = x * s, y * s, z * s
         wx, wy, wz = w * xs, w * ys, w * zs
         xx, xy, xz = x * xs, x * ys, x * zs

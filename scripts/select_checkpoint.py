@@ -80,8 +80,9 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "selection.json"
     done = json.loads(path.read_text()) if path.is_file() else {}
-    if done and (done.get("env") != env_id or done.get("episodes") != args.episodes):
-        print(f"select_checkpoint: {path} is of another selection (env or episodes); remove it first", file=sys.stderr)
+    if done and (done.get("env") != env_id or done.get("episodes") != args.episodes or done.get("run") != str(run)):
+        print(f"select_checkpoint: {path} is of another selection (run, env or episodes); remove it first",
+              file=sys.stderr)
         return 2
     done.update({"env": env_id, "run": str(run), "episodes": args.episodes, "seed_base": VALIDATION_SEED_BASE})
     results = done.setdefault("returns", {})

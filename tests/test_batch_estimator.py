@@ -326,12 +326,18 @@ def _check_copy_row(rvas_readings, cfg):
     # vehicle 2 starts over: warmed up on its next 30 readings at rest, in an estimator of its own
     warm = BatchEstimator(1, "rvas", default_config(), cfg)
     singles[2] = Estimator("rvas", default_config(), cfg)
-    for k in range(k0, k0 + 30):
+    # 30 readings or a few more: the last with a ground-speed sample, so that its gate's outcome shows
+    m = next(m for m in range(30, 45) if np.isfinite(rvas_readings[k0 + m - 1][2].ground_speed).all())
+    for k in range(k0, k0 + m):
         warm.update(BatchReading.stack([rvas_readings[k][2]]), at_rest=True)
         singles[2].update(rvas_readings[k][2], at_rest=True)
+    assert np.isfinite(warm.ground_speed_accepted[0]).all() and not np.isfinite(batch.ground_speed_accepted[2]).all()
     batch.copy_row(2, warm)
+    # the last sample's gate and odometry outcome travel with the row (what a UKF row reads next)
+    np.testing.assert_array_equal(batch.ground_speed_accepted[2], warm.ground_speed_accepted[0])
+    np.testing.assert_array_equal(batch.odometry_applied[2], warm.odometry_applied[0])
     rec = _Recorder(scale)
-    for k in range(k0 + 30, len(rvas_readings)):  # rows 0, 1, 3, 4 skip samples k0 .. k0+29, as theirs do
+    for k in range(k0 + m, len(rvas_readings)):  # rows 0, 1, 3, 4 skip samples k0 .. k0+m-1, as theirs do
         out = batch.update(BatchReading.stack(rvas_readings[k]), at_rest=rest[k])
         rec.add(out, [e.update(r, at_rest=bool(rest[k, i])) for i, (e, r) in enumerate(zip(singles, rvas_readings[k]))])
     rec.check("after copy_row(2, warm)")

@@ -353,7 +353,7 @@ def test_the_c_substep_loop_makes_the_python_loops_calls():
 
     pytest.importorskip("rvas_gym.sim._kernel", reason="the C kernel is not built")
     with World("rvas", ROUGH, seed=3, kernel="c") as a, World("rvas", ROUGH, seed=3, kernel="c") as b:
-        b.kernel = "python-loop"  # any name but "c": _substep_runner then loops in Python
+        b.kernel = "python-loop"  # any name but "c": substep_runner then loops in Python
         u = np.array([0.7, 0.2, -0.3, 0.9, 0.5, -0.1])
         for k in range(40):
             ta, tb = a.step(u * math.cos(0.1 * k)), b.step(u * math.cos(0.1 * k))

@@ -5,7 +5,7 @@ An RVAS environment's step is: check each action and turn it into motor commands
 (:meth:`RVASEnv._begin_step <rvas_gym.envs.RVASEnv._begin_step>`), the physics of every vehicle of
 one client (:func:`~rvas_gym.sim.shared.step_shared`), the user's reward terms
 (:func:`user_rewards`), the sensors (:func:`~rvas_gym.sensors.sample_batch`) and the estimator
-(:class:`~rvas_gym.estimation.batch.BatchEstimator`) over all vehicles, then :func:`end_step`: the
+(:func:`~rvas_gym.estimation.factory.make_batch_estimator`'s) over all vehicles, then :func:`end_step`: the
 friction estimate, termination, the reward (built-in terms once over the batch, a user's per
 vehicle), each vehicle's record of the step, the observation (one call for a batched observation
 type, else per vehicle) and ``info``. :class:`~rvas_gym.envs.RVASEnv` runs it at N = 1 and

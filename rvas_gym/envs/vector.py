@@ -14,7 +14,8 @@ trajectory of ``gym.make(id)`` reset with the same seed to rounding (3e-15 m aft
 after 6 s when measured; the test bounds it over 200 steps). What is batched over the vehicles: the physics step (one C loop
 over every vehicle's substep calls, :func:`~rvas_gym.sim.shared.step_shared`), the truth
 (:class:`~rvas_gym.state.BatchTruth`), the sensors (:func:`~rvas_gym.sensors.sample_batch`, each
-vehicle's noise stream its own), the estimator (:class:`~rvas_gym.estimation.batch.BatchEstimator`),
+vehicle's noise stream its own), the estimator (:class:`~rvas_gym.estimation.batch.BatchEstimator`, or the UKF's
+:class:`~rvas_gym.estimation.ukf.BatchUKF`),
 the friction estimate, the termination checks, the reward's built-in terms
 (:func:`~rvas_gym.envs.tasks.compute_rewards`; a user's term runs per vehicle), the observation
 (for an observation type with ``batched = True``: the estimated and ground-truth ones; the raw
@@ -106,8 +107,9 @@ class RVASVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.dt = first.dt
-        # one estimator for every vehicle; a sub-environment's reset warms its own (a BatchEstimator
-        # of one vehicle, the same implementation) up, whose state then goes into its row (copy_row)
+        # one estimator for every vehicle (make_batch_estimator: the paper's, or the UKF, over N rows);
+        # a sub-environment's reset warms its own up (the same implementation at N = 1), whose state
+        # then goes into its row (copy_row)
         self._batch = make_batch_estimator(self.num_envs, first.params, first.sensor_config, first.estimator_config)
         self.metadata = {**type(self).metadata, "render_fps": first.metadata["render_fps"]}
         self._obs = create_empty_array(self.single_observation_space, n=self.num_envs, fn=np.zeros)

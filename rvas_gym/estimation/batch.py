@@ -399,7 +399,7 @@ class BatchEstimator:
     def ground_speed_accepted(self) -> np.ndarray:
         """Per vehicle, the ground-speed sample of the last update that the innovation gate let
         through, NaN where there was none or the gate rejected it, ``(N, 2)``: what a second
-        filter fed by the same sensor (:class:`~rvas_gym.estimation.ukf.UKFEstimator`) takes."""
+        filter fed by the same sensor (:class:`~rvas_gym.estimation.ukf.BatchUKF`) takes."""
         if self._gs_pending is not None:  # a C sample: rejected where its counter moved
             z, before = self._gs_pending
             ok = np.isfinite(z).all(axis=1) & (self.ground_speed_rejected == before)
@@ -485,11 +485,17 @@ class BatchEstimator:
             raise ValueError(f"rows {i} (of {self.n}) and {j} (of {src.n}) must exist")
         if (src.params, src.sensors, src.config) != (self.params, self.sensors, self.config):
             raise ValueError("copy_row needs estimators of the same vehicle, sensors and configuration")
+        accepted, src_accepted = self.ground_speed_accepted.copy(), src.ground_speed_accepted  # resolved first
         self._c_state = None
         for name in self._ROW_STATE:
             dst = getattr(self, name).copy()  # fresh arrays: estimates handed out keep their values
             dst[i] = getattr(src, name)[j]
             setattr(self, name, dst)
+        accepted[i] = src_accepted[j]  # the last sample's, as src saw it
+        self._gs_accepted = accepted
+        odo = np.array(self.odometry_applied)
+        odo[i] = src.odometry_applied[j]
+        self.odometry_applied = odo
         rows, src_rows = slice(N_WHEELS * i, N_WHEELS * (i + 1)), slice(N_WHEELS * j, N_WHEELS * (j + 1))
         for kf, skf in ((self.wheel_kf, src.wheel_kf), (self.arm_kf, src.arm_kf)):
             x, P = kf.x.copy(), kf.P.copy()

@@ -30,7 +30,8 @@ The sigma points are the spherical cubature set (``2n`` points at ``+-sqrt(n)`` 
 covariance's Cholesky factor, equal weights: the unscented transform with ``alpha = 1, beta = 0,
 kappa = 0``), propagated through the model as one array operation. Arm angles and rates, attitude,
 the vertical force (eq. 19) and the motor torque come from the paper's parts
-(:class:`~rvas_gym.estimation.Estimator` runs alongside; its outputs fill the rest of the state).
+(a :class:`~rvas_gym.estimation.batch.BatchEstimator` over the same rows runs alongside; its outputs
+fill the rest of the state).
 Slip ratio and slip angle follow from the filter's ``omega_i`` and velocity by eq. 2-3, ``F_x`` is
 the filter's, ``F_y`` the model's. Measured against the paper's estimator in ``rvas-benchmark
 --suite estimator`` (rows ``ukf``).
@@ -132,7 +133,11 @@ class BatchUKF:
             sel = np.ones(self.n, bool)
         else:
             a = np.asarray(mask)
-            sel = a.copy() if a.dtype == bool else np.isin(np.arange(self.n), a.astype(int).reshape(-1))
+            if a.dtype == bool:
+                sel = a.copy()
+            else:  # indices as BatchEstimator.reset reads them (negative ones from the end)
+                sel = np.zeros(self.n, bool)
+                sel[a.astype(int).reshape(-1)] = True
         self.x[sel] = 0.0
         self.P[sel] = self._P0
         self._counts_prev[sel] = np.nan
@@ -307,7 +312,7 @@ class UKFEstimator:
 
     @property
     def updates(self) -> int:
-        """Samples the unscented filter updated with a measurement."""
+        """Samples the unscented filter processed since the reset."""
         return int(self.batch.updates[0])
 
     def reset(self) -> None:

@@ -671,7 +671,7 @@ def suite_vector(repeats: int = 3, substeps: int = 0, kernel: str = "auto", step
             times, floors = [], []
             for _ in range(repeats):
                 snaps, est = [w.snapshot() for w in venv.worlds], copy.deepcopy(venv._batch)
-                with _recording(venv.worlds) as rec:
+                with _recording(venv.worlds + [venv._settler_env.world]) as rec:  # resets settle there
                     for _ in range(steps):
                         venv.step(a)
                 floors.append(_replay(rec.calls) / (steps * n))

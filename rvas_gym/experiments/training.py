@@ -73,7 +73,7 @@ ALGOS = ("ppo", "sac")
 HYPERPARAMS_DIR = Path(__file__).resolve().parent.parent / "agents" / "hyperparams"
 """The shipped hyperparameter files (``rvas_gym/agents/hyperparams/<algo>.yml``, package data)."""
 
-_ENV_OPTIONS = ("obs_mode", "action_mode", "vehicle", "physics_hz", "privileged")
+_ENV_OPTIONS = ("obs_mode", "action_mode", "vehicle", "physics_hz", "privileged", "residual_scale")
 
 
 def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> dict[str, Any]:

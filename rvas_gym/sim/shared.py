@@ -5,7 +5,8 @@ in its client is the case N = 1) and the ground truth of all of them as one
 
 The loop calls PyBullet's hot-loop functions (``getLinkStates``, ``getJointStates``,
 ``applyExternalForce``, ``applyExternalTorque``, ``setJointMotorControlArray``,
-``stepSimulation``) through each world's :attr:`~rvas_gym.sim.world.World.bullet`: the
+``stepSimulation``), and the truth its reads, through each world's
+:attr:`~rvas_gym.sim.world.World.bullet`: the
 ``pybullet`` module, or what a caller puts there to watch them (the benchmark's recorder of the
 bare floor).
 """
@@ -15,7 +16,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
-import pybullet as pb
 
 from rvas_gym.models.motor import IdealMotor
 from rvas_gym.sim import kernel
@@ -90,7 +90,7 @@ def step_shared(worlds: Sequence[World], commands, samples: int) -> list[BatchTr
     for _ in range(samples):
         run(per - 1)
         for w in worlds:
-            w._base_vel_prev = pb.getBaseVelocity(w.body, physicsClientId=cid)[0]
+            w._base_vel_prev = w.bullet.getBaseVelocity(w.body, physicsClientId=cid)[0]
         run(1)
         for w in worlds:
             w.time += per * w.physics_dt
@@ -146,9 +146,10 @@ def batch_truth_arrays(worlds: Sequence[World], compiled: bool | None = None) ->
         compiled = all(w.kernel == "c" for w in worlds)
     cid = worlds[0]._cid
     pos, orn, lin, ang, rot, rpy, wvel, jq, jqd = ([] for _ in range(9))
-    getpos, getvel, getlinks, getjoints = (pb.getBasePositionAndOrientation, pb.getBaseVelocity, pb.getLinkStates,
-                                           pb.getJointStates)
-    matrix, euler = pb.getMatrixFromQuaternion, pb.getEulerFromQuaternion
+    b = worlds[0].bullet  # the reads count in a benchmark's floor, as the substeps' do
+    getpos, getvel, getlinks, getjoints = (b.getBasePositionAndOrientation, b.getBaseVelocity, b.getLinkStates,
+                                           b.getJointStates)
+    matrix, euler = b.getMatrixFromQuaternion, b.getEulerFromQuaternion
     for w in worlds:
         w._require_open()
         body = w.body

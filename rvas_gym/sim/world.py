@@ -483,9 +483,10 @@ class World(CollisionPatch, Rendering):
         return batch_truth([self])[0]
 
     bullet = pb
-    """The PyBullet API through which the substep loop makes its hot-loop calls (``getLinkStates``,
-    ``getJointStates``, ``applyExternalForce``, ``applyExternalTorque``, ``setJointMotorControlArray``,
-    ``stepSimulation``): the ``pybullet`` module. Set on a world, an object that forwards those calls
+    """The PyBullet API through which the stepping makes its calls: the substep loop's
+    (``getLinkStates``, ``getJointStates``, ``applyExternalForce``, ``applyExternalTorque``,
+    ``setJointMotorControlArray``, ``stepSimulation``) and the truth's reads after it: the
+    ``pybullet`` module. Set on a world, an object that forwards those calls
     watches them (``rvas-benchmark``'s recorder of the bare floor, :mod:`rvas_gym.experiments.benchmark`);
     the worlds of a shared client step through the first one's ``stepSimulation``. It takes effect at
     the next control step."""
